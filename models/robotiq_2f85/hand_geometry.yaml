@@ -5,6 +5,6 @@ finger_width: 0.010     # m, finger thickness along the closing axis (DESIGN.md)
 outer_diameter: 0.105   # m, = 0.085 max aperture + 2 * finger_width
 finger_depth: 0.045     # m, finger length along the approach (pad 37.5 mm + tip)
 hand_height: 0.022      # m, pad width along x_G (DESIGN.md: pads about 22 mm wide)
-palm_depth: 0.030       # m, thickness of the palm box behind the fingers
+palm_depth: 0.0275      # m, palm box behind the fingers (the linkage region, z_tool0 0.100-0.1275)
 min_aperture: 0.0       # m, the pads touch when fully closed
 z_tool0_to_G: 0.150     # m, flange to closing-region centre along the flange z axis
