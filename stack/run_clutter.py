@@ -1,0 +1,319 @@
+"""Dense clutter clearing: the paper's robot experiment, in simulation.
+
+Each round: ``objects.count`` objects from the object set are dropped into a box, the box is
+turned over on the table and lifted away, and the UR5 clears the table, one observation from
+the wrist camera per attempt (see systems/planner.py for the cycle, how outcomes are judged and
+the stopping rule: the table is clear, no grasp is found or none is reachable, 3 failed
+attempts in a row, or 2 x objects attempts).
+
+Prints the results table (attempts, successes, grasp success rate, object removal rate) and
+writes a results JSON and an ``.rrd`` recording (open it with ``rerun FILE`` or read it back
+with ``python -m stack.replay FILE``).
+
+Example:
+  python -m stack.run_clutter --rounds 5 --seed 0 --rrd out/clutter.rrd --results out/clutter.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index=0):
+    """The round's diagram: station + detector + selector + planner (+ rerun logger).
+
+    Returns (diagram, station, planner).
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.detector import GraspDetectorSystem
+    from systems.grasp_selector import GraspSelector
+    from systems.planner import TaskPlanner
+    from systems.planning import ArmCollisionChecker
+    from systems.rerun_logger import RerunLogger
+    from systems.station import MakeStation
+
+    station = MakeStation(scenario, objects, X_WO)
+    checker = ArmCollisionChecker(scenario)
+    builder = DiagramBuilder()
+    st = builder.AddNamedSystem("station", station.diagram)
+    det = builder.AddNamedSystem("detector", GraspDetectorSystem(
+        detector, object_meshes=[o.mesh for o in objects],
+        object_body_indices=[int(b.index()) for b in station.object_bodies],
+        object_names=[o.name for o in objects], table_center_xy=scenario.table.center_xy,
+        table_size_xy=scenario.table.size_xy))
+    sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
+        station.hand, pregrasp_distance=scenario.planner.pregrasp_distance,
+        config_ok=checker.config_ok))
+    planner = builder.AddNamedSystem("planner", TaskPlanner(station, scenario, checker=checker,
+                                                             round_index=round_index))
+    builder.Connect(st.GetOutputPort("camera.point_cloud_W"), det.GetInputPort("point_cloud_W"))
+    builder.Connect(st.GetOutputPort("camera.X_WC"), det.GetInputPort("X_WC"))
+    builder.Connect(st.GetOutputPort("camera.depth_image"), det.GetInputPort("depth_image"))
+    builder.Connect(st.GetOutputPort("body_poses"), det.GetInputPort("body_poses"))
+    builder.Connect(det.GetOutputPort("detection"), sel.GetInputPort("detection"))
+    builder.Connect(st.GetOutputPort("ur5.state"), sel.GetInputPort("ur5.state"))
+    builder.Connect(st.GetOutputPort("ur5.state"), planner.GetInputPort("ur5.state"))
+    builder.Connect(st.GetOutputPort("gripper.width"), planner.GetInputPort("gripper.width"))
+    builder.Connect(st.GetOutputPort("body_poses"), planner.GetInputPort("body_poses"))
+    builder.Connect(sel.GetOutputPort("selection"), planner.GetInputPort("selection"))
+    builder.Connect(planner.GetOutputPort("ur5.desired_state"), st.GetInputPort("ur5.desired_state"))
+    builder.Connect(planner.GetOutputPort("gripper.command"), st.GetInputPort("gripper.command"))
+    if recorder is not None:
+        logger = builder.AddNamedSystem("rerun_logger", RerunLogger(
+            recorder, station, planner, period=scenario.log_period or 1e9))
+        builder.Connect(st.GetOutputPort("body_poses"), logger.GetInputPort("body_poses"))
+    diagram = builder.Build()
+    return diagram, station, planner
+
+
+def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=None) -> dict:
+    """One clutter round with the scenario's detector; returns its results record."""
+    from pydrake.systems.analysis import Simulator
+
+    from stack.detector import make_detector
+    from stack.hand import default_hand
+    from stack.objects import make_object_set
+    from systems.clutter_scene import make_clutter
+    from systems.detector import object_on_table
+    from systems.planner import Mode
+
+    t_wall = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed)
+    if recorder is not None:
+        recorder.log_text(f"round {round_index} (seed {seed}): making clutter of {len(objects)} objects")
+    X_WO = make_clutter(scenario, objects, rng)
+    placed = [object_on_table(X, scenario.table.center_xy, scenario.table.size_xy) for X in X_WO]
+    objects_on_table = [o for o, p in zip(objects, placed) if p]
+    X_on_table = [X for X, p in zip(X_WO, placed) if p]
+    clutter_s = time.perf_counter() - t_wall
+
+    detector = make_detector(scenario.detector, default_hand(), seed=seed)
+    diagram, station, planner = build_round(scenario, objects_on_table, X_on_table, detector,
+                                            recorder=recorder, round_index=round_index)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    context = simulator.get_context()
+    planner_context = planner.GetMyContextFromRoot(context)
+    t_sim0 = time.perf_counter()
+    error = ""
+    n_seen = 0
+    while True:
+        t = context.get_time()
+        memory = planner.memory(planner_context)
+        if memory.mode == Mode.DONE:
+            break
+        if t >= scenario.max_sim_time:
+            error = f"stopped at the round's time limit of {scenario.max_sim_time} s simulated"
+            break
+        try:
+            simulator.AdvanceTo(t + 0.5)
+        except Exception as e:  # a diverging simulation ends the round, counted and reported
+            error = f"simulation failed at t = {t:.2f} s: {type(e).__name__}: {e}"
+            break
+        if progress is not None and len(memory.attempts) != n_seen:
+            n_seen = len(memory.attempts)
+            progress.set_postfix_str(f"round {round_index}: {n_seen} attempts")
+    sim_wall = time.perf_counter() - t_sim0
+    memory = planner.memory(planner_context)
+    if recorder is not None:
+        diagram.ForcedPublish(context)
+    attempts = memory.attempts
+    plant_context = station.plant.GetMyContextFromRoot(context)
+    still_on = [o.name for o, b in zip(station.objects, station.object_bodies)
+                if object_on_table(station.plant.EvalBodyPoseInWorld(plant_context, b).GetAsMatrix4(),
+                                   scenario.table.center_xy, scenario.table.size_xy)]
+    removed_by_grasp = sorted({n for a in attempts if a["success"] for n in a.get("removed", [])})
+    removed = [o.name for o in station.objects if o.name not in still_on]
+    return {
+        "round": round_index, "seed": seed,
+        "objects": len(objects_on_table),
+        "objects_made": len(objects),
+        "objects_fell_off_while_dumping": [o.name for o, p in zip(objects, placed) if not p],
+        "categories": {o.name: o.category for o in objects_on_table},
+        "attempts": attempts,
+        "successes": sum(int(a["success"]) for a in attempts),
+        "removed": len(removed),
+        "removed_by_grasp": len(removed_by_grasp),
+        "knocked_off": sorted(set(removed) - set(removed_by_grasp)),
+        "left_on_table": still_on,
+        "end_reason": error or memory.done_reason,
+        "sim_time_s": context.get_time(),
+        "wall_s": time.perf_counter() - t_wall,
+        "clutter_wall_s": clutter_s,
+        "sim_wall_s": sim_wall,
+        "real_time_factor": context.get_time() / sim_wall if sim_wall > 0 else None,
+    }
+
+
+def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str) -> dict:
+    """The results JSON of a run."""
+    attempts = sum(len(r["attempts"]) for r in rounds)
+    successes = sum(r["successes"] for r in rounds)
+    objects = sum(r["objects"] for r in rounds)
+    removed = sum(r["removed"] for r in rounds)
+    failures: dict[str, int] = {}
+    per_category: dict[str, dict] = {}
+    for r in rounds:
+        for a in r["attempts"]:
+            c = per_category.setdefault(a["category"], {"attempts": 0, "successes": 0})
+            c["attempts"] += 1
+            c["successes"] += int(a["success"])
+            if not a["success"]:
+                failures[a["failure_reason"]] = failures.get(a["failure_reason"], 0) + 1
+    for c in per_category.values():
+        c["grasp_success_rate"] = c["successes"] / c["attempts"] if c["attempts"] else None
+    return {
+        "protocol": "dense_clutter",
+        "detector": detector_name,
+        "object_set": scenario.objects.object_set,
+        "attempts": attempts,
+        "successes": successes,
+        "grasp_success_rate": successes / attempts if attempts else None,
+        "objects": objects,
+        "removed": removed,
+        "removed_by_grasp": sum(r["removed_by_grasp"] for r in rounds),
+        "object_removal_rate": removed / objects if objects else None,
+        "failures": failures,
+        "per_category": per_category,
+        "rounds": rounds,
+        "wall_s": wall_s,
+    }
+
+
+def format_table(results: dict) -> str:
+    """The paper-style results table, with per-round and per-category rows."""
+    def pct(x):
+        return "  n/a" if x is None else f"{100 * x:5.1f}"
+
+    lines = [f"Dense clutter, detector {results['detector']}, object set {results['object_set']}",
+             f"{'round':>5} {'seed':>4} {'objects':>7} {'attempts':>8} {'successes':>9} "
+             f"{'removed':>7}  end"]
+    for r in results["rounds"]:
+        lines.append(f"{r['round']:>5} {r['seed']:>4} {r['objects']:>7} {len(r['attempts']):>8} "
+                     f"{r['successes']:>9} {r['removed']:>7}  {r['end_reason']}")
+    lines.append("")
+    lines.append(f"attempts {results['attempts']}, successes {results['successes']}, "
+                 f"grasp success rate {pct(results['grasp_success_rate'])} %, "
+                 f"object removal rate {pct(results['object_removal_rate'])} % "
+                 f"({results['removed']}/{results['objects']}; {results['removed_by_grasp']} by grasps)")
+    if results["failures"]:
+        lines.append("failures: " + ", ".join(f"{k} {v}" for k, v in sorted(results["failures"].items())))
+    if results["per_category"]:
+        lines.append(f"{'category':>10} {'attempts':>8} {'successes':>9} {'GSR %':>6}")
+        for name, c in sorted(results["per_category"].items()):
+            lines.append(f"{name:>10} {c['attempts']:>8} {c['successes']:>9} {pct(c['grasp_success_rate']):>6}")
+    lines.append(f"wall time {results['wall_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def run(scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None = None,
+        results_path: str | None = None, quiet: bool = False) -> dict:
+    """Runs ``rounds`` rounds with seeds ``seed, seed + 1, ...`` (default: the scenario's)."""
+    from tqdm import tqdm
+
+    from stack.recording import Recorder
+
+    seed0 = scenario.random_seed if seed is None else seed
+    t0 = time.perf_counter()
+    results_rounds = []
+    recorder = Recorder(rrd) if rrd else None
+    try:
+        bar = tqdm(range(rounds), desc="clutter rounds", unit="round", disable=quiet, file=sys.stderr)
+        for r in bar:
+            results_rounds.append(run_round(scenario, r, seed0 + r, recorder=recorder, progress=bar))
+            results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name)
+            if results_path:  # written after every round, so a killed run keeps what it did
+                write_json(results, results_path)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name)
+    if results_path:
+        write_json(results, results_path)
+    return results
+
+
+def write_json(results: dict, path: str) -> None:
+    """Writes atomically (a temporary file renamed), so a reader never sees half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(results, indent=1, default=_json_default))
+    tmp.replace(path)
+
+
+def _json_default(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def check_object_set(name_or_dir: str) -> None:
+    """Raises a clear error before any simulation when the object set cannot be used."""
+    from stack.objects import load_mesh_dir, object_set_names
+
+    if name_or_dir in object_set_names():
+        return
+    path = Path(name_or_dir)
+    if not path.exists():
+        raise FileNotFoundError(f"object set {name_or_dir!r} is neither a named set "
+                                f"({', '.join(object_set_names())}) nor an existing directory")
+    accepted, rejected = load_mesh_dir(path)
+    for p, reason in rejected:
+        print(f"warning: skipping mesh {p}: {reason}", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
+    parser.add_argument("--scenario-name", help="which scenario of the file (default: 'default')")
+    parser.add_argument("--scenario-text", default="{}", help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
+    parser.add_argument("--detector", help="grasp detector: oracle")
+    parser.add_argument("--rounds", type=int, default=1, help="number of rounds (seeds seed, seed+1, ...)")
+    parser.add_argument("--objects", type=int, help="objects per round (default: the scenario's, 10)")
+    parser.add_argument("--object-set", help="a named object set or a directory of meshes")
+    parser.add_argument("--seed", type=int, help="seed of the first round (default: the scenario's random_seed)")
+    parser.add_argument("--rrd", default="out/clutter.rrd", help="rerun recording to write ('' for none)")
+    parser.add_argument("--results", default="out/clutter_results.json", help="results JSON to write ('' for none)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    from systems.scenario import ScenarioError, load_scenario, validate_scenario
+
+    try:
+        scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name,
+                                 scenario_text=args.scenario_text)
+        if args.detector:
+            scenario.detector.name = args.detector
+        if args.objects is not None:
+            scenario.objects.count = args.objects
+        if args.object_set:
+            scenario.objects.object_set = args.object_set
+        validate_scenario(scenario)
+        if args.rounds < 1:
+            raise ScenarioError(f"--rounds must be >= 1, got {args.rounds}")
+        check_object_set(scenario.objects.object_set)
+    except (ScenarioError, ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    results = run(scenario, rounds=args.rounds, seed=args.seed, rrd=args.rrd or None,
+                  results_path=args.results or None, quiet=args.quiet)
+    print(format_table(results))
+    if args.rrd:
+        print(f"recording: {args.rrd}  (view: rerun {args.rrd}; table: python -m stack.replay {args.rrd})")
+    if args.results:
+        print(f"results:   {args.results}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

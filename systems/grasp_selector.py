@@ -1,0 +1,65 @@
+"""Grasp selection as a Drake system: detections in, one reachable grasp plan out."""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem
+
+from stack.selection import GraspPlan, RankingWeights, select_grasp
+
+
+@dataclasses.dataclass
+class Selection:
+    """Reachable grasp plans, best first (empty, with the reason, when there is none), and
+    the detection they came from."""
+
+    plans: list[GraspPlan]
+    reason: str
+    detection: object  # systems.detector.Detection
+    select_s: float
+
+
+class GraspSelector(LeafSystem):
+    """Chooses the best reachable grasp of a detection (:func:`stack.selection.select_grasp`).
+
+    .. pydrake_system::
+        name: GraspSelector
+        input_ports:
+        - detection
+        - ur5.state
+        output_ports:
+        - selection
+
+    IK is seeded from the arm's current configuration; ``config_ok(q)`` (an
+    :class:`systems.planning.ArmCollisionChecker`'s) rejects configurations that hit the
+    table, pedestal or floor.
+    """
+
+    def __init__(self, hand, *, X_WB=np.eye(4), table_z=0.0, pregrasp_distance=0.1,
+                 config_ok=None, weights: RankingWeights = RankingWeights()):
+        super().__init__()
+        self._hand = hand
+        self._X_WB = np.asarray(X_WB, float)
+        self._table_z = table_z
+        self._pregrasp = pregrasp_distance
+        self._config_ok = config_ok
+        self._weights = weights
+        self._detection = self.DeclareAbstractInputPort("detection", Value(object()))
+        self._state = self.DeclareVectorInputPort("ur5.state", 12)
+        self.DeclareAbstractOutputPort("selection", lambda: Value(object()), self._calc)
+
+    def _calc(self, context, output):
+        detection = self._detection.Eval(context)
+        q = self._state.Eval(context)[:6]
+        t0 = time.perf_counter()
+        if detection.error:
+            plans, reason = [], "detector_error"
+        else:
+            plans, reason = select_grasp(detection.grasps_W, hand=self._hand, q_seed=q,
+                                        table_z=self._table_z, X_WB=self._X_WB,
+                                        pregrasp_distance=self._pregrasp,
+                                        config_ok=self._config_ok, weights=self._weights)
+        output.set_value(Selection(plans, reason, detection, time.perf_counter() - t0))

@@ -1,0 +1,272 @@
+"""The typed scenario: everything a station, a clutter round and the motion stack are built from.
+
+A scenario is a tree of dataclasses, made of Drake's own config structs and our small ones,
+loaded from yaml with :func:`pydrake.common.yaml.yaml_load_typed`, so a misspelt key is an
+error that names it. Named scenarios live in ``scenarios/*.yaml`` (a file may hold several,
+keyed by name); ``load_scenario`` picks one and applies overrides.
+
+World frame W: origin on the table top, z up; the UR5's base stands on a pedestal at the
+origin, beside the table, whose top spans ``table.center_xy +- table.size_xy / 2``.
+"""
+from __future__ import annotations
+
+import dataclasses as dc
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.geometry import SceneGraphConfig
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+
+SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "clutter.yaml"
+
+
+def _default_plant_config() -> MultibodyPlantConfig:
+    # SAP with hydroelastic contact: point contact lets boxes rock and fingers sink (DESIGN.md),
+    # and the PD-controlled actuators of the arm and gripper need SAP.
+    return MultibodyPlantConfig(
+        time_step=0.004,
+        discrete_contact_approximation="sap",
+        contact_model="hydroelastic_with_fallback",
+        penetration_allowance=0.001,
+    )
+
+
+@dc.dataclass
+class TableConfig:
+    """The table the objects lie on. Its top is the plane z = 0 of W."""
+
+    # Centre of the table top in W, metres.
+    center_xy: list[float] = dc.field(default_factory=lambda: [0.5, 0.0])
+    # Size of the table top, metres.
+    size_xy: list[float] = dc.field(default_factory=lambda: [0.6, 0.7])
+    # Thickness of the table slab (its legs are not modelled), metres.
+    thickness: float = 0.05
+    # Height of the table top above the floor, metres (the floor catches dropped objects).
+    height: float = 0.75
+    # Coulomb friction of the table top.
+    friction: float = 0.6
+
+
+@dc.dataclass
+class ObjectsConfig:
+    """Which objects a clutter round uses and how they are modelled for contact."""
+
+    # A named object set (see stack.objects.object_set_names()) or a directory of meshes.
+    object_set: str = "household"
+    # Objects per round.
+    count: int = 10
+    # Coulomb friction of the objects.
+    friction: float = 0.8
+    # Contact model of the objects' convex pieces: "rigid", "compliant" or "none" (point).
+    hydroelastic: str = "rigid"
+    # Modulus for compliant objects, Pa.
+    hydroelastic_modulus: float = 5.0e6
+
+
+@dc.dataclass
+class ClutterConfig:
+    """How the dense clutter is made: objects dropped into a box, the box turned over, lifted."""
+
+    # Inner size of the open box (x, y, depth), metres.
+    box_inner_size: list[float] = dc.field(default_factory=lambda: [0.22, 0.22, 0.16])
+    # Height of the box centre above the table while it is turned over, metres.
+    box_center_height: float = 0.17
+    # Objects are dropped from this height above the box's bottom, spaced by drop_spacing.
+    drop_height: float = 0.10
+    drop_spacing: float = 0.09
+    # Seconds of simulated time: objects falling into the box, the turn, the lift, the settle.
+    fill_time: float = 1.2
+    turn_time: float = 1.0
+    lift_time: float = 0.8
+    settle_time: float = 1.5
+    # Time step for the scene-making simulation (coarser than the station's is fine).
+    time_step: float = 0.004
+
+
+@dc.dataclass
+class ArmConfig:
+    """The UR5's joint-level drive: MultibodyPlant PD actuators plus gravity compensation."""
+
+    # Proportional and derivative gains per joint (N m / rad, N m s / rad).
+    kp: list[float] = dc.field(default_factory=lambda: [2000.0, 2000.0, 1500.0, 400.0, 400.0, 200.0])
+    kd: list[float] = dc.field(default_factory=lambda: [200.0, 200.0, 150.0, 40.0, 40.0, 20.0])
+    # Joint configuration at the start of a round, radians.
+    q_home: list[float] = dc.field(default_factory=lambda: [3.14, -1.4, 1.2, -1.37, -1.57, 0.0])
+    # Fraction of the UR5's joint speed (3.15 rad/s) and acceleration limit used for moves.
+    speed_fraction: float = 0.5
+    # Fraction used on the approach to and the lift from a grasp (slow, straight-line moves).
+    approach_speed_fraction: float = 0.15
+
+
+@dc.dataclass
+class GripperConfig:
+    """The 2F-85's drive: a position command with a force limit."""
+
+    # Actuator force limit on the finger slide, newtons. The right finger follows the left
+    # through a coupler, so each pad squeezes with half of it (100 N -> 50 N per pad, inside
+    # the 2F-85's 20-235 N).
+    force_limit: float = 100.0
+    # PD gains of the finger slide (N/m, N s/m); stiff enough that the force limit, not the
+    # gain, sets the grip once the pads touch (see models/robotiq_2f85/README.md).
+    kp: float = 4.0e4
+    kd: float = 1.6e4
+
+
+def _wrist_camera_defaults() -> dict:
+    import yaml
+
+    from models import MODELS_DIR
+
+    with open(MODELS_DIR / "robotiq_2f85" / "wrist_camera.yaml") as f:
+        return yaml.safe_load(f)
+
+
+_CAMERA = _wrist_camera_defaults()
+
+
+@dc.dataclass
+class CameraConfig:
+    """The wrist depth camera (Structure-sensor-like) on the gripper's bracket; defaults
+    come from models/robotiq_2f85/wrist_camera.yaml, beside the model that mounts it."""
+
+    width: int = int(_CAMERA["width"])
+    height: int = int(_CAMERA["height"])
+    fov_x_deg: float = float(_CAMERA["fov_x_deg"])
+    # Depth range, metres; readings outside are dropped from the cloud.
+    depth_min: float = float(_CAMERA["depth_min"])
+    depth_max: float = float(_CAMERA["depth_max"])
+    # Standard deviation of additive depth noise, metres (0: none).
+    depth_noise: float = 0.0
+
+
+@dc.dataclass
+class PlannerConfig:
+    """The task planner's motions and the round's stopping rule."""
+
+    # Where the wrist camera looks from: the camera's position in W, metres, looking straight
+    # down at the table centre.
+    view_position: list[float] = dc.field(default_factory=lambda: [0.5, 0.0, 0.55])
+    # Distance of the pre-grasp pose behind the grasp along the approach, metres.
+    pregrasp_distance: float = 0.10
+    # Height of the lift above the grasp, metres.
+    lift_height: float = 0.20
+    # Where the gripper opens to drop an object (tool0 position in W), off the table.
+    drop_position: list[float] = dc.field(default_factory=lambda: [0.05, -0.55, 0.30])
+    # Time given to the gripper to close and to open, seconds.
+    close_time: float = 0.8
+    open_time: float = 0.4
+    # Time the arm rests at the viewpoint before the picture, seconds.
+    settle_time: float = 0.3
+    # Planner update period, seconds.
+    period: float = 0.02
+    # A round ends after this many failed attempts in a row.
+    max_consecutive_failures: int = 3
+    # ... or after max_attempts_factor * objects attempts.
+    max_attempts_factor: float = 2.0
+    # An object counts as held when its centre of mass is within this distance of the grasp
+    # frame origin after the lift, metres.
+    held_distance: float = 0.08
+
+
+@dc.dataclass
+class DetectorConfig:
+    """Which grasp detector the planner asks, and its settings."""
+
+    # "oracle": ground-truth antipodal grasps from the true meshes and poses.
+    name: str = "oracle"
+    # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
+    max_grasps_per_object: int = 20
+    approach_cone_deg: float = 60.0
+
+
+@dc.dataclass
+class Scenario:
+    """A whole clutter-clearing scenario. Randomness comes only from ``random_seed``."""
+
+    # Seed of the round: objects, their drop, the detector's sampling.
+    random_seed: int = 0
+    # Simulated seconds allowed per round before it is stopped (a safety net).
+    max_sim_time: float = 240.0
+    plant_config: MultibodyPlantConfig = dc.field(default_factory=_default_plant_config)
+    scene_graph_config: SceneGraphConfig = dc.field(default_factory=SceneGraphConfig)
+    simulator_config: SimulatorConfig = dc.field(
+        default_factory=lambda: SimulatorConfig(target_realtime_rate=0.0, publish_every_time_step=False))
+    table: TableConfig = dc.field(default_factory=TableConfig)
+    objects: ObjectsConfig = dc.field(default_factory=ObjectsConfig)
+    clutter: ClutterConfig = dc.field(default_factory=ClutterConfig)
+    arm: ArmConfig = dc.field(default_factory=ArmConfig)
+    gripper: GripperConfig = dc.field(default_factory=GripperConfig)
+    camera: CameraConfig = dc.field(default_factory=CameraConfig)
+    planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
+    detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
+    # Rerun logging period for body and link poses, seconds (0: no pose stream).
+    log_period: float = 0.1
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that cannot be loaded; the message says what to fix."""
+
+
+def load_scenario(*, filename: str | Path | None = None, scenario_name: str | None = None,
+                  scenario_text: str = "{}") -> Scenario:
+    """Loads a scenario.
+
+    Args:
+      filename: a yaml file holding a mapping from scenario names to scenarios (default:
+        ``scenarios/clutter.yaml``).
+      scenario_name: which scenario of the file (default: "default", or the only one).
+      scenario_text: yaml overrides applied on top, e.g. ``"{random_seed: 3}"``.
+
+    Raises:
+      ScenarioError: missing file or name, or an unknown key (the message names it).
+    """
+    filename = Path(filename) if filename is not None else DEFAULT_SCENARIO_FILE
+    if not filename.is_file():
+        raise ScenarioError(f"scenario file not found: {filename}")
+    import yaml  # only to list the names; the typed load is Drake's
+
+    with open(filename) as f:
+        names = list((yaml.safe_load(f) or {}).keys())
+    if scenario_name is None:
+        scenario_name = "default" if "default" in names or len(names) != 1 else names[0]
+    if scenario_name not in names:
+        raise ScenarioError(f"scenario {scenario_name!r} is not in {filename}; it has {names}")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(filename), child_name=scenario_name,
+                                   defaults=Scenario())
+    except RuntimeError as e:
+        raise ScenarioError(f"{filename} [{scenario_name}]: {e}. Check the spelling against "
+                            f"systems/scenario.py, where every field is documented.") from None
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
+    except RuntimeError as e:
+        raise ScenarioError(f"scenario override {scenario_text!r}: {e}") from None
+    validate_scenario(scenario)
+    return scenario
+
+
+def validate_scenario(s: Scenario) -> None:
+    """Checks values that yaml types cannot; raises ScenarioError naming the field."""
+    def need(cond, field, msg):
+        if not cond:
+            raise ScenarioError(f"scenario field {field}: {msg}")
+
+    need(s.objects.count >= 1, "objects.count", f"must be >= 1, got {s.objects.count}")
+    need(s.objects.hydroelastic in ("rigid", "compliant", "none"), "objects.hydroelastic",
+         f"must be rigid, compliant or none, got {s.objects.hydroelastic!r}")
+    need(len(s.arm.kp) == 6 and len(s.arm.kd) == 6 and len(s.arm.q_home) == 6, "arm",
+         "kp, kd and q_home need 6 values each")
+    need(0 < s.arm.speed_fraction <= 1 and 0 < s.arm.approach_speed_fraction <= 1, "arm",
+         "speed fractions must be in (0, 1]")
+    need(20.0 <= s.gripper.force_limit <= 235.0, "gripper.force_limit",
+         f"the 2F-85 grips with 20-235 N, got {s.gripper.force_limit}")
+    need(s.plant_config.time_step > 0, "plant_config.time_step", "must be > 0 (a discrete plant)")
+    need(s.plant_config.discrete_contact_approximation == "sap",
+         "plant_config.discrete_contact_approximation",
+         "must be 'sap': the PD-controlled actuators of the arm and gripper need it")
+    need(len(s.planner.view_position) == 3 and len(s.planner.drop_position) == 3, "planner",
+         "view_position and drop_position need 3 values")
+    need(s.detector.name in ("oracle",), "detector.name",
+         f"unknown detector {s.detector.name!r}; available: oracle")
