@@ -1,8 +1,8 @@
 """Ground truth: antipodal labels (stack.antipodal) on hand-known cases, and the oracle planner.
 
 Every expected answer is worked out from the geometry in the test's comments. Hand (2F-85,
-models/robotiq_2f85/hand_geometry.yaml): aperture 85 mm, fingers 10 x 22 x 45 mm, palm 30 mm
-deep behind them; the closing region is |x| <= 11 mm, |y| <= 42.5 mm, |z| <= 22.5 mm in G.
+models/robotiq_2f85/hand_geometry.yaml): aperture 85 mm, fingers 10 x 22 x 45 mm, a palm box
+(palm_depth, about 3 cm) behind them; the closing region is |x| <= 11 mm, |y| <= 42.5 mm, |z| <= 22.5 mm in G.
 Default friction mu = 0.5: cone half-angle atan(0.5) = 26.57 deg.
 """
 import math
@@ -78,7 +78,8 @@ def test_box_wider_than_the_aperture_is_not_antipodal():
 
 def test_palm_inside_the_box_is_a_collision():
     # Grasp origin 4 cm below the cube's centre, approach down: the palm spans z_G in
-    # [-5.25, -2.25] cm, i.e. world z in [-1.75, +1.25] cm: inside the cube (|z| <= 2 cm).
+    # [-2.25 - palm_depth, -2.25] cm, i.e. world z from -1.75 cm up to 4 - 2.25 - palm_depth
+    # (about +1 cm): inside the cube (|z| <= 2 cm).
     cube = trimesh.creation.box((0.04, 0.04, 0.04))
     X_WG = make_pose(DOWN, [0, 1, 0], [0, 0, -0.04])
     r = check_mesh(cube, np.eye(4), X_WG)
