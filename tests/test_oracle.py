@@ -2,7 +2,8 @@
 
 Every expected answer is worked out from the geometry in the test's comments. Hand (2F-85,
 models/robotiq_2f85/hand_geometry.yaml): aperture 85 mm, fingers 10 x 22 x 45 mm, a palm box
-(palm_depth, about 3 cm) behind them; the closing region is |x| <= 11 mm, |y| <= 42.5 mm, |z| <= 22.5 mm in G.
+(palm_depth, about 3 cm) behind them; the closing region is |x| <= 11 mm, |y| <= 42.5 mm,
+|z| <= 22.5 mm in G.
 Default friction mu = 0.5: cone half-angle atan(0.5) = 26.57 deg.
 """
 import math
