@@ -5,9 +5,10 @@ Modes: MOVE_TO_VIEW -> OBSERVE -> DETECT -> PREGRASP -> APPROACH -> CLOSE -> LIF
 bookkeeping live in the system's abstract state, updated by a periodic unrestricted update;
 the arm's desired state is read off the active trajectory at the context's time.
 
-Outcomes are judged from the plant's true body poses: an attempt succeeds when an object was
-still held (its centre within ``held_distance`` of the grasp frame, above the table) when the
-arm reached the drop point, and that object left the table when the gripper opened.
+Outcomes are judged from the plant's true body poses: an object is held when it stayed with
+the hand since the fingers closed (its centre no farther from the grasp frame than then, plus
+``held_distance``, and risen by half the lift height); an attempt succeeds when an object was still
+held when the arm reached the drop point, and it left the table when the gripper opened.
 Failure reasons: ``missed`` (nothing held after the lift), ``collision_on_approach`` (nothing
 held and the target was pushed > 2 cm before the fingers closed), ``slipped`` (held after the
 lift, lost before the drop), ``unreachable`` / ``no_grasp`` (the round ends: nothing to try).
@@ -63,6 +64,7 @@ class PlannerMemory:
     queued: list = dataclasses.field(default_factory=list)  # trajectories still to run
     target_start: np.ndarray | None = None
     held_after_lift: list = dataclasses.field(default_factory=list)
+    p_GO_at_close: dict = dataclasses.field(default_factory=dict)
     # the round
     attempts: list = dataclasses.field(default_factory=list)
     consecutive_failures: int = 0
@@ -103,9 +105,7 @@ class TaskPlanner(LeafSystem):
         self._round = round_index
         plant = station.plant
         self._gripper_base = int(plant.GetBodyByName("robotiq_base", station.gripper).index())
-        context = plant.CreateDefaultContext()
-        self._X_base_G = plant.GetFrameByName("robotiq_base", station.gripper).CalcPose(
-            context, plant.GetFrameByName("grasp_frame", station.gripper)).GetAsMatrix4()
+        self._X_base_G = station.X_base_G
         self._objects = [(int(b.index()), o.name, o.category)
                          for b, o in zip(station.object_bodies, station.objects)]
         self._n_objects = len(self._objects)
@@ -113,8 +113,16 @@ class TaskPlanner(LeafSystem):
         X_WC = motion.look_down_camera_pose(np.asarray(self._cfg.view_position, float))
         q_home = np.asarray(self._arm.q_home, float)
         self.q_view = motion.solve_ik(X_WC @ np.linalg.inv(station.X_tool0_C), q_home, "viewpoint")
-        X_drop = motion.look_down_tool_pose(np.asarray(self._cfg.drop_position, float))
-        self.q_drop = motion.solve_ik(X_drop, self.q_view, "drop point")
+        # The drop: seeded from the viewpoint turned about the base towards the drop point, so
+        # that IK keeps the same arm branch (elbow up, wrist down).
+        p_drop = np.asarray(self._cfg.drop_position, float)
+        p_view = kin.fk(self.q_view)[:3, 3]
+        q_seed = self.q_view.copy()
+        q_seed[0] += np.arctan2(p_drop[1], p_drop[0]) - np.arctan2(p_view[1], p_view[0])
+        self.q_drop = motion.solve_ik(motion.look_down_tool_pose(p_drop), q_seed, "drop point")
+        if checker is not None and not checker.config_ok(self.q_drop):
+            raise motion.MotionError(f"the drop point {p_drop.tolist()} puts the arm in collision; "
+                                     "move planner.drop_position")
         self._outbox: list[dict] = []  # heavy payloads (clouds, grasps) for the logger
 
         self._state = self.DeclareVectorInputPort("ur5.state", 12)
@@ -155,12 +163,25 @@ class TaskPlanner(LeafSystem):
     def _X_WG(self, poses) -> np.ndarray:
         return poses[self._gripper_base].GetAsMatrix4() @ self._X_base_G
 
-    def _held(self, poses) -> list[str]:
-        p_G = self._X_WG(poses)[:3, 3]
+    def _p_GO(self, poses) -> dict:
+        """Every object's centre in the grasp frame G."""
+        X_GW = np.linalg.inv(self._X_WG(poses))
+        return {name: X_GW[:3, :3] @ poses[body].translation() + X_GW[:3, 3]
+                for body, name, _ in self._objects}
+
+    def _held(self, poses, at_close: dict, min_rise: float) -> list[str]:
+        """Objects that stayed with the hand since the fingers closed: their centre is no
+        farther from the grasp frame than it was then (plus ``held_distance``; an object may
+        swing in the fingers) and it rose by at least ``min_rise`` above where it lay."""
+        now = self._p_GO(poses)
         held = []
         for body, name, _ in self._objects:
-            p = poses[body].translation()
-            if np.linalg.norm(p - p_G) < self._cfg.held_distance and p[2] > 0.03:
+            if name not in at_close:
+                continue
+            p_GO, z0 = at_close[name]
+            near = np.linalg.norm(now[name]) < np.linalg.norm(p_GO) + self._cfg.held_distance
+            rose = poses[body].translation()[2] - z0 > min_rise
+            if near and rose:
                 held.append(name)
         return held
 
@@ -182,16 +203,17 @@ class TaskPlanner(LeafSystem):
         return m.traj is None or t - m.traj_start >= m.traj.duration + 0.05
 
     def _move(self, q0, q1, what: str):
-        waypoints = np.array([q0, q1])
-        if self._checker is not None and not self._checker.path_ok(
-                np.linspace(q0, q1, 2)):
-            # go over the top: raise the shoulder and elbow halfway
-            mid = 0.5 * (q0 + q1)
-            mid[1] = min(q0[1], q1[1]) - 0.3
-            waypoints = np.array([q0, mid, q1])
-            if not self._checker.path_ok(waypoints):
-                raise motion.MotionError(f"the {what} move would hit the table or pedestal")
-        return motion.timed(waypoints, self._arm.speed_fraction)
+        """A timed joint-space move from q0 to q1; if the straight joint path would hit the
+        table or pedestal, one through the viewpoint configuration (high above the table)."""
+        q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+        candidates = [np.array([q0, q1]), np.array([q0, self.q_view, q1])]
+        for waypoints in candidates:
+            waypoints = waypoints[np.r_[True, np.any(np.abs(np.diff(waypoints, axis=0)) > 1e-9, axis=1)]]
+            if len(waypoints) < 2:
+                waypoints = np.array([q0, q1])
+            if self._checker is None or self._checker.path_ok(waypoints):
+                return motion.timed(waypoints, self._arm.speed_fraction)
+        raise motion.MotionError(f"the {what} move would hit the table or pedestal")
 
     def _finish_attempt(self, m: PlannerMemory, t: float, success: bool, reason: str, poses):
         a = m.attempt
@@ -210,6 +232,26 @@ class TaskPlanner(LeafSystem):
     # ------------------------------------------------------------------ the state machine
     def _update(self, context, state):
         m = copy.copy(self.memory(context))
+        try:
+            self._step(context, m)
+        except motion.MotionError as e:
+            # A move that cannot be made ends the attempt (counted) or, between attempts, the round.
+            t = context.get_time()
+            poses = self._poses.Eval(context)
+            self._hold_at_end(m)
+            m.gripper_width = self._hand.max_aperture
+            if m.attempt is not None:
+                m.attempt["motion_error"] = str(e)
+                self._finish_attempt(m, t, False, "motion_error", poses)
+                try:
+                    self._next_or_done(m, t, None, poses)
+                except motion.MotionError as e2:
+                    self._end_round(m, t, f"motion_error: {e2}")
+            else:
+                self._end_round(m, t, f"motion_error: {e}")
+        state.get_mutable_abstract_state(self._memory_index).set_value(m)
+
+    def _step(self, context, m: PlannerMemory):
         m.attempts = list(m.attempts)
         t = context.get_time()
         q = self._state.Eval(context)[:6]
@@ -220,10 +262,7 @@ class TaskPlanner(LeafSystem):
 
         if mode == Mode.START:
             m.gripper_width = self._hand.max_aperture
-            try:
-                self._start(m, Mode.MOVE_TO_VIEW, t, self._move(q, self.q_view, "viewpoint"))
-            except motion.MotionError as e:
-                self._end_round(m, t, f"motion_error: {e}")
+            self._start(m, Mode.MOVE_TO_VIEW, t, self._move(q, self.q_view, "viewpoint"))
         elif mode == Mode.MOVE_TO_VIEW:
             if self._traj_done(m, t):
                 self._hold_at_end(m)
@@ -248,12 +287,15 @@ class TaskPlanner(LeafSystem):
                 m.attempt["width_after_close"] = float(self._width.Eval(context)[0])
                 poses = self._poses.Eval(context)
                 m.attempt["target_moved_m"] = self._target_moved(m, poses)
+                z = {name: poses[body].translation()[2] for body, name, _ in self._objects}
+                m.p_GO_at_close = {n: (p, z[n]) for n, p in self._p_GO(poses).items()
+                                   if np.linalg.norm(p) < 0.3}
                 self._start(m, Mode.LIFT, t, m.queued.pop(0))
         elif mode == Mode.LIFT:
             if self._traj_done(m, t):
                 self._hold_at_end(m)
                 poses = self._poses.Eval(context)
-                m.held_after_lift = self._held(poses)
+                m.held_after_lift = self._held(poses, m.p_GO_at_close, 0.5 * self._cfg.lift_height)
                 m.attempt["held_after_lift"] = list(m.held_after_lift)
                 if not m.held_after_lift:
                     moved = m.attempt.get("target_moved_m") or 0.0
@@ -267,7 +309,7 @@ class TaskPlanner(LeafSystem):
             if self._traj_done(m, t):
                 self._hold_at_end(m)
                 poses = self._poses.Eval(context)
-                m.attempt["held_at_drop"] = self._held(poses)
+                m.attempt["held_at_drop"] = self._held(poses, m.p_GO_at_close, 0.05)
                 m.gripper_width = self._hand.max_aperture
                 self._start(m, Mode.RELEASE, t)
         elif mode == Mode.RELEASE:
@@ -281,7 +323,6 @@ class TaskPlanner(LeafSystem):
                 else:
                     self._finish_attempt(m, t, False, "slipped", poses)
                 self._next_or_done(m, t, q, poses)
-        state.get_mutable_abstract_state(self._memory_index).set_value(m)
 
     def _target_position(self, m, poses):
         name = m.attempt.get("object")
@@ -304,10 +345,7 @@ class TaskPlanner(LeafSystem):
             return self._end_round(m, t, f"{m.consecutive_failures}_failures_in_a_row")
         if n_attempts >= self._cfg.max_attempts_factor * self._n_objects:
             return self._end_round(m, t, "max_attempts")
-        try:
-            self._start(m, Mode.MOVE_TO_VIEW, t, self._move(m.q_hold, self.q_view, "viewpoint"))
-        except motion.MotionError as e:
-            self._end_round(m, t, f"motion_error: {e}")
+        self._start(m, Mode.MOVE_TO_VIEW, t, self._move(m.q_hold, self.q_view, "viewpoint"))
 
     def _detect(self, context, m: PlannerMemory, t: float, q):
         poses = self._poses.Eval(context)

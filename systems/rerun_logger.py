@@ -84,9 +84,6 @@ class RerunLogger(LeafSystem):
         self._robot = [(int(i), plant.get_body(i).name())
                        for inst in (station.ur5, station.gripper) for i in plant.GetBodyIndices(inst)]
         self._gripper_base = int(plant.GetBodyByName("robotiq_base", station.gripper).index())
-        self._X_base_G = plant.GetFrameByName("robotiq_base", station.gripper).CalcPose(
-            plant.CreateDefaultContext(), plant.GetFrameByName("grasp_frame", station.gripper)
-        ).GetAsMatrix4()
         K = station.intrinsics
         self._intrinsics = (K.fx, K.fy, K.cx, K.cy, K.width, K.height)
         self._successes = 0

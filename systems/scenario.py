@@ -8,7 +8,7 @@ keyed by name); ``load_scenario`` picks one and applies overrides.
 World frame W: origin on the table top, z up; the UR5's base stands on a pedestal at the
 origin, beside the table, whose top spans ``table.center_xy +- table.size_xy / 2``.
 """
-from __future__ import annotations
+# (no "from __future__ import annotations": yaml_load_typed reads the field types at run time)
 
 import dataclasses as dc
 from pathlib import Path
@@ -165,9 +165,9 @@ class PlannerConfig:
     max_consecutive_failures: int = 3
     # ... or after max_attempts_factor * objects attempts.
     max_attempts_factor: float = 2.0
-    # An object counts as held when its centre of mass is within this distance of the grasp
-    # frame origin after the lift, metres.
-    held_distance: float = 0.08
+    # An object counts as held when it rose with the hand and its centre is no farther from
+    # the grasp frame than when the fingers closed, plus this (it may swing), metres.
+    held_distance: float = 0.03
 
 
 @dc.dataclass
@@ -201,6 +201,8 @@ class Scenario:
     camera: CameraConfig = dc.field(default_factory=CameraConfig)
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
+    # Add a fixed colour camera looking at the table (port overview.color_image) for pictures.
+    overview_camera: bool = False
     # Rerun logging period for body and link poses, seconds (0: no pose stream).
     log_period: float = 0.1
 

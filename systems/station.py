@@ -172,6 +172,7 @@ class Station:
     hand: HandGeometry
     intrinsics: Intrinsics
     X_tool0_C: np.ndarray  # wrist camera pose in the flange frame
+    X_base_G: np.ndarray  # grasp frame in the gripper's base frame
     sdf_dir: object  # keeps the objects' generated SDF files alive
 
     def object_poses(self, context) -> list[np.ndarray]:
@@ -300,6 +301,29 @@ def _lumped_gripper_inertia(plant: MultibodyPlant, gripper) -> SpatialInertia:
     return plant.CalcSpatialInertia(context, tool0, plant.GetBodyIndices(gripper))
 
 
+def _add_overview_camera(builder, scene_graph, scenario: Scenario) -> None:
+    """A fixed colour camera looking at the table from the front corner, for pictures of a run
+    (exported as ``overview.color_image``)."""
+    from pydrake.geometry import ColorRenderCamera
+
+    cx, cy = scenario.table.center_xy
+    eye = np.array([cx + 0.75, cy - 0.65, 0.65])
+    target = np.array([cx - 0.05, cy, 0.0])
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    X_WB = RigidTransform(RotationMatrix(np.column_stack([x, y, z])), eye)
+    core = RenderCameraCore(RENDERER, CameraInfo(640, 480, np.deg2rad(55.0)), ClippingRange(0.05, 5.0),
+                            RigidTransform())
+    sensor = builder.AddNamedSystem("overview_camera", RgbdSensor(
+        scene_graph.world_frame_id(), X_WB, ColorRenderCamera(core, False),
+        DepthRenderCamera(core, DepthRange(0.06, 4.9))))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    builder.ExportOutput(sensor.color_image_output_port(), "overview.color_image")
+
+
 def make_arm_control_plant(M_tool0_gripper: SpatialInertia) -> MultibodyPlant:
     """The UR5 with the gripper lumped into one rigid body on its flange: the model that
     gravity compensation uses (it never sees the objects)."""
@@ -358,11 +382,11 @@ def MakeStation(scenario: Scenario, objects=(), X_WO=None, *, q_ur5=None) -> Sta
         if len(X_WO) != len(object_bodies):
             raise ValueError(f"MakeStation: {len(object_bodies)} objects but {len(X_WO)} poses")
         for body, X in zip(object_bodies, X_WO):
-            plant.SetDefaultFreeBodyPose(body, RigidTransform(np.asarray(X)))
+            plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(np.asarray(X)))
     else:
         cx, cy = scenario.table.center_xy
         for i, body in enumerate(object_bodies):
-            plant.SetDefaultFreeBodyPose(body, RigidTransform([cx, cy, 0.1 + 0.12 * i]))
+            plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform([cx, cy, 0.1 + 0.12 * i]))
 
     # Gravity compensation from a model plant: tau_g(q) fed forward into the PD actuators.
     control_plant = make_arm_control_plant(_lumped_gripper_inertia(plant, gripper))
@@ -410,6 +434,9 @@ def MakeStation(scenario: Scenario, objects=(), X_WO=None, *, q_ur5=None) -> Sta
     builder.Connect(sensor.body_pose_in_world_output_port(), to_cloud.GetInputPort("X_WC"))
     builder.ExportOutput(to_cloud.get_output_port(), "camera.point_cloud_W")
 
+    if scenario.overview_camera:
+        _add_overview_camera(builder, scene_graph, scenario)
+
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
@@ -419,8 +446,10 @@ def MakeStation(scenario: Scenario, objects=(), X_WO=None, *, q_ur5=None) -> Sta
     diagram.set_name("station")
 
     plant_context = plant.CreateDefaultContext()
-    X_tool0_C = (plant.GetFrameByName("tool0", ur5).CalcPose(plant_context, camera_frame)
-                 .inverse().GetAsMatrix4())
+    # (Frame.CalcPose(context, M) is the pose of the frame in M.)
+    X_tool0_C = camera_frame.CalcPose(plant_context, plant.GetFrameByName("tool0", ur5)).GetAsMatrix4()
+    X_base_G = plant.GetFrameByName("grasp_frame", gripper).CalcPose(
+        plant_context, plant.GetFrameByName("robotiq_base", gripper)).GetAsMatrix4()
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, ur5=ur5, gripper=gripper,
                    object_bodies=object_bodies, objects=list(objects), hand=hand, intrinsics=K,
-                   X_tool0_C=X_tool0_C, sdf_dir=sdf_dir)
+                   X_tool0_C=X_tool0_C, X_base_G=X_base_G, sdf_dir=sdf_dir)

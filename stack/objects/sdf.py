@@ -164,7 +164,7 @@ def write_sdf(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     visual_name = f"{obj.name}_visual.obj"
-    _write_obj(obj.mesh, out_dir / visual_name)
+    _write_obj(obj.mesh, out_dir / visual_name, normals=True)
     piece_names = []
     for i, piece in enumerate(obj.convex_pieces):
         piece_names.append(f"{obj.name}_convex_{i:02d}.obj")
@@ -189,9 +189,15 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
-def _write_obj(mesh: trimesh.Trimesh, path: Path) -> None:
-    """Plain OBJ (vertices and faces only, full precision), so that the file is deterministic."""
+def _write_obj(mesh: trimesh.Trimesh, path: Path, normals: bool = False) -> None:
+    """Plain OBJ (full precision, so that the file is deterministic). With ``normals``, one
+    normal per face (flat shading): Drake's VTK renderer refuses an OBJ without normals."""
     lines = [f"# {len(mesh.vertices)} vertices, {len(mesh.faces)} faces"]
     lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in np.asarray(mesh.vertices)]
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
+    if normals:
+        lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in np.asarray(mesh.face_normals)]
+        lines += [f"f {a + 1}//{k + 1} {b + 1}//{k + 1} {c + 1}//{k + 1}"
+                  for k, (a, b, c) in enumerate(np.asarray(mesh.faces))]
+    else:
+        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
     path.write_text("\n".join(lines) + "\n")

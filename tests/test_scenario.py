@@ -1,0 +1,53 @@
+"""Scenario loading: named scenarios, overrides, and clear errors for bad keys."""
+import pytest
+
+from systems.scenario import DEFAULT_SCENARIO_FILE, Scenario, ScenarioError, load_scenario
+
+
+def test_every_named_scenario_loads():
+    import yaml
+
+    names = list(yaml.safe_load(DEFAULT_SCENARIO_FILE.read_text()))
+    assert "default" in names
+    for name in names:
+        s = load_scenario(scenario_name=name)
+        assert isinstance(s, Scenario)
+    assert load_scenario(scenario_name="smoke").objects.count == 3
+
+
+def test_defaults_are_the_papers_protocol():
+    s = load_scenario()
+    assert s.objects.count == 10
+    assert s.plant_config.discrete_contact_approximation == "sap"
+    assert s.plant_config.contact_model == "hydroelastic_with_fallback"
+    assert s.detector.name == "oracle"
+
+
+def test_override_text_applies():
+    s = load_scenario(scenario_text="{random_seed: 7, planner: {lift_height: 0.3}}")
+    assert s.random_seed == 7 and s.planner.lift_height == 0.3
+
+
+def test_misspelt_key_is_an_error_naming_it(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("default:\n  planner:\n    lift_hieght: 0.3\n")
+    with pytest.raises(ScenarioError, match="lift_hieght"):
+        load_scenario(filename=f)
+    with pytest.raises(ScenarioError, match="radnom_seed"):
+        load_scenario(scenario_text="{radnom_seed: 1}")
+
+
+def test_missing_file_and_name(tmp_path):
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(filename=tmp_path / "nope.yaml")
+    with pytest.raises(ScenarioError, match="not in"):
+        load_scenario(scenario_name="no_such_scenario")
+
+
+def test_bad_values_are_named():
+    with pytest.raises(ScenarioError, match="gripper.force_limit"):
+        load_scenario(scenario_text="{gripper: {force_limit: 500.0}}")
+    with pytest.raises(ScenarioError, match="discrete_contact_approximation"):
+        load_scenario(scenario_text="{plant_config: {discrete_contact_approximation: tamsi}}")
+    with pytest.raises(ScenarioError, match="detector.name"):
+        load_scenario(scenario_text="{detector: {name: magic}}")
