@@ -78,11 +78,12 @@ class OracleDetector(GraspDetector):
     name = "oracle"
 
     def __init__(self, hand, *, max_grasps_per_object: int = 20, approach_cone_deg: float = 60.0,
-                 seed: int = 0):
+                 friction_coefficient: float = 0.5, seed: int = 0):
         from stack.oracle import OracleGraspPlanner
 
         self._planner = OracleGraspPlanner(hand, max_grasps_per_object=max_grasps_per_object,
-                                           approach_cone_deg=approach_cone_deg, seed=seed)
+                                           approach_cone_deg=approach_cone_deg,
+                                           friction_coefficient=friction_coefficient, seed=seed)
         self._rng = np.random.default_rng(seed)
 
     def detect(self, observation: Observation) -> Grasps:
@@ -103,5 +104,6 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
     """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``)."""
     if config.name == "oracle":
         return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
-                              approach_cone_deg=config.approach_cone_deg, seed=seed)
+                              approach_cone_deg=config.approach_cone_deg,
+                              friction_coefficient=config.friction_coefficient, seed=seed)
     raise DetectorError(f"unknown detector {config.name!r}; available: {', '.join(DETECTORS)}")

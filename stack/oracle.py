@@ -49,7 +49,8 @@ from stack.antipodal import (DEFAULT_CONTACT_DISTANCE, antipodal_check, sample_s
                              transform_points)
 from stack.grasp import Grasps
 from stack.hand import HandGeometry
-from stack.hand_collision import PointGrid, closing_region_any, hand_collides, hand_corners_G
+from stack.hand_collision import (PointGrid, closing_region_any, closing_region_points,
+                                  hand_collides, hand_corners_G)
 
 _DOWN_W = np.array([0.0, 0.0, -1.0])
 
@@ -123,6 +124,11 @@ class OracleGraspPlanner:
       contact_distance: soft-contact distance for the antipodal consistency check (m).
       nms_distance, nms_angle_deg: a grasp within this distance (m) and angle (deg, both
         axes) of a better one of the same object is dropped as a near-duplicate.
+      preshape: the gripper opens only to the grasp's width (needed opening + 2 finger_margin)
+        before the approach, so collisions are checked for that hand, and only other objects'
+        points between those fingers reject a grasp (True); or fully open (False).
+      approach_distance: the hand is also collision-checked this far back along the approach
+        (m), the volume that the straight-line approach sweeps; 0 checks the final pose only.
     """
 
     def __init__(self, hand: HandGeometry, *, friction_coefficient: float = 0.5,
@@ -132,7 +138,8 @@ class OracleGraspPlanner:
                  num_seeds: int = 64, approach_step_deg: float = 20.0,
                  pad_half_depth: float = 0.01875,
                  contact_distance: float = DEFAULT_CONTACT_DISTANCE,
-                 nms_distance: float = 0.005, nms_angle_deg: float = 15.0):
+                 nms_distance: float = 0.005, nms_angle_deg: float = 15.0,
+                 preshape: bool = True, approach_distance: float = 0.10):
         if not 0.0 < approach_cone_deg <= 90.0:
             raise ValueError(f"approach_cone_deg must be in (0, 90], got {approach_cone_deg}")
         if not 0.0 < pad_half_depth <= 0.5 * hand.finger_depth:
@@ -151,6 +158,8 @@ class OracleGraspPlanner:
         self.contact_distance = float(contact_distance)
         self.nms_distance = float(nms_distance)
         self.nms_angle_deg = float(nms_angle_deg)
+        self.preshape = bool(preshape)
+        self.approach_distance = float(approach_distance)
         self._cos_cone = math.cos(math.atan(self.friction_coefficient))
         self._cos_approach = math.cos(math.radians(self.approach_cone_deg))
         self._corners_G = hand_corners_G(hand)
@@ -192,18 +201,28 @@ class OracleGraspPlanner:
             if cand is None:
                 continue
             poses, z_contact, friction, group = cand
-            keep = ~hand_collides(scene_grid, poses, hand, inflate=0.5 * self.surface_spacing)
-            poses, z_contact, friction, group = poses[keep], z_contact[keep], friction[keep], group[keep]
-            if not len(poses):
-                continue
-            alien = closing_region_any(scene_grid, poses, hand, scene_object != i)
+            if not self.preshape:
+                keep = ~self._collides(scene_grid, poses, None)
+                poses, z_contact, friction, group = poses[keep], z_contact[keep], friction[keep], group[keep]
+                if not len(poses):
+                    continue
             p_W, n_W = samples_W[i]
             check = antipodal_check(p_W, n_W, poses, hand,
                                     friction_coefficient=self.friction_coefficient,
-                                    contact_distance=self.contact_distance)
+                                    contact_distance=self.contact_distance,
+                                    check_collision=not self.preshape)
             half_open = 0.5 * check.width + np.abs(check.y_center)
             widths = 2.0 * half_open + 2.0 * self.finger_margin
-            keep = check.labels & ~alien & (widths <= hand.max_aperture + 1e-12)
+            keep = check.labels & (widths <= hand.max_aperture + 1e-12)
+            if self.preshape and keep.any():
+                # The fingers open only to the needed width plus margins: check that hand, and
+                # that no other object lies between those fingers.
+                k = np.flatnonzero(keep)
+                bad = self._collides(scene_grid, poses[k], widths[k] - 2.0 * self.finger_margin)
+                bad |= self._alien_between(scene_points_W, scene_object, i, poses[k], widths[k])
+                keep[k[bad]] = False
+            elif keep.any():
+                keep &= ~closing_region_any(scene_grid, poses, hand, scene_object != i)
             if not keep.any():
                 continue
             poses, widths = poses[keep], widths[keep]
@@ -247,20 +266,31 @@ class OracleGraspPlanner:
         seeds = rng.choice(pool, size=min(self.num_seeds, len(pool)), replace=False)
         seeds.sort()
         tris = np.ascontiguousarray(np.asarray(mesh_O.triangles, dtype=float))
-        dirs_O = -n_O[seeds]
+        # Two closing directions per seed: into the surface along -n, and the same made
+        # horizontal in W (tapered sides, cones, bottles: a level pair the cone still admits).
+        d1_O = -n_O[seeds]
+        up_O = R_WO.T @ np.array([0.0, 0.0, 1.0])
+        d2_O = d1_O - (d1_O @ up_O)[:, None] * up_O
+        d2_norm = np.linalg.norm(d2_O, axis=1)
+        level = d2_norm > 1e-6
+        d2_O = d2_O[level] / d2_norm[level, None]
+        seeds = np.concatenate([seeds, seeds[level]])
+        dirs_O = np.concatenate([d1_O, d2_O])
+        cos1 = np.einsum("ij,ij->i", -n_O[seeds], dirs_O)     # n1 . (-d)
         t_hit, f_hit = _first_hits(tris, np.ascontiguousarray(p_O[seeds]),
                                    np.ascontiguousarray(dirs_O), 1e-6)
-        ok = f_hit >= 0
+        ok = (f_hit >= 0) & (cos1 >= self._cos_cone)
         width = t_hit
         ok &= (width + 2.0 * self.finger_margin <= hand.max_aperture) & (width >= hand.min_aperture)
         n2_O = np.asarray(mesh_O.face_normals, dtype=float)[np.maximum(f_hit, 0)]
-        cos2 = np.einsum("ij,ij->i", n2_O, dirs_O)          # n2 . d; n1 is exactly -d
+        cos2 = np.einsum("ij,ij->i", n2_O, dirs_O)          # n2 . d
         ok &= cos2 >= self._cos_cone
         if not ok.any():
             return None
-        seeds, width, cos2 = seeds[ok], width[ok], cos2[ok]
+        seeds, width, dirs_O = seeds[ok], width[ok], dirs_O[ok]
+        cos2 = np.minimum(cos1[ok], cos2[ok])                 # the worse of the two contacts
         p1_W = p_O[seeds] @ R_WO.T + t_WO
-        d_W = -n_W[seeds]
+        d_W = dirs_O @ R_WO.T
         centre_W = p1_W + 0.5 * width[:, None] * d_W
 
         # Approaches: rotate the most downward direction perpendicular to d about d.
@@ -303,6 +333,41 @@ class OracleGraspPlanner:
                                 (P, A, D))
         friction = np.broadcast_to(cos2[:, None, None], (P, A, D))
         return poses[valid], z_c[valid], friction[valid], group[valid]
+
+    def _collides(self, grid, poses: np.ndarray, needed_widths) -> np.ndarray:
+        """Hand collision at each pose and along its approach: the hand is also checked
+        ``approach_distance`` back along -z_G in steps of at most 2 cm (the straight-line
+        approach sweeps that volume). ``needed_widths`` None: fingers fully open."""
+        hand = self.hand
+        n_back = int(np.ceil(self.approach_distance / 0.02)) if self.approach_distance > 0 else 0
+        bad = np.zeros(len(poses), bool)
+        for j in range(n_back + 1):
+            shifted = poses.copy()
+            if j:
+                shifted[:, :3, 3] -= (j * self.approach_distance / n_back) * poses[:, :3, 2]
+            if needed_widths is None:
+                bad |= hand_collides(grid, shifted, hand, inflate=0.5 * self.surface_spacing)
+            else:
+                bad |= hand_collides(grid, shifted, hand, needed_widths, self.finger_margin,
+                                     inflate=0.5 * self.surface_spacing)
+        return bad
+
+    def _alien_between(self, points_W, point_object, i, poses, widths) -> np.ndarray:
+        """True where points of objects other than ``i`` lie between the pre-shaped fingers."""
+        other = point_object != i
+        if not other.any() or not len(poses):
+            return np.zeros(len(poses), bool)
+        pts = points_W[other]
+        indptr, idx = closing_region_points(pts, poses, self.hand)
+        if not len(idx):
+            return np.zeros(len(poses), bool)
+        owner = np.repeat(np.arange(len(poses)), np.diff(indptr))
+        X = poses[owner]
+        y = np.einsum("nk,nk->n", pts[idx] - X[:, :3, 3], X[:, :3, 1])
+        inside = np.abs(y) < 0.5 * widths[owner]
+        out = np.zeros(len(poses), bool)
+        np.logical_or.at(out, owner[inside], True)
+        return out
 
     def _scores(self, poses: np.ndarray, z_contact: np.ndarray, needed_width: np.ndarray,
                 friction: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ class ArmCollisionChecker:
     the environment, with ``padding`` metres to spare? ``edge_ok(q0, q1)`` checks the
     straight joint-space segment between two configurations."""
 
-    def __init__(self, scenario: Scenario, *, padding: float = 0.01, edge_step: float = 0.05):
+    def __init__(self, scenario: Scenario, *, padding: float = 0.003, edge_step: float = 0.05):
         builder = RobotDiagramBuilder(time_step=0.0)
         plant = builder.plant()
         parser = builder.parser()

@@ -70,7 +70,7 @@ class ClutterConfig:
     """How the dense clutter is made: objects dropped into a box, the box turned over, lifted."""
 
     # Inner size of the open box (x, y, depth), metres.
-    box_inner_size: list[float] = dc.field(default_factory=lambda: [0.22, 0.22, 0.16])
+    box_inner_size: list[float] = dc.field(default_factory=lambda: [0.30, 0.30, 0.16])
     # Height of the box centre above the table while it is turned over, metres.
     box_center_height: float = 0.17
     # Objects are dropped from this height above the box's bottom, spaced by drop_spacing.
@@ -179,6 +179,9 @@ class DetectorConfig:
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0
+    # Oracle: friction coefficient of its antipodal test. The simulation combines the pads'
+    # 1.0 with the objects' 0.8 into 0.89, so 0.7 (cone 35 deg) keeps a margin.
+    friction_coefficient: float = 0.7
 
 
 @dc.dataclass

@@ -1,0 +1,80 @@
+"""Whole-scenario checks of ``python -m stack.run_clutter``: a short round end to end, its
+results JSON and its rerun recording; and the clear errors for bad input."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from stack import run_clutter
+from stack.replay import read_attempts
+
+RESULT_KEYS = {"attempts", "successes", "grasp_success_rate", "objects", "removed",
+               "object_removal_rate", "rounds", "wall_s", "failures", "per_category"}
+ATTEMPT_KEYS = {"object", "category", "X_WG", "success", "failure_reason"}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    rrd, results = out / "smoke.rrd", out / "smoke.json"
+    rc = run_clutter.main(["--scenario-name", "smoke", "--objects", "2", "--rrd", str(rrd),
+                           "--results", str(results), "--quiet"])
+    assert rc == 0
+    return rrd, json.loads(results.read_text())
+
+
+@pytest.mark.slow
+def test_smoke_round_writes_results(smoke_run):
+    _, r = smoke_run
+    assert RESULT_KEYS <= set(r)
+    assert r["objects"] >= 1 and len(r["rounds"]) == 1
+    assert r["attempts"] == sum(len(x["attempts"]) for x in r["rounds"])
+    assert r["successes"] <= r["attempts"]
+    for a in r["rounds"][0]["attempts"]:
+        assert ATTEMPT_KEYS <= set(a)
+        assert a["success"] or a["failure_reason"]
+        assert np.asarray(a["X_WG"]).shape == (4, 4)
+    assert r["rounds"][0]["end_reason"], "every round says why it ended"
+    # The oracle clears two separated objects: the motion stack works end to end.
+    assert r["successes"] >= 1, r["rounds"][0]
+
+
+@pytest.mark.slow
+def test_recording_verifies_and_holds_the_attempts(smoke_run):
+    rrd, r = smoke_run
+    rerun = Path(sys.executable).parent / "rerun"
+    proc = subprocess.run([str(rerun), "rrd", "verify", str(rrd)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    logged = read_attempts(rrd)
+    assert [a["object"] for a in logged] == [a["object"] for a in r["rounds"][0]["attempts"]]
+    assert [a["success"] for a in logged] == [a["success"] for a in r["rounds"][0]["attempts"]]
+
+
+def _main_fails(args, capsys, match):
+    rc = run_clutter.main(args + ["--rrd", "", "--results", "", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert match in err, err
+    assert "Traceback" not in err
+
+
+def test_misspelt_scenario_key(capsys):
+    _main_fails(["--scenario-text", "{planner: {lift_hieght: 0.3}}"], capsys, "lift_hieght")
+
+
+def test_missing_and_empty_object_dirs(tmp_path, capsys):
+    _main_fails(["--object-set", str(tmp_path / "nope")], capsys, "neither a named set")
+    _main_fails(["--object-set", str(tmp_path)], capsys, "no mesh files")
+
+
+def test_object_dir_with_only_a_too_big_mesh(tmp_path, capsys):
+    trimesh.creation.box(extents=[0.2, 0.2, 0.2]).export(tmp_path / "crate.stl")
+    _main_fails(["--object-set", str(tmp_path)], capsys, "too big for the gripper")
+
+
+def test_unknown_detector(capsys):
+    _main_fails(["--detector", "magic"], capsys, "unknown detector")
