@@ -165,7 +165,8 @@ def as_poses(poses_FG: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _cell_ranges(R, t, cx, cy, cz, hx, hy, hz, origin, cs, dims):
-    """Cell index ranges covering the F-frame AABB of a G-frame box (centre c, half h)."""
+    """Cell index ranges covering the F-frame AABB of a G-frame box (centre c, half h),
+    clipped to the grid; an axis that misses the grid gets the empty range (0, -1)."""
     out = np.empty(6, np.int64)
     for i in range(3):
         c = R[i, 0] * cx + R[i, 1] * cy + R[i, 2] * cz + t[i]
@@ -176,6 +177,9 @@ def _cell_ranges(R, t, cx, cy, cz, hx, hy, hz, origin, cs, dims):
             lo = 0
         if hi > dims[i] - 1:
             hi = dims[i] - 1
+        if lo > hi:  # the box misses the grid on this axis: an empty range (and no read
+            lo = 0   # of cell_start outside its bounds)
+            hi = -1
         out[2 * i] = lo
         out[2 * i + 1] = hi
     return out

@@ -206,3 +206,22 @@ def test_closing_region_any_agrees_with_brute_force():
     np.testing.assert_array_equal(closing_region_any(cloud, poses, HAND, mask), want)
     want_all = np.array([len(row) > 0 for row in reference_closing(cloud, poses, HAND)])
     np.testing.assert_array_equal(closing_region_any(cloud, poses, HAND), want_all)
+
+
+def test_grasps_far_outside_the_grid_read_nothing():
+    """Regression: hands whose bounding box misses the point grid on one axis (above, below,
+    beside it) used to index the grid's cell table out of bounds, which crashed a clutter run
+    with a bus error now and then (an out-of-bounds read need not crash, so this test runs
+    many such poses rather than proving the old bug deterministically)."""
+    from stack.hand_collision import closing_region_points
+
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-0.05, 0.05, (2000, 3))
+    offsets = np.array([[0, 0, 2.0], [0, 0, -2.0], [2.0, 0, 0], [-2.0, 0, 0], [0, 2.0, 0], [0, -2.0, 0]])
+    offsets = np.repeat(offsets, 500, axis=0) * rng.uniform(0.5, 50.0, (3000, 1))
+    offsets += rng.uniform(-0.05, 0.05, offsets.shape) * (offsets == 0)
+    poses = np.tile(np.eye(4), (len(offsets), 1, 1))
+    poses[:, :3, 3] = offsets
+    assert not hand_collides(pts, poses, HAND).any()
+    indptr, idx = closing_region_points(pts, poses, HAND)
+    assert len(idx) == 0 and np.all(indptr == 0)
