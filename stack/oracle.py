@@ -129,6 +129,8 @@ class OracleGraspPlanner:
         points between those fingers reject a grasp (True); or fully open (False).
       approach_distance: the hand is also collision-checked this far back along the approach
         (m), the volume that the straight-line approach sweeps; 0 checks the final pose only.
+      min_grasp_depth: the object must reach at least this far (m) along the approach inside
+        the closing region, so that the pads hold a face, not a tip or an edge.
     """
 
     def __init__(self, hand: HandGeometry, *, friction_coefficient: float = 0.5,
@@ -139,7 +141,8 @@ class OracleGraspPlanner:
                  pad_half_depth: float = 0.01875,
                  contact_distance: float = DEFAULT_CONTACT_DISTANCE,
                  nms_distance: float = 0.005, nms_angle_deg: float = 15.0,
-                 preshape: bool = True, approach_distance: float = 0.10):
+                 preshape: bool = True, approach_distance: float = 0.10,
+                 min_grasp_depth: float = 0.012):
         if not 0.0 < approach_cone_deg <= 90.0:
             raise ValueError(f"approach_cone_deg must be in (0, 90], got {approach_cone_deg}")
         if not 0.0 < pad_half_depth <= 0.5 * hand.finger_depth:
@@ -160,6 +163,7 @@ class OracleGraspPlanner:
         self.nms_angle_deg = float(nms_angle_deg)
         self.preshape = bool(preshape)
         self.approach_distance = float(approach_distance)
+        self.min_grasp_depth = float(min_grasp_depth)
         self._cos_cone = math.cos(math.atan(self.friction_coefficient))
         self._cos_approach = math.cos(math.radians(self.approach_cone_deg))
         self._corners_G = hand_corners_G(hand)
@@ -223,6 +227,9 @@ class OracleGraspPlanner:
                 keep[k[bad]] = False
             elif keep.any():
                 keep &= ~closing_region_any(scene_grid, poses, hand, scene_object != i)
+            if keep.any() and self.min_grasp_depth > 0:
+                k = np.flatnonzero(keep)
+                keep[k[self._grasp_depth(p_W, poses[k]) < self.min_grasp_depth]] = False
             if not keep.any():
                 continue
             poses, widths = poses[keep], widths[keep]
@@ -351,6 +358,25 @@ class OracleGraspPlanner:
                 bad |= hand_collides(grid, shifted, hand, needed_widths, self.finger_margin,
                                      inflate=0.5 * self.surface_spacing)
         return bad
+
+    def _grasp_depth(self, points_W, poses) -> np.ndarray:
+        """How far (m) the object reaches along the approach inside each closing region: the
+        z_G extent of its points there. A grasp that only pinches a tip or an edge (a wedge's
+        apex, a box's top rim) has almost none, and squeezes the object out."""
+        indptr, idx = closing_region_points(points_W, poses, self.hand)
+        depth = np.zeros(len(poses))
+        if not len(idx):
+            return depth
+        owner = np.repeat(np.arange(len(poses)), np.diff(indptr))
+        X = poses[owner]
+        z = np.einsum("nk,nk->n", points_W[idx] - X[:, :3, 3], X[:, :3, 2])
+        zmax = np.full(len(poses), -np.inf)
+        zmin = np.full(len(poses), np.inf)
+        np.maximum.at(zmax, owner, z)
+        np.minimum.at(zmin, owner, z)
+        has = np.diff(indptr) > 0
+        depth[has] = zmax[has] - zmin[has]
+        return depth
 
     def _alien_between(self, points_W, point_object, i, poses, widths) -> np.ndarray:
         """True where points of objects other than ``i`` lie between the pre-shaped fingers."""

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 
-def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index=0):
+def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index=0,
+                time_offset: float = 0.0):
     """The round's diagram: station + detector + selector + planner (+ rerun logger).
 
     Returns (diagram, station, planner).
@@ -66,14 +67,18 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
     builder.Connect(planner.GetOutputPort("gripper.command"), st.GetInputPort("gripper.command"))
     if recorder is not None:
         logger = builder.AddNamedSystem("rerun_logger", RerunLogger(
-            recorder, station, planner, period=scenario.log_period or 1e9))
+            recorder, station, planner, period=scenario.log_period or 1e9, time_offset=time_offset,
+            round_index=round_index))
         builder.Connect(st.GetOutputPort("body_poses"), logger.GetInputPort("body_poses"))
     diagram = builder.Build()
     return diagram, station, planner
 
 
-def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=None) -> dict:
-    """One clutter round with the scenario's detector; returns its results record."""
+def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=None,
+              time_offset: float = 0.0) -> dict:
+    """One clutter round with the scenario's detector; returns its results record.
+
+    ``time_offset`` places the round on the recording's timeline (after earlier rounds)."""
     from pydrake.systems.analysis import Simulator
 
     from stack.detector import make_detector
@@ -86,17 +91,24 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
     objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed)
-    if recorder is not None:
-        recorder.log_text(f"round {round_index} (seed {seed}): making clutter of {len(objects)} objects")
-    X_WO = make_clutter(scenario, objects, rng)
+    try:
+        X_WO = make_clutter(scenario, objects, rng)
+    except Exception as e:  # a failed dump is a round with nothing placed, and says why
+        return _empty_round(round_index, seed, objects, f"clutter failed: {type(e).__name__}: {e}",
+                            time.perf_counter() - t_wall)
     placed = [object_on_table(X, scenario.table.center_xy, scenario.table.size_xy) for X in X_WO]
     objects_on_table = [o for o, p in zip(objects, placed) if p]
     X_on_table = [X for X, p in zip(X_WO, placed) if p]
     clutter_s = time.perf_counter() - t_wall
 
     detector = make_detector(scenario.detector, default_hand(), seed=seed)
+    if recorder is not None:
+        recorder.set_time(time_offset)
+        recorder.log_text(f"round {round_index} (seed {seed}): {len(objects_on_table)} objects on the "
+                          f"table, {len(objects) - len(objects_on_table)} fell off while dumping")
     diagram, station, planner = build_round(scenario, objects_on_table, X_on_table, detector,
-                                            recorder=recorder, round_index=round_index)
+                                            recorder=recorder, round_index=round_index,
+                                            time_offset=time_offset)
     simulator = Simulator(diagram)
     simulator.Initialize()
     context = simulator.get_context()
@@ -150,6 +162,14 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
         "sim_wall_s": sim_wall,
         "real_time_factor": context.get_time() / sim_wall if sim_wall > 0 else None,
     }
+
+
+def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
+    return {"round": round_index, "seed": seed, "objects": 0, "objects_made": len(objects),
+            "objects_fell_off_while_dumping": [], "categories": {}, "attempts": [],
+            "successes": 0, "removed": 0, "removed_by_grasp": 0, "knocked_off": [],
+            "left_on_table": [], "end_reason": reason, "sim_time_s": 0.0, "wall_s": wall_s,
+            "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None}
 
 
 def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str) -> dict:
@@ -226,8 +246,11 @@ def run(scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None =
     recorder = Recorder(rrd) if rrd else None
     try:
         bar = tqdm(range(rounds), desc="clutter rounds", unit="round", disable=quiet, file=sys.stderr)
+        offset = 0.0
         for r in bar:
-            results_rounds.append(run_round(scenario, r, seed0 + r, recorder=recorder, progress=bar))
+            results_rounds.append(run_round(scenario, r, seed0 + r, recorder=recorder, progress=bar,
+                                            time_offset=offset))
+            offset += results_rounds[-1]["sim_time_s"] + 1.0
             results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name)
             if results_path:  # written after every round, so a killed run keeps what it did
                 write_json(results, results_path)

@@ -70,17 +70,25 @@ class RerunLogger(LeafSystem):
       station: the station (bodies, meshes, hand).
       planner: the :class:`systems.planner.TaskPlanner` whose events it drains.
       period: seconds between pose logs.
+      round_index: prefixes the objects' entity names (``r<round>_<name>``).
+      time_offset: added to the simulation time on the recording's ``sim_time`` timeline, so
+        that the rounds of a run follow each other.
     """
 
     def __init__(self, recorder: Recorder, station, planner, *, period: float = 0.1,
-                 max_cloud_points: int = 40000):
+                 max_cloud_points: int = 40000, time_offset: float = 0.0, round_index: int = 0):
         super().__init__()
+        self._t0 = float(time_offset)
         self._rec = recorder
         self._planner = planner
         self._hand = station.hand
         self._max_points = max_cloud_points
         plant = station.plant
-        self._objects = [(int(b.index()), o.name) for b, o in zip(station.object_bodies, station.objects)]
+        # Entity names carry the round, so the rounds of one recording do not overwrite each
+        # other's meshes.
+        prefix = f"r{round_index}_"
+        self._objects = [(int(b.index()), prefix + o.name)
+                         for b, o in zip(station.object_bodies, station.objects)]
         self._robot = [(int(i), plant.get_body(i).name())
                        for inst in (station.ur5, station.gripper) for i in plant.GetBodyIndices(inst)]
         self._gripper_base = int(plant.GetBodyByName("robotiq_base", station.gripper).index())
@@ -94,14 +102,15 @@ class RerunLogger(LeafSystem):
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareForcedPublishEvent(self._publish)
         # Static geometry, once.
-        self._rec.log_meshes_static({o.name: (np.asarray(o.mesh.vertices), np.asarray(o.mesh.faces),
-                                              None) for o in station.objects})
+        self._rec.log_meshes_static({prefix + o.name: (np.asarray(o.mesh.vertices),
+                                                       np.asarray(o.mesh.faces), None)
+                                     for o in station.objects})
         self._rec.log_robot_link_meshes(body_meshes(plant, station.scene_graph,
                                                     [station.ur5, station.gripper]))
 
     def _publish(self, context):
         t = context.get_time()
-        self._rec.set_time(t)
+        self._rec.set_time(self._t0 + t)
         poses = self._poses.Eval(context)
         self._rec.log_body_poses({name: poses[i].GetAsMatrix4() for i, name in self._objects})
         self._rec.log_robot_links({name: poses[i].GetAsMatrix4() for i, name in self._robot})
@@ -109,7 +118,7 @@ class RerunLogger(LeafSystem):
             self._log_event(event)
 
     def _log_event(self, event: dict):
-        self._rec.set_time(event["t"])
+        self._rec.set_time(self._t0 + event["t"])
         kind = event["kind"]
         if kind == "observation":
             pts = event["points_W"]

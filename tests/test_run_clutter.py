@@ -78,3 +78,41 @@ def test_object_dir_with_only_a_too_big_mesh(tmp_path, capsys):
 
 def test_unknown_detector(capsys):
     _main_fails(["--detector", "magic"], capsys, "unknown detector")
+
+
+@pytest.mark.slow
+def test_a_failing_simulation_ends_the_round_with_its_reason(monkeypatch):
+    """A simulator error (a diverging contact solve, say) is caught, the round ends, and the
+    reason is in the results instead of a traceback."""
+    import pydrake.systems.analysis as analysis
+
+    real = analysis.Simulator
+
+    class Diverging:
+        def __init__(self, diagram):
+            self._sim = real(diagram)
+
+        def __getattr__(self, name):
+            return getattr(self._sim, name)
+
+        def AdvanceTo(self, t):
+            if t > 1.0:
+                raise RuntimeError("SAP: the solver did not converge (injected)")
+            return self._sim.AdvanceTo(t)
+
+    import systems.clutter_scene as clutter_scene
+    from systems.scenario import load_scenario
+
+    scenario = load_scenario(scenario_name="smoke")
+    scenario.objects.count = 1
+    # the dump fails
+    monkeypatch.setattr(clutter_scene, "Simulator", Diverging)
+    r = run_clutter.run_round(scenario, 0, 0)
+    assert r["end_reason"].startswith("clutter failed: RuntimeError: SAP"), r["end_reason"]
+    assert r["objects"] == 0 and r["attempts"] == []
+    # the round's simulation fails
+    monkeypatch.setattr(clutter_scene, "Simulator", real)
+    monkeypatch.setattr(analysis, "Simulator", Diverging)
+    r = run_clutter.run_round(scenario, 0, 0)
+    assert r["end_reason"].startswith("simulation failed at t = 1.00 s"), r["end_reason"]
+    assert "did not converge" in r["end_reason"]
