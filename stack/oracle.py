@@ -56,8 +56,9 @@ _DOWN_W = np.array([0.0, 0.0, -1.0])
 
 
 @njit(cache=True, parallel=True)
-def _first_hits(tris, origins, dirs, t_min):
-    """Möller-Trumbore: the nearest hit (distance > t_min) of each ray; -1 / inf if none.
+def _first_hits(tris, origins, dirs, t_min, farthest=False):
+    """Möller-Trumbore: the nearest (or, with ``farthest``, the farthest) hit at distance
+    > t_min of each ray; -1 / inf if none.
 
     tris (F, 3, 3), origins and dirs (K, 3) in one frame; dirs unit. Returns (t (K,), face (K,)).
     """
@@ -68,6 +69,7 @@ def _first_hits(tris, origins, dirs, t_min):
         ox, oy, oz = origins[r, 0], origins[r, 1], origins[r, 2]
         dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
         best = np.inf
+        far = -1.0
         best_f = -1
         for f in range(tris.shape[0]):
             e1x = tris[f, 1, 0] - tris[f, 0, 0]
@@ -96,7 +98,14 @@ def _first_hits(tris, origins, dirs, t_min):
             if v < 0.0 or u + v > 1.0:
                 continue
             t = (e2x * qx + e2y * qy + e2z * qz) * inv
-            if t > t_min and t < best:
+            if t <= t_min:
+                continue
+            if farthest:
+                if t > far:
+                    far = t
+                    best = t
+                    best_f = f
+            elif t < best:
                 best = t
                 best_f = f
         t_out[r] = best
@@ -284,8 +293,18 @@ class OracleGraspPlanner:
         seeds = np.concatenate([seeds, seeds[level]])
         dirs_O = np.concatenate([d1_O, d2_O])
         cos1 = np.einsum("ij,ij->i", -n_O[seeds], dirs_O)     # n1 . (-d)
-        t_hit, f_hit = _first_hits(tris, np.ascontiguousarray(p_O[seeds]),
-                                   np.ascontiguousarray(dirs_O), 1e-6)
+        # Opposite contacts: where the ray first leaves the object, and where it last does
+        # (across a concave object: a ring's outer rims, a mug's body and handle).
+        origins = np.ascontiguousarray(p_O[seeds])
+        dirs_c = np.ascontiguousarray(dirs_O)
+        t_near, f_near = _first_hits(tris, origins, dirs_c, 1e-6)
+        t_far, f_far = _first_hits(tris, origins, dirs_c, 1e-6, True)
+        other = (f_far >= 0) & (t_far > t_near + 1e-6)
+        seeds = np.concatenate([seeds, seeds[other]])
+        dirs_O = np.concatenate([dirs_O, dirs_O[other]])
+        cos1 = np.concatenate([cos1, cos1[other]])
+        t_hit = np.concatenate([t_near, t_far[other]])
+        f_hit = np.concatenate([f_near, f_far[other]])
         ok = (f_hit >= 0) & (cos1 >= self._cos_cone)
         width = t_hit
         ok &= (width + 2.0 * self.finger_margin <= hand.max_aperture) & (width >= hand.min_aperture)
