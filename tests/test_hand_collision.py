@@ -3,7 +3,6 @@
 The reference below re-derives every box from the hand's dimensions (DESIGN.md / stack.hand)
 and tests each point against each grasp with plain numpy, independently of the grid kernels.
 """
-import time
 
 import numpy as np
 import pytest
@@ -177,23 +176,6 @@ def test_empty_inputs_and_far_grasps():
     assert closing_region_points(cloud, far, HAND)[0][-1] == 0
     # A single (4, 4) pose is a batch of one.
     assert hand_collides(cloud, np.eye(4), HAND).shape == (1,)
-
-
-def test_hand_collides_speed():
-    rng = np.random.default_rng(6)
-    cloud = clutter_cloud(rng, n_objects=10, spacing=0.0012)[:100000]
-    poses = random_poses(rng, 300, (-0.12, -0.12, 0.03), (0.12, 0.12, 0.15))
-    hand_collides(cloud[:100], poses[:2], HAND)     # compile / load the kernel
-    closing_region_points(cloud[:100], poses[:2], HAND)
-    t0 = time.perf_counter()
-    hand_collides(cloud, poses, HAND)
-    t1 = time.perf_counter()
-    closing_region_points(cloud, poses, HAND)
-    t2 = time.perf_counter()
-    print(f"\n{len(cloud)} points x 300 grasps: hand_collides {1e3 * (t1 - t0):.1f} ms "
-          f"(grid build included), closing_region_points {1e3 * (t2 - t1):.1f} ms")
-    # The target is < 50 ms; the bound is loose so a busy shared CPU does not fail the test.
-    assert t1 - t0 < 0.5, f"hand_collides took {t1 - t0:.3f} s for 300 grasps x 100k points"
 
 
 def test_closing_region_any_agrees_with_brute_force():

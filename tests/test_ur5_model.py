@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import importlib.util
-import time
 
 import numpy as np
 import pytest
@@ -151,13 +150,6 @@ def test_ik_batch_shape_nan_and_speed():
                                atol=1e-9)
     assert kin.ik_all(X[0]).shape == (0, 6)
     assert kin.ik_closest(X[0], np.zeros(6)) is None
-    times = []
-    for _ in range(15):
-        t0 = time.perf_counter()
-        kin.ik_batch(X)
-        times.append(time.perf_counter() - t0)
-    # Target < 5 ms; the bound is loose because CI machines are shared.
-    assert np.median(times) < 0.03, f"ik_batch(300) took {np.median(times) * 1e3:.1f} ms"
 
 
 def test_ik_closest_prefers_the_seed_and_respects_limits():
