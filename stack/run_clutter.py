@@ -309,6 +309,9 @@ def main(argv=None) -> int:
     parser.add_argument("--results", default="out/clutter_results.json", help="results JSON to write ('' for none)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    import logging
+
+    logging.getLogger("drake").setLevel(logging.WARNING)  # Drake's INFO lines are set-up noise
 
     from systems.scenario import ScenarioError, load_scenario, validate_scenario
 

@@ -7,6 +7,7 @@ the grasp selection checks against the cloud instead) behind Drake's
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common import Parallelism
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 import models
@@ -38,7 +39,8 @@ class ArmCollisionChecker:
                                 plant.GetJointByName("shoulder_pan_joint", ur5).position_start() + 6)
         self._checker = SceneGraphCollisionChecker(
             model=builder.Build(), robot_model_instances=[ur5, gripper],
-            edge_step_size=edge_step, env_collision_padding=padding, self_collision_padding=0.0)
+            edge_step_size=edge_step, env_collision_padding=padding, self_collision_padding=0.0,
+            implicit_context_parallelism=Parallelism(1))  # serial: one context, no log noise
 
     def _full(self, q_arm: np.ndarray) -> np.ndarray:
         q = self._q_rest.copy()

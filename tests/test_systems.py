@@ -1,0 +1,88 @@
+"""Single systems with fixed named inputs, and every named scenario stepped briefly."""
+import numpy as np
+import pytest
+import trimesh
+import yaml
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.perception import BaseField, Fields, PointCloud
+from pydrake.systems.analysis import Simulator
+
+from stack.detector import make_detector
+from stack.grasp import Grasps, make_pose
+from stack.hand import default_hand
+from stack.objects import make_object_set
+from systems.detector import Detection, GraspDetectorSystem
+from systems.grasp_selector import GraspSelector
+from systems.scenario import DEFAULT_SCENARIO_FILE, load_scenario
+from systems.station import GripperCommandToDesiredState
+
+HAND = default_hand()
+Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])
+
+
+def test_gripper_command_maps_width_to_finger_slide():
+    system = GripperCommandToDesiredState(HAND.max_aperture)
+    context = system.CreateDefaultContext()
+    for width, q in [(0.085, 0.0), (0.0, 0.0425), (0.04, 0.0225), (0.2, 0.0), (-1.0, 0.0425)]:
+        system.GetInputPort("width").FixValue(context, [width])
+        out = system.GetOutputPort("desired_state").Eval(context)
+        np.testing.assert_allclose(out, [q, 0.0], atol=1e-12, err_msg=f"width {width}")
+
+
+def test_grasp_selector_eval():
+    selector = GraspSelector(HAND, pregrasp_distance=0.1)
+    context = selector.CreateDefaultContext()
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.05])[None], [0.04], [0.8])
+    detection = Detection(grasps_W=grasps, points_W=np.zeros((0, 3)), X_WC=np.eye(4),
+                          visible_objects=[], detect_s=0.0)
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    selection = selector.GetOutputPort("selection").Eval(context)
+    assert selection.reason == "" and len(selection.plans) == 1
+    np.testing.assert_allclose(selection.detection.grasps_W.poses, grasps.poses)
+    # a detector error comes through as the reason, with no plan
+    failed = Detection(grasps_W=Grasps.empty(), points_W=np.zeros((0, 3)), X_WC=np.eye(4),
+                       visible_objects=[], detect_s=0.0, error="DetectorError: bad cloud")
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(failed))
+    selection = selector.GetOutputPort("selection").Eval(context)
+    assert selection.plans == [] and selection.reason == "detector_error"
+
+
+def test_detector_system_runs_the_oracle_on_objects_over_the_table():
+    scenario = load_scenario()
+    box = trimesh.creation.box([0.04, 0.05, 0.06])
+    system = GraspDetectorSystem(make_detector(scenario.detector, HAND), object_meshes=[box, box],
+                                 object_body_indices=[0, 1], object_names=["on", "off"],
+                                 table_center_xy=scenario.table.center_xy,
+                                 table_size_xy=scenario.table.size_xy)
+    context = system.CreateDefaultContext()
+    cloud = PointCloud(3, Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = np.array([[0.5, 0, 0], [0.5, 0.01, 0], [0.5, 0.02, 0]]).T
+    system.GetInputPort("point_cloud_W").FixValue(context, AbstractValue.Make(cloud))
+    X_WC = RigidTransform(RigidTransform(p=[0.5, 0, 0.55]).rotation(), [0.5, 0, 0.55])
+    system.GetInputPort("X_WC").FixValue(context, AbstractValue.Make(X_WC))
+    poses = [RigidTransform([0.5, 0.0, 0.03]), RigidTransform([0.5, 2.0, -0.7])]  # one on the floor
+    system.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+    detection = system.GetOutputPort("detection").Eval(context)
+    assert detection.error == ""
+    assert detection.visible_objects == ["on"]
+    assert len(detection.grasps_W) > 0 and detection.grasps_W.frame == "W"
+    assert set(detection.grasps_W.info["object_name"]) == {"on"}
+    np.testing.assert_allclose(detection.points_W, cloud.xyzs().T)
+
+
+@pytest.mark.parametrize("name", list(yaml.safe_load(DEFAULT_SCENARIO_FILE.read_text())))
+def test_every_named_scenario_steps(name):
+    from stack.run_clutter import build_round
+    from systems.planner import Mode
+
+    scenario = load_scenario(scenario_name=name)
+    objects = make_object_set(scenario.objects.object_set, 2, scenario.random_seed)
+    X_WO = [RigidTransform([0.45 + 0.12 * i, 0.0, 0.1]).GetAsMatrix4() for i in range(2)]
+    diagram, station, planner = build_round(scenario, objects, X_WO,
+                                            make_detector(scenario.detector, HAND))
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.3)
+    memory = planner.memory(planner.GetMyContextFromRoot(simulator.get_context()))
+    assert memory.mode == Mode.MOVE_TO_VIEW
