@@ -76,7 +76,7 @@ class RerunLogger(LeafSystem):
     """
 
     def __init__(self, recorder: Recorder, station, planner, *, period: float = 0.1,
-                 max_cloud_points: int = 40000, time_offset: float = 0.0, round_index: int = 0):
+                 max_cloud_points: int = 20000, time_offset: float = 0.0, round_index: int = 0):
         super().__init__()
         self._t0 = float(time_offset)
         self._rec = recorder
