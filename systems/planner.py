@@ -379,6 +379,8 @@ class TaskPlanner(LeafSystem):
                 "detect_s": detection.detect_s, "select_s": selection.select_s,
                 "plan_s": time.perf_counter() - t0, "candidates": len(detection.grasps_W),
             }
+            # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).
+            m.gripper_width = float(np.clip(plan.width, 0.0, self._hand.max_aperture))
             self._start(m, Mode.PREGRASP, t, trajs[0])
             return
         reason = "no_grasp" if plan_error in ("no_grasp", "detector_error") else "unreachable"
