@@ -20,8 +20,8 @@ Defaults: friction coefficient mu = 0.5 (cone half-angle atan(0.5) = 26.57 deg),
 distance 3 mm (twice the default 1.5 mm spacing of mesh samples, so a side always has some).
 
 Points and normals are in any frame F (metres; normals unit, outward). The work is a numba
-kernel over grasps (parallel), each visiting only the grid cells near its hand
-(:class:`stack.hand_collision.PointGrid`).
+kernel over grasps (parallel), one pass per grasp over the grid cells that can meet its hand
+(:class:`stack.hand_collision.PointGrid`; each column of cells clipped to the hand's box).
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ import trimesh
 from numba import njit, prange
 
 from stack.hand import HandGeometry
-from stack.hand_collision import PointGrid, as_poses, _cell_ranges, _hand_bounds
+from stack.hand_collision import PointGrid, as_poses
 
 DEFAULT_FRICTION_COEFFICIENT = 0.5
 DEFAULT_CONTACT_DISTANCE = 0.003   # m
@@ -65,57 +65,137 @@ class AntipodalResult:
     right_ok: np.ndarray
 
 
+_PAD = 1e-9  # m, padding of the cell ranges (not of the hand's boxes)
+
+
+@njit(cache=True, inline='always')
+def _column_z_range(ux, uy, uz, uc, h, x0, x1, y0, y1, zlo, zhi):
+    """Clips [zlo, zhi] to the z values (F) at which the column x in [x0, x1], y in [y0, y1]
+    can meet the slab |u . p - uc| <= h (u = (ux, uy, uz) a unit axis of G in F); conservative
+    (each slab on its own); returns lo > hi when the column misses the slab."""
+    a0 = ux * x0; a1 = ux * x1
+    b0 = uy * y0; b1 = uy * y1
+    wlo = min(a0, a1) + min(b0, b1) - uc
+    whi = max(a0, a1) + max(b0, b1) - uc
+    if abs(uz) < 1e-12:
+        if whi < -h or wlo > h:
+            return 1.0, 0.0
+        return zlo, zhi
+    lo = (-h - whi) / uz
+    hi = (h - wlo) / uz
+    if uz < 0:
+        lo, hi = hi, lo
+    return max(lo, zlo), min(hi, zhi)
+
+
 @njit(cache=True, parallel=True)
 def _antipodal_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, fw, hh, fd, pd, od2,
                       cos_cone, contact_distance, min_points, unoriented, check_collision, out_f,
                       out_i):
-    """out_f[n] = (width, y_center); out_i[n] = (collision, num_closing, left_ok, right_ok)."""
+    """out_f[n] = (width, y_center); out_i[n] = (collision, num_closing, left_ok, right_ok).
+
+    One pass over the samples near each hand: the grid columns (ix, iy) under the F-frame
+    box of the hand, each clipped in z to where it can meet the hand's box (three slabs in G),
+    so about as many samples are visited as the hand's box holds. The contact test needs no
+    second pass: the left finger has a candidate in its cone iff the smallest y among the
+    closing-region samples whose normal is in the left cone (g_min) is <= y_min +
+    contact_distance; the right one likewise with g_max >= y_max - contact_distance.
+    """
     n_grasps = poses.shape[0]
-    ny, nz = dims[1], dims[2]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    zlo_hand = -fd - pd
+    ox = origin[0]; oy = origin[1]; oz = origin[2]
     for n in prange(n_grasps):
-        R = poses[n, :3, :3]
-        t = poses[n, :3, 3]
-        bz, bx, by, bhz = _hand_bounds(a, fw, hh, fd, pd, od2, 0.0)
+        r00 = poses[n, 0, 0]; r01 = poses[n, 0, 1]; r02 = poses[n, 0, 2]
+        r10 = poses[n, 1, 0]; r11 = poses[n, 1, 1]; r12 = poses[n, 1, 2]
+        r20 = poses[n, 2, 0]; r21 = poses[n, 2, 1]; r22 = poses[n, 2, 2]
+        tx = poses[n, 0, 3]; ty = poses[n, 1, 3]; tz = poses[n, 2, 3]
+        # The box to visit, in G: centre (0, 0, cz), half extents (hx, hy, hzz), padded by
+        # _PAD so that rounding cannot drop a sample that lies on the hand's faces.
         if check_collision:
-            rg = _cell_ranges(R, t, 0.0, 0.0, bz, bx, by, bhz, origin, cs, dims)
+            cz = 0.5 * (zlo_hand + fd)
+            hx = hh + _PAD
+            hy = max(a + fw, od2) + _PAD
+            hzz = 0.5 * (fd - zlo_hand) + _PAD
         else:
-            rg = _cell_ranges(R, t, 0.0, 0.0, 0.0, hh, a, fd, origin, cs, dims)
-        # Pass 1: collision and the closing-region extremes along y.
+            cz = 0.0
+            hx = hh + _PAD
+            hy = a + _PAD
+            hzz = fd + _PAD
+        c0 = tx + r02 * cz; c1 = ty + r12 * cz; c2 = tz + r22 * cz
+        ex = abs(r00) * hx + abs(r01) * hy + abs(r02) * hzz
+        ey = abs(r10) * hx + abs(r11) * hy + abs(r12) * hzz
+        ez = abs(r20) * hx + abs(r21) * hy + abs(r22) * hzz
+        uc0 = r00 * c0 + r10 * c1 + r20 * c2
+        uc1 = r01 * c0 + r11 * c1 + r21 * c2
+        uc2 = r02 * c0 + r12 * c1 + r22 * c2
+        ix0 = max(int(math.floor((c0 - ex - ox) / cs)), 0)
+        ix1 = min(int(math.floor((c0 + ex - ox) / cs)), nx - 1)
+        iy0 = max(int(math.floor((c1 - ey - oy) / cs)), 0)
+        iy1 = min(int(math.floor((c1 + ey - oy) / cs)), ny - 1)
+        zmin_box = c2 - ez; zmax_box = c2 + ez
         hit = False
         count = 0
-        y_min = np.inf
-        y_max = -np.inf
-        for ix in range(rg[0], rg[1] + 1):
+        y_min = np.inf; y_max = -np.inf
+        g_min = np.inf; g_max = -np.inf
+        a_fw = a + fw
+        for ix in range(ix0, ix1 + 1):
             if hit:
                 break
-            for iy in range(rg[2], rg[3] + 1):
-                if hit:
-                    break
+            x0 = ox + ix * cs - _PAD
+            x1 = x0 + cs + 2.0 * _PAD
+            for iy in range(iy0, iy1 + 1):
+                y0 = oy + iy * cs - _PAD
+                y1 = y0 + cs + 2.0 * _PAD
+                zl, zh = _column_z_range(r00, r10, r20, uc0, hx, x0, x1, y0, y1, zmin_box, zmax_box)
+                if zl > zh:
+                    continue
+                zl, zh = _column_z_range(r01, r11, r21, uc1, hy, x0, x1, y0, y1, zl, zh)
+                if zl > zh:
+                    continue
+                zl, zh = _column_z_range(r02, r12, r22, uc2, hzz, x0, x1, y0, y1, zl, zh)
+                if zl > zh:
+                    continue
+                iz0 = max(int(math.floor((zl - oz) / cs)), 0)
+                iz1 = min(int(math.floor((zh - oz) / cs)), nz - 1)
+                if iz0 > iz1:
+                    continue
                 base = (ix * ny + iy) * nz
-                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
-                    dx = pts[k, 0] - t[0]
-                    dy = pts[k, 1] - t[1]
-                    dz = pts[k, 2] - t[2]
-                    x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+                for k in range(cell_start[base + iz0], cell_start[base + iz1 + 1]):
+                    px = pts[k, 0] - tx; py = pts[k, 1] - ty; pz = pts[k, 2] - tz
+                    x = r00 * px + r10 * py + r20 * pz
                     if abs(x) > hh:
                         continue
-                    z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-                    if z < -fd - pd or z > fd:
+                    z = r02 * px + r12 * py + r22 * pz
+                    if z < zlo_hand or z > fd:
                         continue
-                    y = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+                    y = r01 * px + r11 * py + r21 * pz
                     ay = abs(y)
                     if z >= -fd and ay <= a:
                         count += 1
-                        if y < y_min:
-                            y_min = y
-                        if y > y_max:
-                            y_max = y
+                        y_min = min(y_min, y)
+                        y_max = max(y_max, y)
+                        nyg = r01 * nrm[k, 0] + r11 * nrm[k, 1] + r21 * nrm[k, 2]
+                        if unoriented:
+                            nyg = abs(nyg)
+                            if nyg >= cos_cone:
+                                g_min = min(g_min, y)
+                                g_max = max(g_max, y)
+                        else:
+                            if -nyg >= cos_cone:
+                                g_min = min(g_min, y)
+                            if nyg >= cos_cone:
+                                g_max = max(g_max, y)
                     if check_collision and ((z <= -fd and ay <= od2)
-                                            or (ay >= a and ay <= a + fw and z >= -fd)):
+                                            or (ay >= a and ay <= a_fw and z >= -fd)):
                         hit = True
                         break
+                if hit:
+                    break
         out_i[n, 0] = 1 if hit else 0
         out_i[n, 1] = count
+        out_i[n, 2] = 0
+        out_i[n, 3] = 0
         if count == 0:
             out_f[n, 0] = 0.0
             out_f[n, 1] = 0.0
@@ -124,49 +204,8 @@ def _antipodal_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, fw, hh, 
         out_f[n, 1] = 0.5 * (y_max + y_min)
         if hit or count < min_points:
             continue
-        # Pass 2: friction cones at the contact candidates, only over the closing region.
-        rg = _cell_ranges(R, t, 0.0, 0.0, 0.0, hh, a, fd, origin, cs, dims)
-        left_ok = False
-        right_ok = False
-        y_left = y_min + contact_distance
-        y_right = y_max - contact_distance
-        for ix in range(rg[0], rg[1] + 1):
-            if left_ok and right_ok:
-                break
-            for iy in range(rg[2], rg[3] + 1):
-                if left_ok and right_ok:
-                    break
-                base = (ix * ny + iy) * nz
-                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
-                    dx = pts[k, 0] - t[0]
-                    dy = pts[k, 1] - t[1]
-                    dz = pts[k, 2] - t[2]
-                    y = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
-                    if y > y_left and y < y_right:
-                        continue
-                    x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
-                    if abs(x) > hh:
-                        continue
-                    z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-                    if abs(z) > fd or abs(y) > a:
-                        continue
-                    ny_G = R[0, 1] * nrm[k, 0] + R[1, 1] * nrm[k, 1] + R[2, 1] * nrm[k, 2]
-                    if unoriented:
-                        ny_G = abs(ny_G)
-                        if ny_G >= cos_cone:
-                            if y <= y_left:
-                                left_ok = True
-                            if y >= y_right:
-                                right_ok = True
-                    else:
-                        if y <= y_left and -ny_G >= cos_cone:
-                            left_ok = True
-                        if y >= y_right and ny_G >= cos_cone:
-                            right_ok = True
-                    if left_ok and right_ok:
-                        break
-        out_i[n, 2] = 1 if left_ok else 0
-        out_i[n, 3] = 1 if right_ok else 0
+        out_i[n, 2] = 1 if g_min <= y_min + contact_distance else 0
+        out_i[n, 3] = 1 if g_max >= y_max - contact_distance else 0
 
 
 def antipodal_check(points_F, normals_F: np.ndarray, poses_FG: np.ndarray,

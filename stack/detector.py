@@ -97,13 +97,20 @@ class OracleDetector(GraspDetector):
         return grasps_W.transformed(X_CW, "C").sorted_by_score()
 
 
-DETECTORS = ("oracle",)
+DETECTORS = ("oracle", "gpd")
 
 
 def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
-    """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``)."""
+    """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``):
+    ``oracle`` (ground truth) or ``gpd`` (the GPD-style geometric baseline, unscored)."""
     if config.name == "oracle":
         return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
                               approach_cone_deg=config.approach_cone_deg,
                               friction_coefficient=config.friction_coefficient, seed=seed)
+    if config.name == "gpd":
+        # GPD-style geometric candidates; until the GC network lands every score is 0.5, so
+        # the grasp selection ranks them by its heuristics alone.
+        from stack.gpd import GPDDetector
+
+        return GPDDetector(hand, seed=seed)
     raise DetectorError(f"unknown detector {config.name!r}; available: {', '.join(DETECTORS)}")

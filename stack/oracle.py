@@ -238,7 +238,8 @@ class OracleGraspPlanner:
                 keep &= ~closing_region_any(scene_grid, poses, hand, scene_object != i)
             if keep.any() and self.min_grasp_depth > 0:
                 k = np.flatnonzero(keep)
-                keep[k[self._grasp_depth(p_W, poses[k]) < self.min_grasp_depth]] = False
+                # (a quarter of the surface samples is plenty for an extent of about a centimetre)
+                keep[k[self._grasp_depth(p_W[::4], poses[k]) < self.min_grasp_depth]] = False
             if not keep.any():
                 continue
             poses, widths = poses[keep], widths[keep]
@@ -386,15 +387,12 @@ class OracleGraspPlanner:
         depth = np.zeros(len(poses))
         if not len(idx):
             return depth
-        owner = np.repeat(np.arange(len(poses)), np.diff(indptr))
-        X = poses[owner]
-        z = np.einsum("nk,nk->n", points_W[idx] - X[:, :3, 3], X[:, :3, 2])
-        zmax = np.full(len(poses), -np.inf)
-        zmin = np.full(len(poses), np.inf)
-        np.maximum.at(zmax, owner, z)
-        np.minimum.at(zmin, owner, z)
-        has = np.diff(indptr) > 0
-        depth[has] = zmax[has] - zmin[has]
+        counts = np.diff(indptr)
+        owner = np.repeat(np.arange(len(poses)), counts)
+        z = np.einsum("nk,nk->n", points_W[idx] - poses[owner, :3, 3], poses[owner, :3, 2])
+        has = counts > 0
+        starts = indptr[:-1][has]  # CSR runs are contiguous, so reduceat gives per-grasp extremes
+        depth[has] = np.maximum.reduceat(z, starts) - np.minimum.reduceat(z, starts)
         return depth
 
     def _alien_between(self, points_W, point_object, i, poses, widths) -> np.ndarray:
@@ -407,11 +405,10 @@ class OracleGraspPlanner:
         if not len(idx):
             return np.zeros(len(poses), bool)
         owner = np.repeat(np.arange(len(poses)), np.diff(indptr))
-        X = poses[owner]
-        y = np.einsum("nk,nk->n", pts[idx] - X[:, :3, 3], X[:, :3, 1])
+        y = np.einsum("nk,nk->n", pts[idx] - poses[owner, :3, 3], poses[owner, :3, 1])
         inside = np.abs(y) < 0.5 * widths[owner]
         out = np.zeros(len(poses), bool)
-        np.logical_or.at(out, owner[inside], True)
+        out[owner[inside]] = True
         return out
 
     def _scores(self, poses: np.ndarray, z_contact: np.ndarray, needed_width: np.ndarray,

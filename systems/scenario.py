@@ -174,7 +174,8 @@ class PlannerConfig:
 class DetectorConfig:
     """Which grasp detector the planner asks, and its settings."""
 
-    # "oracle": ground-truth antipodal grasps from the true meshes and poses.
+    # "oracle": ground-truth antipodal grasps from the true meshes and poses; "gpd": the
+    # GPD-style geometric candidates from the cloud (unscored until the GC network lands).
     name: str = "oracle"
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
@@ -273,5 +274,7 @@ def validate_scenario(s: Scenario) -> None:
          "must be 'sap': the PD-controlled actuators of the arm and gripper need it")
     need(len(s.planner.view_position) == 3 and len(s.planner.drop_position) == 3, "planner",
          "view_position and drop_position need 3 values")
-    need(s.detector.name in ("oracle",), "detector.name",
-         f"unknown detector {s.detector.name!r}; available: oracle")
+    from stack.detector import DETECTORS
+
+    need(s.detector.name in DETECTORS, "detector.name",
+         f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")

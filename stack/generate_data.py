@@ -1,0 +1,872 @@
+"""Training data for ROT and GC: rendered single views of randomly scaled objects, labelled grasps.
+
+Usage::
+
+    python -m stack.generate_data --object-set household --views 20 --samples 100 --out data/qd300 \\
+        [--objects 300] [--workers 2] [--seed 0] [--chunk-size 20] [--split 0.7,0.15,0.15] \\
+        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0]
+
+What it does, per object instance i (``make_object_set(object_set, objects, seed)``, object i
+scaled by ``random_scale`` with ``default_rng([seed, 10, i])``) and per view v of ``views``
+(camera poses X_OC on a sphere of ``radius`` 0.5 m, ``view_poses`` with ``default_rng([seed, 11,
+i])``): render the cloud in the camera frame C, drop non-finite points, keep at most
+``max_cloud_points`` of them (a seeded uniform subset, in their original order), sample
+``samples`` of the kept points without replacement, and for each sampled point and each of the
+196 orientations of ``orientation_set()`` push the hand to contact with the kept cloud and label
+the resulting pose against the scaled mesh (``label_grasps``: collision-free and antipodal). A
+push that finds no pose is label 0 with ``rot_valid`` False. Every random draw of view v comes
+from ``SeedSequence([seed, 12, i, v])`` (noise, cloud cap, point sample, GC subset), so the data
+never depends on worker scheduling, on interruptions, or on which other chunks exist.
+
+GC set, per view: a balanced subset of the valid poses, ``k = min(#positives, #negatives,
+gc_per_view // 2)`` positives and as many negatives, drawn without replacement (seeded); a view
+without positives (or without negatives) contributes no GC pose. With the defaults (100 per
+view) a paper-scale run (300 objects x 20 views) gives at most 600 k GC poses, the paper's size.
+
+Split by object instance (``--split train,val,test`` fractions): objects are shuffled within
+each category (seeded), categories laid end to end in a seeded order, and each object in turn
+goes to the split furthest below its quota (largest deficit ``(p+1) f_s - n_s``): the totals are
+the fractions to within one object and each category is spread over the splits as evenly as its
+count allows. Train, val and test never share an instance; the split is stored per object.
+
+Output directory::
+
+    DIR/manifest.json            # format, config, objects, chunks, totals, complete
+    DIR/chunks/o0003_v000-019.npz # one chunk = one object x a group of ``chunk-size`` views
+
+Chunk files are ``.npz`` archives (``np.load`` reads them) written by :func:`npz_bytes`: stored
+(uncompressed) members with fixed timestamps and a fixed key order, so equal arrays give equal
+bytes. Keys, with n = views kept in the chunk, K = ``samples``, R = 196, P = kept points of all
+n views, G = GC poses of the chunk:
+
+=================  =================  =====================================================
+key                shape, dtype       meaning
+=================  =================  =====================================================
+object_index       (), int32          object i
+mesh_vertices_O    (Nv, 3) float64    the scaled mesh, object frame O (labels were made on it)
+mesh_faces         (Nf, 3) int32
+view_index         (n,) int32         view v of each kept view (skipped views are absent)
+X_OC               (n, 4, 4) float64  camera pose in O
+cloud_offsets      (n+1,) int64       view j's cloud is rows cloud_offsets[j]:cloud_offsets[j+1]
+points_C           (P, 3) float32     the kept cloud in the camera frame C, metres
+normals_C          (P, 3) float32     unit normals, oriented towards the camera
+sample_indices     (n, K) int32       sampled points, indices into the view's own cloud rows
+rot_labels         (n, K, R) bool     ground truth per sampled point and orientation
+rot_valid          (n, K, R) bool     push to contact found a pose (False -> label False)
+gc_poses_CG        (G, 4, 4) float32  balanced GC poses X_CG in the view's camera frame
+gc_labels          (G,) bool
+gc_view            (G,) int32         view v of each GC pose
+gc_sample          (G,) int32         row of sample_indices (which sampled point)
+gc_orientation     (G,) int32         orientation index (approach * 4 + rotation)
+=================  =================  =====================================================
+
+Skipped views are listed in the chunk's manifest entry (view, kind, reason) and counted in the
+totals by kind: ``out_of_frame`` (``render_view`` raised ``RenderError``: the object is out of
+the frame), ``too_few_points`` (fewer finite points than ``samples``), ``bad_mesh`` (the scaled
+mesh is degenerate: ``random_scale`` raised ``RenderError``; every view of that object). Meshes
+that ``make_object_set`` rejects when loading a folder never become objects; they are listed
+under ``rejected_meshes``.
+
+Manifest (``manifest.json``, rewritten atomically after every finished chunk): ``format``,
+``format_version``, ``config`` (every argument that shapes the data, the hand geometry dict, the
+orientation set's sha256, the keyword defaults of ``push_to_contact`` / ``label_grasps`` /
+``render_view``: push step, friction coefficient, contact distance...), ``code`` (git commit and a sha256 of the source files; a change is
+warned about on resume, not refused), ``objects`` (index, name, category, split, source,
+mesh_sha256), ``rejected_meshes`` (path, reason), ``chunks`` (per chunk: file, object, name,
+category, split, views, skipped_views, nan_points_dropped, counts of ROT labels / valid /
+positives and GC poses / positives, bytes, sha256), ``totals`` (sums, per split too),
+``chunks_expected``, ``chunks_done``, ``complete``, and ``runs``: one entry per invocation
+(start time, chunks kept from before, chunks redone because their file was missing or corrupt,
+chunks made, workers, code version, how it ended: complete / interrupted / failed).
+
+Resume: run the same command again. Chunks whose file matches the manifest's sha256 are kept;
+a missing, corrupt or half-written chunk is made again; leftover ``*.tmp`` files are removed.
+Every file is written to a temporary name, fsynced and renamed, so a killed run loses at most
+the chunks in flight, and a resumed run writes the same bytes an uninterrupted one would. Other
+arguments into an existing DIR are refused, naming what differs.
+
+Exit status: 0 done; 2 bad input (unknown object set, empty folder, bad argument, arguments that
+differ from DIR's); 1 a write failed (disk full...) or a chunk raised; 130 interrupted. After 1
+or 130, rerunning the same command resumes.
+
+Workers: a process pool with the ``spawn`` start method (numba's OpenMP threads must not be
+forked); ``--workers 1`` runs in this process. Each worker gets ``NUMBA_NUM_THREADS =
+max(1, cpus // workers)`` unless that is set already.
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import dataclasses
+import hashlib
+import importlib
+import inspect
+import io
+import json
+import logging
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+import traceback
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "qd-grasp-dataset"
+FORMAT_VERSION = 1
+MANIFEST_NAME = "manifest.json"
+CHUNK_DIR = "chunks"
+#: Environment variable naming a module to use in place of the real hypotheses/render/labels
+#: functions (tests use it to run the pipeline fast in subprocesses; see ``load_backend``).
+BACKEND_ENV = "QD_GENERATE_DATA_BACKEND"
+#: Chunk keys, in the order they are written (a fixed order keeps the bytes fixed).
+CHUNK_KEYS = (
+    "object_index", "mesh_vertices_O", "mesh_faces", "view_index", "X_OC", "cloud_offsets",
+    "points_C", "normals_C", "sample_indices", "rot_labels", "rot_valid", "gc_poses_CG",
+    "gc_labels", "gc_view", "gc_sample", "gc_orientation",
+)
+#: Source files whose bytes make up the code fingerprint stored in the manifest.
+_SOURCE_FILES = ("generate_data.py", "hypotheses.py", "render.py", "labels.py", "hand.py",
+                 "hand_collision.py", "antipodal.py")
+
+_log = logging.getLogger(__name__)
+
+
+class BadInput(ValueError):
+    """Arguments or inputs that cannot make a dataset (exit status 2)."""
+
+
+class ConfigMismatch(BadInput):
+    """The output directory holds a dataset made with other arguments."""
+
+
+class ChunkFailed(RuntimeError):
+    """A task raised; the message names the chunk and holds the worker's traceback."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """Everything that shapes the data (stored in the manifest and compared on resume).
+
+    Attributes:
+      object_set: a named set (``household``, ``bbbcm``) or a folder of meshes (absolute path).
+      views: camera views per object.
+      samples: points sampled per view's cloud.
+      objects: object instances.
+      seed: the one seed every random stream derives from (0 is a seed).
+      chunk_size: views per chunk file.
+      split: (train, val, test) fractions, summing to 1.
+      gc_per_view: most GC poses kept per view (half positive, half negative).
+      max_cloud_points: cap on the stored (and pushed-against) cloud per view.
+      noise_std: depth noise passed to ``render_view``, metres.
+      radius: camera sphere radius, metres.
+    """
+
+    object_set: str
+    views: int
+    samples: int
+    objects: int
+    seed: int = 0
+    chunk_size: int = 20
+    split: tuple[float, float, float] = (0.7, 0.15, 0.15)
+    gc_per_view: int = 100
+    max_cloud_points: int = 8192
+    noise_std: float = 0.0
+    radius: float = 0.5
+
+    def validate(self) -> None:
+        """Raises BadInput naming the first argument out of range."""
+        for name in ("views", "samples", "objects", "chunk_size"):
+            if getattr(self, name) < 1:
+                raise BadInput(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.gc_per_view < 0:
+            raise BadInput(f"--gc-per-view must be >= 0, got {self.gc_per_view}")
+        if self.max_cloud_points < self.samples:
+            raise BadInput(f"--max-cloud-points ({self.max_cloud_points}) must be >= --samples ({self.samples})")
+        if len(self.split) != 3 or min(self.split) < 0 or abs(sum(self.split) - 1.0) > 1e-6:
+            raise BadInput(f"--split needs three fractions >= 0 summing to 1 (train,val,test), got {self.split}")
+        if not self.noise_std >= 0 or not self.radius > 0:
+            raise BadInput(f"need --noise-std >= 0 and radius > 0, got {self.noise_std}, {self.radius}")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["split"] = [float(x) for x in self.split]
+        return d
+
+
+# ------------------------------------------------------------------------------------------
+# The functions this module calls (hypotheses, rendering, labels), loaded lazily.
+
+
+class Backend:
+    """The geometric functions a task needs, from ``stack.hypotheses``, ``stack.render`` and
+    ``stack.labels`` (or from the module named by ``$QD_GENERATE_DATA_BACKEND``)."""
+
+    def __init__(self, module_name: str | None = None):
+        if module_name:
+            m = importlib.import_module(module_name)
+            hyp = ren = lab = m
+        else:
+            from stack import hypotheses as hyp, labels as lab, render as ren
+        self.name = module_name or "stack"
+        self.orientation_set = hyp.orientation_set
+        self.push_to_contact = hyp.push_to_contact
+        self.view_poses = ren.view_poses
+        self.render_view = ren.render_view
+        self.random_scale = ren.random_scale
+        self.RenderError = ren.RenderError
+        self.label_grasps = lab.label_grasps
+
+    def defaults(self) -> dict:
+        """The keyword defaults of the push and the labels (step, friction, contact distance...),
+        stored in the manifest: they shape the labels as much as the arguments do."""
+        out = {}
+        for fn in (self.push_to_contact, self.label_grasps, self.render_view):
+            params = {}
+            for name, p in inspect.signature(fn).parameters.items():
+                if p.default is not inspect.Parameter.empty and isinstance(p.default, (int, float, str, bool)):
+                    params[name] = p.default
+            out[fn.__name__] = params
+        return out
+
+
+_BACKEND: Backend | None = None
+
+
+def load_backend() -> Backend:
+    """The process's backend (the real modules unless ``$QD_GENERATE_DATA_BACKEND`` is set)."""
+    global _BACKEND
+    if _BACKEND is None:
+        _BACKEND = Backend(os.environ.get(BACKEND_ENV) or None)
+    return _BACKEND
+
+
+def orientation_checksum(rotations: np.ndarray) -> str:
+    """sha256 of the orientation set as float64 bytes (shape included)."""
+    R = np.ascontiguousarray(rotations, dtype=np.float64)
+    return hashlib.sha256(repr(R.shape).encode() + R.tobytes()).hexdigest()
+
+
+def code_version() -> dict:
+    """Git commit of the repository (``unknown`` outside git) and a sha256 of the source files."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in _SOURCE_FILES:
+        p = here / name
+        if p.is_file():
+            h.update(name.encode() + b"\0" + p.read_bytes())
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                                text=True, timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    return {"git_commit": commit, "sources_sha256": h.hexdigest()}
+
+
+# ------------------------------------------------------------------------------------------
+# Deterministic files.
+
+
+def npz_bytes(arrays: list[tuple[str, np.ndarray]]) -> bytes:
+    """An ``.npz`` archive of ``arrays`` (in this order) whose bytes depend only on the arrays.
+
+    ``np.savez`` stamps each member with the current time; here every member is stored
+    uncompressed with the zip epoch (1980-01-01) as its time and fixed attributes.
+    """
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, arr in arrays:
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_STORED
+            info.create_system = 3
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Writes ``data`` to ``path`` through a temporary file in the same folder, fsynced, then
+    renamed; on any error the temporary file is removed and the error re-raised."""
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def file_sha256(path: Path) -> str | None:
+    """sha256 of a file, or None when it cannot be read."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+# ------------------------------------------------------------------------------------------
+# Objects and splits.
+
+
+def load_objects(object_set: str, count: int, seed: int):
+    """(objects, rejected [(path, reason)]) from ``make_object_set``; BadInput when unusable."""
+    from stack.objects import make_object_set
+
+    rejected: list[tuple[str, str]] = []
+
+    class _Catch(logging.Handler):
+        def emit(self, record):
+            # sets.py logs "object set %s: skipped %s: %s" % (directory, path, reason).
+            if isinstance(record.args, tuple) and len(record.args) == 3:
+                rejected.append((str(record.args[1]), str(record.args[2])))
+
+    sets_log = logging.getLogger("stack.objects.sets")
+    handler = _Catch(level=logging.WARNING)
+    sets_log.addHandler(handler)
+    try:
+        objects = make_object_set(object_set, count, seed)
+    except (ValueError, OSError) as e:  # unknown set, missing/empty folder, no usable mesh
+        raise BadInput(str(e)) from None
+    finally:
+        sets_log.removeHandler(handler)
+    for path, reason in rejected:
+        print(f"generate_data: warning: skipped mesh {path}: {reason}", file=sys.stderr)
+    if not objects:
+        raise BadInput(f"object set {object_set!r} gave no objects")
+    return objects, rejected
+
+
+def assign_splits(categories: list[str], fractions, seed: int) -> list[str]:
+    """Split name ("train", "val", "test") per object, by instance; see the module doc."""
+    names = ("train", "val", "test")
+    f = np.asarray(fractions, dtype=np.float64)
+    rng = np.random.default_rng([seed, 4])
+    cats = sorted(set(categories))
+    cat_order = [cats[i] for i in rng.permutation(len(cats))]
+    order = []
+    for c in cat_order:
+        members = [i for i, ci in enumerate(categories) if ci == c]
+        order.extend(members[j] for j in rng.permutation(len(members)))
+    counts = np.zeros(3)
+    split = [""] * len(categories)
+    for p, i in enumerate(order):
+        s = int(np.argmax((p + 1) * f - counts - np.where(f > 0, 0.0, np.inf)))
+        counts[s] += 1
+        split[i] = names[s]
+    return split
+
+
+# ------------------------------------------------------------------------------------------
+# One chunk: an object and a group of its views.
+
+
+def view_rngs(seed: int, object_index: int, view_index: int) -> list[np.random.Generator]:
+    """The four generators of one view: render noise, cloud cap, point sample, GC subset."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, 12, object_index, view_index]).spawn(4)]
+
+
+def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
+    """Renders and labels the views of one chunk.
+
+    Args:
+      spec: ``chunk_id``, ``object_index``, ``vertices``/``faces`` (the unscaled mesh),
+        ``views`` (view indices), ``config`` (``DataConfig.to_dict()``), ``hand`` (dict).
+
+    Returns:
+      (chunk_id, the chunk's npz bytes, stats for the manifest entry).
+    """
+    import trimesh
+
+    from stack.hand import HandGeometry
+
+    B = load_backend()
+    cfg = DataConfig(**{**spec["config"], "split": tuple(spec["config"]["split"])})
+    hand = HandGeometry.from_dict(spec["hand"])
+    i = int(spec["object_index"])
+    mesh = trimesh.Trimesh(spec["vertices"], spec["faces"], process=False)
+    try:
+        mesh = B.random_scale(mesh, np.random.default_rng([cfg.seed, 10, i]))
+        bad_mesh = None
+    except B.RenderError as e:  # empty, non-finite or degenerate: every view of it is skipped
+        bad_mesh = str(e)
+    X_OC_all = np.asarray(B.view_poses(cfg.views, radius=cfg.radius, rng=np.random.default_rng([cfg.seed, 11, i])))
+    rotations = np.asarray(B.orientation_set())
+    R = len(rotations)
+    K = cfg.samples
+
+    kept, skipped, nan_dropped = [], [], 0
+    for v in spec["views"]:
+        rng_noise, rng_cap, rng_sample, rng_gc = view_rngs(cfg.seed, i, v)
+        X_OC = X_OC_all[v]
+        if bad_mesh is not None:
+            skipped.append({"view": int(v), "kind": "bad_mesh", "reason": bad_mesh})
+            continue
+        try:
+            view = B.render_view(mesh, X_OC, noise_std=cfg.noise_std, rng=rng_noise)
+        except B.RenderError as e:
+            skipped.append({"view": int(v), "kind": "out_of_frame", "reason": str(e)})
+            continue
+        points = np.asarray(view.points_C, dtype=np.float64).reshape(-1, 3)
+        normals = np.asarray(view.normals_C, dtype=np.float64).reshape(-1, 3)
+        finite = np.isfinite(points).all(axis=1) & np.isfinite(normals).all(axis=1)
+        nan_dropped += int((~finite).sum())
+        points, normals = points[finite], normals[finite]
+        if len(points) > cfg.max_cloud_points:
+            keep = np.sort(rng_cap.choice(len(points), cfg.max_cloud_points, replace=False))
+            points, normals = points[keep], normals[keep]
+        if len(points) < K:
+            skipped.append({"view": int(v), "kind": "too_few_points",
+                            "reason": f"cloud has {len(points)} finite points, fewer than --samples {K}"})
+            continue
+        # float32 is what is stored; push and label from the stored values, so the stored
+        # data reproduces the poses.
+        points = points.astype(np.float32)
+        normals = normals.astype(np.float32)
+        sample = rng_sample.choice(len(points), K, replace=False).astype(np.int32)
+        centers = points[sample].astype(np.float64)
+        poses, valid = B.push_to_contact(points.astype(np.float64), centers, rotations, hand)
+        poses = np.asarray(poses)
+        valid = np.asarray(valid, dtype=bool).reshape(K, R)
+        labels = np.zeros((K, R), dtype=bool)
+        if valid.any():
+            X_CO = np.linalg.inv(X_OC)
+            labels[valid] = np.asarray(B.label_grasps(mesh, X_CO, poses[valid], hand), dtype=bool)
+        labels &= valid
+        pos = np.flatnonzero(labels.ravel())
+        neg = np.flatnonzero((valid & ~labels).ravel())
+        k = min(len(pos), len(neg), cfg.gc_per_view // 2)
+        gc_flat = np.sort(np.concatenate([rng_gc.choice(pos, k, replace=False),
+                                          rng_gc.choice(neg, k, replace=False)])) if k else np.zeros(0, np.int64)
+        kept.append(dict(
+            view=int(v), X_OC=X_OC, points=points, normals=normals, sample=sample, labels=labels,
+            valid=valid, gc_poses=poses.reshape(K * R, 4, 4)[gc_flat].astype(np.float32),
+            gc_labels=labels.ravel()[gc_flat], gc_sample=(gc_flat // R).astype(np.int32),
+            gc_orientation=(gc_flat % R).astype(np.int32)))
+
+    n = len(kept)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([len(d["points"]) for d in kept])
+
+    def cat(key, shape, dtype):
+        return np.concatenate([d[key] for d in kept]).astype(dtype) if kept else np.zeros(shape, dtype)
+
+    arrays = {
+        "object_index": np.asarray(i, dtype=np.int32),
+        "mesh_vertices_O": np.asarray(mesh.vertices, dtype=np.float64),
+        "mesh_faces": np.asarray(mesh.faces, dtype=np.int32),
+        "view_index": np.asarray([d["view"] for d in kept], dtype=np.int32),
+        "X_OC": np.asarray([d["X_OC"] for d in kept], dtype=np.float64).reshape(n, 4, 4),
+        "cloud_offsets": offsets,
+        "points_C": cat("points", (0, 3), np.float32),
+        "normals_C": cat("normals", (0, 3), np.float32),
+        "sample_indices": np.asarray([d["sample"] for d in kept], dtype=np.int32).reshape(n, K),
+        "rot_labels": np.asarray([d["labels"] for d in kept], dtype=bool).reshape(n, K, R),
+        "rot_valid": np.asarray([d["valid"] for d in kept], dtype=bool).reshape(n, K, R),
+        "gc_poses_CG": cat("gc_poses", (0, 4, 4), np.float32),
+        "gc_labels": cat("gc_labels", (0,), bool),
+        "gc_view": (np.concatenate([np.full(len(d["gc_labels"]), d["view"], np.int32) for d in kept])
+                    if kept else np.zeros(0, np.int32)),
+        "gc_sample": cat("gc_sample", (0,), np.int32),
+        "gc_orientation": cat("gc_orientation", (0,), np.int32),
+    }
+    assert tuple(arrays) == CHUNK_KEYS
+    stats = {
+        "scale": float(mesh.metadata.get("scale", float("nan"))),
+        "views": [d["view"] for d in kept],
+        "skipped_views": skipped,
+        "nan_points_dropped": nan_dropped,
+        "points": int(offsets[-1]),
+        "rot_labels": int(n * K * R),
+        "rot_valid": int(arrays["rot_valid"].sum()),
+        "rot_positives": int(arrays["rot_labels"].sum()),
+        "gc_poses": int(len(arrays["gc_labels"])),
+        "gc_positives": int(arrays["gc_labels"].sum()),
+    }
+    return spec["chunk_id"], npz_bytes(list(arrays.items())), stats
+
+
+def _init_worker() -> None:
+    # Ctrl-C goes to the whole process group; the parent alone decides what to do about it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+# ------------------------------------------------------------------------------------------
+# The run.
+
+_TOTAL_KEYS = ("points", "rot_labels", "rot_valid", "rot_positives", "gc_poses", "gc_positives",
+               "nan_points_dropped")
+
+
+def _totals(chunks: dict) -> dict:
+    def summed(entries):
+        t = {k: 0 for k in _TOTAL_KEYS}
+        t["views"] = t["views_skipped"] = 0
+        reasons: dict[str, int] = {}
+        for e in entries:
+            for k in _TOTAL_KEYS:
+                t[k] += e[k]
+            t["views"] += len(e["views"])
+            t["views_skipped"] += len(e["skipped_views"])
+            for s in e["skipped_views"]:
+                reasons[s["kind"]] = reasons.get(s["kind"], 0) + 1
+        t["views_skipped_by_reason"] = reasons
+        return t
+
+    out = summed(chunks.values())
+    out["by_split"] = {s: summed([e for e in chunks.values() if e["split"] == s]) for s in ("train", "val", "test")}
+    return out
+
+
+def _diff(old: dict, new: dict, prefix="") -> list[str]:
+    lines = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k, "<absent>"), new.get(k, "<absent>")
+        if isinstance(a, dict) and isinstance(b, dict):
+            lines += _diff(a, b, prefix + k + ".")
+        elif a != b:
+            lines.append(f"  {prefix}{k}: {a!r} in the existing dataset, {b!r} now")
+    return lines
+
+
+def _remove_temp_files(out_dir: Path) -> None:
+    for d in (out_dir, out_dir / CHUNK_DIR):
+        if d.is_dir():
+            for p in d.glob("*.tmp"):
+                p.unlink(missing_ok=True)
+
+
+def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = True,
+             task_fn=None, max_chunks: int | None = None) -> dict:
+    """Makes (or resumes) the dataset ``cfg`` in ``out_dir``; returns the final manifest.
+
+    Args:
+      cfg: what to make.
+      out_dir: the dataset folder (created if missing).
+      workers: processes; 1 runs in this process.
+      progress: show a tqdm bar on stderr.
+      task_fn: replaces :func:`make_chunk` (tests; only with ``workers=1``).
+      max_chunks: stop after making this many chunks (tests and benchmarks; the manifest then
+        says ``complete: false`` and a rerun resumes).
+
+    Raises:
+      BadInput / ConfigMismatch: see the module doc (exit status 2 from the CLI).
+      OSError: a write failed; the temporary file is gone and a rerun resumes.
+      ChunkFailed: a task raised.
+    """
+    from stack.hand import default_hand
+    from stack.objects import mesh_digest
+
+    cfg.validate()
+    if task_fn is not None and workers != 1:
+        raise ValueError("task_fn works in-process only (workers=1)")
+    task_fn = task_fn or make_chunk
+    out_dir = Path(out_dir)
+    manifest_path = out_dir / MANIFEST_NAME
+    if out_dir.exists() and not out_dir.is_dir():
+        raise BadInput(f"--out {out_dir} is a file, not a folder")
+    if not manifest_path.exists() and out_dir.exists() and any(out_dir.iterdir()):
+        raise BadInput(f"{out_dir} is not empty and holds no {MANIFEST_NAME}; choose an empty or new --out")
+    objects, rejected = load_objects(cfg.object_set, cfg.objects, cfg.seed)
+    splits = assign_splits([o.category for o in objects], cfg.split, cfg.seed)
+    hand = default_hand()
+    B = load_backend()
+    config = {**cfg.to_dict(), "hand": hand.to_dict(),
+              "orientation_set_sha256": orientation_checksum(B.orientation_set()),
+              "function_defaults": B.defaults()}
+    if B.name != "stack":
+        config["backend"] = B.name
+    object_entries = [
+        {"index": i, "name": o.name, "category": o.category, "split": splits[i], "source": o.source,
+         "mesh_sha256": mesh_digest(o.mesh)} for i, o in enumerate(objects)]
+    code = code_version()
+
+    done: dict[str, dict] = {}
+    runs: list[dict] = []
+    redone = 0
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())
+        except (OSError, ValueError) as e:
+            raise BadInput(f"{manifest_path} cannot be read ({e}); remove {out_dir} to start over") from None
+        if old.get("format") != FORMAT or old.get("format_version") != FORMAT_VERSION:
+            raise ConfigMismatch(f"{manifest_path} is not a {FORMAT} v{FORMAT_VERSION} manifest; "
+                                 "choose another --out")
+        lines = _diff(old.get("config", {}), config)
+        if not lines and old.get("objects") != object_entries:
+            lines.append("  objects: the object set gives other objects (names, categories, meshes or splits)")
+        if lines:
+            raise ConfigMismatch(
+                f"{out_dir} holds a dataset made with other arguments:\n" + "\n".join(lines) +
+                f"\nRun with the same arguments to resume it, or remove {out_dir} (or pick another "
+                "--out) to start over.")
+        if old.get("code", {}).get("sources_sha256") != code["sources_sha256"]:
+            print(f"generate_data: warning: the code changed since {out_dir} was started "
+                  f"(git {old.get('code', {}).get('git_commit')} -> {code['git_commit']}); "
+                  "chunks made before and after may differ", file=sys.stderr)
+        for cid, entry in old.get("chunks", {}).items():
+            if file_sha256(out_dir / entry["file"]) == entry["sha256"]:
+                done[cid] = entry
+            else:
+                redone += 1
+                print(f"generate_data: warning: chunk {entry['file']} is missing or does not match its "
+                      "sha256; it will be made again", file=sys.stderr)
+        runs = list(old.get("runs", []))
+    (out_dir / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
+    _remove_temp_files(out_dir)
+
+    specs = []
+    for i, o in enumerate(objects):
+        for first in range(0, cfg.views, cfg.chunk_size):
+            views = list(range(first, min(cfg.views, first + cfg.chunk_size)))
+            specs.append({"chunk_id": f"o{i:04d}_v{views[0]:03d}-{views[-1]:03d}", "object_index": i,
+                          "vertices": np.asarray(o.mesh.vertices), "faces": np.asarray(o.mesh.faces),
+                          "views": views, "config": cfg.to_dict(), "hand": hand.to_dict()})
+    expected = {s["chunk_id"] for s in specs}
+    done = {cid: e for cid, e in done.items() if cid in expected}
+    todo = [s for s in specs if s["chunk_id"] not in done]
+    if max_chunks is not None:
+        todo = todo[:max_chunks]
+
+    started = time.time()
+    this_run = {"started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
+                "chunks_kept": len(done), "chunks_redone": redone, "chunks_made": 0, "workers": workers,
+                "code": code, "ended": "running"}
+
+    def manifest(chunks: dict) -> dict:
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "config": config, "code": code,
+            "objects": object_entries,
+            "rejected_meshes": [{"path": p, "reason": r} for p, r in rejected],
+            "chunks": {cid: chunks[cid] for cid in sorted(chunks)},
+            "totals": _totals(chunks),
+            "chunks_expected": len(specs), "chunks_done": len(chunks),
+            "complete": len(chunks) == len(specs),
+            "runs": runs + [this_run],
+        }
+
+    def save_manifest():
+        write_atomic(manifest_path, (json.dumps(manifest(done), indent=1) + "\n").encode())
+
+    try:
+        save_manifest()
+    except OSError as e:
+        raise OSError(e.errno, f"cannot write {manifest_path}: {e.strerror or e}") from e
+    if done:
+        print(f"generate_data: resuming {out_dir}: {len(done)} of {len(specs)} chunks complete, "
+              f"{len(todo)} to make", file=sys.stderr)
+
+    object_of_chunk = {s["chunk_id"]: s["object_index"] for s in specs}
+
+    def record(cid: str, data: bytes, stats: dict) -> None:
+        spec_obj = object_of_chunk[cid]
+        path = out_dir / CHUNK_DIR / f"{cid}.npz"
+        try:
+            write_atomic(path, data)
+        except OSError as e:
+            raise OSError(e.errno, f"cannot write chunk {path.name} into {out_dir}: {e.strerror or e}; "
+                          "the half-written file was removed") from e
+        done[cid] = {"file": f"{CHUNK_DIR}/{cid}.npz", "object": spec_obj, "name": objects[spec_obj].name,
+                     "category": objects[spec_obj].category, "split": splits[spec_obj], **stats,
+                     "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+        this_run["chunks_made"] += 1
+        save_manifest()
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), unit="chunk", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    labels_made = 0
+    t0 = time.perf_counter()
+
+    def advance(stats):
+        nonlocal labels_made
+        labels_made += stats["rot_labels"]
+        bar.update(1)
+        bar.set_postfix(labels=labels_made, labels_per_s=f"{labels_made / max(time.perf_counter() - t0, 1e-9):.0f}")
+
+    old_term = signal.signal(signal.SIGTERM, signal.default_int_handler) \
+        if threading_is_main() else None
+    try:
+        if workers == 1:
+            for spec in todo:
+                try:
+                    cid, data, stats = task_fn(spec)
+                except Exception as e:
+                    raise ChunkFailed(f"chunk {spec['chunk_id']} failed:\n{traceback.format_exc()}") from e
+                record(cid, data, stats)
+                advance(stats)
+        elif todo:
+            _run_pool(todo, workers, record, advance)
+    except BaseException as e:
+        # Say in the manifest how this run ended, if the disk still takes it.
+        this_run["ended"] = "interrupted" if isinstance(e, KeyboardInterrupt) else f"failed: {type(e).__name__}"
+        try:
+            save_manifest()
+        except OSError:
+            pass
+        raise
+    finally:
+        bar.close()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+    this_run["ended"] = "complete" if len(done) == len(specs) else "stopped (--max-chunks)"
+    this_run["elapsed_s"] = round(time.time() - started, 3)
+    save_manifest()
+    m = manifest(done)
+    m["elapsed_s_this_run"] = this_run["elapsed_s"]
+    return m
+
+
+def threading_is_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _run_pool(todo, workers, record, advance) -> None:
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    saved = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
+    threads = str(max(1, cpus // workers))
+    for k in saved:
+        os.environ.setdefault(k, threads)
+    try:
+        ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                    initializer=_init_worker)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    try:
+        futures = {ex.submit(make_chunk, spec): spec["chunk_id"] for spec in todo}
+        for fut in cf.as_completed(futures):
+            try:
+                cid, data, stats = fut.result()
+            except Exception as e:
+                raise ChunkFailed(f"chunk {futures[fut]} failed: {e!r}") from e
+            record(cid, data, stats)
+            advance(stats)
+    except BaseException:
+        # Stop the workers now (a killed run resumes; nothing they were making is kept).
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        raise
+    ex.shutdown(wait=True)
+
+
+# ------------------------------------------------------------------------------------------
+# Command line.
+
+
+def _split_arg(text: str) -> tuple[float, float, float]:
+    try:
+        parts = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three comma-separated fractions, got {text!r}") from None
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected three comma-separated fractions, got {text!r}")
+    return parts
+
+
+def _default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m stack.generate_data", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--object-set", required=True, help="named set (household, bbbcm) or a folder of meshes")
+    p.add_argument("--views", type=int, required=True, help="views per object (paper: 20)")
+    p.add_argument("--samples", type=int, default=100, help="points sampled per view (paper: 100)")
+    p.add_argument("--out", required=True, help="dataset folder (created; an existing one is resumed)")
+    p.add_argument("--objects", type=int, default=None,
+                   help="object instances (default: 300 for a named set, the mesh count for a folder)")
+    p.add_argument("--workers", type=int, default=_default_workers(), help="processes (1: in this process)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunk-size", type=int, default=20, help="views per chunk file (default 20)")
+    p.add_argument("--split", type=_split_arg, default=(0.7, 0.15, 0.15), help="train,val,test fractions")
+    p.add_argument("--gc-per-view", type=int, default=100, help="most balanced GC poses per view (default 100)")
+    p.add_argument("--max-cloud-points", type=int, default=8192, help="cap on each view's stored cloud")
+    p.add_argument("--noise-std", type=float, default=0.0, help="depth noise, metres (default 0)")
+    p.add_argument("--max-chunks", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def config_from_args(args: argparse.Namespace) -> DataConfig:
+    """The DataConfig of parsed arguments (object-set folders made absolute)."""
+    from stack.objects import object_set_names
+
+    object_set = args.object_set
+    count = args.objects
+    if object_set not in object_set_names():
+        d = Path(object_set)
+        if not d.is_dir():
+            raise BadInput(f"unknown object set {object_set!r}: not one of the named sets "
+                           f"({', '.join(object_set_names())}) and not a directory of meshes")
+        object_set = str(d.resolve())
+        if count is None:
+            from stack.objects import MESH_SUFFIXES
+
+            count = sum(1 for q in d.rglob("*") if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
+            if count == 0:
+                raise BadInput(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in {d}")
+    elif count is None:
+        count = 300
+    return DataConfig(object_set=object_set, views=args.views, samples=args.samples, objects=count,
+                      seed=args.seed, chunk_size=args.chunk_size, split=tuple(args.split),
+                      gc_per_view=args.gc_per_view, max_cloud_points=args.max_cloud_points,
+                      noise_std=args.noise_std)
+
+
+def main(argv=None) -> int:
+    """CLI entry point; returns the exit status (see the module doc)."""
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.workers < 1:
+            raise BadInput(f"--workers must be >= 1, got {args.workers}")
+        cfg = config_from_args(args)
+        m = generate(cfg, args.out, workers=args.workers, progress=not args.no_progress,
+                     max_chunks=args.max_chunks)
+    except BadInput as e:
+        print(f"generate_data: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"generate_data: error: {e}\nFree space (or fix the folder) and rerun the same command "
+              "to resume.", file=sys.stderr)
+        return 1
+    except ChunkFailed as e:
+        print(f"generate_data: error: {e}\nThe chunks made so far are kept; rerun to resume.", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"generate_data: interrupted; the finished chunks are kept in {args.out}. "
+              "Rerun the same command to resume.", file=sys.stderr)
+        return 130
+    t = m["totals"]
+    print(f"generate_data: {args.out}: {m['chunks_done']}/{m['chunks_expected']} chunks "
+          f"({'complete' if m['complete'] else 'INCOMPLETE'}), {t['views']} views "
+          f"({t['views_skipped']} skipped), {t['rot_labels']} ROT labels ({t['rot_positives']} positive), "
+          f"{t['gc_poses']} GC poses ({t['gc_positives']} positive), {m['elapsed_s_this_run']:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
