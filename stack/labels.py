@@ -331,8 +331,8 @@ def push_along_approach(points_F, poses_FG: np.ndarray, hand: HandGeometry, *,
       retract: start this far behind the pose (m, >= 0).
       max_push: the farthest ahead of the pose a hand moves (m); one that touches nothing stops
         there.
-      clearance: the hand stops this much (m) before the touching point (never behind its
-        start).
+      clearance: a hand that touches stops this much (m) before the touching point (never
+        behind its start).
     Returns:
       ``(pushed_FG, ok)``: (N, 4, 4) poses and (N,) bool, False where the hand already
       collides at its start (those are returned at the start pose).
@@ -349,7 +349,9 @@ def push_along_approach(points_F, poses_FG: np.ndarray, hand: HandGeometry, *,
                      0.5 * hand.max_aperture, hand.finger_width, 0.5 * hand.hand_height,
                      0.5 * hand.finger_depth, hand.palm_depth, 0.5 * hand.outer_diameter,
                      -float(retract), float(max_push), shift, start_hit)
-    shift = np.where(start_hit, -retract, np.maximum(shift - clearance, -retract))
+    touched = shift < max_push
+    shift = np.where(touched, np.maximum(shift - clearance, -retract), shift)
+    shift[start_hit] = -retract
     pushed = poses.copy()
     pushed[:, :3, 3] += shift[:, None] * poses[:, :3, 2]
     return pushed, ~start_hit

@@ -19,7 +19,6 @@ from pydrake.multibody.tree import (
     PrismaticJoint,
     RevoluteJoint,
     SpatialInertia,
-    UnitInertia,
 )
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -107,7 +106,6 @@ def make_clutter(scenario: Scenario, objects, rng: np.random.Generator, *, recor
 
     # Drop positions: a grid over the box opening, in layers.
     sx, sy, depth = c.box_inner_size
-    n = len(bodies)
     per_layer = 4
     offsets = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]], float) * 0.25 * np.array([sx, sy])
     for i, body in enumerate(bodies):

@@ -43,12 +43,10 @@ from pydrake.geometry import (
     DepthRange,
     DepthRenderCamera,
     GeometrySet,
-    HalfSpace,
     MakeRenderEngineVtk,
     ProximityProperties,
     RenderCameraCore,
     RenderEngineVtkParams,
-    Rgba,
     AddRigidHydroelasticProperties,
     AddCompliantHydroelasticProperties,
 )
@@ -58,11 +56,9 @@ from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
     MultibodyPlant,
-    MultibodyPlantConfig,
 )
-from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, PassThrough
+from pydrake.multibody.tree import PdControllerGains, SpatialInertia
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, RgbdSensor
 from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.common.value import Value
