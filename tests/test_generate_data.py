@@ -54,11 +54,15 @@ def orientation_set():
 
 
 def view_poses(n_views, radius=0.5, rng=None):
-    from stack.render import look_at
-
+    # (stack.render.look_at would import open3d: seconds per subprocess on a busy machine.)
     d = rng.normal(size=(n_views, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return np.array([look_at(radius * x) for x in d]).reshape(n_views, 4, 4)
+    X = np.tile(np.eye(4), (n_views, 1, 1))
+    for X_OC, z in zip(X, -d):
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        x /= np.linalg.norm(x)
+        X_OC[:3, 0], X_OC[:3, 1], X_OC[:3, 2], X_OC[:3, 3] = x, np.cross(z, x), z, -radius * z
+    return X
 
 
 #: random_scale raises RenderError (as the real one does for a degenerate mesh).
@@ -140,11 +144,6 @@ def subprocess_env(**extra) -> dict:
     env[gd.BACKEND_ENV] = FAKE
     env.update({k: str(v) for k, v in extra.items()})
     return env
-
-
-def run_cli(cfg, out, workers=1, **env):
-    return subprocess.run([sys.executable, "-m", "stack.generate_data", *cli_args(cfg, out, workers)],
-                          cwd=REPO, env=subprocess_env(**env), capture_output=True, text=True, timeout=120)
 
 
 @pytest.fixture(scope="module")
@@ -279,7 +278,7 @@ def test_resume_after_task_failure(fake_backend, tmp_path, reference):
     assert runs == [(0, 5, "failed: ChunkFailed"), (5, 7, "complete")], runs
 
 
-def test_killed_subprocess_resumes_byte_identical(tmp_path, reference):
+def test_killed_subprocess_resumes_byte_identical(fake_backend, tmp_path, reference, capsys):
     cfg, ref_out, ref_manifest = reference
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "stack.generate_data", *cli_args(cfg, out)], cwd=REPO,
@@ -299,9 +298,8 @@ def test_killed_subprocess_resumes_byte_identical(tmp_path, reference):
     assert 3 <= m["chunks_done"] < 12 and not m["complete"], f"kill came too late: {m['chunks_done']} chunks"
     # What a kill may leave: a half-written temporary file, a chunk file the manifest never saw.
     (out / "chunks" / "o0003_v002-002.npz.999.tmp").write_bytes(b"half")
-    r = run_cli(cfg, out)
-    assert r.returncode == 0, r.stderr
-    assert "resuming" in r.stderr
+    assert gd.main(cli_args(cfg, out)) == 0  # the rerun, in this process
+    assert "resuming" in capsys.readouterr().err
     m = json.loads((out / "manifest.json").read_text())
     assert m["complete"] and m["chunks"] == ref_manifest["chunks"]
     assert m["runs"][0]["ended"] == "running", "a SIGKILLed run cannot say how it ended"
@@ -310,7 +308,7 @@ def test_killed_subprocess_resumes_byte_identical(tmp_path, reference):
     assert not list(out.rglob("*.tmp"))
 
 
-def test_sigterm_with_process_pool_then_resume(tmp_path, reference):
+def test_sigterm_with_process_pool_then_resume(fake_backend, tmp_path, reference):
     cfg, ref_out, _ = reference
     proc = subprocess.Popen([sys.executable, "-m", "stack.generate_data", *cli_args(cfg, tmp_path, workers=2)],
                             cwd=REPO, env=subprocess_env(FAKE_VIEW_DELAY_S=0.3), stdout=subprocess.PIPE,
@@ -332,8 +330,7 @@ def test_sigterm_with_process_pool_then_resume(tmp_path, reference):
     ref = chunk_hashes(ref_out)
     made = chunk_hashes(tmp_path)
     assert made and all(ref[name] == h for name, h in made.items()), "workers=2 changed the bytes"
-    r = run_cli(cfg, tmp_path)
-    assert r.returncode == 0, r.stderr
+    assert gd.main(cli_args(cfg, tmp_path)) == 0
     assert chunk_hashes(tmp_path) == chunk_hashes(ref_out)
 
 
@@ -477,11 +474,11 @@ def test_npz_bytes_are_deterministic_and_loadable(tmp_path):
 # The real geometry (render, push to contact, labels) on a tiny set.
 
 def _real_backend_available() -> bool:
-    try:
-        import stack.hypotheses, stack.labels, stack.render  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    # find_spec, not import: subprocesses import this module as their backend, and the real
+    # modules (open3d, numba) take seconds to import.
+    import importlib.util
+
+    return all(importlib.util.find_spec(f"stack.{m}") is not None for m in ("hypotheses", "labels", "render"))
 
 
 @pytest.mark.skipif(not _real_backend_available(), reason="stack.hypotheses/render/labels not present")
