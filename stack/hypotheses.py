@@ -116,7 +116,7 @@ STATUS_NAMES = {VALID: "valid", EMPTY_CLOSING_REGION: "empty closing region",
 
 def _n_rings(n: int) -> int:
     """K such that n = 1 + 4 K (K + 1); ValueError if there is none."""
-    k = int(round((-1.0 + np.sqrt(1.0 + (n - 1))) / 2.0)) if n >= 1 else -1
+    k = round((-1.0 + np.sqrt(n)) / 2.0) if n >= 1 else -1
     if k < 0 or 1 + 4 * k * (k + 1) != n:
         valid = [1 + 4 * j * (j + 1) for j in range(1, 7)]
         raise ValueError(f"approach_directions: n = {n} is not 1 + 4 K (K + 1); "
@@ -300,20 +300,16 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, h
                     if lo <= hi:
                         klo = int(np.ceil(lo * inv_step))
                         khi = int(np.floor(hi * inv_step))
-                        if klo < -k_back:
-                            klo = -k_back
-                        if khi > k_fwd:
-                            khi = k_fwd
+                        klo = max(klo, -k_back)
+                        khi = min(khi, k_fwd)
                         if klo <= khi:
                             coll[klo + k_back] += 1
                             coll[khi + k_back + 1] -= 1
                     if y <= a:  # between the pads: in the closing region for |z - s| <= fd
                         klo = int(np.ceil((z - fd) * inv_step))
                         khi = int(np.floor((z + fd) * inv_step))
-                        if klo < -k_back:
-                            klo = -k_back
-                        if khi > k_fwd:
-                            khi = k_fwd
+                        klo = max(klo, -k_back)
+                        khi = min(khi, k_fwd)
                         if klo <= khi:
                             occ[klo + k_back] += 1
                             occ[khi + k_back + 1] -= 1

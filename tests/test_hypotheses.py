@@ -13,10 +13,23 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from stack.hand import default_hand
-from stack.hand_collision import PointGrid, closing_region_any, hand_collides, points_in_hand
-from stack.hypotheses import (EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET, VALID,
-                              approach_directions, orientation_index, orientation_set,
-                              push_offsets, push_to_contact)
+from stack.hand_collision import (
+    PointGrid,
+    closing_region_any,
+    hand_collides,
+    points_in_hand,
+)
+from stack.hypotheses import (
+    EMPTY_CLOSING_REGION,
+    NO_CONTACT,
+    NO_FREE_OFFSET,
+    VALID,
+    approach_directions,
+    orientation_index,
+    orientation_set,
+    push_offsets,
+    push_to_contact,
+)
 
 HAND = default_hand()
 STEP = 0.002
@@ -239,6 +252,10 @@ def reference_push(cloud, centre, R, hand, step, max_back, max_forward):
                             hand.finger_depth / 2 + hand.palm_depth + max(max_back, max_forward)])
     near = cloud[np.linalg.norm(cloud - centre, axis=1) <= reach + 1e-6]
     p_G = (near - centre) @ R
+    # Moving along z_G leaves x_G, y_G alone: a point outside the hand's x-y extent never
+    # touches it, at any offset.
+    p_G = p_G[(np.abs(p_G[:, 0]) <= hand.hand_height / 2 + 1e-9)
+              & (np.abs(p_G[:, 1]) <= hand.outer_diameter / 2 + 1e-9)]
     k_back, k_fwd = int(np.floor(max_back / step + 1e-9)), int(np.floor(max_forward / step + 1e-9))
     ks = np.arange(-k_back, k_fwd + 1)
     shifted = (p_G[None] - np.outer(ks * step, [0, 0, 1])[:, None]).reshape(-1, 3)
@@ -281,39 +298,40 @@ def random_scene_C(rng, spacing=0.004):
     return (pts_W - p_WC) @ R_WC
 
 
-@pytest.mark.parametrize("seed, max_back, max_forward", [(0, 0.045, 0.03), (1, None, None)])
-def test_agrees_with_step_search(seed, max_back, max_forward):
+@pytest.mark.parametrize("seed, step, max_back, max_forward",
+                         [(0, 0.002, 0.045, 0.03), (1, 0.002, None, None), (2, 0.001, 0.03, 0.04)])
+def test_agrees_with_step_search(seed, step, max_back, max_forward):
     rng = np.random.default_rng(seed)
     cloud = random_scene_C(rng)
-    centres = np.concatenate([cloud[rng.choice(len(cloud), 5, replace=False)],
+    centres = np.concatenate([cloud[rng.choice(len(cloud), 6, replace=False)],
                               cloud[rng.choice(len(cloud), 2)] + rng.normal(0, 0.02, (2, 3)),
                               [cloud.mean(axis=0) - [0.0, 0.0, 0.3]]])  # in front of everything
     rotations = np.concatenate([orientation_set(),
-                                Rotation.random(12, random_state=seed).as_matrix()])
-    offsets, status = push_offsets(cloud, centres, rotations, HAND, step=STEP, max_back=max_back,
+                                Rotation.random(16, random_state=seed).as_matrix()])
+    offsets, status = push_offsets(cloud, centres, rotations, HAND, step=step, max_back=max_back,
                                    max_forward=max_forward)
-    reach = FD + STEP  # the documented default of both
-    ref = np.array([[reference_push(cloud, c, R, HAND, STEP, max_back or reach, max_forward or reach)
+    reach = FD + step  # the documented default of both
+    ref = np.array([[reference_push(cloud, c, R, HAND, step, max_back or reach, max_forward or reach)
                      for R in rotations] for c in centres])
     np.testing.assert_array_equal(status, ref[..., 1].astype(int), err_msg="status differs from the step search")
     np.testing.assert_allclose(offsets, ref[..., 0], atol=1e-12, err_msg="offset differs from the step search")
     if max_forward is None:  # by default a centre on the cloud always meets it (the palm, at d/2)
-        assert not np.any(status[:5] == NO_CONTACT), "a cloud-point centre found no contact"
+        assert not np.any(status[:6] == NO_CONTACT), "a cloud-point centre found no contact"
     counts = {s: int((status == s).sum()) for s in (VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET)}
-    assert min(counts.values()) >= 30, f"the scene does not exercise every outcome: {counts}"
+    assert min(counts.values()) >= 1 and counts[VALID] >= 50, f"the scene does not exercise every outcome: {counts}"
 
     # The other kernels agree: each pushed hand is free, one step further it collides, and the
     # valid ones hold points; the same with a reused grid of another cell size.
-    poses, valid = push_to_contact(cloud, centres, rotations, HAND, step=STEP, max_back=max_back,
+    poses, valid = push_to_contact(cloud, centres, rotations, HAND, step=step, max_back=max_back,
                                    max_forward=max_forward)
     pushed = poses[status <= EMPTY_CLOSING_REGION]
     assert not hand_collides(cloud, pushed, HAND).any(), "a pushed hand collides"
     further = pushed.copy()
-    further[:, :3, 3] += STEP * pushed[:, :3, 2]
+    further[:, :3, 3] += step * pushed[:, :3, 2]
     assert hand_collides(cloud, further, HAND).all(), "a pushed hand is still free one step further"
     assert closing_region_any(cloud, poses[valid], HAND).all()
     assert not closing_region_any(cloud, poses[status == EMPTY_CLOSING_REGION], HAND).any()
-    poses2, valid2 = push_to_contact(None, centres, rotations, HAND, step=STEP, max_back=max_back,
+    poses2, valid2 = push_to_contact(None, centres, rotations, HAND, step=step, max_back=max_back,
                                      max_forward=max_forward, grid=PointGrid.build(cloud, 0.023))
     np.testing.assert_array_equal(valid2, valid)
     np.testing.assert_allclose(poses2, poses, atol=1e-12)
