@@ -26,7 +26,9 @@ Choices:
     most 75 mm (graspable by the 85 mm aperture); see its docstring for why.
 
 Rendering casts one ray per pixel with ``open3d.t.geometry.RaycastingScene`` (about 12 ms for
-640 x 480 on this CPU); the normal of each return is that of the triangle hit.
+all 640 x 480 on this CPU), but only for the pixels inside the image of the mesh's bounding
+box (an object at 0.5 m covers a few percent of the image); the normal of each return is that
+of the triangle hit.
 """
 from __future__ import annotations
 
@@ -220,6 +222,29 @@ def _ray_xy_f32(K: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     return rays[:, 0].astype(np.float32), rays[:, 1].astype(np.float32)
 
 
+def _candidate_pixels(bounds_O: np.ndarray, X_OC: np.ndarray, K: Intrinsics) -> np.ndarray:
+    """Flat (row-major) indices of the pixels whose rays can meet the box ``bounds_O``.
+
+    The box's 8 corners are projected; if all are in front of the camera, the mesh's image lies
+    inside their pixel bounding rectangle (grown by a pixel); otherwise every pixel is returned.
+    """
+    corners_O = np.array([[bounds_O[i, 0], bounds_O[j, 1], bounds_O[k, 2]]
+                          for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    corners_C = (corners_O - X_OC[:3, 3]) @ X_OC[:3, :3]
+    if np.any(corners_C[:, 2] <= 1e-6):
+        return np.arange(K.width * K.height)
+    u = K.fx * corners_C[:, 0] / corners_C[:, 2] + K.cx
+    v = K.fy * corners_C[:, 1] / corners_C[:, 2] + K.cy
+    u0 = max(int(np.floor(u.min())) - 1, 0)
+    u1 = min(int(np.ceil(u.max())) + 1, K.width - 1)
+    v0 = max(int(np.floor(v.min())) - 1, 0)
+    v1 = min(int(np.ceil(v.max())) + 1, K.height - 1)
+    if u0 > u1 or v0 > v1:
+        return np.zeros(0, np.int64)
+    rows = np.arange(v0, v1 + 1)[:, None] * K.width
+    return (rows + np.arange(u0, u1 + 1)[None, :]).ravel()
+
+
 def render_view(mesh: trimesh.Trimesh, X_OC: np.ndarray, intrinsics: Intrinsics | None = None, *,
                 noise_std: float = 0.0, rng=None,
                 min_points: int = DEFAULT_MIN_POINTS) -> View:
@@ -254,30 +279,38 @@ def render_view(mesh: trimesh.Trimesh, X_OC: np.ndarray, intrinsics: Intrinsics 
 
     rays_C = pixel_rays_C(K)
     x_ray, y_ray = _ray_xy_f32(K)
-    o3d_rays = np.empty((len(rays_C), 6), np.float32)
+    # Only the pixels inside the image of the mesh's box can hit it: cast those rays alone
+    # (typically a few percent of the image). A box reaching behind the camera casts them all.
+    candidates = _candidate_pixels(np.asarray(mesh.bounds, dtype=float), X_OC, K)
+    o3d_rays = np.empty((len(candidates), 6), np.float32)
     o3d_rays[:, :3] = X_OC[:3, 3]
+    xc, yc = x_ray[candidates], y_ray[candidates]
     for i in range(3):  # directions in O (R @ ray_C), still with a unit z_C component
-        o3d_rays[:, 3 + i] = x_ray * np.float32(R[i, 0]) + y_ray * np.float32(R[i, 1]) \
+        o3d_rays[:, 3 + i] = xc * np.float32(R[i, 0]) + yc * np.float32(R[i, 1]) \
             + np.float32(R[i, 2])
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-                        o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
-    hits = scene.cast_rays(o3d.core.Tensor(o3d_rays))
-    t_hit = hits["t_hit"].numpy()            # ray parameter = depth along z_C (unit-z rays)
-    hit = np.isfinite(t_hit) & (t_hit > 0)
+    if len(candidates):
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+                            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+        hits = scene.cast_rays(o3d.core.Tensor(o3d_rays))
+        t_hit = hits["t_hit"].numpy()        # ray parameter = depth along z_C (unit-z rays)
+        hit = np.isfinite(t_hit) & (t_hit > 0)
+    else:
+        hit = np.zeros(0, bool)
     n_hit = int(hit.sum())
     if n_hit < min_points:
         raise RenderError(
             f"the view holds {n_hit} returns (fewer than {min_points}): the object is out of the "
             f"frame. Camera at {np.round(X_OC[:3, 3], 4).tolist()} m in O, looking along "
             f"{np.round(R[:, 2], 3).tolist()}")
-    index = np.flatnonzero(hit)
-    depth_hit = t_hit[index].astype(np.float64)
+    hit_local = np.flatnonzero(hit)
+    index = candidates[hit_local]                # flat pixel indices, row-major order
+    depth_hit = t_hit[hit_local].astype(np.float64)
     if noise_std > 0:
         depth_hit = depth_hit + _as_rng(rng).normal(0.0, noise_std, n_hit)
         depth_hit = np.maximum(depth_hit, 1e-6)
     points_C = rays_C[index] * depth_hit[:, None]
-    normals_C = hits["primitive_normals"].numpy()[index].astype(np.float64) @ R  # R^T n_O, as rows
+    normals_C = hits["primitive_normals"].numpy()[hit_local].astype(np.float64) @ R  # R^T n_O
     normals_C /= np.maximum(np.linalg.norm(normals_C, axis=1, keepdims=True), 1e-12)
     # A watertight, outward mesh seen from outside shows front faces; flip any back face
     # (inconsistent winding, or a camera inside the mesh) so that normals face the camera.

@@ -177,3 +177,23 @@ def test_random_scale_keeps_objects_graspable():
     b = random_scale(objects[0].mesh, 5)
     np.testing.assert_array_equal(a.vertices, b.vertices)
     assert objects[0].mesh.metadata.get("scale") is None, "the input mesh was modified"
+
+
+def test_casting_only_the_object_box_pixels_loses_nothing():
+    # Reference: every pixel's ray cast, the same way, through open3d directly.
+    import open3d as o3d
+    from stack.render import pixel_rays_C
+    from stack.objects import make_object
+    mesh = make_object("mug", np.random.default_rng(2)).mesh
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+                        o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    rays_C = pixel_rays_C(K)
+    for X_OC in view_poses(6, rng=9):
+        rays = np.concatenate([np.broadcast_to(X_OC[:3, 3], rays_C.shape),
+                               rays_C @ X_OC[:3, :3].T], axis=1).astype(np.float32)
+        t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(K.height, K.width)
+        view = render_view(mesh, X_OC)
+        np.testing.assert_array_equal(np.isfinite(view.depth), np.isfinite(t), err_msg="returns differ")
+        # (rays rounded to float32 along another path: a grazing ray may differ by a micron)
+        np.testing.assert_allclose(view.depth[np.isfinite(t)], t[np.isfinite(t)], atol=1e-5)
