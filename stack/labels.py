@@ -22,7 +22,10 @@ The surface is sampled once per mesh (:func:`stack.antipodal.sample_surface`, se
 samples, with their :class:`stack.hand_collision.PointGrid`, are cached per mesh object (keyed
 by identity and checked against the mesh's data hash, so editing a mesh in place re-samples it).
 Grasps are moved into the mesh frame O, not the samples into C, so nothing is re-bucketed per
-call. The work is the numba kernel of :func:`stack.antipodal.antipodal_check`.
+call. The work is the numba kernel of :func:`stack.antipodal.antipodal_check`: about 120 k
+labels per CPU-second on this machine's cores for realistic batches (hands pushed to contact on
+household objects, 17 % positive, 37 % colliding; ``benchmarks/bench_labels.py``), so about
+twice that on two free cores.
 
 :func:`label_grasps_reference` is a deliberately plain re-implementation (numpy, one grasp at a
 time, all samples) to check the fast path against. :func:`push_along_approach` and
