@@ -80,7 +80,7 @@ def main():
            "--views", str(args.views), "--samples", str(args.samples), "--objects", str(args.objects),
            "--workers", str(args.workers), "--seed", str(args.seed), "--out", str(out), "--no-progress"]
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         sys.exit(f"generate_data failed ({r.returncode}):\n{r.stderr}")

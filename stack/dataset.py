@@ -18,12 +18,19 @@ says which set it was (:meth:`Dataset.check_orientation_set` compares it with th
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
-from stack.generate_data import CHUNK_KEYS, FORMAT, FORMAT_VERSION, MANIFEST_NAME, file_sha256, orientation_checksum
+from stack.generate_data import (
+    CHUNK_KEYS,
+    FORMAT,
+    FORMAT_VERSION,
+    MANIFEST_NAME,
+    file_sha256,
+    orientation_checksum,
+)
 
 SPLITS = ("train", "val", "test")
 

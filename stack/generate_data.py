@@ -79,6 +79,10 @@ positives and GC poses / positives, bytes, sha256), ``totals`` (sums, per split 
 (start time, chunks kept from before, chunks redone because their file was missing or corrupt,
 chunks made, workers, code version, how it ended: complete / interrupted / failed).
 
+Chunk size: one chunk per object (``--chunk-size`` = views, the default 20) keeps the manifest
+small; the manifest is rewritten after every chunk, so thousands of tiny chunks cost more in
+manifest writes than in data. A kill loses at most the chunks in flight (one per worker).
+
 Resume: run the same command again. Chunks whose file matches the manifest's sha256 are kept;
 a missing, corrupt or half-written chunk is made again; leftover ``*.tmp`` files are removed.
 Every file is written to a temporary name, fsynced and renamed, so a killed run loses at most
@@ -211,7 +215,9 @@ class Backend:
             m = importlib.import_module(module_name)
             hyp = ren = lab = m
         else:
-            from stack import hypotheses as hyp, labels as lab, render as ren
+            from stack import hypotheses as hyp
+            from stack import labels as lab
+            from stack import render as ren
         self.name = module_name or "stack"
         self.orientation_set = hyp.orientation_set
         self.push_to_contact = hyp.push_to_contact
@@ -261,7 +267,7 @@ def code_version() -> dict:
             h.update(name.encode() + b"\0" + p.read_bytes())
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                                text=True, timeout=10).stdout.strip() or "unknown"
+                                text=True, timeout=10, check=False).stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         commit = "unknown"
     return {"git_commit": commit, "sources_sha256": h.hexdigest()}
@@ -494,7 +500,7 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
         "rot_labels": int(n * K * R),
         "rot_valid": int(arrays["rot_valid"].sum()),
         "rot_positives": int(arrays["rot_labels"].sum()),
-        "gc_poses": int(len(arrays["gc_labels"])),
+        "gc_poses": len(arrays["gc_labels"]),
         "gc_positives": int(arrays["gc_labels"].sum()),
     }
     return spec["chunk_id"], npz_bytes(list(arrays.items())), stats
@@ -797,7 +803,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--samples", type=int, default=100, help="points sampled per view (paper: 100)")
     p.add_argument("--out", required=True, help="dataset folder (created; an existing one is resumed)")
     p.add_argument("--objects", type=int, default=None,
-                   help="object instances (default: 300 for a named set, the mesh count for a folder)")
+                   help="object instances (default: 300 for a named set, one per usable mesh of a folder)")
     p.add_argument("--workers", type=int, default=_default_workers(), help="processes (1: in this process)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-size", type=int, default=20, help="views per chunk file (default 20)")
@@ -822,12 +828,13 @@ def config_from_args(args: argparse.Namespace) -> DataConfig:
             raise BadInput(f"unknown object set {object_set!r}: not one of the named sets "
                            f"({', '.join(object_set_names())}) and not a directory of meshes")
         object_set = str(d.resolve())
-        if count is None:
-            from stack.objects import MESH_SUFFIXES
+        if count is None:  # one instance per usable mesh (loads the folder once more to count them)
+            from stack.objects import load_mesh_dir
 
-            count = sum(1 for q in d.rglob("*") if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
-            if count == 0:
-                raise BadInput(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in {d}")
+            try:
+                count = len(load_mesh_dir(d)[0])
+            except (ValueError, OSError) as e:
+                raise BadInput(str(e)) from None
     elif count is None:
         count = 300
     return DataConfig(object_set=object_set, views=args.views, samples=args.samples, objects=count,

@@ -178,7 +178,7 @@ def test_small_run_files_manifest_and_counts(fake_backend, tmp_path):
         path = tmp_path / e["file"]
         assert gd.file_sha256(path) == e["sha256"] and path.stat().st_size == e["bytes"]
         with np.load(path) as z:
-            assert tuple(k[:-4] if k.endswith(".npy") else k for k in z.files) == gd.CHUNK_KEYS
+            assert tuple(k.removesuffix(".npy") for k in z.files) == gd.CHUNK_KEYS
             c = {k: z[k] for k in z.files}
         n = len(c["view_index"])
         assert list(c["view_index"]) == e["views"]
@@ -387,6 +387,8 @@ def test_rejected_mesh_is_skipped_and_listed(fake_backend, tmp_path):
     trimesh.creation.box([0.04, 0.05, 0.06]).export(meshes / "box_1.obj")
     trimesh.creation.icosphere(subdivisions=2, radius=0.03).export(meshes / "ball_1.obj")
     (meshes / "broken_1.obj").write_text("v 0 0 0\nv 1 0 0\nf 1 2 3\n")
+    args = gd.parse_args(["--object-set", str(meshes), "--views", "1", "--out", str(tmp_path / "x")])
+    assert gd.config_from_args(args).objects == 2, "default --objects for a folder: its usable meshes"
     out = tmp_path / "out"
     m = gd.generate(small_cfg(object_set=str(meshes), objects=2, views=1), out, progress=False)
     assert m["complete"]
