@@ -15,22 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
+
+from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
 
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
-
-
-def median_time(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main():

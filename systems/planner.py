@@ -244,7 +244,7 @@ class TaskPlanner(LeafSystem):
                 m.attempt["motion_error"] = str(e)
                 self._finish_attempt(m, t, False, "motion_error", poses)
                 try:
-                    self._next_or_done(m, t, None, poses)
+                    self._next_or_done(m, t, poses)
                 except motion.MotionError as e2:
                     self._end_round(m, t, f"motion_error: {e2}")
             else:
@@ -302,7 +302,7 @@ class TaskPlanner(LeafSystem):
                     reason = "collision_on_approach" if moved > 0.02 else "missed"
                     self._finish_attempt(m, t, False, reason, poses)
                     m.gripper_width = self._hand.max_aperture
-                    self._next_or_done(m, t, q, poses)
+                    self._next_or_done(m, t, poses)
                 else:
                     self._start(m, Mode.CARRY, t, self._move(m.q_hold, self.q_drop, "carry"))
         elif mode == Mode.CARRY:
@@ -322,7 +322,7 @@ class TaskPlanner(LeafSystem):
                     self._finish_attempt(m, t, True, "", poses)
                 else:
                     self._finish_attempt(m, t, False, "slipped", poses)
-                self._next_or_done(m, t, q, poses)
+                self._next_or_done(m, t, poses)
 
     def _target_position(self, m, poses):
         name = m.attempt.get("object")
@@ -337,7 +337,7 @@ class TaskPlanner(LeafSystem):
         p = self._target_position(m, poses)
         return None if p is None else float(np.linalg.norm(p - m.target_start))
 
-    def _next_or_done(self, m: PlannerMemory, t: float, q, poses):
+    def _next_or_done(self, m: PlannerMemory, t: float, poses):
         n_attempts = len(m.attempts)
         if not self._on_table(poses):
             return self._end_round(m, t, "cleared")

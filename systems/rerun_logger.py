@@ -98,7 +98,6 @@ class RerunLogger(LeafSystem):
         self._attempts = 0
         self._n_objects = len(self._objects)
         self._poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
-        self._depth = None
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareForcedPublishEvent(self._publish)
         # Static geometry, once.
