@@ -97,20 +97,28 @@ class OracleDetector(GraspDetector):
         return grasps_W.transformed(X_CW, "C").sorted_by_score()
 
 
-DETECTORS = ("oracle", "gpd")
+DETECTORS = ("oracle", "qd", "qd-rot", "qd-gc", "gpd")
 
 
 def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
-    """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``):
-    ``oracle`` (ground truth) or ``gpd`` (the GPD-style geometric baseline, unscored)."""
+    """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``).
+
+    ``oracle``: ground-truth grasps from the true meshes and poses; ``qd``, ``qd-rot``,
+    ``qd-gc``: :class:`stack.qd.QDDetector` and its ablations; ``gpd``: the GPD-style
+    geometric candidates scored by GC. The learned ones load the weights in
+    ``config.weights`` (empty: the shipped ``models/qd``).
+    """
     if config.name == "oracle":
         return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
                               approach_cone_deg=config.approach_cone_deg,
                               friction_coefficient=config.friction_coefficient, seed=seed)
-    if config.name == "gpd":
-        # GPD-style geometric candidates; until the GC network lands every score is 0.5, so
-        # the grasp selection ranks them by its heuristics alone.
-        from stack.gpd import GPDDetector
+    if config.name in ("qd", "qd-rot", "qd-gc", "gpd"):
+        from stack.networks import WeightsError
+        from stack.qd import make_qd_detector
 
-        return GPDDetector(hand, seed=seed)
+        try:
+            return make_qd_detector(config.name, hand=hand, weights_dir=getattr(config, "weights", "") or None,
+                                    seed=seed)
+        except WeightsError as e:
+            raise DetectorError(str(e)) from None
     raise DetectorError(f"unknown detector {config.name!r}; available: {', '.join(DETECTORS)}")

@@ -199,8 +199,9 @@ def orientation_index(approach: int, rotation: int, n_rotations: int = N_ROTATIO
 
 @njit(cache=True, parallel=True)
 def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, hh, fd, pd, od2,
-                 step, k_back, k_fwd, out_k, out_status):
-    """Per hand (center i, rotation r; n = i * R + r): lattice offset k* and status."""
+                 step, k_back, k_fwd, out_k, out_status, paired):
+    """Per hand (center i, rotation r; n = i * R + r, or i = r = n when ``paired``):
+    lattice offset k* and status."""
     n_c = centers.shape[0]
     n_r = rotations.shape[0]
     n_lat = k_back + k_fwd + 1
@@ -214,9 +215,14 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, h
     z_hi = k_fwd * step + fd
     bz = 0.5 * (z_lo + z_hi)
     bhz = 0.5 * (z_hi - z_lo)
-    for n in prange(n_c * n_r):
-        i = n // n_r
-        r = n - i * n_r
+    # Paired: i = r = n; else i = n // R, r = n % R (integer arithmetic keeps numba's
+    # parallel loop free of branches on the index types).
+    n_total = n_c if paired else n_c * n_r
+    div = 1 if paired else n_r
+    mod = n_total + 1 if paired else n_r
+    for n in prange(n_total):
+        i = n // div
+        r = n % mod
         R = rotations[r]
         t = centers[i]
         coll = np.zeros(n_lat + 1, np.int32)   # difference arrays over the lattice
@@ -348,11 +354,12 @@ def _lattice_count(distance: float, step: float) -> int:
 
 def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
                  step: float = 0.002, max_back: float | None = None,
-                 max_forward: float | None = None, grid: PointGrid | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 max_forward: float | None = None, grid: PointGrid | None = None,
+                 paired: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The push of :func:`push_to_contact`, as offsets along the approach and a reason.
 
-    Arguments as for :func:`push_to_contact`.
+    Arguments as for :func:`push_to_contact`; with ``paired=True`` centre i goes with rotation
+    i only (K == R) and the results are (K,) instead of (K, R).
 
     Returns:
       ``(offsets, status)``: (K, R) float offsets s (metres, multiples of ``step``) of G's
@@ -382,19 +389,23 @@ def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: H
     elif points_C is not None and len(grid) != len(points_C):
         raise ValueError(f"push_offsets: grid holds {len(grid)} points, the cloud {len(points_C)}")
     n_c, n_r = len(centers), len(rots)
+    if paired and n_c != n_r:
+        raise ValueError(f"push_offsets: paired needs as many centres as rotations, got {n_c} and {n_r}")
+    shape = (n_c,) if paired else (n_c, n_r)
+    n_total = n_c if paired else n_c * n_r
     k_back, k_fwd = _lattice_count(max_back, step), _lattice_count(max_forward, step)
-    out_k = np.zeros(n_c * n_r, np.int64)
-    out_status = np.zeros(n_c * n_r, np.int8)
-    if n_c * n_r == 0:
-        return np.zeros((n_c, n_r)), out_status.reshape(n_c, n_r)
+    out_k = np.zeros(n_total, np.int64)
+    out_status = np.zeros(n_total, np.int8)
+    if n_total == 0:
+        return np.zeros(shape), out_status.reshape(shape)
     if len(grid) == 0:
         out_status[:] = NO_CONTACT
     else:
         _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
                      centers, rots, 0.5 * hand.max_aperture, hand.finger_width,
                      0.5 * hand.hand_height, 0.5 * hand.finger_depth, hand.palm_depth,
-                     0.5 * hand.outer_diameter, step, k_back, k_fwd, out_k, out_status)
-    return (out_k * step).reshape(n_c, n_r), out_status.reshape(n_c, n_r)
+                     0.5 * hand.outer_diameter, step, k_back, k_fwd, out_k, out_status, bool(paired))
+    return (out_k * step).reshape(shape), out_status.reshape(shape)
 
 
 def push_to_contact(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
@@ -437,6 +448,31 @@ def push_to_contact(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand
     return poses, status == VALID
 
 
+def push_pairs(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
+               step: float = 0.002, max_back: float | None = None,
+               max_forward: float | None = None, grid: PointGrid | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`push_to_contact` for N (centre, orientation) pairs instead of every combination.
+
+    Args:
+      centers_C: (N, 3) points in C; rotations: (N, 3, 3) R_CG, hand i = (centre i, rotation i).
+      Others as for :func:`push_to_contact`.
+    Returns:
+      ``(poses, valid)``: (N, 4, 4) X_CG and (N,) bool, identical to the matching entries of
+      :func:`push_to_contact` over all combinations.
+    """
+    offsets, status = push_offsets(points_C, centers_C, rotations, hand, step=step,
+                                   max_back=max_back, max_forward=max_forward, grid=grid,
+                                   paired=True)
+    centers = np.asarray(centers_C, dtype=float).reshape(-1, 3)
+    rots = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+    poses = np.zeros((len(centers), 4, 4))
+    poses[:, :3, :3] = rots
+    poses[:, :3, 3] = centers + offsets[:, None] * rots[:, :, 2]
+    poses[:, 3, 3] = 1.0
+    return poses, status == VALID
+
+
 __all__ = ["EMPTY_CLOSING_REGION", "NO_CONTACT", "NO_FREE_OFFSET", "N_APPROACHES", "N_ORIENTATIONS",
            "N_ROTATIONS", "STATUS_NAMES", "VALID", "approach_directions", "orientation_index",
-           "orientation_set", "push_offsets", "push_to_contact"]
+           "orientation_set", "push_offsets", "push_pairs", "push_to_contact"]

@@ -300,7 +300,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
     parser.add_argument("--scenario-name", help="which scenario of the file (default: 'default')")
     parser.add_argument("--scenario-text", default="{}", help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
-    parser.add_argument("--detector", help="grasp detector: oracle (default) or gpd (geometric candidates, unscored)")
+    parser.add_argument("--detector", help="grasp detector: oracle (the scenario default), qd, qd-rot, qd-gc or gpd")
     parser.add_argument("--rounds", type=int, default=1, help="number of rounds (seeds seed, seed+1, ...)")
     parser.add_argument("--objects", type=int, help="objects per round (default: the scenario's, 10)")
     parser.add_argument("--object-set", help="a named object set or a directory of meshes")

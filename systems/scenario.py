@@ -174,9 +174,12 @@ class PlannerConfig:
 class DetectorConfig:
     """Which grasp detector the planner asks, and its settings."""
 
-    # "oracle": ground-truth antipodal grasps from the true meshes and poses; "gpd": the
-    # GPD-style geometric candidates from the cloud (unscored until the GC network lands).
+    # "oracle": ground-truth antipodal grasps from the true meshes and poses; "qd", "qd-rot",
+    # "qd-gc": the learned QD detector and its ablations; "gpd": the GPD-style geometric
+    # candidates scored by the GC network.
     name: str = "oracle"
+    # QD / GPD: folder holding rot.pt and gc.pt ("": the shipped models/qd).
+    weights: str = ""
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0

@@ -1,0 +1,57 @@
+"""stack.train: reproducible, resumable, refuses mismatched checkpoints; shipped provenance."""
+import json
+
+import pytest
+import torch
+
+from stack.generate_data import DataConfig, generate
+from stack.train import main as train_main
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "tiny"
+    generate(DataConfig(object_set="household", views=2, samples=20, objects=6, seed=3,
+                        split=(0.5, 0.5, 0.0)), out, workers=1, progress=False)
+    return out
+
+
+def weights(path):
+    return torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+
+
+def same(a, b):
+    return all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("kind", ["rot", "gc"])
+def test_same_seed_same_weights_and_resume(tiny_data, tmp_path, kind):
+    args = [kind, "--data", str(tiny_data), "--seed", "4", "--threads", "1", "--quiet",
+            "--cache", str(tmp_path / "cache")]
+    assert train_main(args + ["--out", str(tmp_path / "a.pt"), "--epochs", "2"]) == 0
+    assert train_main(args + ["--out", str(tmp_path / "b.pt"), "--epochs", "2"]) == 0
+    assert same(weights(tmp_path / "a.pt"), weights(tmp_path / "b.pt"))
+    # stopped after one epoch, then resumed: the same as the uninterrupted run
+    assert train_main(args + ["--out", str(tmp_path / "c.pt"), "--epochs", "1"]) == 0
+    assert not same(weights(tmp_path / "a.pt"), weights(tmp_path / "c.pt"))
+    assert train_main(args + ["--out", str(tmp_path / "c.pt"), "--epochs", "2"]) == 0
+    assert same(weights(tmp_path / "a.pt"), weights(tmp_path / "c.pt"))
+    meta = json.loads((tmp_path / "a.json").read_text())
+    assert meta["kind"] == kind and len(meta["history"]) == 2
+    assert meta["input"]["size"] == 32 and meta["hand"]["outer_diameter"] == 0.105
+    assert meta["training"]["seed"] == 4 and meta["data"]["train_samples"] > 0
+    assert "average_precision" in meta["metrics"]["val"]
+    # another seed trains other weights
+    assert train_main(args + ["--out", str(tmp_path / "d.pt"), "--epochs", "1", "--seed", "5"]) == 0
+    assert not same(weights(tmp_path / "c.pt"), weights(tmp_path / "d.pt"))
+
+
+def test_refusals(tiny_data, tmp_path, capsys):
+    base = ["rot", "--data", str(tiny_data), "--threads", "1", "--quiet", "--cache", ""]
+    assert train_main(base + ["--out", str(tmp_path / "w.pt"), "--epochs", "1"]) == 0
+    assert train_main(base + ["--out", str(tmp_path / "w.pt"), "--epochs", "2", "--lr", "0.02"]) == 2
+    assert "other arguments" in capsys.readouterr().err
+    assert train_main(["gc", "--data", str(tmp_path / "nope"), "--out", str(tmp_path / "x.pt"), "--quiet"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_main(["rot", "--data", str(tiny_data), "--out", "x.pt", "--epochs", "0"])
