@@ -11,7 +11,7 @@ What it does:
    (:mod:`stack.descriptors`): ROT, one 3 x 32 x 32 crop per sampled point with its 196 labels
    (an invalid hypothesis, one the push cannot place, is a negative: no grasp exists there);
    GC, one 4 x 32 x 32 image per stored GC pose with its label, plus ``--gc-extra-per-view``
-   (200) hypotheses per view drawn uniformly from the valid ones, labelled by the stored ROT
+   (150) hypotheses per view drawn uniformly from the valid ones, labelled by the stored ROT
    labels (the stored poses alone, 100 a view, over-fitted by the sixth epoch). They are cached as float16 in
    ``DATA/cache/`` (keyed by the inputs' geometry and the dataset's chunk checksums), so a second
    run starts at once.
@@ -106,7 +106,14 @@ def gc_arrays(ds: Dataset, split: str, cfg: GCInput = GCInput(), *, extra_per_vi
 
     hand = ds.hand
     rotations = orientation_set()
-    xs, ys, objs = [], [], []
+    S = cfg.size
+    # One preallocated array (at most gc_per_view + extra per view), not a list to concatenate:
+    # the paper-scale train split is 8 GB of float16 and a concatenation would need twice that.
+    per_view = int(ds.config.get("gc_per_view", 100)) + int(extra_per_view)
+    bound = sum(len(e["views"]) for e in ds.chunks(split)) * per_view
+    x_out = np.zeros((bound, 4, S, S), np.float16)
+    ys, objs = [], []
+    n = 0
     for entry in tqdm(ds.chunks(split), desc=f"GC inputs ({split})", disable=not progress, unit="chunk"):
         c = ds.load_chunk(entry)
         off = c["cloud_offsets"]
@@ -129,14 +136,14 @@ def gc_arrays(ds: Dataset, split: str, cfg: GCInput = GCInput(), *, extra_per_vi
                 continue
             normals = cloud_normals(p, cfg.normal_radius, grid=grid)
             img = gc_images(p, normals, poses, hand, cfg, grid=grid)
-            xs.append(img.images.astype(np.float16))
+            x_out[n:n + len(labels)] = img.images
+            n += len(labels)
             ys.append(labels)
             objs.append(np.full(len(labels), int(entry["object"]), np.int32))
-    S = cfg.size
-    if not xs:
+    if not ys:
         return {"x": np.zeros((0, 4, S, S), np.float16), "y": np.zeros(0, bool),
                 "object": np.zeros(0, np.int32)}
-    return {"x": np.concatenate(xs), "y": np.concatenate(ys), "object": np.concatenate(objs)}
+    return {"x": x_out[:n], "y": np.concatenate(ys), "object": np.concatenate(objs)}
 
 
 def cached_arrays(ds: Dataset, kind: str, split: str, input_cfg, *, cache_dir=None,
@@ -357,7 +364,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--momentum", type=float, default=0.9)
     p.add_argument("--lr-decay", type=float, default=0.96, help="learning-rate factor per epoch")
     p.add_argument("--max-train", type=int, default=0, help="train on at most this many samples (0: all)")
-    p.add_argument("--gc-extra-per-view", type=int, default=200,
+    p.add_argument("--gc-extra-per-view", type=int, default=150,
                    help="GC: hypotheses per view added to the stored balanced poses, drawn uniformly "
                         "from the valid ones (0: the stored poses only)")
     p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1), help="torch threads")
