@@ -158,7 +158,11 @@ def rot_height_maps(points_C: np.ndarray, config: RotInput = RotInput(), *,
 
 
 def rot_crops(maps: HeightMaps, points_C: np.ndarray, config: RotInput = RotInput()) -> np.ndarray:
-    """(N, 3, size, size) float32 crops centred on points of the cloud the maps were made of."""
+    """(N, 3, size, size) float32 crops centred on points of the cloud the maps were made of.
+
+    Only such points are guaranteed a window inside the maps (their margin is half a crop);
+    for a point outside the cloud's bounds the window is clamped to the maps' edge cells.
+    """
     q = np.asarray(points_C, dtype=np.float64).reshape(-1, 3)
     S = config.size
     out = np.zeros((len(q), 3, S, S), np.float32)
@@ -259,10 +263,17 @@ class GraspImages:
 
 
 def opening_widths(count, y_min, y_max, hand: HandGeometry, margin: float = 0.005) -> np.ndarray:
-    """The closing-region points' extent across the hand plus ``margin`` a side, at most the
-    hand's aperture (GPD's width rule); the full aperture where the region is empty."""
-    w = (np.asarray(y_max) - np.asarray(y_min)) + 2.0 * margin
-    return np.clip(np.where(np.asarray(count) > 0, w, hand.max_aperture), 0.0, hand.max_aperture)
+    """Opening that clears the closing-region points with ``margin`` a side (GPD's width rule).
+
+    The fingers open symmetrically about G (pads at y = +-w/2), so the width is
+    ``2 max(|y_min|, |y_max|) + 2 margin``, clamped to [min_aperture, max_aperture]; the full
+    aperture where the region is empty. (Centring a grasp on its points first, as the grasp
+    selection does, makes it the points' span plus the margins.)
+    """
+    half = np.maximum(np.abs(np.asarray(y_min, float)), np.abs(np.asarray(y_max, float)))
+    w = 2.0 * half + 2.0 * margin
+    w = np.where(np.asarray(count) > 0, w, hand.max_aperture)
+    return np.clip(w, hand.min_aperture, hand.max_aperture)
 
 
 @njit(cache=True, parallel=True)
@@ -344,9 +355,10 @@ def gc_images(points_C, normals_C: np.ndarray, poses_CG: np.ndarray, hand: HandG
     out = np.zeros((n, 4, S, S), np.float32)
     y_lo, y_hi, count = np.zeros(n), np.zeros(n), np.zeros(n, np.int64)
     if n and len(grid):
-        nrm = np.ascontiguousarray(np.asarray(normals_C, float).reshape(-1, 3)[grid.order])
+        nrm = np.asarray(normals_C, float).reshape(-1, 3)
         if len(nrm) != len(grid):
             raise ValueError(f"gc_images: {len(nrm)} normals for {len(grid)} points")
+        nrm = np.ascontiguousarray(nrm[grid.order])
         _gc_kernel(grid.points, nrm, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
                    0.5 * hand.max_aperture, 0.5 * hand.hand_height, 0.5 * hand.finger_depth, S, out,
                    y_lo, y_hi, count)

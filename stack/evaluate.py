@@ -189,8 +189,9 @@ def plot(results: dict, folder) -> list[str]:
     fig, ax = plt.subplots(figsize=(6, 5))
     for m, r in methods.items():
         c = r["curve"]
+        ap = r["average_precision"]
         ax.plot([q["recall"] for q in c], [q["precision"] for q in c], color=COLORS[m],
-                label=f"{LABELS[m]} (AP {r['average_precision']:.3f})")
+                label=f"{LABELS[m]} (AP {ap:.3f})" if ap is not None else f"{LABELS[m]} (no positives)")
     ax.set(xlabel="recall", ylabel="precision", xlim=(0, 1), ylim=(0, 1.02),
            title="Precision / recall (antipodal ground truth)")
     ax.grid(alpha=0.3)
@@ -274,7 +275,17 @@ def evaluate(args) -> dict:
                                 "choose another seed")
     folder = make_eval_data(args)
     ds = Dataset(folder)
+    from stack.hypotheses import orientation_set
+
+    if not ds.check_orientation_set(orientation_set()):
+        raise EvaluateError(f"{folder} was labelled with another orientation set than the code's; "
+                            "delete it and rerun to remake it")
     overlap = check_new_instances(ds, meta)
+    rot_meta_path = weights / "rot.json"
+    if rot_meta_path.is_file():
+        rot_meta = json.loads(rot_meta_path.read_text())
+        if rot_meta.get("data", {}).get("folder") != meta.get("data", {}).get("folder"):
+            overlap = {"gc": overlap, "rot": check_new_instances(ds, rot_meta)}
 
     views = list(ds.rot_views("test"))
     meshes = {}
@@ -313,7 +324,8 @@ def evaluate(args) -> dict:
             k = row_of[g.info["sample_index"]]
             o = g.info["orientation_index"]
             labels = v["labels"][k, o]
-            mismatch[m] += int((~v["valid"][k, o]).sum())
+            if timed:
+                mismatch[m] += int((~v["valid"][k, o]).sum())
         if timed:
             r = records[m]
             r["scores"].append(np.asarray(scores, float))

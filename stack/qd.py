@@ -244,11 +244,14 @@ class QDDetector(GraspDetector):
             return self._empty(f"the cloud has {len(p)} usable points, fewer than {MIN_POINTS}", timing)
         rng = np.random.default_rng(self.seed) if rng is None else rng
         if sample_indices is not None:
-            pos = {int(r): i for i, r in enumerate(rows)}
-            try:
-                local = np.array([pos[int(s)] for s in np.asarray(sample_indices).reshape(-1)], np.int64)
-            except KeyError as e:
-                raise DetectorError(f"qd: sample index {e} is not a finite point within max_depth") from None
+            wanted = np.asarray(sample_indices, np.int64).reshape(-1)
+            local_of = np.full(len(np.asarray(points_C)), -1, np.int64)
+            local_of[rows] = np.arange(len(rows))
+            bad = (wanted < 0) | (wanted >= len(local_of))
+            local = local_of[np.where(bad, 0, wanted)]
+            if bad.any() or (local < 0).any():
+                raise DetectorError("qd: sample_indices must be rows of finite points within max_depth; "
+                                    f"{int((bad | (local < 0)).sum())} are not")
             p_all, rows_all = p, rows
         else:
             p_all, rows_all = _downsample(p, rows, P)

@@ -40,6 +40,7 @@ import os
 import shlex
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -60,10 +61,21 @@ class TrainError(ValueError):
 # Inputs from a dataset.
 
 
+def inputs_code_sha256() -> str:
+    """sha256 of the sources that make the networks' inputs (the descriptors, the push, the
+    normals): part of the cache key and of a checkpoint's arguments, so an edit to them never
+    reuses inputs made by the old code."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in ("descriptors.py", "hypotheses.py", "hand_collision.py", "gpd.py"):
+        h.update(name.encode() + b"\0" + (here / name).read_bytes())
+    return h.hexdigest()
+
+
 def _cache_key(ds: Dataset, kind: str, split: str, input_cfg, extra: dict | None = None) -> str:
     h = hashlib.sha256()
-    h.update(json.dumps({"kind": kind, "split": split, "input": input_cfg.to_dict(), "v": 1, **(extra or {})},
-                        sort_keys=True).encode())
+    h.update(json.dumps({"kind": kind, "split": split, "input": input_cfg.to_dict(), "v": 1,
+                         "code": inputs_code_sha256(), **(extra or {})}, sort_keys=True).encode())
     for c in ds.chunks(split):
         h.update(str(c["sha256"]).encode())
     return h.hexdigest()[:16]
@@ -166,7 +178,7 @@ def cached_arrays(ds: Dataset, kind: str, split: str, input_cfg, *, cache_dir=No
         try:
             with np.load(path, allow_pickle=False) as z:
                 return {k: z[k] for k in z.files}
-        except (OSError, ValueError, KeyError):
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
             path.unlink(missing_ok=True)   # a torn cache file: rebuild it
     arrays = build()
     folder.mkdir(parents=True, exist_ok=True)
@@ -223,7 +235,7 @@ def _config(args, ds: Dataset, input_cfg) -> dict:
             "manifest_sha256": hashlib.sha256((ds.directory / "manifest.json").read_bytes()).hexdigest(),
             "seed": args.seed, "batch": args.batch, "lr": args.lr, "momentum": args.momentum,
             "lr_decay": args.lr_decay, "max_train": args.max_train, "input": input_cfg.to_dict(),
-            "threads": args.threads,
+            "threads": args.threads, "inputs_code_sha256": inputs_code_sha256(),
             **({"gc_extra_per_view": args.gc_extra_per_view} if args.kind == "gc" else {})}
 
 
@@ -287,6 +299,9 @@ def train(args) -> dict:
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         history, start = ck["history"], ck["epoch"]
+        if start > args.epochs:
+            raise TrainError(f"{ckpt_path} has already trained {start} epochs, more than --epochs "
+                             f"{args.epochs}; pass --epochs {start} or more, or another --out")
         if progress:
             print(f"resuming from {ckpt_path} after epoch {start}", flush=True)
 
@@ -375,7 +390,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.argv = argv
     if (args.epochs < 1 or args.batch < 1 or not args.lr > 0 or args.threads < 1 or args.max_train < 0
             or args.gc_extra_per_view < 0):
-        p.error("--epochs, --batch and --threads must be >= 1, --lr > 0, --max-train >= 0")
+        p.error("--epochs, --batch and --threads must be >= 1, --lr > 0, --max-train and "
+                "--gc-extra-per-view >= 0")
     return args
 
 

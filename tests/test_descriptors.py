@@ -129,8 +129,17 @@ def test_gc_images_match_reference_and_widths():
     w = grasp_widths(p, poses, HAND)
     np.testing.assert_allclose(w, out.widths(HAND))
     assert (w > 0).all() and (w <= HAND.max_aperture).all()
-    # the box is 4 x 3 cm across its front face: closing along x needs 4 cm + 2 x 5 mm or less
-    assert w[1] <= 0.04 + 0.01 + 1e-9
+    # the fingers open symmetrically about G: the opening clears the farther side + 5 mm
+    for k in range(len(poses)):
+        _, _, (ylo, yhi) = reference_gc_image(p, normals, poses[k], HAND, cfg.size)
+        want = min(2 * max(abs(ylo), abs(yhi)) + 0.01, HAND.max_aperture)
+        assert w[k] == pytest.approx(want)
+    # an empty closing region needs the full opening
+    far = poses[:1].copy()
+    far[0, :3, 3] += [0.0, 0.0, 1.0]
+    assert grasp_widths(p, far, HAND)[0] == HAND.max_aperture
+    with pytest.raises(ValueError, match="normals"):
+        gc_images(p, normals[:-1], poses, HAND, cfg)
 
 
 def test_normals_face_the_camera_and_mask_matches_closing_regions():

@@ -85,6 +85,8 @@ def test_bad_clouds_give_empty_results_with_reasons():
         assert len(g) == 0 and words in det.last_reason, name
     with pytest.raises(DetectorError, match="shape"):
         det.detect_cloud(np.zeros((10, 2)))
+    with pytest.raises(DetectorError, match="sample_indices"):
+        det.detect_cloud(box_cloud(), sample_indices=[0, 10**6])
     # NaN rows among good ones are dropped; indices refer to the rows given
     p = box_cloud()
     p[::3] = np.nan
@@ -95,8 +97,8 @@ def test_bad_clouds_give_empty_results_with_reasons():
 def test_samples_only_above_the_table():
     det = QDDetector.load(params=QDParams(n_samples=100))
     p = box_cloud()
-    # camera looking down (+z_C = -z_W) from 0.5 m: a point's height is 0.5 - z_C... with the
-    # table at z_W = -0.02 only the front half of the box (z_C < 0.51) is 1 cm above it.
+    # camera looking down (+z_C = -z_W) from 0.5 m: a point's height above a table at
+    # z_W = -0.02 is 0.52 - z_C, so only the points with z_C <= 0.51 are 1 cm above it.
     X_WC = np.diag([1.0, -1.0, -1.0, 1.0])
     X_WC[2, 3] = 0.5
     g = det.detect(Observation(p, X_WC, table_z=-0.02))
