@@ -210,6 +210,8 @@ def plot(results: dict, folder) -> list[str]:
                 label=f"{LABELS[m]} (DPS at P>=0.9: {d9:.0f})" if d9 else f"{LABELS[m]} (P<0.9)")
     ax.axhline(0.9, color="gray", lw=0.8, ls="--")
     ax.set_xscale("log")
+    top = max((q["dps"] for r in methods.values() for q in r["curve"]), default=10.0)
+    ax.set_xlim(max(top * 1e-4, 1e-3), top * 1.5)
     ax.set(xlabel="detections per second (both stages, 2 CPU cores)", ylabel="precision", ylim=(0, 1.02),
            title="Precision / detections per second")
     ax.grid(alpha=0.3, which="both")
@@ -221,17 +223,21 @@ def plot(results: dict, folder) -> list[str]:
     plt.close(fig)
 
     cats = sorted({c for r in methods.values() for c in r["per_category"]})
-    fig, ax = plt.subplots(figsize=(max(6, 0.7 * len(cats) + 2), 4.5))
+    fig, axes = plt.subplots(2, 1, figsize=(max(6, 0.7 * len(cats) + 2), 7), sharex=True)
     width = 0.8 / max(len(methods), 1)
     x = np.arange(len(cats))
-    for k, (m, r) in enumerate(methods.items()):
-        vals = [r["per_category"][c]["max_precision"] or 0.0 for c in cats]
-        ax.bar(x + (k - (len(methods) - 1) / 2) * width, vals, width, color=COLORS[m], label=LABELS[m])
-    ax.set_xticks(x, cats, rotation=45, ha="right")
-    ax.set(ylabel="max precision (recall >= 0.1)", ylim=(0, 1.05), title="Per-category maximum precision")
-    ax.grid(alpha=0.3, axis="y")
-    ax.legend(loc="lower right", ncol=len(methods))
-    fig.tight_layout()
+    for ax, key, name in ((axes[0], "max_precision", "max precision (recall >= 0.1)"),
+                          (axes[1], "average_precision", "average precision")):
+        for k, (m, r) in enumerate(methods.items()):
+            vals = [r["per_category"][c][key] or 0.0 for c in cats]
+            ax.bar(x + (k - (len(methods) - 1) / 2) * width, vals, width, color=COLORS[m], label=LABELS[m])
+        ax.set(ylabel=name, ylim=(0, 1.05))
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_title("Per category: maximum precision and average precision")
+    axes[0].legend(loc="upper center", bbox_to_anchor=(0.5, 1.32), ncol=len(methods), frameon=False)
+    axes[1].set_xticks(x, cats, rotation=45, ha="right")
+    fig.text(0.5, 0.005, subtitle, ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     paths.append(str(folder / "per_category.png"))
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)

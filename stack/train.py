@@ -356,7 +356,9 @@ def train(args) -> dict:
         "training": {"command": "python -m stack.train " + " ".join(shlex.quote(a) for a in args.argv),
                      "seed": args.seed, "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
                      "momentum": args.momentum, "lr_decay": args.lr_decay, "threads": args.threads,
-                     "optimizer": "SGD", "torch": str(torch.__version__)},
+                     "optimizer": "SGD", "torch": str(torch.__version__),
+                     **({"gc_extra_per_view": args.gc_extra_per_view} if args.kind == "gc" else {}),
+                     "inputs_code_sha256": config["inputs_code_sha256"]},
         "history": history,
         "metrics": {"val": history[-1]["val"] if history else {}},
     }
