@@ -45,6 +45,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from stack.descriptors import (
     GCInput,
@@ -92,33 +93,77 @@ class QDParams:
             raise ValueError("QDParams: max_depth, voxel and max_points must be > 0")
 
 
+@njit(cache=True)
+def _finite_near_rows(p, max_depth2, out):
+    """Rows of finite points within the depth limit (squared distance), in order; their count
+    and the count of finite ones."""
+    n = 0
+    n_finite = 0
+    for i in range(p.shape[0]):
+        x, y, z = p[i, 0], p[i, 1], p[i, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        n_finite += 1
+        if x * x + y * y + z * z <= max_depth2:
+            out[n] = i
+            n += 1
+    return n, n_finite
+
+
+@njit(cache=True)
+def _voxel_keys(p, voxel):
+    n = p.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for d in range(3):
+        lo[d] = p[0, d]
+        hi[d] = p[0, d]
+    for i in range(n):
+        for d in range(3):
+            lo[d] = min(lo[d], p[i, d])
+            hi[d] = max(hi[d], p[i, d])
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        dims[d] = int(np.floor((hi[d] - lo[d]) / voxel)) + 1
+    keys = np.empty(n, np.int64)
+    for i in range(n):
+        ix = int(np.floor((p[i, 0] - lo[0]) / voxel))
+        iy = int(np.floor((p[i, 1] - lo[1]) / voxel))
+        iz = int(np.floor((p[i, 2] - lo[2]) / voxel))
+        keys[i] = (ix * dims[1] + iy) * dims[2] + iz
+    return keys
+
+
 def _clean_cloud(points_C, params: QDParams) -> tuple[np.ndarray, np.ndarray, str]:
     """Finite points within max_depth: (points, their rows in the input, reason if unusable)."""
     try:
-        p = np.asarray(points_C, dtype=np.float64)
+        p = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64))
     except (TypeError, ValueError) as e:
         raise DetectorError(f"qd: a cloud must be an (M, 3) array of numbers: {e}") from None
     if p.ndim != 2 or p.shape[1] != 3:
         raise DetectorError(f"qd: a cloud must be an (M, 3) array, got shape {p.shape}")
-    rows = np.flatnonzero(np.isfinite(p).all(axis=1))
-    if len(rows) == 0:
-        return p[:0], rows, (f"the cloud has no finite points ({len(p)} rows, all NaN/inf)" if len(p)
-                             else "the cloud is empty")
-    near = np.linalg.norm(p[rows], axis=1) <= params.max_depth
-    if not near.any():
-        return p[:0], rows[:0], (f"all {len(rows)} finite points are farther than max_depth = "
+    rows = np.empty(len(p), np.int64)
+    n, n_finite = _finite_near_rows(p, float(params.max_depth) ** 2, rows)
+    if n_finite == 0:
+        return p[:0], rows[:0], (f"the cloud has no finite points ({len(p)} rows, all NaN/inf)" if len(p)
+                                 else "the cloud is empty")
+    if n == 0:
+        return p[:0], rows[:0], (f"all {n_finite} finite points are farther than max_depth = "
                                  f"{params.max_depth} m from the camera")
-    rows = rows[near]
+    rows = rows[:n]
     return p[rows], rows, ""
 
 
 def _downsample(p: np.ndarray, rows: np.ndarray, params: QDParams) -> tuple[np.ndarray, np.ndarray]:
+    """The first point (in the cloud's order) of every ``voxel`` cube, when there are more
+    than ``max_points``."""
     if len(p) <= params.max_points:
         return p, rows
-    ijk = np.floor((p - p.min(axis=0)) / params.voxel).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
-    _, first = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)
-    first = np.sort(first)
+    keys = _voxel_keys(p, float(params.voxel))
+    order = np.argsort(keys, kind="stable")
+    k = keys[order]
+    first = order[np.r_[True, k[1:] != k[:-1]]]
+    first.sort()
     return p[first], rows[first]
 
 

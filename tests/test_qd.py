@@ -130,3 +130,21 @@ def test_every_name_behind_make_detector():
         make_detector(DetectorConfig(name="qd", weights="/nonexistent"), HAND)
     with pytest.raises(DetectorError, match="unknown"):
         make_qd_detector("qd-xyz")
+
+
+def test_dense_clouds_are_voxel_downsampled_keeping_first_points():
+    from stack.qd import _clean_cloud, _downsample
+
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-0.05, 0.05, (6000, 3)) + [0, 0, 0.5]
+    p[::50] = np.nan
+    p[1::50] = [0, 0, 9.0]                       # beyond max_depth
+    P = QDParams(max_points=1000, voxel=0.01)
+    q, rows, reason = _clean_cloud(p, P)
+    ok = np.isfinite(p).all(axis=1) & (np.linalg.norm(np.nan_to_num(p, nan=99), axis=1) <= P.max_depth)
+    assert reason == "" and (rows == np.flatnonzero(ok)).all()
+    qd, rd = _downsample(q, rows, P)
+    ijk = np.floor((q - q.min(axis=0)) / P.voxel).astype(np.int64)
+    _, first = np.unique(ijk, axis=0, return_index=True)
+    np.testing.assert_array_equal(rd, rows[np.sort(first)])
+    np.testing.assert_array_equal(qd, p[rd])
