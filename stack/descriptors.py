@@ -277,7 +277,7 @@ def opening_widths(count, y_min, y_max, hand: HandGeometry, margin: float = 0.00
 
 
 @njit(cache=True, parallel=True)
-def _extent_kernel(pts, origin, cs, dims, cell_start, poses, a, hh, fd, y_lo, y_hi, count):
+def _extent_kernel(pts, origin, cs, dims, cell_start, poses, a, hh, fd, y_lo, y_hi, z_lo, count):
     ny, nz = dims[1], dims[2]
     for n in prange(poses.shape[0]):
         R = poses[n, :3, :3]
@@ -285,6 +285,7 @@ def _extent_kernel(pts, origin, cs, dims, cell_start, poses, a, hh, fd, y_lo, y_
         rg = _cell_ranges(R, t, 0.0, 0.0, 0.0, hh, a, fd, origin, cs, dims)
         lo = 1e9
         hi = -1e9
+        zmin = 1e9
         c = 0
         for ix in range(rg[0], rg[1] + 1):
             for iy in range(rg[2], rg[3] + 1):
@@ -295,30 +296,45 @@ def _extent_kernel(pts, origin, cs, dims, cell_start, poses, a, hh, fd, y_lo, y_
                     dz = pts[k, 2] - t[2]
                     if abs(R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz) > hh:
                         continue
-                    if abs(R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz) > fd:
+                    z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+                    if abs(z) > fd:
                         continue
                     y = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
                     if abs(y) > a:
                         continue
                     lo = min(lo, y)
                     hi = max(hi, y)
+                    zmin = min(zmin, z)
                     c += 1
         count[n] = c
         y_lo[n] = lo if c else 0.0
         y_hi[n] = hi if c else 0.0
+        z_lo[n] = zmin if c else 0.0
+
+
+def closing_extents(points_C, poses_CG: np.ndarray, hand: HandGeometry, *,
+                    grid: PointGrid | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What lies in each grasp's closing region (fingers fully open), without the images.
+
+    Returns:
+      ``(count, y_min, y_max, z_min)``: (N,) points, their extent along the closing axis y_G
+      and their smallest z_G (the palm is at ``z_G = -finger_depth / 2``); zeros where empty.
+    """
+    grid = as_grid(points_C) if grid is None else grid
+    poses = as_poses(poses_CG)
+    n = len(poses)
+    y_lo, y_hi, z_lo, count = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, np.int64)
+    if n and len(grid):
+        _extent_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
+                       0.5 * hand.max_aperture, 0.5 * hand.hand_height, 0.5 * hand.finger_depth,
+                       y_lo, y_hi, z_lo, count)
+    return count, y_lo, y_hi, z_lo
 
 
 def grasp_widths(points_C, poses_CG: np.ndarray, hand: HandGeometry, margin: float = 0.005, *,
                  grid: PointGrid | None = None) -> np.ndarray:
     """(N,) opening widths of grasps in a cloud (:func:`opening_widths`), without the images."""
-    grid = as_grid(points_C) if grid is None else grid
-    poses = as_poses(poses_CG)
-    n = len(poses)
-    y_lo, y_hi, count = np.zeros(n), np.zeros(n), np.zeros(n, np.int64)
-    if n and len(grid):
-        _extent_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
-                       0.5 * hand.max_aperture, 0.5 * hand.hand_height, 0.5 * hand.finger_depth,
-                       y_lo, y_hi, count)
+    count, y_lo, y_hi, _ = closing_extents(points_C, poses_CG, hand, grid=grid)
     return opening_widths(count, y_lo, y_hi, hand, margin)
 
 

@@ -1,0 +1,251 @@
+"""The paper's grasp selection for the robot: refine, cluster, check, then choose by groups.
+
+The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by step:
+
+1. **Centre** (:func:`center_on_points`): "translate each detected grasp pose in the hand
+   closing direction such that the visible points are centered in the grasp". The pose moves
+   along y_G by the midpoint of its closing-region points' extent; the width becomes that
+   extent plus a margin a side.
+2. **Push forward** (:func:`push_forward`): "for grasp poses where the hand is further than a
+   threshold distance (half the finger length) from the closest point in the hand closing
+   region, we translate the hand forward along its approach direction as far as possible
+   without generating collisions". The distance is that of the nearest closing-region point
+   from the palm (``z_G + finger_depth / 2``); the push is :func:`stack.hypotheses.push_offsets`
+   from the current pose (forward only), stopping less than one step short of contact.
+3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
+   generate one additional grasp per cluster that corresponds to the geometric center of the
+   cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
+   ``cluster_distance`` of it whose approach and closing axes (the latter up to sign) are
+   within ``cluster_angle_deg``; a cluster needs ``cluster_min_inliers`` members. Its centre
+   grasp has the members' mean position, their mean approach, their mean closing axis made
+   orthogonal to it, the widest member's width and the mean score.
+4. **Check** (:func:`collision_free`): every grasp and centre against the cloud (fingers opened
+   to the grasp's width plus a margin) and the table plane (the hand's lowest corner at least
+   ``table_clearance`` above it).
+5. **Choose** (:func:`select_hierarchical`): groups in order "cluster centers, cluster
+   inliers, grasps with a score above 0.5, and grasps with a score below 0.5"; in each, IK for
+   every grasp and the ranking heuristics of :func:`stack.selection.select_grasp` (height,
+   verticality, width); the next group only when none of a group is reachable.
+
+Everything works in one frame F (the world, for the selector) with the cloud in F.
+Units: metres, radians.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from stack.descriptors import closing_extents
+from stack.grasp import Grasps
+from stack.hand import HandGeometry
+from stack.hand_collision import PointGrid, as_grid, hand_collides, hand_corners_G
+from stack.hypotheses import VALID, push_offsets
+
+GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")
+
+
+@dataclasses.dataclass
+class HierarchyConfig:
+    """Parameters of each stage (named in the scenario's ``selection`` block)."""
+
+    center: bool = True
+    # Push forward when the nearest closing-region point is farther than this from the palm
+    # (None: half the finger depth, the paper's).
+    push_threshold: float | None = None
+    push_step: float = 0.002
+    # Farthest forward push, metres (None: the finger depth).
+    push_max: float | None = None
+    cluster_distance: float = 0.02
+    cluster_angle_deg: float = 20.0
+    cluster_min_inliers: int = 3
+    score_threshold: float = 0.5
+    width_margin: float = 0.005
+    table_clearance: float = 0.005
+
+
+def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: float = 0.005,
+                     grid: PointGrid | None = None) -> Grasps:
+    """Grasps moved along their closing axes onto the middle of their closing-region points,
+    widths = the points' extent + ``margin`` a side (at most the aperture); grasps with an
+    empty closing region are returned unchanged."""
+    grid = as_grid(points_F) if grid is None else grid
+    count, y_lo, y_hi, _ = closing_extents(grid, grasps.poses, hand)
+    has = count > 0
+    shift = np.where(has, 0.5 * (y_lo + y_hi), 0.0)
+    poses = grasps.poses.copy()
+    poses[:, :3, 3] += shift[:, None] * poses[:, :3, 1]
+    widths = np.where(has, np.clip(y_hi - y_lo + 2 * margin, hand.min_aperture, hand.max_aperture),
+                      grasps.widths)
+    return Grasps(poses, widths, grasps.scores.copy(), grasps.frame, dict(grasps.info))
+
+
+def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: float | None = None,
+                 step: float = 0.002, max_forward: float | None = None,
+                 grid: PointGrid | None = None) -> tuple[Grasps, np.ndarray]:
+    """Grasps whose nearest closing-region point is farther than ``threshold`` from the palm,
+    pushed forward along the approach to the last collision-free offset (fully open fingers);
+    returns the grasps and the (N,) offsets applied (metres, 0 where not pushed)."""
+    grid = as_grid(points_F) if grid is None else grid
+    threshold = 0.5 * hand.finger_depth if threshold is None else float(threshold)
+    max_forward = hand.finger_depth if max_forward is None else float(max_forward)
+    count, _, _, z_lo = closing_extents(grid, grasps.poses, hand)
+    far = (count > 0) & (z_lo + 0.5 * hand.finger_depth > threshold)
+    offsets = np.zeros(len(grasps))
+    if far.any():
+        idx = np.flatnonzero(far)
+        off, status = push_offsets(None, grasps.poses[idx, :3, 3], grasps.poses[idx, :3, :3], hand,
+                                   step=step, max_back=0.0, max_forward=max_forward, grid=grid,
+                                   paired=True)
+        offsets[idx] = np.where(status == VALID, np.maximum(off, 0.0), 0.0)
+    poses = grasps.poses.copy()
+    poses[:, :3, 3] += offsets[:, None] * poses[:, :3, 2]
+    return Grasps(poses, grasps.widths.copy(), grasps.scores.copy(), grasps.frame, dict(grasps.info)), offsets
+
+
+def cluster_grasps(grasps: Grasps, *, distance: float = 0.02, angle_deg: float = 20.0,
+                   min_inliers: int = 3) -> tuple[np.ndarray, Grasps]:
+    """Geometrically aligned grasps (see the module docstring).
+
+    Returns:
+      ``(labels, centers)``: (N,) cluster index of each grasp (-1: none) and one centre grasp
+      per cluster (``info["cluster"]`` its index, ``info["inliers"]`` its size).
+    """
+    n = len(grasps)
+    labels = np.full(n, -1, np.int64)
+    if n == 0:
+        return labels, _with_info(Grasps.empty(grasps.frame), cluster=np.zeros(0, np.int64),
+                                  inliers=np.zeros(0, np.int64))
+    p, a, c = grasps.positions, grasps.approaches, grasps.closing_axes
+    cos = np.cos(np.deg2rad(angle_deg))
+    near = np.linalg.norm(p[:, None] - p[None], axis=2) <= distance
+    aligned = near & (a @ a.T >= cos) & (np.abs(c @ c.T) >= cos)
+    centers = []
+    for i in np.argsort(-grasps.scores, kind="stable"):
+        if labels[i] >= 0:
+            continue
+        members = np.flatnonzero(aligned[i] & (labels < 0))
+        if len(members) < max(int(min_inliers), 1):
+            continue
+        k = len(centers)
+        labels[members] = k
+        approach = a[members].mean(axis=0)
+        approach /= np.linalg.norm(approach)
+        closing = (c[members] * np.sign(c[members] @ c[i])[:, None]).mean(axis=0)
+        closing -= (closing @ approach) * approach
+        closing /= np.linalg.norm(closing)
+        X = np.eye(4)
+        X[:3, 0] = np.cross(closing, approach)
+        X[:3, 1] = closing
+        X[:3, 2] = approach
+        X[:3, 3] = p[members].mean(axis=0)
+        centers.append((X, grasps.widths[members].max(), grasps.scores[members].mean(), k, len(members)))
+    if not centers:
+        return labels, _with_info(Grasps.empty(grasps.frame), cluster=np.zeros(0, np.int64),
+                                  inliers=np.zeros(0, np.int64))
+    X, w, s, k, m = zip(*centers)
+    return labels, Grasps(np.array(X), np.array(w), np.array(s), grasps.frame,
+                          {"cluster": np.array(k, np.int64), "inliers": np.array(m, np.int64)})
+
+
+def _with_info(g: Grasps, **info) -> Grasps:
+    g.info.update(info)
+    return g
+
+
+def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: float | None = None,
+                   up_F=(0.0, 0.0, 1.0), margin: float = 0.005, table_clearance: float = 0.005,
+                   grid: PointGrid | None = None) -> np.ndarray:
+    """(N,) True where the hand, opened to each grasp's width + ``margin`` a side, misses the
+    cloud, and (with ``table_z``) all its corners lie ``table_clearance`` above the plane
+    ``up_F . p = table_z``."""
+    grid = as_grid(points_F) if grid is None else grid
+    ok = ~hand_collides(grid, grasps.poses, hand, widths=grasps.widths, margin=margin)
+    if table_z is not None and len(grasps):
+        corners = hand_corners_G(hand)
+        up = np.asarray(up_F, float)
+        h = np.einsum("nij,kj->nki", grasps.poses[:, :3, :3], corners) + grasps.positions[:, None]
+        ok &= (h @ up).min(axis=1) >= table_z + table_clearance
+    return ok
+
+
+@dataclasses.dataclass
+class Refined:
+    """What the hierarchy made of a detection (all in the detection's frame).
+
+    Attributes:
+      grasps: the refined detections (centred, pushed), in the detector's order.
+      labels: (N,) cluster of each (-1: none).
+      centers: the cluster centres.
+      free: (N,) and free_centers: (C,) collision-free flags.
+      pushed: (N,) forward offsets applied, metres.
+    """
+
+    grasps: Grasps
+    labels: np.ndarray
+    centers: Grasps
+    free: np.ndarray
+    free_centers: np.ndarray
+    pushed: np.ndarray
+
+    def groups(self, score_threshold: float = 0.5) -> dict[str, np.ndarray]:
+        """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
+        collision-free only."""
+        g = self.grasps
+        inl = (self.labels >= 0) & self.free
+        above = (self.labels < 0) & self.free & (g.scores > score_threshold)
+        below = (self.labels < 0) & self.free & (g.scores <= score_threshold)
+        return {"cluster_centers": np.flatnonzero(self.free_centers), "cluster_inliers": np.flatnonzero(inl),
+                "score_above": np.flatnonzero(above), "score_below": np.flatnonzero(below)}
+
+
+def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig = HierarchyConfig(),
+           *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0)) -> Refined:
+    """Steps 1-4 of the module docstring on one detection."""
+    pts = np.asarray(points_F, float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    grid = PointGrid.build(pts)
+    g = center_on_points(grid, grasps, hand, margin=config.width_margin) if config.center else grasps
+    g, pushed = push_forward(grid, g, hand, threshold=config.push_threshold, step=config.push_step,
+                             max_forward=config.push_max)
+    labels, centers = cluster_grasps(g, distance=config.cluster_distance, angle_deg=config.cluster_angle_deg,
+                                     min_inliers=config.cluster_min_inliers)
+    kw = {"table_z": table_z, "up_F": up_F, "margin": config.width_margin,
+          "table_clearance": config.table_clearance, "grid": grid}
+    return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
+                   collision_free(grid, centers, hand, **kw), pushed)
+
+
+def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
+                        score_threshold: float = 0.5, **select_kwargs):
+    """Step 5: the plans of the first group with a reachable grasp, best first.
+
+    ``select_kwargs`` go to :func:`stack.selection.select_grasp` (``X_WB``,
+    ``pregrasp_distance``, ``config_ok``, ``weights``). Each plan's ``group`` names its group and
+    its ``index`` points into ``refined.centers`` (cluster_centers) or ``refined.grasps``.
+
+    Returns:
+      ``(plans, reason)``: reason "" when a plan was found, else "no_grasp" (nothing
+      collision-free in any group) or "unreachable".
+    """
+    from stack.selection import select_grasp
+
+    groups = refined.groups(score_threshold)
+    if not any(len(v) for v in groups.values()):
+        return [], "no_grasp"
+    for name in GROUPS:
+        idx = groups[name]
+        if len(idx) == 0:
+            continue
+        source = refined.centers if name == "cluster_centers" else refined.grasps
+        plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z, **select_kwargs)
+        if plans:
+            for p in plans:
+                p.index = int(idx[p.index])
+                p.group = name
+            return plans, ""
+    return [], "unreachable"
+
+
+__all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
+           "push_forward", "refine", "select_hierarchical"]
