@@ -11,7 +11,8 @@ The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by ste
    region, we translate the hand forward along its approach direction as far as possible
    without generating collisions". The distance is that of the nearest closing-region point
    from the palm (``z_G + finger_depth / 2``); the push is :func:`stack.hypotheses.push_offsets`
-   from the current pose (forward only), stopping less than one step short of contact.
+   from the current pose (forward only), stopping less than one step short of contact, and
+   never taking the hand below the table plane (the table may be missing from the cloud).
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
@@ -82,10 +83,13 @@ def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: fl
 
 def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: float | None = None,
                  step: float = 0.002, max_forward: float | None = None,
-                 grid: PointGrid | None = None) -> tuple[Grasps, np.ndarray]:
+                 grid: PointGrid | None = None, table_z: float | None = None, up_F=(0.0, 0.0, 1.0),
+                 table_clearance: float = 0.005) -> tuple[Grasps, np.ndarray]:
     """Grasps whose nearest closing-region point is farther than ``threshold`` from the palm,
-    pushed forward along the approach to the last collision-free offset (fully open fingers);
-    returns the grasps and the (N,) offsets applied (metres, 0 where not pushed)."""
+    pushed forward along the approach to the last collision-free offset (fully open fingers;
+    with ``table_z``, also no lower than ``table_clearance`` above the table plane
+    ``up_F . p = table_z``); returns the grasps and the (N,) offsets applied (metres, 0 where
+    not pushed)."""
     grid = as_grid(points_F) if grid is None else grid
     threshold = 0.5 * hand.finger_depth if threshold is None else float(threshold)
     max_forward = hand.finger_depth if max_forward is None else float(max_forward)
@@ -98,6 +102,16 @@ def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: flo
                                    step=step, max_back=0.0, max_forward=max_forward, grid=grid,
                                    paired=True)
         offsets[idx] = np.where(status == VALID, np.maximum(off, 0.0), 0.0)
+        if table_z is not None:
+            up = np.asarray(up_F, float)
+            corners = hand_corners_G(hand)
+            P = grasps.poses[idx]
+            low = (np.einsum("nij,kj->nki", P[:, :3, :3], corners) + P[:, None, :3, 3]) @ up
+            room = low.min(axis=1) - (table_z + table_clearance)     # height to spare
+            descent = -(P[:, :3, 2] @ up)                              # drop per metre of push
+            limit = np.where(descent > 1e-9, np.floor(np.maximum(room, 0.0) / np.maximum(descent, 1e-9)
+                                                     / step + 1e-9) * step, np.inf)
+            offsets[idx] = np.minimum(offsets[idx], limit)
     poses = grasps.poses.copy()
     poses[:, :3, 3] += offsets[:, None] * poses[:, :3, 2]
     return Grasps(poses, grasps.widths.copy(), grasps.scores.copy(), grasps.frame, dict(grasps.info)), offsets
@@ -207,7 +221,8 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
     grid = PointGrid.build(pts)
     g = center_on_points(grid, grasps, hand, margin=config.width_margin) if config.center else grasps
     g, pushed = push_forward(grid, g, hand, threshold=config.push_threshold, step=config.push_step,
-                             max_forward=config.push_max)
+                             max_forward=config.push_max, table_z=table_z, up_F=up_F,
+                             table_clearance=config.table_clearance)
     labels, centers = cluster_grasps(g, distance=config.cluster_distance, angle_deg=config.cluster_angle_deg,
                                      min_inliers=config.cluster_min_inliers)
     kw = {"table_z": table_z, "up_F": up_F, "margin": config.width_margin,

@@ -48,9 +48,13 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
         object_body_indices=[int(b.index()) for b in station.object_bodies],
         object_names=[o.name for o in objects], table_center_xy=scenario.table.center_xy,
         table_size_xy=scenario.table.size_xy))
+    from stack.grasp_hierarchy import HierarchyConfig
+
+    hierarchy = (HierarchyConfig() if scenario.planner.grasp_hierarchy and scenario.detector.name != "oracle"
+                 else None)
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         station.hand, pregrasp_distance=scenario.planner.pregrasp_distance,
-        config_ok=checker.config_ok))
+        config_ok=checker.config_ok, hierarchy=hierarchy))
     planner = builder.AddNamedSystem("planner", TaskPlanner(station, scenario, checker=checker,
                                                              round_index=round_index))
     builder.Connect(st.GetOutputPort("camera.point_cloud_W"), det.GetInputPort("point_cloud_W"))

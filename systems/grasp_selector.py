@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
+from stack.grasp_hierarchy import HierarchyConfig, refine, select_hierarchical
 from stack.selection import GraspPlan, RankingWeights, select_grasp
 
 
@@ -20,6 +21,7 @@ class Selection:
     reason: str
     detection: object  # systems.detector.Detection
     select_s: float
+    refined: object = None  # stack.grasp_hierarchy.Refined when the hierarchy ran
 
 
 class GraspSelector(LeafSystem):
@@ -35,11 +37,15 @@ class GraspSelector(LeafSystem):
 
     IK is seeded from the arm's current configuration; ``config_ok(q)`` (an
     :class:`systems.planning.ArmCollisionChecker`'s) rejects configurations that hit the
-    table, pedestal or floor.
+    table, pedestal or floor. With ``hierarchy`` (a
+    :class:`stack.grasp_hierarchy.HierarchyConfig`) the grasps are first centred, pushed,
+    clustered and checked against the detection's cloud and the table, and chosen group by
+    group (:func:`stack.grasp_hierarchy.select_hierarchical`); without, all are ranked at once.
     """
 
     def __init__(self, hand, *, X_WB=np.eye(4), table_z=0.0, pregrasp_distance=0.1,
-                 config_ok=None, weights: RankingWeights = RankingWeights()):
+                 config_ok=None, weights: RankingWeights = RankingWeights(),
+                 hierarchy: HierarchyConfig | None = None):
         super().__init__()
         self._hand = hand
         self._X_WB = np.asarray(X_WB, float)
@@ -47,6 +53,7 @@ class GraspSelector(LeafSystem):
         self._pregrasp = pregrasp_distance
         self._config_ok = config_ok
         self._weights = weights
+        self._hierarchy = hierarchy
         self._detection = self.DeclareAbstractInputPort("detection", Value(object()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)
         self.DeclareAbstractOutputPort("selection", lambda: Value(object()), self._calc)
@@ -55,11 +62,17 @@ class GraspSelector(LeafSystem):
         detection = self._detection.Eval(context)
         q = self._state.Eval(context)[:6]
         t0 = time.perf_counter()
+        refined = None
+        kwargs = {"X_WB": self._X_WB, "pregrasp_distance": self._pregrasp,
+                  "config_ok": self._config_ok, "weights": self._weights}
         if detection.error:
             plans, reason = [], "detector_error"
+        elif self._hierarchy is not None and len(detection.grasps_W):
+            refined = refine(detection.points_W, detection.grasps_W, self._hand, self._hierarchy,
+                             table_z=self._table_z)
+            plans, reason = select_hierarchical(refined, hand=self._hand, q_seed=q, table_z=self._table_z,
+                                                score_threshold=self._hierarchy.score_threshold, **kwargs)
         else:
             plans, reason = select_grasp(detection.grasps_W, hand=self._hand, q_seed=q,
-                                        table_z=self._table_z, X_WB=self._X_WB,
-                                        pregrasp_distance=self._pregrasp,
-                                        config_ok=self._config_ok, weights=self._weights)
-        output.set_value(Selection(plans, reason, detection, time.perf_counter() - t0))
+                                        table_z=self._table_z, **kwargs)
+        output.set_value(Selection(plans, reason, detection, time.perf_counter() - t0, refined))

@@ -168,6 +168,10 @@ class PlannerConfig:
     # An object counts as held when it rose with the hand and its centre is no farther from
     # the grasp frame than when the fingers closed, plus this (it may swing), metres.
     held_distance: float = 0.03
+    # Grasp selection for the detectors that see only the cloud (all but the oracle): centre
+    # each grasp on the visible points, push it forward, cluster aligned grasps and choose by
+    # groups (stack.grasp_hierarchy, its defaults); false: rank all grasps at once.
+    grasp_hierarchy: bool = True
 
 
 @dc.dataclass

@@ -49,6 +49,28 @@ def test_grasp_selector_eval():
     assert selection.plans == [] and selection.reason == "detector_error"
 
 
+def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
+    from stack.grasp_hierarchy import HierarchyConfig
+
+    selector = GraspSelector(HAND, pregrasp_distance=0.1, hierarchy=HierarchyConfig())
+    context = selector.CreateDefaultContext()
+    # a 4 cm cube on the table seen from above (its top face), one grasp 1 cm off its middle
+    # and 1 cm above the face (the palm 3.25 cm from the nearest point: pushed forward)
+    u = np.arange(-0.02, 0.0201, 0.002)
+    x, y = np.meshgrid(u, u)
+    cloud = np.c_[0.5 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.01, 0.05])[None], [0.085], [0.8])
+    detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=np.eye(4), visible_objects=[], detect_s=0.0)
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    selection = selector.GetOutputPort("selection").Eval(context)
+    assert selection.reason == "" and selection.plans[0].group == "score_above"
+    plan = selection.plans[0]
+    assert abs(plan.X_WG[1, 3]) < 1e-6                     # centred on the visible points
+    assert plan.width == pytest.approx(0.04 + 0.01, abs=1e-6)
+    assert selection.refined is not None and selection.refined.pushed[0] > 0   # pushed down
+
+
 def test_detector_system_runs_the_oracle_on_objects_over_the_table():
     scenario = load_scenario()
     box = trimesh.creation.box([0.04, 0.05, 0.06])
