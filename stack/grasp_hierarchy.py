@@ -17,7 +17,9 @@ The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by ste
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
    ``cluster_distance`` of it whose approach and closing axes (the latter up to sign) are
-   within ``cluster_angle_deg``; a cluster needs ``cluster_min_inliers`` members. Its centre
+   within ``cluster_angle_deg``; a cluster needs ``cluster_min_inliers`` members, all scoring
+   above ``cluster_min_score`` (ours: clusters of grasps GC rejects, scores near 0, outranked
+   confident grasps in a first clutter run and were missed). Its centre
    grasp has the members' mean position, their mean approach, their mean closing axis made
    orthogonal to it, the widest member's width and the mean score.
 4. **Check** (:func:`collision_free`): every grasp and centre against the cloud (fingers opened
@@ -60,6 +62,9 @@ class HierarchyConfig:
     cluster_distance: float = 0.02
     cluster_angle_deg: float = 20.0
     cluster_min_inliers: int = 3
+    # Only grasps scoring above this are clustered (so a cluster of grasps the classifier
+    # rejects never outranks a confident grasp).
+    cluster_min_score: float = 0.5
     score_threshold: float = 0.5
     width_margin: float = 0.005
     table_clearance: float = 0.005
@@ -223,8 +228,12 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
     g, pushed = push_forward(grid, g, hand, threshold=config.push_threshold, step=config.push_step,
                              max_forward=config.push_max, table_z=table_z, up_F=up_F,
                              table_clearance=config.table_clearance)
-    labels, centers = cluster_grasps(g, distance=config.cluster_distance, angle_deg=config.cluster_angle_deg,
-                                     min_inliers=config.cluster_min_inliers)
+    confident = np.flatnonzero(g.scores > config.cluster_min_score)
+    sub_labels, centers = cluster_grasps(g.subset(confident), distance=config.cluster_distance,
+                                         angle_deg=config.cluster_angle_deg,
+                                         min_inliers=config.cluster_min_inliers)
+    labels = np.full(len(g), -1, np.int64)
+    labels[confident] = sub_labels
     kw = {"table_z": table_z, "up_F": up_F, "margin": config.width_margin,
           "table_clearance": config.table_clearance, "grid": grid}
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),

@@ -116,6 +116,12 @@ def test_hierarchy_prefers_cluster_centres_then_falls_through():
     ref2 = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=10), table_z=0.0)
     plans, reason = select_hierarchical(ref2, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
     assert reason == "" and plans[0].group == "score_above"
+    # grasps the classifier rejects form no cluster: the confident lone grasp wins
+    low = Grasps(g.poses, g.widths, [0.1, 0.1, 0.1, 0.1, 0.99])
+    ref5 = refine(pts, low, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0)
+    assert len(ref5.centers) == 0 and (ref5.labels == -1).all()
+    plans, _ = select_hierarchical(ref5, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert plans[0].group == "score_above" and plans[0].index == 4
     # everything out of reach: "unreachable"; nothing free at all: "no_grasp"
     far = grasps([[1.6, 0.0, 0.3]])
     ref3 = refine(pts, far, HAND, table_z=0.0)
