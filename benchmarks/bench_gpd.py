@@ -46,8 +46,8 @@ def render_points_C(meshes_W, X_WC, width, height, fov_x_deg=60.0):
     return d_C[hit] * t[hit, None]
 
 
-def scene_points_C():
-    """(points_C, X_WC) of the benchmark scene."""
+def scene_points_C(width: int = 200, height: int = 150):
+    """(points_C, X_WC) of the benchmark scene, ray cast at ``width`` x ``height``."""
     rng = np.random.default_rng(0)
     meshes = [trimesh.creation.box([1.0, 1.0, 0.02]).apply_translation([0, 0, -0.01])]
     spots = [(-0.12, -0.06), (0.0, -0.08), (0.12, -0.05), (-0.1, 0.08), (0.03, 0.07), (0.14, 0.1)]
@@ -64,7 +64,7 @@ def scene_points_C():
     X_WC = np.eye(4)
     X_WC[:3, :3] = Rotation.from_euler("x", 20, degrees=True).as_matrix() @ np.diag([1, -1, -1])
     X_WC[:3, 3] = [0.0, -0.2, 0.55]
-    return render_points_C(meshes, X_WC, 200, 150), X_WC
+    return render_points_C(meshes, X_WC, width, height), X_WC
 
 
 def main():

@@ -72,8 +72,7 @@ def main():
 
     torch.set_num_threads(2)
     # The bench_gpd scene at the wrist camera's resolution.
-    _, X_WC = bench_gpd.scene_points_C()
-    cloud = _scene_at(bench_gpd, 640, 480)
+    cloud, X_WC = bench_gpd.scene_points_C(640, 480)
     res = {"cloud_points": len(cloud), "torch_threads": torch.get_num_threads(),
            "load_average_1min": os.getloadavg()[0], "repeats": args.repeats}
     for label, bf16 in (("fp32", False), ("bf16", True)):
@@ -109,16 +108,6 @@ def main():
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(res, indent=1))
         print(f"written: {args.json}")
-
-
-def _scene_at(bench_gpd, width, height):
-    """bench_gpd's scene cast at another resolution (same meshes and camera)."""
-    orig = bench_gpd.render_points_C
-    try:
-        bench_gpd.render_points_C = lambda meshes, X, w, h, fov_x_deg=60.0: orig(meshes, X, width, height, fov_x_deg)
-        return bench_gpd.scene_points_C()[0]
-    finally:
-        bench_gpd.render_points_C = orig
 
 
 if __name__ == "__main__":

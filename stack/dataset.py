@@ -140,8 +140,8 @@ class Dataset:
         for entry in self.chunks(split):
             yield from self._views_of_chunk(entry)
 
-    def _views_of_chunk(self, entry: dict) -> Iterator[dict]:
-        c = self.load_chunk(entry)
+    def _views_of_chunk(self, entry: dict, arrays: dict | None = None) -> Iterator[dict]:
+        c = self.load_chunk(entry) if arrays is None else arrays
         off = c["cloud_offsets"]
         for j, v in enumerate(c["view_index"]):
             yield {

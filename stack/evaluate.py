@@ -252,7 +252,7 @@ def evaluate(args) -> dict:
     from stack.dataset import Dataset
     from stack.hand import default_hand
     from stack.labels import label_grasps
-    from stack.networks import WeightsError
+    from stack.networks import WeightsError, metadata_path
     from stack.qd import DEFAULT_WEIGHTS, QDDetector, QDParams
 
     torch.set_num_threads(args.threads)
@@ -264,7 +264,8 @@ def evaluate(args) -> dict:
                 for m in args.methods if m != "gpd"}
         gc_det = dets.get("qd") or dets.get("qd-gc") or QDDetector.load(weights, hand=hand, mode="qd-gc",
                                                                         params=params)
-        meta = json.loads((weights / "gc.json").read_text()) if (weights / "gc.json").is_file() else {}
+        gc_meta_path = metadata_path(weights / "gc.pt")
+        meta = json.loads(gc_meta_path.read_text()) if gc_meta_path.is_file() else {}
     except WeightsError as e:
         raise EvaluateError(str(e)) from None
     if "gpd" in args.methods:
@@ -287,18 +288,18 @@ def evaluate(args) -> dict:
         raise EvaluateError(f"{folder} was labelled with another orientation set than the code's; "
                             "delete it and rerun to remake it")
     overlap = check_new_instances(ds, meta)
-    rot_meta_path = weights / "rot.json"
+    rot_meta_path = metadata_path(weights / "rot.pt")
     if rot_meta_path.is_file():
         rot_meta = json.loads(rot_meta_path.read_text())
         if rot_meta.get("data", {}).get("folder") != meta.get("data", {}).get("folder"):
             overlap = {"gc": overlap, "rot": check_new_instances(ds, rot_meta)}
 
-    views = list(ds.rot_views("test"))
-    meshes = {}
-    for entry in ds.chunks("test"):
-        c = ds.load_chunk(entry)
-        import trimesh
+    import trimesh
 
+    views, meshes = [], {}
+    for entry in ds.chunks("test"):      # each chunk read once: its views and its mesh
+        c = ds.load_chunk(entry)
+        views.extend(ds._views_of_chunk(entry, c))
         meshes[int(entry["object"])] = trimesh.Trimesh(c["mesh_vertices_O"], c["mesh_faces"], process=False)
     if not views:
         raise EvaluateError(f"{folder} holds no usable views")

@@ -70,6 +70,13 @@ class HierarchyConfig:
     table_clearance: float = 0.005
 
 
+def lowest_height(poses_FG: np.ndarray, hand: HandGeometry, up_F=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(N,) height along ``up_F`` of the lowest corner of each open hand (fingers and palm)."""
+    P = np.asarray(poses_FG, float).reshape(-1, 4, 4)
+    pts = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
+    return (pts @ np.asarray(up_F, float)).min(axis=1)
+
+
 def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: float = 0.005,
                      grid: PointGrid | None = None) -> Grasps:
     """Grasps moved along their closing axes onto the middle of their closing-region points,
@@ -108,12 +115,9 @@ def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: flo
                                    paired=True)
         offsets[idx] = np.where(status == VALID, np.maximum(off, 0.0), 0.0)
         if table_z is not None:
-            up = np.asarray(up_F, float)
-            corners = hand_corners_G(hand)
             P = grasps.poses[idx]
-            low = (np.einsum("nij,kj->nki", P[:, :3, :3], corners) + P[:, None, :3, 3]) @ up
-            room = low.min(axis=1) - (table_z + table_clearance)     # height to spare
-            descent = -(P[:, :3, 2] @ up)                              # drop per metre of push
+            room = lowest_height(P, hand, up_F) - (table_z + table_clearance)   # height to spare
+            descent = -(P[:, :3, 2] @ np.asarray(up_F, float))                  # drop per metre of push
             limit = np.where(descent > 1e-9, np.floor(np.maximum(room, 0.0) / np.maximum(descent, 1e-9)
                                                      / step + 1e-9) * step, np.inf)
             offsets[idx] = np.minimum(offsets[idx], limit)
@@ -181,10 +185,7 @@ def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: flo
     grid = as_grid(points_F) if grid is None else grid
     ok = ~hand_collides(grid, grasps.poses, hand, widths=grasps.widths, margin=margin)
     if table_z is not None and len(grasps):
-        corners = hand_corners_G(hand)
-        up = np.asarray(up_F, float)
-        h = np.einsum("nij,kj->nki", grasps.poses[:, :3, :3], corners) + grasps.positions[:, None]
-        ok &= (h @ up).min(axis=1) >= table_z + table_clearance
+        ok &= lowest_height(grasps.poses, hand, up_F) >= table_z + table_clearance
     return ok
 
 
@@ -272,4 +273,4 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
 
 
 __all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
-           "push_forward", "refine", "select_hierarchical"]
+           "lowest_height", "push_forward", "refine", "select_hierarchical"]

@@ -17,7 +17,7 @@ what GPD's LeNet does (the network GC descends from) and cuts the first FC layer
 whole QD detection under 250 ms; GPD's 20/50/500 costs 2.8x the time for these inputs
 (``benchmarks/bench_qd.py`` measures both).
 
-Weight files: ``NAME.pt`` (a torch state dict and the metadata) and ``NAME.json`` beside it
+Weight files: ``NAME.pt`` (a torch state dict and the metadata) and ``NAME.pt.json`` beside it
 (the same metadata, readable): kind, architecture, input geometry, hand geometry,
 orientation-set checksum (ROT), the data and command that made it, the metrics it reached.
 :func:`load_network` refuses weights made for another hand, another orientation set or
@@ -127,15 +127,21 @@ def predict(net: QDNet, images: np.ndarray, *, batch: int = 1024, bf16: bool = F
 # Weight files.
 
 
+def metadata_path(path) -> Path:
+    """The provenance JSON beside a weights file: ``NAME.pt`` -> ``NAME.pt.json``."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
 def save_weights(path, net: QDNet, meta: dict) -> None:
-    """Writes ``path`` (.pt) and the metadata as JSON beside it (``path`` with .json)."""
+    """Writes ``path`` (.pt) and the metadata as JSON beside it (:func:`metadata_path`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {**meta, "architecture": net.arch.to_dict()}
     tmp = path.with_suffix(".pt.tmp")
     torch.save({"state_dict": net.state_dict(), "meta": meta}, tmp)
     tmp.replace(path)
-    path.with_suffix(".json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    metadata_path(path).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
 
 
 def load_network(path, kind: str, *, hand=None, input_config=None,
@@ -202,6 +208,7 @@ __all__ = [
     "WeightsError",
     "load_network",
     "make_network",
+    "metadata_path",
     "predict",
     "save_weights",
 ]

@@ -24,7 +24,7 @@ What it does:
    same command again after a stop and it resumes after the last finished epoch; the result is
    the same as an uninterrupted run (the batch order of epoch e is drawn from ``(seed, e)``).
    A checkpoint made with other arguments is refused with the differences.
-4. Writes the weights ``OUT`` (.pt) and ``OUT`` .json: architecture, input geometry, hand,
+4. Writes the weights ``OUT`` (.pt) and ``OUT.json`` beside it: architecture, input geometry, hand,
    orientation-set checksum, the dataset (folder, manifest checksum, objects per split), the
    command, seed, epochs, the validation history and final metrics.
 
@@ -199,8 +199,6 @@ def _batches(n: int, batch: int, seed: int, epoch: int) -> list[np.ndarray]:
 
 def evaluate_split(net, kind: str, arrays: dict, *, top_k: int = 20) -> dict:
     """Validation metrics of a network on inputs from :func:`cached_arrays`."""
-    import torch
-
     from stack.networks import predict
 
     x, y = arrays["x"], arrays["y"]
@@ -226,7 +224,6 @@ def evaluate_split(net, kind: str, arrays: dict, *, top_k: int = 20) -> dict:
         out["average_precision"] = average_precision(p, y)
         out["accuracy"] = float(((p >= 0.5) == y).mean())
         out["positive_rate"] = float(y.mean())
-    del torch
     return out
 
 
@@ -246,7 +243,7 @@ def train(args) -> dict:
 
     from stack.generate_data import orientation_checksum
     from stack.hypotheses import orientation_set
-    from stack.networks import make_network, save_weights
+    from stack.networks import make_network, metadata_path, save_weights
 
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
@@ -364,7 +361,7 @@ def train(args) -> dict:
     }
     save_weights(out, net, meta)
     if progress:
-        print(f"wrote {out} and {out.with_suffix('.json')}", flush=True)
+        print(f"wrote {out} and {metadata_path(out)}", flush=True)
     return meta
 
 
@@ -373,7 +370,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("kind", choices=("rot", "gc"), help="which network")
     p.add_argument("--data", required=True, help="a dataset folder written by stack.generate_data")
-    p.add_argument("--out", required=True, help="weights file to write (.pt; a .json and .ckpt go beside it)")
+    p.add_argument("--out", required=True, help="weights file to write (.pt; its .pt.json and a .ckpt go beside it)")
     p.add_argument("--epochs", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch", type=int, default=64)

@@ -40,9 +40,9 @@ def test_training_instances_and_bad_sets_are_refused(tmp_path, capsys):
              progress=False)
     w = tmp_path / "w"
     shutil.copytree(DEFAULT_WEIGHTS, w, ignore=shutil.ignore_patterns("*.ckpt"))
-    meta = json.loads((w / "gc.json").read_text())
+    meta = json.loads((w / "gc.pt.json").read_text())
     meta["data"] = {**meta["data"], "folder": str(train), "object_set": "household"}
-    (w / "gc.json").write_text(json.dumps(meta))
+    (w / "gc.pt.json").write_text(json.dumps(meta))
     base = ["--objects", "2", "--views", "1", "--samples", "10", "--workers", "1", "--quiet",
             "--weights", str(w)]
     assert evaluate_main(base + ["--object-set", "household", "--seed", "9"]) == 2

@@ -49,7 +49,7 @@ def test_round_trip_and_refusals(tmp_path):
     net = make_network("rot", 32)
     path = tmp_path / "rot.pt"
     save_weights(path, net, _meta("rot"))
-    assert json.loads(path.with_suffix(".json").read_text())["architecture"]["conv1"] == 16
+    assert json.loads((tmp_path / "rot.pt.json").read_text())["architecture"]["conv1"] == 16
     sha = orientation_checksum(orientation_set())
     loaded, _ = load_network(path, "rot", hand=default_hand(), input_config=RotInput(), orientation_sha256=sha)
     x = np.random.default_rng(0).random((4, 3, 32, 32)).astype(np.float32)
@@ -77,7 +77,7 @@ def test_shipped_weights_fit_the_shipped_hand():
     det = QDDetector.load()
     assert det.rot_net.arch.outputs == 196 and det.gc.net.arch.in_channels == 4
     for kind in ("rot", "gc"):
-        meta = json.loads((DEFAULT_WEIGHTS / f"{kind}.json").read_text())
+        meta = json.loads((DEFAULT_WEIGHTS / f"{kind}.pt.json").read_text())
         assert meta["training"]["command"].startswith("python -m stack.train")
         assert meta["metrics"]["val"]["average_precision"] > 0.5
         assert (DEFAULT_WEIGHTS / f"{kind}.pt").stat().st_size < 5_000_000

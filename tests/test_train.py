@@ -36,7 +36,7 @@ def test_same_seed_same_weights_and_resume(tiny_data, tmp_path, kind):
     assert not same(weights(tmp_path / "a.pt"), weights(tmp_path / "c.pt"))
     assert train_main(args + ["--out", str(tmp_path / "c.pt"), "--epochs", "2"]) == 0
     assert same(weights(tmp_path / "a.pt"), weights(tmp_path / "c.pt"))
-    meta = json.loads((tmp_path / "a.json").read_text())
+    meta = json.loads((tmp_path / "a.pt.json").read_text())
     assert meta["kind"] == kind and len(meta["history"]) == 2
     assert meta["input"]["size"] == 32 and meta["hand"]["outer_diameter"] == 0.105
     assert meta["training"]["seed"] == 4 and meta["data"]["train_samples"] > 0
