@@ -11,3 +11,17 @@ smoke:
   objects:
     count: 3
   max_sim_time: 60.0
+
+# The VGN/GIGA "pile" protocol, for comparison with their published single-view numbers:
+# 5 objects dumped from a box that is then removed; a round ends when the table is clear,
+# at the first observation without a grasp, or after 2 failed attempts in a row.
+pile:
+  protocol: pile
+  random_seed: 0
+  objects:
+    count: 5
+  planner:
+    max_consecutive_failures: 2
+    max_empty_observations: 1
+    max_attempts_factor: 4.0
+  max_sim_time: 240.0

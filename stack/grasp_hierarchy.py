@@ -33,8 +33,8 @@ The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by ste
 Everything works in one frame F (the world, for the selector) with the cloud in F.
 Units: metres, radians.
 """
-from __future__ import annotations
-
+# (no "from __future__ import annotations": the scenario loads HierarchyConfig with
+# yaml_load_typed, which reads the field types at run time)
 import dataclasses
 
 import numpy as np
@@ -50,22 +50,28 @@ GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")
 
 @dataclasses.dataclass
 class HierarchyConfig:
-    """Parameters of each stage (named in the scenario's ``selection`` block)."""
+    """Parameters of each stage (the scenario's ``selection`` block). Metres and degrees."""
 
+    # 1. Centre each grasp along its closing axis on the visible points in its closing region.
     center: bool = True
-    # Push forward when the nearest closing-region point is farther than this from the palm
-    # (None: half the finger depth, the paper's).
+    # 2. Push forward when the nearest closing-region point is farther than this from the palm
+    # (null: half the finger depth, the paper's), in steps of push_step, at most push_max
+    # (null: the finger depth).
     push_threshold: float | None = None
     push_step: float = 0.002
-    # Farthest forward push, metres (None: the finger depth).
     push_max: float | None = None
+    # 3. Cluster: grasps within cluster_distance whose approach and closing axes are within
+    # cluster_angle_deg; a cluster needs cluster_min_inliers members, and only grasps scoring
+    # above cluster_min_score are clustered (so a cluster of grasps the classifier rejects
+    # never outranks a confident grasp).
     cluster_distance: float = 0.02
     cluster_angle_deg: float = 20.0
     cluster_min_inliers: int = 3
-    # Only grasps scoring above this are clustered (so a cluster of grasps the classifier
-    # rejects never outranks a confident grasp).
     cluster_min_score: float = 0.5
+    # 5. Groups: "score_above" / "score_below" split at this score.
     score_threshold: float = 0.5
+    # 1 and 4. The hand opens to the visible extent plus width_margin a side; its lowest
+    # corner must stay table_clearance above the table plane.
     width_margin: float = 0.005
     table_clearance: float = 0.005
 

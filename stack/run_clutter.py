@@ -48,9 +48,7 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
         object_body_indices=[int(b.index()) for b in station.object_bodies],
         object_names=[o.name for o in objects], table_center_xy=scenario.table.center_xy,
         table_size_xy=scenario.table.size_xy))
-    from stack.grasp_hierarchy import HierarchyConfig
-
-    hierarchy = (HierarchyConfig() if scenario.planner.grasp_hierarchy and scenario.detector.name != "oracle"
+    hierarchy = (scenario.selection if scenario.planner.grasp_hierarchy and scenario.detector.name != "oracle"
                  else None)
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         station.hand, pregrasp_distance=scenario.planner.pregrasp_distance,
@@ -159,6 +157,7 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
         "removed_by_grasp": len(removed_by_grasp),
         "knocked_off": sorted(set(removed) - set(removed_by_grasp)),
         "left_on_table": still_on,
+        "empty_observations": memory.empty_observations,
         "end_reason": error or memory.done_reason,
         "sim_time_s": context.get_time(),
         "wall_s": time.perf_counter() - t_wall,
@@ -172,11 +171,12 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
     return {"round": round_index, "seed": seed, "objects": 0, "objects_made": len(objects),
             "objects_fell_off_while_dumping": [], "categories": {}, "attempts": [],
             "successes": 0, "removed": 0, "removed_by_grasp": 0, "knocked_off": [],
-            "left_on_table": [], "end_reason": reason, "sim_time_s": 0.0, "wall_s": wall_s,
+            "left_on_table": [], "empty_observations": [], "end_reason": reason, "sim_time_s": 0.0, "wall_s": wall_s,
             "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None}
 
 
-def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str) -> dict:
+def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str,
+              protocol: str = "dense_clutter") -> dict:
     """The results JSON of a run."""
     attempts = sum(len(r["attempts"]) for r in rounds)
     successes = sum(r["successes"] for r in rounds)
@@ -193,8 +193,16 @@ def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str) -
                 failures[a["failure_reason"]] = failures.get(a["failure_reason"], 0) + 1
     for c in per_category.values():
         c["grasp_success_rate"] = c["successes"] / c["attempts"] if c["attempts"] else None
+    empty: dict[str, int] = {}
+    ends: dict[str, int] = {}
+    for r in rounds:
+        for e in r.get("empty_observations", []):
+            empty[e["reason"]] = empty.get(e["reason"], 0) + 1
+        end = r["end_reason"].split(":")[0]
+        ends[end] = ends.get(end, 0) + 1
+    plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
     return {
-        "protocol": "dense_clutter",
+        "protocol": protocol,
         "detector": detector_name,
         "object_set": scenario.objects.object_set,
         "attempts": attempts,
@@ -205,6 +213,11 @@ def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str) -
         "removed_by_grasp": sum(r["removed_by_grasp"] for r in rounds),
         "object_removal_rate": removed / objects if objects else None,
         "failures": failures,
+        "empty_observations": empty,
+        "round_end_reasons": ends,
+        "knocked_off": sum(len(r["knocked_off"]) for r in rounds),
+        "planning_s": {"median": float(np.median(plan_s)) if plan_s else None,
+                       "max": float(np.max(plan_s)) if plan_s else None},
         "per_category": per_category,
         "rounds": rounds,
         "wall_s": wall_s,
@@ -216,7 +229,9 @@ def format_table(results: dict) -> str:
     def pct(x):
         return "  n/a" if x is None else f"{100 * x:5.1f}"
 
-    lines = [f"Dense clutter, detector {results['detector']}, object set {results['object_set']}",
+    title = {"dense_clutter": "Dense clutter", "pile": "Pile (VGN/GIGA protocol)"}.get(
+        results["protocol"], results["protocol"])
+    lines = [f"{title}, detector {results['detector']}, object set {results['object_set']}",
              f"{'round':>5} {'seed':>4} {'objects':>7} {'attempts':>8} {'successes':>9} "
              f"{'removed':>7}  end"]
     for r in results["rounds"]:
@@ -228,7 +243,15 @@ def format_table(results: dict) -> str:
                  f"object removal rate {pct(results['object_removal_rate'])} % "
                  f"({results['removed']}/{results['objects']}; {results['removed_by_grasp']} by grasps)")
     if results["failures"]:
-        lines.append("failures: " + ", ".join(f"{k} {v}" for k, v in sorted(results["failures"].items())))
+        lines.append("failed attempts: " + ", ".join(f"{k} {v}" for k, v in sorted(results["failures"].items())))
+    if results.get("empty_observations"):
+        lines.append("observations without an executable grasp: " + ", ".join(
+            f"{k} {v}" for k, v in sorted(results["empty_observations"].items())))
+    lines.append("rounds ended: " + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
+                 + f"; objects knocked off the table {results['knocked_off']}")
+    if results["planning_s"]["median"] is not None:
+        lines.append(f"planning per attempt (detect + select + IK + timing): median "
+                     f"{results['planning_s']['median']:.2f} s, worst {results['planning_s']['max']:.2f} s")
     if results["per_category"]:
         lines.append(f"{'category':>10} {'attempts':>8} {'successes':>9} {'GSR %':>6}")
         for name, c in sorted(results["per_category"].items()):
@@ -255,13 +278,15 @@ def run(scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None =
             results_rounds.append(run_round(scenario, r, seed0 + r, recorder=recorder, progress=bar,
                                             time_offset=offset))
             offset += results_rounds[-1]["sim_time_s"] + 1.0
-            results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name)
+            results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name,
+                                scenario.protocol)
             if results_path:  # written after every round, so a killed run keeps what it did
                 write_json(results, results_path)
     finally:
         if recorder is not None:
             recorder.close()
-    results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name)
+    results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name,
+                        scenario.protocol)
     if results_path:
         write_json(results, results_path)
     return results
@@ -304,7 +329,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
     parser.add_argument("--scenario-name", help="which scenario of the file (default: 'default')")
     parser.add_argument("--scenario-text", default="{}", help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
-    parser.add_argument("--detector", help="grasp detector: oracle (the scenario default), qd, qd-rot, qd-gc or gpd")
+    parser.add_argument("--detector", help="grasp detector: qd (the scenario default, shipped weights), qd-rot, qd-gc, gpd or oracle")
     parser.add_argument("--rounds", type=int, default=1, help="number of rounds (seeds seed, seed+1, ...)")
     parser.add_argument("--objects", type=int, help="objects per round (default: the scenario's, 10)")
     parser.add_argument("--object-set", help="a named object set or a directory of meshes")

@@ -27,6 +27,8 @@ class Detection:
       visible_objects: names of the ground-truth objects given to the detector.
       detect_s: wall time of the detector call, seconds.
       error: a message when the detector could not run (then grasps_W is empty).
+      reason: why a detector that ran found no grasp (its ``last_reason``: an empty cloud,
+        nothing above the table, ...), else "".
     """
 
     grasps_W: Grasps
@@ -36,6 +38,7 @@ class Detection:
     detect_s: float
     error: str = ""
     depth: np.ndarray | None = None
+    reason: str = ""
 
 
 def object_on_table(X_WO: np.ndarray, table_center_xy, table_size_xy, margin: float = 0.0) -> bool:
@@ -99,6 +102,9 @@ class GraspDetectorSystem(LeafSystem):
             grasps_W, error = Grasps.empty("W"), f"{type(e).__name__}: {e}"
         depth = (np.array(self._depth.Eval(context).data[..., 0])
                  if self._depth.HasValue(context) else None)
+        reason = "" if error or len(grasps_W) else (getattr(self._detector, "last_reason", "")
+                                                   or "the detector returned no grasp")
         output.set_value(Detection(grasps_W=grasps_W, points_W=points_W, X_WC=X_WC,
                                    visible_objects=[g.name for g in (gt or [])],
-                                   detect_s=time.perf_counter() - t0, error=error, depth=depth))
+                                   detect_s=time.perf_counter() - t0, error=error, depth=depth,
+                                   reason=reason))

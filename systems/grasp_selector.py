@@ -22,6 +22,7 @@ class Selection:
     detection: object  # systems.detector.Detection
     select_s: float
     refined: object = None  # stack.grasp_hierarchy.Refined when the hierarchy ran
+    detail: str = ""  # when there is no plan: what the detector and the selection found
 
 
 class GraspSelector(LeafSystem):
@@ -75,4 +76,19 @@ class GraspSelector(LeafSystem):
         else:
             plans, reason = select_grasp(detection.grasps_W, hand=self._hand, q_seed=q,
                                         table_z=self._table_z, **kwargs)
-        output.set_value(Selection(plans, reason, detection, time.perf_counter() - t0, refined))
+        detail = ""
+        if not plans:
+            n = len(detection.grasps_W)
+            if detection.error:
+                detail = detection.error
+            elif n == 0:
+                detail = detection.reason or "the detector returned no grasp"
+            elif refined is not None:
+                free = int(refined.free.sum() + refined.free_centers.sum())
+                detail = (f"{n} detected, {free} of {len(refined.free) + len(refined.free_centers)} "
+                          f"refined grasps and cluster centres collision-free, none reachable"
+                          if reason == "unreachable" else
+                          f"{n} detected, none collision-free after refinement")
+            else:
+                detail = f"{n} detected, none reachable"
+        output.set_value(Selection(plans, reason, detection, time.perf_counter() - t0, refined, detail))

@@ -9,12 +9,17 @@ Outcomes are judged from the plant's true body poses: an object is held when it 
 the hand since the fingers closed (its centre no farther from the grasp frame than then, plus
 ``held_distance``, and risen by half the lift height); an attempt succeeds when an object was still
 held when the arm reached the drop point, and it left the table when the gripper opened.
-Failure reasons: ``missed`` (nothing held after the lift), ``collision_on_approach`` (nothing
-held and the target was pushed > 2 cm before the fingers closed), ``slipped`` (held after the
-lift, lost before the drop), ``unreachable`` / ``no_grasp`` (the round ends: nothing to try).
+Failure reasons of an attempt: ``missed`` (nothing held after the lift),
+``collision_on_approach`` (nothing held and the target was pushed > 2 cm before the fingers
+closed), ``knocked_off`` (nothing held and the target left the table), ``slipped`` (held after
+the lift, lost before the drop), ``motion_error`` (a move could not be made). An observation
+without an executable grasp is not an attempt; it is recorded in ``empty_observations`` as
+``no_grasp`` (none found, or none collision-free) or ``unreachable`` (none with an IK solution
+and a path), with the detail, and the arm re-observes.
 
-The round ends when the table is clear, when no grasp is found or none is reachable, after
-``max_consecutive_failures`` failed attempts in a row, or after
+The round ends when the table is clear, after ``max_empty_observations`` observations in a
+row without an executable grasp (the end reason is the last one's: ``no_grasp`` or
+``unreachable``), after ``max_consecutive_failures`` failed attempts in a row, or after
 ``max_attempts_factor x objects`` attempts.
 """
 from __future__ import annotations
@@ -70,6 +75,8 @@ class PlannerMemory:
     consecutive_failures: int = 0
     done_reason: str = ""
     observations: int = 0
+    empty_observations: list = dataclasses.field(default_factory=list)
+    consecutive_empty: int = 0
 
 
 class TaskPlanner(LeafSystem):
@@ -217,8 +224,13 @@ class TaskPlanner(LeafSystem):
 
     def _finish_attempt(self, m: PlannerMemory, t: float, success: bool, reason: str, poses):
         a = m.attempt
+        after = self._on_table(poses)
+        # Objects that left the table during the attempt other than by the drop.
+        knocked = sorted(set(a.get("on_table_before", [])) - set(after) - set(a.get("removed", [])))
+        if not success and reason in ("missed", "collision_on_approach") and a.get("object") in knocked:
+            reason = "knocked_off"
         a.update(success=bool(success), failure_reason="" if success else reason, t_end=t,
-                 on_table_after=self._on_table(poses))
+                 on_table_after=after, knocked_off=knocked)
         m.attempts.append(a)
         self._outbox.append({"kind": "attempt", "attempt": copy.deepcopy(a), "t": t})
         m.consecutive_failures = 0 if success else m.consecutive_failures + 1
@@ -359,7 +371,8 @@ class TaskPlanner(LeafSystem):
                  "X_WC": detection.X_WC, "grasps_W": detection.grasps_W, "plan": None,
                  "reason": selection.reason, "detect_s": detection.detect_s,
                  "select_s": selection.select_s, "error": detection.error,
-                 "depth": detection.depth}
+                 "depth": detection.depth, "refined": selection.refined, "trajectories": None,
+                 "detail": selection.detail}
         self._outbox.append(event)
         plan_error = selection.reason
         for plan in selection.plans:
@@ -369,6 +382,7 @@ class TaskPlanner(LeafSystem):
                 plan_error = f"unreachable: {e}"
                 continue
             event["plan"] = plan
+            event["trajectories"] = trajs
             target = self._target_of(plan, detection.grasps_W, poses)
             m.plan = plan
             m.queued = trajs[1:]
@@ -378,13 +392,28 @@ class TaskPlanner(LeafSystem):
                 "width": plan.width, "score": plan.score, "group": plan.group, "t_start": t,
                 "detect_s": detection.detect_s, "select_s": selection.select_s,
                 "plan_s": time.perf_counter() - t0, "candidates": len(detection.grasps_W),
+                "q_grasp": np.round(plan.q_grasp, 6).tolist(),
+                "trajectory_s": float(sum(tr.duration for tr in trajs)),
+                "on_table_before": self._on_table(poses),
+                "empty_observations_before": m.consecutive_empty,
             }
+            m.consecutive_empty = 0
             # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).
             m.gripper_width = float(np.clip(plan.width, 0.0, self._hand.max_aperture))
             self._start(m, Mode.PREGRASP, t, trajs[0])
             return
-        reason = "no_grasp" if plan_error in ("no_grasp", "detector_error") else "unreachable"
-        self._end_round(m, t, reason if not detection.error else f"detector_error: {detection.error}")
+        if detection.error:  # a detector that cannot run will not run on a second look either
+            return self._end_round(m, t, f"detector_error: {detection.error}")
+        reason = "no_grasp" if plan_error == "no_grasp" else "unreachable"
+        detail = selection.detail if reason == "no_grasp" or plan_error == "unreachable" else plan_error
+        event["reason"] = f"{reason}: {detail}"
+        m.empty_observations = list(m.empty_observations) + [
+            {"t": t, "reason": reason, "detail": detail, "candidates": len(detection.grasps_W),
+             "detect_s": detection.detect_s, "select_s": selection.select_s}]
+        m.consecutive_empty += 1
+        if m.consecutive_empty >= self._cfg.max_empty_observations:
+            return self._end_round(m, t, reason)
+        self._start(m, Mode.OBSERVE, t)  # look again: a stochastic detector samples afresh
 
     def _target_of(self, plan, grasps_W: Grasps, poses):
         """(name, category) of the object a grasp is meant for: the detector's label when it

@@ -18,6 +18,8 @@ from pydrake.geometry import SceneGraphConfig
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
+from stack.grasp_hierarchy import HierarchyConfig
+
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "clutter.yaml"
 
@@ -163,6 +165,10 @@ class PlannerConfig:
     period: float = 0.02
     # A round ends after this many failed attempts in a row.
     max_consecutive_failures: int = 3
+    # ... or after this many observations in a row without an executable grasp (none found,
+    # or none reachable); between them the arm re-observes from the viewpoint, so a
+    # stochastic detector samples the cloud afresh (1: the round ends at the first).
+    max_empty_observations: int = 3
     # ... or after max_attempts_factor * objects attempts.
     max_attempts_factor: float = 2.0
     # An object counts as held when it rose with the hand and its centre is no farther from
@@ -170,7 +176,8 @@ class PlannerConfig:
     held_distance: float = 0.03
     # Grasp selection for the detectors that see only the cloud (all but the oracle): centre
     # each grasp on the visible points, push it forward, cluster aligned grasps and choose by
-    # groups (stack.grasp_hierarchy, its defaults); false: rank all grasps at once.
+    # groups (stack.grasp_hierarchy, parameters in the scenario's `selection` block); false:
+    # rank all grasps at once.
     grasp_hierarchy: bool = True
 
 
@@ -178,10 +185,10 @@ class PlannerConfig:
 class DetectorConfig:
     """Which grasp detector the planner asks, and its settings."""
 
-    # "oracle": ground-truth antipodal grasps from the true meshes and poses; "qd", "qd-rot",
-    # "qd-gc": the learned QD detector and its ablations; "gpd": the GPD-style geometric
-    # candidates scored by the GC network.
-    name: str = "oracle"
+    # "qd" (default): the learned QD detector with the shipped weights; "qd-rot", "qd-gc":
+    # its ablations; "gpd": the GPD-style geometric candidates scored by the GC network;
+    # "oracle": ground-truth antipodal grasps from the true meshes and poses.
+    name: str = "qd"
     # QD / GPD: folder holding rot.pt and gc.pt ("": the shipped models/qd).
     weights: str = ""
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
@@ -198,6 +205,9 @@ class Scenario:
 
     # Seed of the round: objects, their drop, the detector's sampling.
     random_seed: int = 0
+    # The protocol's name in the results ("dense_clutter", "pile"); the rules themselves are
+    # the fields below (objects.count, planner.max_consecutive_failures, ...).
+    protocol: str = "dense_clutter"
     # Simulated seconds allowed per round before it is stopped (a safety net).
     max_sim_time: float = 240.0
     plant_config: MultibodyPlantConfig = dc.field(default_factory=_default_plant_config)
@@ -212,6 +222,9 @@ class Scenario:
     camera: CameraConfig = dc.field(default_factory=CameraConfig)
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
+    # The grasp selection hierarchy's parameters, stage by stage (centre, push, cluster,
+    # collision check, groups); documented in stack/grasp_hierarchy.py.
+    selection: HierarchyConfig = dc.field(default_factory=HierarchyConfig)
     # Add a fixed colour camera looking at the table (port overview.color_image) for pictures.
     overview_camera: bool = False
     # Rerun logging period for body and link poses, seconds (0: no pose stream).
@@ -281,6 +294,18 @@ def validate_scenario(s: Scenario) -> None:
          "must be 'sap': the PD-controlled actuators of the arm and gripper need it")
     need(len(s.planner.view_position) == 3 and len(s.planner.drop_position) == 3, "planner",
          "view_position and drop_position need 3 values")
+    need(s.planner.max_empty_observations >= 1, "planner.max_empty_observations",
+         f"must be >= 1, got {s.planner.max_empty_observations}")
+    h = s.selection
+    need(h.cluster_min_inliers >= 1, "selection.cluster_min_inliers", "must be >= 1")
+    need(h.cluster_distance >= 0 and 0 <= h.cluster_angle_deg <= 180, "selection",
+         "cluster_distance must be >= 0 and cluster_angle_deg in [0, 180]")
+    need(h.push_step > 0, "selection.push_step", f"must be > 0, got {h.push_step}")
+    for name in ("push_threshold", "push_max"):
+        v = getattr(h, name)
+        need(v is None or v >= 0, f"selection.{name}", f"must be >= 0 or null, got {v}")
+    need(h.width_margin >= 0 and h.table_clearance >= 0, "selection",
+         "width_margin and table_clearance must be >= 0")
     from stack.detector import DETECTORS
 
     need(s.detector.name in DETECTORS, "detector.name",

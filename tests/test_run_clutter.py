@@ -21,7 +21,7 @@ ATTEMPT_KEYS = {"object", "category", "X_WG", "success", "failure_reason"}
 def smoke_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("smoke")
     rrd, results = out / "smoke.rrd", out / "smoke.json"
-    rc = run_clutter.main(["--scenario-name", "smoke", "--objects", "2", "--rrd", str(rrd),
+    rc = run_clutter.main(["--scenario-name", "smoke", "--detector", "oracle", "--objects", "2", "--rrd", str(rrd),
                            "--results", str(results), "--quiet"])
     assert rc == 0
     return rrd, json.loads(results.read_text())

@@ -20,7 +20,17 @@ def test_defaults_are_the_papers_protocol():
     assert s.objects.count == 10
     assert s.plant_config.discrete_contact_approximation == "sap"
     assert s.plant_config.contact_model == "hydroelastic_with_fallback"
-    assert s.detector.name == "oracle"
+    assert s.detector.name == "qd"  # with the shipped weights
+    assert s.selection.cluster_distance == 0.02 and s.selection.push_threshold is None
+
+
+def test_selection_block_loads_and_is_checked():
+    s = load_scenario(scenario_text="{selection: {cluster_min_inliers: 5, push_threshold: 0.01}}")
+    assert s.selection.cluster_min_inliers == 5 and s.selection.push_threshold == 0.01
+    with pytest.raises(ScenarioError, match="cluster_min_inliers"):
+        load_scenario(scenario_text="{selection: {cluster_min_inliers: 0}}")
+    with pytest.raises(ScenarioError, match="clustr_distance"):
+        load_scenario(scenario_text="{selection: {clustr_distance: 0.01}}")
 
 
 def test_override_text_applies():

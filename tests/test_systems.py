@@ -72,7 +72,7 @@ def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
 
 
 def test_detector_system_runs_the_oracle_on_objects_over_the_table():
-    scenario = load_scenario()
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
     box = trimesh.creation.box([0.04, 0.05, 0.06])
     system = GraspDetectorSystem(make_detector(scenario.detector, HAND), object_meshes=[box, box],
                                  object_body_indices=[0, 1], object_names=["on", "off"],
