@@ -25,3 +25,15 @@ pile:
     max_empty_observations: 1
     max_attempts_factor: 4.0
   max_sim_time: 240.0
+
+# Isolated objects (python -m stack.run_isolated): one object per round, in each of its
+# configurations; at most 2 attempts at it.
+isolated:
+  protocol: isolated
+  random_seed: 0
+  objects:
+    count: 1
+  planner:
+    max_consecutive_failures: 2
+    max_attempts_factor: 2.0
+  max_sim_time: 90.0

@@ -22,6 +22,16 @@ Entity paths (all 3D data is expressed in the world frame W, z up, metres):
   - ``world/grasps/candidates``: LineStrips3D, one hand outline per grasp, coloured by score;
     ``world/grasps/chosen``: the selected grasp's outline (:meth:`log_grasps`,
     :meth:`log_chosen_grasp`).
+  - ``world/grasps/clusters/inliers`` and ``world/grasps/clusters/centers``: the selection
+    hierarchy's clusters (inliers coloured by cluster, centres thick and cyan);
+    ``world/grasps/refined``: the refined (centred, pushed) collision-free grasps that are in no
+    cluster, coloured by score (:meth:`log_selection`).
+  - ``world/plan/tool0_path``: the timed trajectories of the chosen grasp (to pre-grasp,
+    approach, lift) as tool0 paths in W; ``plan``: AnyValues ``plan_json`` with the group, the
+    IK solutions and the trajectories' durations (:meth:`log_plan`).
+  - ``observations``: AnyValues ``observation_json``, one per look of the wrist camera (the
+    candidates, the selection's outcome and reason, timings), read back by
+    :func:`stack.replay.read_observations` (:meth:`log_observation`).
   - ``log/attempts``: TextLog, one line per attempt; ``attempts``: AnyValues with the field
     ``attempt_json``, the attempt dict as JSON, read back by :func:`stack.replay.read_attempts`.
   - ``metrics/<key>``: Scalars (:meth:`log_metrics`); ``log/messages``: TextLog (:meth:`log_text`).
@@ -43,6 +53,11 @@ ATTEMPT = "attempt"
 ATTEMPTS_ENTITY = "attempts"
 ATTEMPT_JSON_FIELD = "attempt_json"
 ATTEMPTS_LOG_ENTITY = "log/attempts"
+OBSERVATIONS_ENTITY = "observations"
+OBSERVATION_JSON_FIELD = "observation_json"
+PLAN_ENTITY = "plan"
+PLAN_JSON_FIELD = "plan_json"
+CENTER_GRASP_COLOR = (0, 220, 255, 255)   # cyan: cluster centres
 METRICS_PREFIX = "metrics"
 
 CHOSEN_GRASP_COLOR = (255, 0, 255, 255)   # magenta: not on the score colormap
@@ -398,6 +413,69 @@ class Recorder:
         strips = hand_outlines_W(np.asarray(X_WG, float).reshape(1, 4, 4), hand, widths)
         self._rec.log(path, rr.LineStrips3D(strips.astype(np.float32),
                                             colors=[CHOSEN_GRASP_COLOR], radii=float(radius)))
+
+    def log_selection(self, refined, hand: HandGeometry, path: str = "world/grasps") -> None:
+        """Draws what the selection hierarchy made of a detection (a
+        :class:`stack.grasp_hierarchy.Refined` in W): cluster inliers coloured by cluster, the
+        cluster centres in cyan, and the other collision-free refined grasps by score. None
+        clears the three entities."""
+        if not self._active():
+            return
+        empty = rr.LineStrips3D(np.zeros((0, 11, 3), np.float32))
+        if refined is None:
+            for sub in ("clusters/inliers", "clusters/centers", "refined"):
+                self._rec.log(f"{path}/{sub}", empty)
+            return
+        g, labels = refined.grasps, np.asarray(refined.labels)
+        inl = np.flatnonzero(labels >= 0)
+        if len(inl):
+            palette = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200],
+                                [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230]], np.uint8)
+            colors = np.concatenate([palette[labels[inl] % len(palette)],
+                                     np.full((len(inl), 1), 255, np.uint8)], axis=1)
+            strips = hand_outlines_W(g.poses[inl], hand, g.widths[inl])
+            self._rec.log(f"{path}/clusters/inliers", rr.LineStrips3D(
+                strips.astype(np.float32), colors=colors, radii=0.0008))
+        else:
+            self._rec.log(f"{path}/clusters/inliers", empty)
+        c = refined.centers
+        if len(c):
+            strips = hand_outlines_W(c.poses, hand, c.widths)
+            self._rec.log(f"{path}/clusters/centers", rr.LineStrips3D(
+                strips.astype(np.float32), colors=[CENTER_GRASP_COLOR], radii=0.0015))
+        else:
+            self._rec.log(f"{path}/clusters/centers", empty)
+        rest = np.flatnonzero((labels < 0) & np.asarray(refined.free, bool))
+        if len(rest):
+            self.log_grasps(g.subset(rest), hand, path=f"{path}/refined", at_width=True)
+        else:
+            self._rec.log(f"{path}/refined", empty)
+
+    def log_plan(self, plan: Mapping | None, tool0_paths_W: list | None = None,
+                 path: str = "world/plan/tool0_path") -> None:
+        """Logs the chosen grasp's plan: ``plan`` a JSON-like dict (group, score, IK solutions,
+        durations) at ``plan``; ``tool0_paths_W`` a list of (K, 3) tool0 positions, one per
+        timed trajectory, drawn as line strips. None clears both."""
+        if not self._active():
+            return
+        if plan is None:
+            self._rec.log(path, rr.LineStrips3D(np.zeros((0, 2, 3), np.float32)))
+            self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: "null"}))
+            return
+        self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: json.dumps(dict(plan), default=_json_default)}))
+        if tool0_paths_W:
+            colors = np.array([[255, 160, 0, 255], [255, 0, 255, 255], [0, 200, 120, 255]], np.uint8)
+            self._rec.log(path, rr.LineStrips3D([np.asarray(p, np.float32) for p in tool0_paths_W],
+                                                colors=colors[np.arange(len(tool0_paths_W)) % 3],
+                                                radii=0.002))
+
+    def log_observation(self, observation: Mapping) -> None:
+        """Logs one look of the camera (a JSON-like dict) at ``observations``, for
+        :func:`stack.replay.read_observations`."""
+        if not self._active():
+            return
+        self._rec.log(OBSERVATIONS_ENTITY, rr.AnyValues(
+            **{OBSERVATION_JSON_FIELD: json.dumps(dict(observation), default=_json_default)}))
 
     # ---------------------------------------------------------------- outcomes and text
 

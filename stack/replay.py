@@ -19,7 +19,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from stack.recording import (ATTEMPT_JSON_FIELD, ATTEMPTS_ENTITY, METRICS_PREFIX, SIM_TIME)
+from stack.recording import (ATTEMPT_JSON_FIELD, ATTEMPTS_ENTITY, METRICS_PREFIX, OBSERVATION_JSON_FIELD,
+                             OBSERVATIONS_ENTITY, PLAN_ENTITY, PLAN_JSON_FIELD, SIM_TIME)
 
 _ROW_ID = "rerun.controls.RowId"
 _SCALARS = "Scalars:scalars"
@@ -64,20 +65,36 @@ def _rows(chunk, column: str):
     return batch.column(_ROW_ID).to_pylist(), batch.column(column).to_pylist(), batch
 
 
+def _read_json(rrd_path, entity: str, field: str) -> list:
+    rows = []
+    for chunk in _chunks(rrd_path, f"/{entity}"):
+        row_ids, values, _ = _rows(chunk, field)
+        for row_id, value in zip(row_ids, values):
+            if value:  # a list of one string per row; None/empty where the row cleared it
+                rows.append((row_id, value[0]))
+    rows.sort(key=lambda r: r[0])
+    return [json.loads(text) for _, text in rows]
+
+
 def read_attempts(rrd_path: str | Path) -> list[dict]:
     """The attempts logged by :meth:`stack.recording.Recorder.log_attempt`, in logging order.
 
     Each is the dict that was logged (decoded from the ``attempt_json`` field at entity
     ``attempts``). Raises RecordingError for a missing or corrupt file.
     """
-    rows = []
-    for chunk in _chunks(rrd_path, f"/{ATTEMPTS_ENTITY}"):
-        row_ids, values, _ = _rows(chunk, ATTEMPT_JSON_FIELD)
-        for row_id, value in zip(row_ids, values):
-            if value:  # a list of one string per row; None/empty where the row cleared it
-                rows.append((row_id, value[0]))
-    rows.sort(key=lambda r: r[0])
-    return [json.loads(text) for _, text in rows]
+    return _read_json(rrd_path, ATTEMPTS_ENTITY, ATTEMPT_JSON_FIELD)
+
+
+def read_observations(rrd_path: str | Path) -> list[dict]:
+    """Every look of the wrist camera (:meth:`stack.recording.Recorder.log_observation`), in
+    order: candidates, clusters, whether a grasp was executed and from which group, or why not."""
+    return _read_json(rrd_path, OBSERVATIONS_ENTITY, OBSERVATION_JSON_FIELD)
+
+
+def read_plans(rrd_path: str | Path) -> list[dict]:
+    """The executed grasps' plans (:meth:`stack.recording.Recorder.log_plan`): group, score,
+    IK solutions and trajectory durations; clears (None) are left out."""
+    return [p for p in _read_json(rrd_path, PLAN_ENTITY, PLAN_JSON_FIELD) if p is not None]
 
 
 def read_metrics(rrd_path: str | Path, timeline: str = SIM_TIME
@@ -112,14 +129,19 @@ def read_metrics(rrd_path: str | Path, timeline: str = SIM_TIME
             for k, rows in sorted(out.items())}
 
 
-def attempts_table(attempts: list[dict]) -> str:
-    """The per-attempt table with totals (attempts, successes, grasp success rate), as text."""
-    header = ("round", "attempt", "object", "category", "success", "failure reason")
+def attempts_table(attempts: list[dict], observations: list[dict] | None = None) -> str:
+    """The per-attempt table with totals (attempts, successes, grasp success rate), as text;
+    with ``observations``, also the looks that found no executable grasp and why."""
+    header = ("round", "attempt", "object", "category", "group", "score", "plan s", "success",
+              "failure reason")
     lines = []
     for a in attempts:
         ok = bool(a.get("success", False))
+        score = a.get("score")
+        plan_s = a.get("plan_s")
         lines.append((str(a.get("round", "")), str(a.get("attempt", "")),
-                      str(a.get("object", "")), str(a.get("category", "")),
+                      str(a.get("object", "")), str(a.get("category", "")), str(a.get("group", "")),
+                      "" if score is None else f"{score:.2f}", "" if plan_s is None else f"{plan_s:.2f}",
                       "yes" if ok else "no", "" if ok else str(a.get("failure_reason") or "")))
     widths = [max([len(h)] + [len(row[i]) for row in lines]) for i, h in enumerate(header)]
 
@@ -133,6 +155,12 @@ def attempts_table(attempts: list[dict]) -> str:
     rounds = sorted({str(a["round"]) for a in attempts if "round" in a})
     out += ["", f"rounds: {len(rounds)}   attempts: {n}   successes: {successes}   "
                 f"grasp success rate: {rate}"]
+    if observations is not None:
+        empty = [o for o in observations if not o.get("executed")]
+        out.append(f"observations: {len(observations)}, {len(empty)} without an executable grasp")
+        for o in empty:
+            out.append(f"  round {o.get('round', '?')} t = {o.get('t', 0.0):.1f} s: "
+                       f"{o.get('candidates', 0)} candidates; {o.get('reason') or o.get('error')}")
     return "\n".join(out)
 
 
@@ -167,8 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         attempts = read_attempts(args.file)
+        observations = read_observations(args.file)
         print(f"{args.file}: {len(attempts)} attempt(s)")
-        print(attempts_table(attempts))
+        print(attempts_table(attempts, observations))
         if args.open:
             proc = open_viewer(args.file)
             print(f"rerun viewer started (pid {proc.pid})")

@@ -77,27 +77,34 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
 
 
 def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=None,
-              time_offset: float = 0.0) -> dict:
+              time_offset: float = 0.0, objects=None, X_WO=None) -> dict:
     """One clutter round with the scenario's detector; returns its results record.
 
-    ``time_offset`` places the round on the recording's timeline (after earlier rounds)."""
+    ``time_offset`` places the round on the recording's timeline (after earlier rounds).
+    ``objects`` and ``X_WO`` (their poses, 4x4 each) replace the box dump with a scene of the
+    caller's (the isolated-object protocol places one object)."""
     from pydrake.systems.analysis import Simulator
 
     from stack.detector import make_detector
     from stack.hand import default_hand
     from stack.objects import make_object_set
+    from stack.objects.sets import LOOP_STREAM
     from systems.clutter_scene import make_clutter
     from systems.detector import object_on_table
     from systems.planner import Mode
 
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
-    objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed)
-    try:
-        X_WO = make_clutter(scenario, objects, rng)
-    except Exception as e:  # a failed dump is a round with nothing placed, and says why
-        return _empty_round(round_index, seed, objects, f"clutter failed: {type(e).__name__}: {e}",
-                            time.perf_counter() - t_wall)
+    # The loop's own instance stream: never the training data's instances (same seed or not).
+    if objects is None:
+        objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed, stream=LOOP_STREAM)
+        try:
+            X_WO = make_clutter(scenario, objects, rng)
+        except Exception as e:  # a failed dump is a round with nothing placed, and says why
+            return _empty_round(round_index, seed, objects, f"clutter failed: {type(e).__name__}: {e}",
+                                time.perf_counter() - t_wall)
+    elif X_WO is None or len(X_WO) != len(objects):
+        raise ValueError("run_round: pass one pose X_WO per object with objects")
     placed = [object_on_table(X, scenario.table.center_xy, scenario.table.size_xy) for X in X_WO]
     objects_on_table = [o for o, p in zip(objects, placed) if p]
     X_on_table = [X for X, p in zip(X_WO, placed) if p]
@@ -229,14 +236,16 @@ def format_table(results: dict) -> str:
     def pct(x):
         return "  n/a" if x is None else f"{100 * x:5.1f}"
 
-    title = {"dense_clutter": "Dense clutter", "pile": "Pile (VGN/GIGA protocol)"}.get(
+    title = {"dense_clutter": "Dense clutter", "pile": "Pile (VGN/GIGA protocol)",
+             "isolated": "Isolated objects"}.get(
         results["protocol"], results["protocol"])
     lines = [f"{title}, detector {results['detector']}, object set {results['object_set']}",
              f"{'round':>5} {'seed':>4} {'objects':>7} {'attempts':>8} {'successes':>9} "
              f"{'removed':>7}  end"]
     for r in results["rounds"]:
         lines.append(f"{r['round']:>5} {r['seed']:>4} {r['objects']:>7} {len(r['attempts']):>8} "
-                     f"{r['successes']:>9} {r['removed']:>7}  {r['end_reason']}")
+                     f"{r['successes']:>9} {r['removed']:>7}  {r['end_reason']}"
+                     + (f"  ({r['object']}, {r['configuration']})" if "configuration" in r else ""))
     lines.append("")
     lines.append(f"attempts {results['attempts']}, successes {results['successes']}, "
                  f"grasp success rate {pct(results['grasp_success_rate'])} %, "

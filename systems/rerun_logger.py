@@ -57,6 +57,14 @@ def body_meshes(plant, scene_graph, model_instances, role=Role.kIllustration) ->
     return out
 
 
+def tool0_path(traj, samples: int = 25) -> np.ndarray:
+    """(samples, 3) tool0 positions along a timed joint trajectory (UR5 base frame = W)."""
+    from stack import ur5_kinematics as kin
+
+    ts = np.linspace(0.0, float(traj.duration), samples)
+    return kin.fk_batch(np.array([traj.value(t) for t in ts]))[:, :3, 3]
+
+
 class RerunLogger(LeafSystem):
     """Records the run.
 
@@ -87,6 +95,7 @@ class RerunLogger(LeafSystem):
         # Entity names carry the round, so the rounds of one recording do not overwrite each
         # other's meshes.
         prefix = f"r{round_index}_"
+        self._round = int(round_index)
         self._objects = [(int(b.index()), prefix + o.name)
                          for b, o in zip(station.object_bodies, station.objects)]
         self._robot = [(int(i), plant.get_body(i).name())
@@ -127,14 +136,37 @@ class RerunLogger(LeafSystem):
             if event.get("depth") is not None:
                 self._rec.log_depth_image(event["depth"], X_WC=event["X_WC"], intrinsics=self._intrinsics)
             self._rec.log_grasps(event["grasps_W"], self._hand)
+            refined = event.get("refined")
+            self._rec.log_selection(refined, self._hand)
             plan = event["plan"]
             self._rec.log_chosen_grasp(None if plan is None else plan.X_WG,
                                        None if plan is None else plan.width, self._hand)
-            msg = (f"observation: {len(event['grasps_W'])} candidates, detect "
+            trajs = event.get("trajectories") or []
+            if plan is None:
+                self._rec.log_plan(None)
+            else:
+                self._rec.log_plan({
+                    "round": self._round, "group": plan.group, "score": plan.score, "width": plan.width,
+                    "X_WG": plan.X_WG, "q_pregrasp": plan.q_pregrasp, "q_grasp": plan.q_grasp,
+                    "trajectories": ["to_pregrasp", "approach", "lift"][:len(trajs)],
+                    "durations_s": [float(tr.duration) for tr in trajs]},
+                    [tool0_path(tr) for tr in trajs])
+            n_clusters = 0 if refined is None else len(refined.centers)
+            self._rec.log_observation({
+                "round": self._round, "t": event["t"], "candidates": len(event["grasps_W"]),
+                "points": len(event["points_W"]), "clusters": n_clusters,
+                "collision_free": None if refined is None else int(np.sum(refined.free) + np.sum(refined.free_centers)),
+                "executed": plan is not None, "group": None if plan is None else plan.group,
+                "reason": event["reason"] if plan is None else "", "detect_s": event["detect_s"],
+                "select_s": event["select_s"], "error": event.get("error", "")})
+            msg = (f"observation: {len(event['grasps_W'])} candidates, {n_clusters} clusters, detect "
                    f"{event['detect_s'] * 1e3:.0f} ms, select {event['select_s'] * 1e3:.0f} ms")
             if plan is None:
                 msg += f"; no grasp executed ({event['reason']})"
-            self._rec.log_text(msg)
+            else:
+                msg += (f"; chose a grasp from {plan.group} (score {plan.score:.2f}, width "
+                        f"{plan.width * 1e3:.0f} mm), trajectories {sum(d.duration for d in trajs):.1f} s")
+            self._rec.log_text(msg, level="INFO" if plan is not None else "WARN")
         elif kind == "attempt":
             a = event["attempt"]
             self._rec.set_attempt(int(a["attempt"]))

@@ -1,6 +1,7 @@
 """Recorder writes a valid .rrd with every kind of entry; replay reads attempts and metrics back."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -12,7 +13,8 @@ import pytest
 from stack.grasp import Grasps, make_pose
 from stack.hand import HandGeometry
 from stack.recording import Recorder, hand_outline_G, hand_outlines_W, score_colors
-from stack.replay import RecordingError, attempts_table, read_attempts, read_metrics
+from stack.replay import (RecordingError, attempts_table, read_attempts, read_metrics, read_observations,
+                          read_plans)
 
 REPO = Path(__file__).resolve().parents[1]
 RERUN_CLI = Path(sys.executable).parent / "rerun"
@@ -49,6 +51,7 @@ def _write_recording(path: Path) -> dict:
     box_f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
     metrics = {}
+    plans, observations = [], []
     with Recorder(path, recording_id="test-recording") as rec:
         rec.log_meshes_static({"table": (box_v * [20, 20, 0.1], box_f, (0.6, 0.5, 0.4)),
                                "bottle_3": (box_v, box_f, (30, 200, 30)),
@@ -78,6 +81,16 @@ def _write_recording(path: Path) -> dict:
             rec.log_grasps(_random_grasps(rng, 5), HAND, path="world/grasps/plain",
                            color_by_score=False, at_width=True)
             rec.log_chosen_grasp(np.asarray(a["X_WG"]), 0.05, HAND)
+            refined = _refined(rng) if i != 1 else None
+            rec.log_selection(refined, HAND)
+            plan = {"round": 0, "group": "cluster_centers", "score": 0.9, "q_grasp": np.arange(6.0) * i,
+                    "durations_s": [1.0, 0.5, 0.5]}
+            rec.log_plan(plan, [rng.normal(size=(25, 3)) for _ in range(3)])
+            plans.append(json.loads(json.dumps(plan, default=lambda x: x.tolist())))
+            obs = {"round": 0, "t": t, "candidates": 20, "executed": i != 1,
+                   "reason": "" if i != 1 else "no_grasp: nothing above the table"}
+            rec.log_observation(obs)
+            observations.append(obs)
             rec.log_attempt(a)
             m = {"grasp_success_rate": (i + 1) / 3.0, "timing/detect": 0.1 * i}
             rec.log_metrics(m)
@@ -86,7 +99,16 @@ def _write_recording(path: Path) -> dict:
             rec.log_metrics({})
             rec.log_text(f"step {i}", level="debug")
         rec.log_chosen_grasp(None, None, HAND)
-    return {"attempts": attempts, "metrics": metrics}
+        rec.log_plan(None)
+    return {"attempts": attempts, "metrics": metrics, "plans": plans, "observations": observations}
+
+
+def _refined(rng):
+    from stack.grasp_hierarchy import Refined
+
+    g = _random_grasps(rng, 6)
+    return Refined(g, np.array([0, 0, 0, -1, -1, 1]), _random_grasps(rng, 2),
+                   np.array([True, True, False, True, False, True]), np.array([True, False]), np.zeros(6))
 
 
 @pytest.fixture(scope="module")
@@ -114,6 +136,14 @@ def test_recording_file_verifies(recording):
 def test_attempts_read_back_exactly(recording):
     path, logged = recording
     assert read_attempts(path) == logged["attempts"]
+
+
+def test_plans_and_observations_read_back(recording):
+    path, logged = recording
+    assert read_plans(path) == logged["plans"]          # the final clear (None) is left out
+    assert read_observations(path) == logged["observations"]
+    table = attempts_table(read_attempts(path), read_observations(path))
+    assert "1 without an executable grasp" in table and "nothing above the table" in table
 
 
 def test_metrics_read_back(recording):

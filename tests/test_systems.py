@@ -108,3 +108,41 @@ def test_every_named_scenario_steps(name):
     simulator.AdvanceTo(0.3)
     memory = planner.memory(planner.GetMyContextFromRoot(simulator.get_context()))
     assert memory.mode == Mode.MOVE_TO_VIEW
+
+
+def test_grasp_selector_says_why_when_nothing_is_reachable():
+    # a grasp 3 m from the arm's base: the hierarchy keeps it, IK cannot reach it
+    from stack.grasp_hierarchy import HierarchyConfig
+
+    selector = GraspSelector(HAND, pregrasp_distance=0.1, hierarchy=HierarchyConfig())
+    context = selector.CreateDefaultContext()
+    u = np.arange(-0.02, 0.0201, 0.002)
+    x, y = np.meshgrid(u, u)
+    cloud = np.c_[3.0 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [3.0, 0.0, 0.04])[None], [0.085], [0.8])
+    detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=np.eye(4), visible_objects=[], detect_s=0.0)
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    selection = selector.GetOutputPort("selection").Eval(context)
+    assert selection.plans == [] and selection.reason == "unreachable"
+    assert "none reachable" in selection.detail and "1 detected" in selection.detail
+
+
+def test_detector_system_forwards_why_qd_found_nothing():
+    # a cloud of only the table: QD samples nothing above it and says so
+    system = GraspDetectorSystem(make_detector(load_scenario().detector, HAND))
+    context = system.CreateDefaultContext()
+    u = np.arange(-0.1, 0.1, 0.004)
+    x, y = np.meshgrid(u, u)
+    table = np.c_[0.5 + x.ravel(), y.ravel(), np.zeros(x.size)]
+    cloud = PointCloud(len(table), Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = table.T
+    system.GetInputPort("point_cloud_W").FixValue(context, AbstractValue.Make(cloud))
+    from stack.motion import look_down_camera_pose
+
+    X_WC = RigidTransform(look_down_camera_pose(np.array([0.5, 0.0, 0.55])))
+    system.GetInputPort("X_WC").FixValue(context, AbstractValue.Make(X_WC))
+    system.GetInputPort("body_poses").FixValue(context, AbstractValue.Make([RigidTransform()]))
+    detection = system.GetOutputPort("detection").Eval(context)
+    assert detection.error == "" and len(detection.grasps_W) == 0
+    assert "above the table" in detection.reason, detection.reason

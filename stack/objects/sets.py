@@ -25,17 +25,27 @@ def object_set_names() -> list[str]:
     return list(_NAMED_SETS)
 
 
-def make_object_set(name_or_dir, count: int, seed: int) -> list[ObjectModel]:
+# Instance streams of make_object_set: the data generator's and the robot experiments'. The
+# same seed in the two draws different instances, so a clutter round never meets an object the
+# networks were trained on (for a named set).
+DATA_STREAM = 1
+LOOP_STREAM = 5
+
+
+def make_object_set(name_or_dir, count: int, seed: int, *, stream: int = DATA_STREAM) -> list[ObjectModel]:
     """``count`` objects named ``obj00_<category>``, ``obj01_<category>``, ... (unique names).
 
     Args:
       name_or_dir: a named set or a folder of meshes.
       count: how many objects.
       seed: fixes the categories, their order and every dimension (0 is a seed).
+      stream: which instance stream of a named set (``DATA_STREAM`` for training data,
+        ``LOOP_STREAM`` for the robot experiments): object i comes from ``default_rng([seed,
+        stream, i])``. A folder of meshes ignores it.
 
     Named sets (``object_set_names()``): the categories are shuffled by ``seed`` and dealt
     round-robin, so a set of at most ``len(categories)`` objects has no category twice; object
-    i is drawn from its own generator ``default_rng([seed, 1, i])``, so it does not depend on
+    i is drawn from its own generator ``default_rng([seed, stream, i])``, so it does not depend on
     ``count``. Otherwise ``name_or_dir`` is a folder of meshes (``load_mesh_dir``; rejected files
     are logged as warnings); ``count`` of its objects are chosen at random by ``seed``, without
     repetition while there are enough, then round-robin over a fresh shuffle.
@@ -53,7 +63,8 @@ def make_object_set(name_or_dir, count: int, seed: int) -> list[ObjectModel]:
         objects = []
         for i in range(count):
             category = categories[order[i % len(categories)]]
-            objects.append(make_object(category, np.random.default_rng([seed, 1, i]), name=f"obj{i:02d}_{category}"))
+            objects.append(make_object(category, np.random.default_rng([seed, stream, i]),
+                                       name=f"obj{i:02d}_{category}"))
         return objects
     directory = Path(name_or_dir)
     if not directory.is_dir():
