@@ -269,9 +269,36 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def resumed_rounds(results_path, scenario, seeds: list[int], rrd: str | None, protocol: str):
+    """The rounds a killed run already finished (from its results JSON), and the recording path
+    for the rest (the finished rounds' recording is kept: the rest go to ``NAME.from-K.rrd``).
+
+    Raises ValueError when the JSON is of another run (detector, object set, protocol or seeds)."""
+    path = Path(results_path) if results_path else None
+    if path is None or not path.is_file():
+        return [], rrd
+    old = json.loads(path.read_text())
+    for key, want in (("detector", scenario.detector.name), ("object_set", scenario.objects.object_set),
+                      ("protocol", protocol)):
+        if old.get(key) != want:
+            raise ValueError(f"--resume: {path} is a run with {key} {old.get(key)!r}, not {want!r}; "
+                             "pass another --results or drop --resume")
+    done = old.get("rounds", [])
+    if [r["seed"] for r in done] != seeds[:len(done)]:
+        raise ValueError(f"--resume: {path} holds rounds with seeds {[r['seed'] for r in done]}, "
+                         f"not the first of {seeds}")
+    if done and rrd:
+        p = Path(rrd)
+        rrd = str(p.with_name(f"{p.stem}.from-{len(done)}{p.suffix}"))
+    return done, rrd
+
+
 def run(scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None = None,
-        results_path: str | None = None, quiet: bool = False) -> dict:
-    """Runs ``rounds`` rounds with seeds ``seed, seed + 1, ...`` (default: the scenario's)."""
+        results_path: str | None = None, quiet: bool = False, resume: bool = False) -> dict:
+    """Runs ``rounds`` rounds with seeds ``seed, seed + 1, ...`` (default: the scenario's).
+
+    The results JSON is rewritten after every round; with ``resume`` the rounds it already
+    holds are kept and not run again (see :func:`resumed_rounds`)."""
     from tqdm import tqdm
 
     from stack.recording import Recorder
@@ -279,10 +306,17 @@ def run(scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None =
     seed0 = scenario.random_seed if seed is None else seed
     t0 = time.perf_counter()
     results_rounds = []
+    if resume:
+        results_rounds, rrd = resumed_rounds(results_path, scenario, [seed0 + r for r in range(rounds)],
+                                             rrd, scenario.protocol)
+        if results_rounds and not quiet:
+            print(f"resuming after {len(results_rounds)} finished round(s); recording the rest to {rrd}",
+                  file=sys.stderr)
     recorder = Recorder(rrd) if rrd else None
     try:
-        bar = tqdm(range(rounds), desc="clutter rounds", unit="round", disable=quiet, file=sys.stderr)
-        offset = 0.0
+        bar = tqdm(range(len(results_rounds), rounds), desc="clutter rounds", unit="round", disable=quiet,
+                   file=sys.stderr)
+        offset = sum(r["sim_time_s"] + 1.0 for r in results_rounds)
         for r in bar:
             results_rounds.append(run_round(scenario, r, seed0 + r, recorder=recorder, progress=bar,
                                             time_offset=offset))
@@ -345,6 +379,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, help="seed of the first round (default: the scenario's random_seed)")
     parser.add_argument("--rrd", default="out/clutter.rrd", help="rerun recording to write ('' for none)")
     parser.add_argument("--results", default="out/clutter_results.json", help="results JSON to write ('' for none)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the rounds already in --results (a killed run) and run the rest")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     import logging
@@ -369,8 +405,12 @@ def main(argv=None) -> int:
     except (ScenarioError, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    results = run(scenario, rounds=args.rounds, seed=args.seed, rrd=args.rrd or None,
-                  results_path=args.results or None, quiet=args.quiet)
+    try:
+        results = run(scenario, rounds=args.rounds, seed=args.seed, rrd=args.rrd or None,
+                      results_path=args.results or None, quiet=args.quiet, resume=args.resume)
+    except ValueError as e:  # a --resume that does not fit
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     print(format_table(results))
     if args.rrd:
         print(f"recording: {args.rrd}  (view: rerun {args.rrd}; table: python -m stack.replay {args.rrd})")

@@ -74,9 +74,10 @@ def place(mesh, R_WO: np.ndarray, table_center_xy, rng: np.random.Generator, *,
 
 
 def run(scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3, rrd: str | None = None,
-        results_path: str | None = None, quiet: bool = False) -> dict:
+        results_path: str | None = None, quiet: bool = False, resume: bool = False) -> dict:
     """Every configuration of ``objects`` objects of the scenario's set (drawn with ``seed``
-    from the robot experiments' instance stream), one round each."""
+    from the robot experiments' instance stream), one round each. With ``resume``, the
+    configurations already in ``results_path`` are kept and not run again."""
     from tqdm import tqdm
 
     from stack.objects import make_object_set
@@ -86,12 +87,21 @@ def run(scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3, rrd: 
     t0 = time.perf_counter()
     models = make_object_set(scenario.objects.object_set, objects, seed, stream=LOOP_STREAM)
     jobs = [(o, label, R) for o in models for label, R in configurations(o.mesh, max_lying=max_lying)]
-    recorder = Recorder(rrd) if rrd else None
     rounds: list[dict] = []
+    if resume:
+        from stack.run_clutter import resumed_rounds
+
+        rounds, rrd = resumed_rounds(results_path, scenario, [seed] * len(jobs), rrd, "isolated")
+        if [(r["object"], r["configuration"]) for r in rounds] != [(o.name, label) for o, label, _ in jobs[:len(rounds)]]:
+            raise ValueError(f"--resume: {results_path} holds other configurations than this run's")
+    recorder = Recorder(rrd) if rrd else None
     try:
-        bar = tqdm(jobs, desc="isolated configurations", unit="config", disable=quiet, file=sys.stderr)
-        offset = 0.0
-        for k, (obj, label, R) in enumerate(bar):
+        bar = tqdm(total=len(jobs), desc="isolated configurations", unit="config", disable=quiet, file=sys.stderr,
+                   initial=len(rounds))
+        offset = sum(r["sim_time_s"] + 1.0 for r in rounds)
+        for k, (obj, label, R) in enumerate(jobs):
+            if k < len(rounds):
+                continue
             bar.set_postfix_str(f"{obj.name} {label}")
             rng = np.random.default_rng([seed, 7, k])
             X_WO = place(obj.mesh, R, scenario.table.center_xy, rng)
@@ -100,10 +110,12 @@ def run(scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3, rrd: 
             r["object"] = obj.name
             rounds.append(r)
             offset += r["sim_time_s"] + 1.0
+            bar.update(1)
             results = _summary(rounds, time.perf_counter() - t0, scenario)
             if results_path:  # after every configuration, so a killed run keeps what it did
                 write_json(results, results_path)
     finally:
+        bar.close()
         if recorder is not None:
             recorder.close()
     results = _summary(rounds, time.perf_counter() - t0, scenario)
@@ -152,6 +164,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the object draw and placements (default 0)")
     parser.add_argument("--rrd", default="out/isolated.rrd", help="rerun recording to write ('' for none)")
     parser.add_argument("--results", default="out/isolated_results.json", help="results JSON to write ('' for none)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the configurations already in --results (a killed run) and run the rest")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     import logging
@@ -175,8 +189,13 @@ def main(argv=None) -> int:
     except (ScenarioError, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    results = run(scenario, objects=args.objects, seed=args.seed, max_lying=args.max_lying,
-                  rrd=args.rrd or None, results_path=args.results or None, quiet=args.quiet)
+    try:
+        results = run(scenario, objects=args.objects, seed=args.seed, max_lying=args.max_lying,
+                      rrd=args.rrd or None, results_path=args.results or None, quiet=args.quiet,
+                      resume=args.resume)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     print(format_isolated(results))
     if args.rrd:
         print(f"recording: {args.rrd}  (view: rerun {args.rrd}; table: python -m stack.replay {args.rrd})")

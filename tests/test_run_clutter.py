@@ -116,3 +116,20 @@ def test_a_failing_simulation_ends_the_round_with_its_reason(monkeypatch):
     r = run_clutter.run_round(scenario, 0, 0)
     assert r["end_reason"].startswith("simulation failed at t = 1.00 s"), r["end_reason"]
     assert "did not converge" in r["end_reason"]
+
+
+@pytest.mark.slow
+def test_a_killed_run_resumes_without_repeating_rounds(tmp_path):
+    results, rrd = tmp_path / "r.json", tmp_path / "r.rrd"
+    base = ["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1", "--results", str(results),
+            "--rrd", str(rrd), "--quiet"]
+    assert run_clutter.main(base + ["--rounds", "1"]) == 0      # the run that was "killed" after round 0
+    first = json.loads(results.read_text())["rounds"][0]
+    assert run_clutter.main(base + ["--rounds", "2", "--resume"]) == 0
+    r = json.loads(results.read_text())
+    assert [x["seed"] for x in r["rounds"]] == [0, 1]
+    assert r["rounds"][0] == first                               # kept, not run again
+    assert r["attempts"] == sum(len(x["attempts"]) for x in r["rounds"])
+    assert rrd.is_file() and (tmp_path / "r.from-1.rrd").is_file()  # the first recording is kept
+    # a results file of another run is refused, naming what differs
+    assert run_clutter.main(base + ["--rounds", "3", "--resume", "--detector", "qd"]) == 2
