@@ -44,6 +44,7 @@ from stack.grasp import Grasps
 from stack.hand import HandGeometry
 from stack.hand_collision import PointGrid, as_grid, hand_collides, hand_corners_G
 from stack.hypotheses import VALID, push_offsets
+from stack.selection import RankingWeights
 
 GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")
 
@@ -68,8 +69,11 @@ class HierarchyConfig:
     cluster_angle_deg: float = 20.0
     cluster_min_inliers: int = 3
     cluster_min_score: float = 0.5
-    # 5. Groups: "score_above" / "score_below" split at this score.
+    # 5. Groups: "score_above" / "score_below" split at this score; within a group the
+    # reachable grasps are ranked by these weights (score, height, verticality, width; also
+    # used without the hierarchy).
     score_threshold: float = 0.5
+    ranking: RankingWeights = dataclasses.field(default_factory=RankingWeights)
     # 1 and 4. The hand opens to the visible extent plus width_margin a side; its lowest
     # corner must stay table_clearance above the table plane.
     width_margin: float = 0.005

@@ -52,7 +52,7 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
                  else None)
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         station.hand, pregrasp_distance=scenario.planner.pregrasp_distance,
-        config_ok=checker.config_ok, hierarchy=hierarchy))
+        config_ok=checker.config_ok, hierarchy=hierarchy, weights=scenario.selection.ranking))
     planner = builder.AddNamedSystem("planner", TaskPlanner(station, scenario, checker=checker,
                                                              round_index=round_index))
     builder.Connect(st.GetOutputPort("camera.point_cloud_W"), det.GetInputPort("point_cloud_W"))

@@ -7,8 +7,8 @@ limits for the grasp and for the pre-grasp pose (``pregrasp_distance`` behind it
 approach) on the same arm branch, and both configurations are collision-free with the fixed
 environment (``config_ok``).
 """
-from __future__ import annotations
-
+# (no "from __future__ import annotations": the scenario loads RankingWeights with
+# yaml_load_typed, which reads the field types at run time)
 import dataclasses
 from typing import Callable
 

@@ -211,10 +211,24 @@ class TaskPlanner(LeafSystem):
 
     def _move(self, q0, q1, what: str):
         """A timed joint-space move from q0 to q1; if the straight joint path would hit the
-        table or pedestal, one through the viewpoint configuration (high above the table)."""
+        table or pedestal, one through the viewpoint configuration (high above the table); if
+        that hits too (a tilted wrist low over the table), one that first retreats tool0 15 cm
+        straight up, then goes on directly or through the viewpoint."""
         q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
-        candidates = [np.array([q0, q1]), np.array([q0, self.q_view, q1])]
-        for waypoints in candidates:
+
+        def candidates():
+            yield np.array([q0, q1])
+            yield np.array([q0, self.q_view, q1])
+            X_up = kin.fk(q0)
+            X_up[2, 3] += 0.15
+            try:
+                q_up = motion.solve_ik(X_up, q0, "retreat")
+            except motion.MotionError:
+                return
+            yield np.array([q0, q_up, q1])
+            yield np.array([q0, q_up, self.q_view, q1])
+
+        for waypoints in candidates():
             waypoints = waypoints[np.r_[True, np.any(np.abs(np.diff(waypoints, axis=0)) > 1e-9, axis=1)]]
             if len(waypoints) < 2:
                 waypoints = np.array([q0, q1])
@@ -439,5 +453,11 @@ class TaskPlanner(LeafSystem):
         to_pre = self._move(q, plan.q_pregrasp, "pre-grasp")
         approach = motion.cartesian_line(plan.q_pregrasp, X_pre, X_grasp, what="approach")
         lift = motion.cartesian_line(approach[-1], X_grasp, X_lift, what="lift")
+        if self._checker is not None:
+            # A straight line can still swing the wrist into the arm or the table (a tilted
+            # grasp low over the table): such a plan is not executable; the next one is tried.
+            for name, path in (("approach", approach), ("lift", lift)):
+                if not all(self._checker.config_ok(q) for q in path):
+                    raise motion.MotionError(f"the {name} would put the arm in collision")
         slow = self._arm.approach_speed_fraction
         return [to_pre, motion.timed(approach, slow), motion.timed(lift, slow)]

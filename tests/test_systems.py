@@ -146,3 +146,27 @@ def test_detector_system_forwards_why_qd_found_nothing():
     detection = system.GetOutputPort("detection").Eval(context)
     assert detection.error == "" and len(detection.grasps_W) == 0
     assert "above the table" in detection.reason, detection.reason
+
+
+def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
+    """A tilted grasp low over the table (from a GPD clutter round): IK reaches the grasp and
+    the pre-grasp, but the straight-line lift turns the wrist into the arm; the planner refuses
+    the plan (MotionError, so the next plan is tried) instead of lifting into a pose from which
+    no move is possible."""
+    from stack import motion, ur5_kinematics as kin
+    from stack.run_clutter import build_round
+    from stack.selection import GraspPlan
+
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
+    objects = make_object_set("household", 1, 0)
+    diagram, station, planner = build_round(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()],
+                                            make_detector(scenario.detector, HAND))
+    q_grasp = np.array([2.98, -1.02, 1.69, -0.95, -1.76, 1.57])
+    X_WG = kin.fk(q_grasp) @ HAND.X_tool0_G()
+    back = np.eye(4)
+    back[2, 3] = -0.1
+    q_pre = motion.solve_ik(X_WG @ back @ np.linalg.inv(HAND.X_tool0_G()), q_grasp, "pre-grasp")
+    plan = GraspPlan(X_WG=X_WG, width=0.05, score=0.9, index=0, q_pregrasp=q_pre, q_grasp=q_grasp, rank_key=0.0)
+    assert planner._checker.config_ok(q_grasp) and planner._checker.config_ok(q_pre)
+    with pytest.raises(motion.MotionError, match="lift would put the arm in collision"):
+        planner._trajectories(planner.q_view, plan)
