@@ -1,0 +1,34 @@
+"""``python -m stack.loop_report``: the combined table and plot of several loop runs."""
+import json
+
+from stack import loop_report
+
+
+def _results(detector, attempts, successes, failures, empty):
+    return {"protocol": "dense_clutter", "detector": detector, "attempts": attempts, "successes": successes,
+            "grasp_success_rate": successes / attempts, "objects": 10, "removed": 9, "knocked_off": 1,
+            "object_removal_rate": 0.9, "failures": failures, "empty_observations": empty,
+            "planning_s": {"median": 0.4, "max": 0.9}, "rounds": [{}]}
+
+
+def test_table_and_plot(tmp_path, capsys):
+    a, b = tmp_path / "qd.json", tmp_path / "gpd.json"
+    a.write_text(json.dumps(_results("qd", 10, 8, {"missed": 1, "slipped": 1}, {"unreachable": 2})))
+    b.write_text(json.dumps(_results("gpd", 12, 6, {"missed": 5, "odd": 1}, {"no_grasp": 3})))
+    assert loop_report.main([str(a), str(b), "--plot", str(tmp_path / "p.png"), "--markdown"]) == 0
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if line.startswith("| dense_clutter")]
+    assert len(lines) == 2
+    assert "| qd | 1 | 10 | 10 | 8 | 80.0 % | 9 (1) | 90.0 % | 0.40 / 0.90 | 1 | 0 | 0 | 1 | 0 | 0 | 2 |" in lines[0]
+    assert "| 50.0 %" in lines[1] and "| 3 | 0 |" in lines[1]
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    rows = loop_report.rows(loop_report.load([b]))
+    assert rows[0]["other_failures"] == {"odd": 1}        # a reason not in the list is kept, not lost
+
+
+def test_bad_files_are_clear_errors(tmp_path, capsys):
+    assert loop_report.main([str(tmp_path / "nope.json")]) == 2
+    assert "not found" in capsys.readouterr().err
+    (tmp_path / "x.json").write_text("{}")
+    assert loop_report.main([str(tmp_path / "x.json")]) == 2
+    assert "protocol" in capsys.readouterr().err
