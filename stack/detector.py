@@ -117,8 +117,11 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
         from stack.qd import make_qd_detector
 
         try:
+            from stack.qd import QDParams
+
+            params = QDParams(network_min_height=getattr(config, "network_min_height", None))
             return make_qd_detector(config.name, hand=hand, weights_dir=getattr(config, "weights", "") or None,
-                                    seed=seed)
+                                    seed=seed, params=params)
         except WeightsError as e:
             raise DetectorError(str(e)) from None
     raise DetectorError(f"unknown detector {config.name!r}; available: {', '.join(DETECTORS)}")

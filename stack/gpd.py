@@ -646,6 +646,8 @@ class GPDDetector(GraspDetector):
         UNIFORM_SCORE (0.5) and the order is the generator's.
       max_grasps: keep at most this many, best first (None: all).
       min_sample_height: see above, metres.
+      scorer_min_height: with the table known, the scorer sees only the points at least this
+        high above it (the candidates are still made against the whole cloud); None: all.
       generator: a ready GPDCandidateGenerator; else one is built from ``generator_kwargs``
         (the keyword arguments of GPDCandidateGenerator, ``seed`` included).
     """
@@ -654,6 +656,7 @@ class GPDDetector(GraspDetector):
 
     def __init__(self, hand: HandGeometry, *, scorer: Scorer | None = None,
                  max_grasps: int | None = None, min_sample_height: float | None = 0.01,
+                 scorer_min_height: float | None = None,
                  generator: GPDCandidateGenerator | None = None, **generator_kwargs):
         if generator is not None and generator_kwargs:
             raise ValueError("gpd: pass either a generator or its keyword arguments, not both")
@@ -661,6 +664,7 @@ class GPDDetector(GraspDetector):
         self.scorer = scorer
         self.max_grasps = max_grasps
         self.min_sample_height = min_sample_height
+        self.scorer_min_height = scorer_min_height
 
     def detect(self, observation: Observation) -> Grasps:
         points_C = _as_cloud(observation.points_C)
@@ -672,7 +676,12 @@ class GPDDetector(GraspDetector):
                 mask = height >= self.min_sample_height
         grasps = self.generator.generate(points_C, sample_mask=mask)
         if len(grasps) and self.scorer is not None:
-            finite = points_C[np.isfinite(points_C).all(axis=1)]
+            keep = np.isfinite(points_C).all(axis=1)
+            if self.scorer_min_height is not None and observation.X_WC is not None:
+                X_WC = np.asarray(observation.X_WC, float)
+                with np.errstate(invalid="ignore"):
+                    keep &= points_C @ X_WC[2, :3] + X_WC[2, 3] - observation.table_z >= self.scorer_min_height
+            finite = points_C[keep]
             scores = np.asarray(self.scorer(finite, grasps), float).reshape(-1)
             if len(scores) != len(grasps):
                 raise DetectorError(f"gpd: the scorer returned {len(scores)} scores for "

@@ -83,6 +83,11 @@ class QDParams:
     voxel: float = 0.002
     width_margin: float = 0.005
     bf16: bool = False
+    # When the table is known (X_WC and table_z), points lower than this above it are left out
+    # of the networks' inputs (ROT's height maps, GC's images and widths), which were trained
+    # on objects alone; the push still sees them, so no hand goes through the table. None:
+    # the networks see the whole cloud.
+    network_min_height: float | None = None
 
     def validate(self) -> None:
         if self.n_samples < 1 or self.top_k < 1 or self.n_classify < 1:
@@ -312,6 +317,13 @@ class QDDetector(GraspDetector):
         grid = PointGrid.build(p_all)
         centers = p_all[local]
         n, R = len(centers), len(self.rotations)
+        p_net, grid_net = p_all, grid
+        if P.network_min_height is not None and X_WC is not None and table_z is not None:
+            X = np.asarray(X_WC, float)
+            above = p_all @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
+            if not above.all():
+                p_net = p_all[above]
+                grid_net = PointGrid.build(p_net)
         timing["prepare"] = time.perf_counter() - t0
 
         rot_scores = None
@@ -319,7 +331,7 @@ class QDDetector(GraspDetector):
             from stack.networks import predict
 
             t = time.perf_counter()
-            maps = rot_height_maps(p_all, self.rot_input)
+            maps = rot_height_maps(p_net, self.rot_input)
             timing["height_maps"] = time.perf_counter() - t
             t = time.perf_counter()
             crops = rot_crops(maps, centers, self.rot_input)
@@ -368,10 +380,10 @@ class QDDetector(GraspDetector):
         if self.mode == "qd-rot":
             t = time.perf_counter()
             scores = rot_scores[pi, oi]
-            widths = grasp_widths(None, poses, self.hand, P.width_margin, grid=grid)
+            widths = grasp_widths(None, poses, self.hand, P.width_margin, grid=grid_net)
             timing["widths"] = time.perf_counter() - t
         else:
-            scores, images = self.gc.score_poses(p_all, poses, grid=grid)
+            scores, images = self.gc.score_poses(p_net, poses, grid=grid_net)
             timing.update(self.gc.last_timing)
             widths = images.widths(self.hand, P.width_margin)
         order = np.argsort(-scores, kind="stable")
@@ -400,7 +412,7 @@ def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir
         gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
         P = params or QDParams()
         return GPDDetector(hand, scorer=GCScorer(gc_net, hand, bf16=P.bf16), max_grasps=P.n_keep,
-                           n_samples=P.n_samples, seed=seed)
+                           n_samples=P.n_samples, seed=seed, scorer_min_height=P.network_min_height)
     raise DetectorError(f"unknown QD detector {name!r}; available: {', '.join(MODES + ('gpd',))}")
 
 

@@ -191,6 +191,10 @@ class DetectorConfig:
     name: str = "qd"
     # QD / GPD: folder holding rot.pt and gc.pt ("": the shipped models/qd).
     weights: str = ""
+    # QD / GPD: points lower than this above the table are left out of the networks' inputs
+    # (ROT's height maps, GC's images), which were trained on objects without a table; the
+    # push and the collision checks still see them (null: the networks see the whole cloud).
+    network_min_height: float | None = None
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0

@@ -1,0 +1,293 @@
+"""One way to run many independent tasks: inline, on a local process pool, or on Ray.
+
+Heavy jobs (physics trials, dataset chunks, evaluation sweeps) are lists of tasks, each a
+picklable function applied to its arguments, keyed by a string. :func:`run_tasks` runs the
+ones whose key is not yet in a :class:`ResultStore` and appends each result to the store the
+moment it finishes, so a killed job, started again, neither loses nor repeats work.
+
+Backends:
+  - ``"serial"``: in this process (``workers == 1``, the default without Ray);
+  - ``"process"``: a local ``concurrent.futures`` process pool of ``workers`` (no set-up);
+  - ``"ray"``: Ray tasks, on an existing cluster with ``ray_address`` ("auto", or
+    "HOST:PORT" of a running head), else on a local Ray instance started on demand with
+    ``workers`` CPUs (``pip install ray``).
+
+Failures never hang or kill the job: a task that raises is recorded as failed with the
+exception as its reason; a worker process that dies (killed, out of memory, a crash in
+native code) has its task retried up to ``max_retries`` times, then recorded as failed with
+reason "worker died"; a task running longer than ``task_timeout`` seconds is recorded as
+failed "timed out" (on Ray it is cancelled; a process pool is restarted).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Callable, Iterable
+
+BACKENDS = ("serial", "process", "ray")
+
+
+class ResultStore:
+    """An append-only JSON-lines file of task records ``{"key", "ok", "result" | "reason", ...}``.
+
+    Loading tolerates a last line cut short by a kill (it is dropped and rewritten when the
+    task runs again); a later record of a key replaces an earlier one.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._records: dict[str, dict] = {}
+        self.dropped_lines = 0
+        if self.path.exists():
+            good = []
+            with open(self.path, "rb") as f:
+                for raw in f:
+                    try:
+                        rec = json.loads(raw)
+                        self._records[str(rec["key"])] = rec
+                        good.append(raw if raw.endswith(b"\n") else raw + b"\n")
+                    except (json.JSONDecodeError, KeyError, TypeError):
+                        self.dropped_lines += 1
+            if self.dropped_lines:  # rewrite without the broken line(s), atomically
+                tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+                tmp.write_bytes(b"".join(good))
+                tmp.replace(self.path)
+
+    def __contains__(self, key: str) -> bool:
+        return str(key) in self._records
+
+    def __len__(self) -> int:
+        return len(self._records)
+
+    def get(self, key: str) -> dict | None:
+        return self._records.get(str(key))
+
+    def records(self) -> list[dict]:
+        return list(self._records.values())
+
+    def add(self, record: dict) -> None:
+        """Appends one record (it must have a "key") and flushes it to disk."""
+        line = json.dumps(record, default=_json_default) + "\n"
+        with open(self.path, "a") as f:
+            f.write(line)
+            f.flush()
+            os.fsync(f.fileno())
+        self._records[str(record["key"])] = record
+
+
+def _json_default(x):
+    import numpy as np
+
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _call(fn, args):
+    """Runs one task in a worker; an exception comes back as a failed record (not raised)."""
+    t0 = time.perf_counter()
+    try:
+        return {"ok": True, "result": fn(*args), "wall_s": time.perf_counter() - t0, "pid": os.getpid()}
+    except Exception as e:  # noqa: BLE001: a task's failure is data, not the job's end
+        return {"ok": False, "reason": f"{type(e).__name__}: {e}", "wall_s": time.perf_counter() - t0,
+                "pid": os.getpid(), "traceback": traceback.format_exc(limit=5)}
+
+
+def choose_backend(workers: int, ray_address: str | None, backend: str | None) -> str:
+    if backend is not None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown executor backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+        return backend
+    if ray_address:
+        return "ray"
+    return "serial" if workers <= 1 else "process"
+
+
+def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store: ResultStore, *, workers: int = 1,
+              backend: str | None = None, ray_address: str | None = None, max_retries: int = 2,
+              task_timeout: float | None = None, progress: bool = True, desc: str = "tasks") -> dict:
+    """Runs ``fn(*args)`` for every ``(key, args)`` of ``tasks`` whose key is not in ``store``.
+
+    Returns counts: ``{"backend", "submitted", "skipped", "ok", "failed", "wall_s"}``.
+    """
+    from tqdm import tqdm
+
+    backend = choose_backend(workers, ray_address, backend)
+    all_tasks = [(str(k), tuple(a)) for k, a in tasks]
+    keys = [k for k, _ in all_tasks]
+    if len(set(keys)) != len(keys):
+        raise ValueError("run_tasks: task keys must be unique")
+    todo = [(k, a) for k, a in all_tasks if k not in store]
+    counts = {"backend": backend, "submitted": len(todo), "skipped": len(all_tasks) - len(todo), "ok": 0,
+              "failed": 0}
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(all_tasks), initial=counts["skipped"], desc=desc, unit="task", disable=not progress,
+               file=sys.stderr)
+
+    def record(key, rec, attempts):
+        rec = {"key": key, "attempts": attempts, **rec}
+        store.add(rec)
+        counts["ok" if rec["ok"] else "failed"] += 1
+        bar.update(1)
+
+    try:
+        if backend == "serial":
+            for key, args in todo:
+                record(key, _call(fn, args), 1)
+        elif backend == "process":
+            _run_pool(fn, todo, record, workers, max_retries, task_timeout)
+        else:
+            _run_ray(fn, todo, record, workers, ray_address, max_retries, task_timeout)
+    finally:
+        bar.close()
+    counts["wall_s"] = time.perf_counter() - t0
+    return counts
+
+
+def _run_pool(fn, todo, record, workers, max_retries, task_timeout):
+    """A process pool. When a worker dies the pool breaks and every task in flight fails with
+    it, so the tasks in flight become suspects and run again one at a time: a death alone is
+    that task's (retried up to ``max_retries``, then "worker died"); the others just finish."""
+    normal, suspects = list(todo), []
+    deaths: dict[str, int] = {}
+    while normal or suspects:
+        if normal:
+            batch, parallel, normal = normal, workers, []
+        else:
+            batch, parallel = [suspects.pop(0)], 1
+        not_started, in_flight = _pool_pass(fn, batch, parallel, record, task_timeout)
+        if parallel == 1 and in_flight:  # it died alone: its own fault
+            k, a = in_flight[0]
+            deaths[k] = deaths.get(k, 0) + 1
+            if deaths[k] > max_retries:
+                record(k, {"ok": False, "reason": "worker died"}, deaths[k])
+            else:
+                suspects.insert(0, (k, a))
+        else:
+            suspects += in_flight
+        normal = not_started + normal
+
+
+def _pool_pass(fn, batch, workers, record, task_timeout):
+    """Runs ``batch`` on a fresh pool until done or broken; returns (tasks not started, tasks in
+    flight when a worker died)."""
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding Drake/torch threads
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    queue = list(batch)
+    futures, started = {}, {}
+    in_flight, restart = [], False
+    try:
+        while queue or futures:
+            while queue and len(futures) < workers:
+                k, a = queue.pop(0)
+                f = pool.submit(_call, fn, a)
+                futures[f], started[f] = (k, a), time.monotonic()
+            done, _ = cf.wait(list(futures), timeout=1.0, return_when=cf.FIRST_COMPLETED)
+            for f in done:
+                k, a = futures.pop(f)
+                try:
+                    record(k, f.result(), 1)
+                except cf.process.BrokenProcessPool:
+                    in_flight.append((k, a))
+            if in_flight:  # the pool is broken: whatever else was running went with it
+                in_flight += list(futures.values())
+                futures.clear()
+                restart = True
+                break
+            if task_timeout is not None:
+                now = time.monotonic()
+                for f, (k, a) in list(futures.items()):
+                    if now - started[f] > task_timeout:
+                        futures.pop(f)
+                        record(k, {"ok": False, "reason": f"timed out after {task_timeout:.0f} s"}, 1)
+                        restart = True  # a hung worker cannot be stopped alone: restart the pool
+                if restart:
+                    queue = list(futures.values()) + queue  # the others start again, unharmed
+                    futures.clear()
+                    break
+    finally:
+        if restart:
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.kill()
+            pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            pool.shutdown(wait=True)
+    return queue, in_flight
+
+
+def _run_ray(fn, todo, record, workers, ray_address, max_retries, task_timeout):
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("the ray backend needs Ray: pip install ray") from None
+    started_here = False
+    if not ray.is_initialized():
+        kw = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        if ray_address:
+            ray.init(address=ray_address, **kw)
+        else:
+            ray.init(num_cpus=max(1, workers), **kw)
+        started_here = True
+    try:
+        remote = ray.remote(max_retries=max_retries, num_cpus=1)(_call)
+        fn_ref = ray.put(fn)
+        queue = list(todo)
+        refs = {}
+        started = {}
+        limit = max(1, workers) * 2
+
+        def submit():
+            while queue and len(refs) < limit:
+                k, a = queue.pop(0)
+                r = remote.remote(fn_ref, a)
+                refs[r] = k
+                started[r] = time.monotonic()
+
+        submit()
+        while refs:
+            done, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+            for r in done:
+                k = refs.pop(r)
+                try:
+                    record(k, ray.get(r), None)
+                except ray.exceptions.WorkerCrashedError:
+                    record(k, {"ok": False, "reason": "worker died"}, max_retries + 1)
+                except ray.exceptions.RayError as e:
+                    record(k, {"ok": False, "reason": f"{type(e).__name__}: {e}"}, None)
+            if task_timeout is not None:
+                now = time.monotonic()
+                for r, k in list(refs.items()):
+                    if now - started[r] > task_timeout:
+                        ray.cancel(r, force=True)
+                        refs.pop(r)
+                        record(k, {"ok": False, "reason": f"timed out after {task_timeout:.0f} s"}, None)
+            submit()
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def example_task(x: float, fail: str = "", marker: str = "") -> dict:
+    """A tiny task for tests and for trying a cluster: returns ``{"x": x, "square": x * x}``.
+
+    ``fail="raise"`` raises ValueError; ``fail="die"`` kills its worker process; with
+    ``marker`` (a path) it dies only the first time (the marker file records that it did)."""
+    if fail == "raise":
+        raise ValueError(f"task {x} was asked to fail")
+    if fail == "die":
+        if not marker or not Path(marker).exists():
+            if marker:
+                Path(marker).write_text("died once")
+            os._exit(3)
+    if fail == "sleep":
+        time.sleep(3600)
+    return {"x": x, "square": x * x, "pid": os.getpid()}

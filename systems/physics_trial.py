@@ -1,0 +1,301 @@
+"""Physics grasp trials in MultibodyPlant: does a grasp hold the object through a shake?
+
+The protocol (DESIGN.md "Physics grasp trials", after the paper's PyBullet section): a floating
+Robotiq 2F-85 (our SDF, its coupler and force-limited finger drive) in a top-down pose; the
+object placed at the inverse of the grasp pose, so that the grasp frame G of the hand is the
+grasp's; gravity off for the object (its weight cancelled by an applied force) while the
+fingers close; gravity on; a shaking motion of the hand; a rest; success when the object is
+still in the hand. Starting in collision (the open hand inside the object) is a failure. The
+object has a uniform mass (0.5 kg) and constant friction.
+
+"Floating" here: the hand's base hangs from the world through a vertical slide and a horizontal
+hinge (about x_W), both PD-driven along the shake's trajectory, so the hand moves as commanded
+while contact acts on it. The shake (:class:`TrialConfig`): ``shake_cycles_z`` cycles of a
+vertical oscillation, then ``shake_cycles_rot`` cycles of a rocking about x_W, at
+``shake_frequency``; the default, 4 + 4 cycles at 1 Hz, is the paper's "approximately 8 s".
+
+One trial is :func:`run_trial`; a robust label (:func:`robust_label`) is the majority over the
+pose and ``perturbations`` perturbed copies of it (rotation up to 5 deg about a random axis,
+translation up to 3 mm), each a trial.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import AddMultibodyPlant, ExternallyAppliedSpatialForce, MultibodyPlantConfig
+from pydrake.multibody.tree import (FixedOffsetFrame, PdControllerGains, PrismaticJoint, RevoluteJoint,
+                                    SpatialInertia)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from stack.hand import HandGeometry, default_hand
+
+# Outcomes of a trial.
+HELD = "held"
+DROPPED = "dropped"
+IN_COLLISION = "starts_in_collision"
+DIVERGED = "diverged"
+OUTCOMES = (HELD, DROPPED, IN_COLLISION, DIVERGED)
+
+
+@dataclasses.dataclass
+class TrialConfig:
+    """The trial's numbers. Seconds, metres, radians (degrees where named), kilograms."""
+
+    time_step: float = 0.002
+    object_mass: float = 0.5
+    object_friction: float = 0.8
+    # Fingers close with the object's weight cancelled, then gravity comes on for settle_time.
+    close_time: float = 0.6
+    settle_time: float = 0.3
+    # The shake: cycles of a vertical oscillation, then of a rocking about x_W.
+    shake_frequency: float = 1.0
+    shake_cycles_z: int = 4
+    shake_cycles_rot: int = 4
+    shake_amplitude_z: float = 0.05
+    shake_amplitude_deg: float = 30.0
+    rest_time: float = 0.5
+    # Held at the end: the object's centre within this of where it was in G when the fingers
+    # had closed (a dropped object falls far away; one that turns in the fingers stays near).
+    held_distance: float = 0.03
+    # Finger drive (as the station's): force limit N, PD gains.
+    force_limit: float = 100.0
+    finger_kp: float = 4.0e4
+    finger_kd: float = 1.6e4
+    # Open hand at the start: finger slide 0 = fully open (the labels' hand).
+    initial_finger_q: float = 0.0
+
+    @property
+    def shake_time(self) -> float:
+        return (self.shake_cycles_z + self.shake_cycles_rot) / self.shake_frequency
+
+    @property
+    def duration(self) -> float:
+        return self.close_time + self.settle_time + self.shake_time + self.rest_time
+
+
+@dataclasses.dataclass
+class TrialResult:
+    """One trial: ``outcome`` one of OUTCOMES; ``success`` = (outcome == "held")."""
+
+    outcome: str
+    success: bool
+    drift: float          # |object centre in G now - at close|, metres (nan when not simulated)
+    penetration: float    # deepest initial penetration hand/object, metres (0 when free)
+    sim_time: float
+    wall_s: float
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+# The hand hangs at this height; the world is empty otherwise (no table, no floor).
+_Z_HAND = 1.0
+
+
+def _shake_trajectory(cfg: TrialConfig) -> PiecewisePolynomial:
+    """[z, theta] over time: still while closing and settling, then the shake, then still."""
+    t0 = cfg.close_time + cfg.settle_time
+    w = 2.0 * np.pi * cfg.shake_frequency
+    tz = cfg.shake_cycles_z / cfg.shake_frequency
+    tr = cfg.shake_cycles_rot / cfg.shake_frequency
+    ts = np.concatenate([[0.0, t0], t0 + np.linspace(0.0, tz + tr, int(40 * (tz + tr)) + 1)[1:],
+                         [t0 + tz + tr + cfg.rest_time + 1.0]])
+    z = np.zeros_like(ts)
+    th = np.zeros_like(ts)
+    s = ts - t0
+    in_z = (s > 0) & (s <= tz)
+    in_r = (s > tz) & (s <= tz + tr)
+    z[in_z] = cfg.shake_amplitude_z * np.sin(w * s[in_z])
+    th[in_r] = np.radians(cfg.shake_amplitude_deg) * np.sin(w * (s[in_r] - tz))
+    return PiecewisePolynomial.CubicShapePreserving(ts, np.vstack([z, th]), zero_end_point_derivatives=True)
+
+
+def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
+              config: TrialConfig = TrialConfig(), sdf_dir: str | Path | None = None) -> TrialResult:
+    """One physics trial of the grasp ``X_OG`` (4x4, the grasp frame in the object's frame O)
+    on ``obj`` (a :class:`stack.objects.ObjectModel`; its mass is set to ``object_mass``).
+
+    Never raises for a bad simulation: a contact solve that fails, or a state that is no longer
+    finite, is the outcome "diverged" with the error in ``message``.
+    """
+    from stack.objects import write_sdf
+    from systems.station import GRIPPER_URL, make_parser
+
+    wall0 = time.perf_counter()
+    hand = hand or default_hand()
+    cfg = config
+    X_OG = np.asarray(X_OG, float)
+    if X_OG.shape != (4, 4) or not np.all(np.isfinite(X_OG)):
+        raise ValueError(f"run_trial: X_OG must be a finite 4x4 pose, got shape {X_OG.shape}")
+    obj = obj.with_mass(cfg.object_mass)
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=cfg.time_step, discrete_contact_approximation="sap",
+        contact_model="hydroelastic_with_fallback"), builder)
+    parser = make_parser(plant)
+    (gripper,) = parser.AddModels(url=GRIPPER_URL)
+    # The floating mount: world -(slide z)- carriage -(hinge x)- mount =weld= robotiq_base.
+    shaker = plant.AddModelInstance("shaker")
+    inertia = SpatialInertia.SolidBoxWithMass(1.0, 0.05, 0.05, 0.05)
+    carriage = plant.AddRigidBody("carriage", shaker, inertia)
+    mount = plant.AddRigidBody("mount", shaker, inertia)
+    X_Wc = RigidTransform([0.0, 0.0, _Z_HAND])
+    origin = plant.AddFrame(FixedOffsetFrame("slide_origin", plant.world_frame(), X_Wc))
+    slide = plant.AddJoint(PrismaticJoint("slide", origin, carriage.body_frame(), [0, 0, 1]))
+    hinge = plant.AddJoint(RevoluteJoint("hinge", carriage.body_frame(), mount.body_frame(), [1, 0, 0]))
+    for joint in (slide, hinge):
+        a = plant.AddJointActuator(f"{joint.name()}_drive", joint)
+        a.set_controller_gains(PdControllerGains(p=4.0e4 if joint is slide else 4.0e3,
+                                                 d=2.0e3 if joint is slide else 2.0e2))
+    # Top-down: approach z_G = -z_W; G at the hinge axis, so rocking turns the hand about G.
+    X_WG = np.eye(4)
+    X_WG[:3, :3] = RotationMatrix.MakeXRotation(np.pi).matrix()
+    X_WG[:3, 3] = X_Wc.translation()
+    X_G_base = np.linalg.inv(hand.X_tool0_G())  # robotiq_base coincides with tool0
+    plant.WeldFrames(mount.body_frame(), plant.GetFrameByName("robotiq_base", gripper),
+                     RigidTransform(np.linalg.inv(X_Wc.GetAsMatrix4()) @ X_WG @ X_G_base))
+    for a_index in plant.GetJointActuatorIndices():
+        a = plant.get_joint_actuator(a_index)
+        if a.model_instance() == gripper:
+            a.set_controller_gains(PdControllerGains(p=cfg.finger_kp, d=cfg.finger_kd))
+            a.set_effort_limit(cfg.force_limit)
+    tmp = None
+    if sdf_dir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="qd_trial_")
+        sdf_dir = tmp.name
+    sdf = write_sdf(obj, Path(sdf_dir), friction=cfg.object_friction, hydroelastic="rigid")
+    (obj_instance,) = parser.AddModels(str(sdf))
+    body = plant.get_body(plant.GetBodyIndices(obj_instance)[0])
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -9.81])
+    plant.Finalize()
+    traj = _shake_trajectory(cfg)
+    source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
+    builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(shaker))
+    fingers = builder.AddSystem(ConstantVectorSource([hand.max_aperture / 2.0, 0.0]))
+    builder.Connect(fingers.get_output_port(), plant.get_desired_state_input_port(gripper))
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    plant.GetJointByName("left_finger_joint", gripper).set_translation(pc, cfg.initial_finger_q)
+    plant.GetJointByName("right_finger_joint", gripper).set_translation(pc, cfg.initial_finger_q)
+    X_WO = X_WG @ np.linalg.inv(X_OG)
+    plant.SetFreeBodyPose(pc, body, RigidTransform(X_WO))
+
+    penetration = _initial_penetration(plant, scene_graph, context, body, gripper)
+    if penetration > 0.0:
+        return TrialResult(IN_COLLISION, False, float("nan"), penetration, 0.0, time.perf_counter() - wall0,
+                           f"the open hand starts {penetration * 1e3:.1f} mm inside the object")
+
+    weight = cfg.object_mass * 9.81
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = body.index()
+    force.p_BoBq_B = np.zeros(3)
+    force.F_Bq_W = SpatialForce(np.zeros(3), [0.0, 0.0, weight])
+    port = plant.get_applied_spatial_force_input_port()
+    port.FixValue(pc, AbstractValue.Make([force]))
+
+    def hand_pose():
+        X_Wm = plant.EvalBodyPoseInWorld(pc, mount).GetAsMatrix4()
+        return X_Wm @ np.linalg.inv(X_Wc.GetAsMatrix4()) @ X_WG
+
+    def p_GO():
+        X = np.linalg.inv(hand_pose()) @ plant.EvalBodyPoseInWorld(pc, body).GetAsMatrix4()
+        return X[:3, 3]
+
+    try:
+        simulator.AdvanceTo(cfg.close_time)
+        p_close = p_GO()
+        force.F_Bq_W = SpatialForce(np.zeros(3), np.zeros(3))  # gravity on
+        port.FixValue(pc, AbstractValue.Make([force]))
+        t_end = cfg.duration
+        t = cfg.close_time
+        while t < t_end - 1e-9:  # in steps, to stop early once the object has fallen away
+            t = min(t + 0.5, t_end)
+            simulator.AdvanceTo(t)
+            drift = float(np.linalg.norm(p_GO() - p_close))
+            if not np.isfinite(drift):
+                raise RuntimeError("the state is no longer finite")
+            if drift > 0.25:  # fallen: no need to simulate the rest
+                break
+    except RuntimeError as e:
+        return TrialResult(DIVERGED, False, float("nan"), 0.0, context.get_time(),
+                           time.perf_counter() - wall0, f"{type(e).__name__}: {e}")
+    drift = float(np.linalg.norm(p_GO() - p_close))
+    held = drift <= cfg.held_distance
+    return TrialResult(HELD if held else DROPPED, held, drift, 0.0, context.get_time(),
+                       time.perf_counter() - wall0)
+
+
+def _initial_penetration(plant, scene_graph, context, body, gripper) -> float:
+    """Deepest penetration between the object's and the hand's collision geometries, metres
+    (0 when they are apart)."""
+    query = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context))
+    inspector = query.inspector()
+    obj_ids = set(plant.GetCollisionGeometriesForBody(body))
+    hand_ids = set()
+    for b in plant.GetBodyIndices(gripper):
+        hand_ids.update(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
+    deepest = 0.0
+    for pair in query.ComputePointPairPenetration():
+        ids = {pair.id_A, pair.id_B}
+        if ids & obj_ids and ids & hand_ids:
+            deepest = max(deepest, float(pair.depth))
+    del inspector
+    return deepest
+
+
+def perturbations(X_OG: np.ndarray, rng: np.random.Generator, count: int = 4, *,
+                  max_rotation_deg: float = 5.0, max_translation: float = 0.003) -> list[np.ndarray]:
+    """``count`` copies of the grasp, each turned by up to ``max_rotation_deg`` about a random
+    axis through G's origin and moved by up to ``max_translation`` in a random direction."""
+    out = []
+    for _ in range(count):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = np.radians(rng.uniform(0.0, max_rotation_deg))
+        d = rng.normal(size=3)
+        d *= rng.uniform(0.0, max_translation) / np.linalg.norm(d)
+        X = np.array(X_OG, float)
+        X[:3, 3] = X[:3, 3] + X[:3, :3] @ d
+        X[:3, :3] = X[:3, :3] @ Rotation.from_rotvec(angle * axis).as_matrix()
+        out.append(X)
+    return out
+
+
+@dataclasses.dataclass
+class RobustLabel:
+    """The majority of the trials on a pose and its perturbations."""
+
+    label: bool
+    successes: int
+    trials: list[TrialResult]
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "successes": self.successes,
+                "trials": [t.to_dict() for t in self.trials]}
+
+
+def robust_label(obj, X_OG: np.ndarray, rng: np.random.Generator, *, count: int = 4,
+                 hand: HandGeometry | None = None, config: TrialConfig = TrialConfig()) -> RobustLabel:
+    """The grasp's robust physics label: a trial on ``X_OG`` and on ``count`` perturbations of
+    it (:func:`perturbations`); positive when more than half of them hold the object."""
+    poses = [np.asarray(X_OG, float)] + perturbations(X_OG, rng, count)
+    with tempfile.TemporaryDirectory(prefix="qd_trial_") as d:
+        trials = [run_trial(obj, X, hand=hand, config=config, sdf_dir=d) for X in poses]
+    n = sum(t.success for t in trials)
+    return RobustLabel(2 * n > len(trials), n, trials)

@@ -1,0 +1,65 @@
+"""Physics grasp trials: a floating 2F-85 closes on an object, is shaken, and must still hold it."""
+import numpy as np
+import pytest
+
+from stack.grasp import make_pose
+from stack.objects import make_object
+from systems.physics_trial import (DROPPED, HELD, IN_COLLISION, TrialConfig, perturbations, robust_label,
+                                   run_trial)
+
+SHORT = TrialConfig(shake_cycles_z=1, shake_cycles_rot=1, shake_frequency=1.0)
+
+
+@pytest.fixture(scope="module")
+def box():
+    return make_object("box", np.random.default_rng(0), name="box")   # about 3.5 x 5.4 x 3.8 cm
+
+
+def test_perturbations_stay_within_their_bounds():
+    X = make_pose([0, 0, -1], [1, 0, 0], [0.01, 0.02, 0.03])
+    for P in perturbations(X, np.random.default_rng(0), 50, max_rotation_deg=5.0, max_translation=0.003):
+        np.testing.assert_allclose(P[:3, :3] @ P[:3, :3].T, np.eye(3), atol=1e-12)
+        angle = np.degrees(np.arccos(np.clip((np.trace(X[:3, :3].T @ P[:3, :3]) - 1) / 2, -1, 1)))
+        assert angle <= 5.0 + 1e-9
+        assert np.linalg.norm(P[:3, 3] - X[:3, 3]) <= 0.003 + 1e-12
+
+
+def test_the_shake_lasts_what_the_config_says():
+    c = TrialConfig()
+    assert c.shake_time == pytest.approx(8.0) and c.duration == pytest.approx(0.6 + 0.3 + 8.0 + 0.5)
+
+
+@pytest.mark.slow
+def test_a_centred_grasp_holds_and_a_grasp_beside_the_object_drops(box):
+    close_x = box.mesh.extents[0] < box.mesh.extents[1]
+    axis = [1, 0, 0] if close_x else [0, 1, 0]
+    held = run_trial(box, make_pose([0, 0, -1], axis, [0, 0, 0]), config=SHORT)
+    assert held.outcome == HELD and held.success and held.drift < 0.005, held
+    assert held.sim_time == pytest.approx(SHORT.duration, abs=1e-6)
+    beside = run_trial(box, make_pose([0, 0, -1], axis, [0.12, 0, 0]), config=SHORT)
+    assert beside.outcome == DROPPED and not beside.success and beside.drift > 0.1, beside
+    assert beside.sim_time < SHORT.duration     # stopped once the object had fallen away
+
+
+@pytest.mark.slow
+def test_a_hand_that_starts_inside_the_object_fails_without_simulating(box):
+    # G 3.5 cm below the top: the palm (2.25 cm behind G) is inside the box
+    r = run_trial(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, box.mesh.extents[2] / 2 - 0.035]), config=SHORT)
+    assert r.outcome == IN_COLLISION and not r.success and r.penetration > 0 and r.sim_time == 0.0
+    assert "inside the object" in r.message
+
+
+@pytest.mark.slow
+def test_robust_label_is_the_majority(box):
+    axis = [1, 0, 0] if box.mesh.extents[0] < box.mesh.extents[1] else [0, 1, 0]
+    lab = robust_label(box, make_pose([0, 0, -1], axis, [0, 0, 0]), np.random.default_rng(0), count=2,
+                       config=SHORT)
+    assert len(lab.trials) == 3 and lab.successes == 3 and lab.label
+    bad = robust_label(box, make_pose([0, 0, -1], axis, [0.12, 0, 0]), np.random.default_rng(0), count=2,
+                       config=SHORT)
+    assert bad.successes == 0 and not bad.label
+
+
+def test_a_bad_pose_is_a_clear_error(box):
+    with pytest.raises(ValueError, match="4x4"):
+        run_trial(box, np.full((4, 4), np.nan))
