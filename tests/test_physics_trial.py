@@ -63,3 +63,37 @@ def test_robust_label_is_the_majority(box):
 def test_a_bad_pose_is_a_clear_error(box):
     with pytest.raises(ValueError, match="4x4"):
         run_trial(box, np.full((4, 4), np.nan))
+
+
+@pytest.mark.slow
+def test_physics_eval_killed_and_restarted_has_each_trial_once(tmp_path):
+    """Kill a running physics evaluation after its first label, start it again: the results are
+    complete and hold each grasp's label once."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    results = tmp_path / "pe" / "results.json"
+    trials = tmp_path / "pe" / "results.trials.jsonl"
+    args = [sys.executable, "-m", "stack.physics_eval", "--object-set", "bbbcm", "--detector", "qd",
+            "--objects", "1", "--views", "1", "--grasps", "4", "--perturbations", "0", "--shake-cycles", "1",
+            "--results", str(results), "--quiet"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 300 and (not trials.exists() or not trials.read_text().strip()):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = len(trials.read_text().splitlines())
+    assert 1 <= done_before < 4, "the kill should land mid-run"
+    rerun = subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0, rerun.stderr
+    keys = [json.loads(line)["key"] for line in trials.read_text().splitlines()]
+    assert len(keys) == len(set(keys)) == 4
+    r = json.loads(results.read_text())
+    assert r["executor"]["skipped"] == done_before and r["labels"] == 4 and r["trials"] == 4
+    assert {"precision", "trials", "dps", "agreement"} <= set(r)

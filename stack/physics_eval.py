@@ -1,0 +1,279 @@
+"""Physics precision of grasp detectors: detect on rendered views, label each grasp by physics.
+
+    python -m stack.physics_eval --object-set bbbcm --detector qd,gpd [--objects 10] [--views 2]
+        [--grasps 10] [--seed 1] [--workers 2 | --ray-address ADDRESS] [--results PATH] [--plots DIR]
+
+Per object (``--objects`` new instances of the set, drawn with ``--seed`` from the robot
+experiments' instance stream, never the training data's) and view (``--views`` cameras on a
+0.5 m sphere, 640x480): each detector runs on the rendered cloud (timed), its ``--grasps`` best
+grasps are labelled by the antipodal ground truth (:func:`stack.labels.label_grasps`) and by a
+robust physics label (:func:`systems.physics_trial.robust_label`: the pose and
+``--perturbations`` perturbed copies, each a trial in Drake, majority vote). The trials run as
+tasks through :func:`stack.executor.run_tasks` (inline, a process pool with ``--workers``, or Ray
+with ``--ray-address``); each finished label is appended to ``RESULTS_DIR/trials.jsonl`` at
+once, so a killed run started again with the same arguments resumes without repeating a trial.
+
+Reported per detector: physics precision (share of its grasps with a positive robust label),
+the trials, seconds per detection, and the precision/DPS curve (grasps above a score threshold
+per second of detection, against their precision, as the paper's Fig. 9); the agreement of the
+antipodal and physics labels as a confusion matrix; per category precision. Results JSON with
+``precision``, ``trials``, ``dps``, ``agreement``, ``methods``; PNG plots in ``--plots``.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def physics_label_task(obj, X_OG, seed: int, config: dict, perturbations: int) -> dict:
+    """One grasp's robust physics label (a task for the executor; JSON-able result)."""
+    from systems.physics_trial import TrialConfig, robust_label
+
+    lab = robust_label(obj, np.asarray(X_OG, float), np.random.default_rng(seed), count=perturbations,
+                       config=TrialConfig(**config))
+    return {"label": bool(lab.label), "successes": lab.successes,
+            "outcomes": [t.outcome for t in lab.trials],
+            "trial_wall_s": [t.wall_s for t in lab.trials], "messages": [t.message for t in lab.trials if t.message]}
+
+
+@dataclasses.dataclass
+class Detection:
+    method: str
+    obj_index: int
+    view: int
+    category: str
+    seconds: float
+    scores: np.ndarray
+    poses_OG: np.ndarray
+    antipodal: np.ndarray
+
+
+def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progress=True) -> list[Detection]:
+    """Renders each object's views and runs every method on each (interleaved, timed)."""
+    from tqdm import tqdm
+
+    from stack.detector import Observation
+    from stack.labels import label_grasps
+    from stack.qd import make_qd_detector
+    from stack.render import RenderError, render_view, view_poses
+
+    detectors = {m: make_qd_detector(m, hand=hand, seed=seed) for m in methods}
+    out = []
+    for i, obj in enumerate(tqdm(objects, desc="detect", unit="object", disable=not progress, file=sys.stderr)):
+        for v, X_OC in enumerate(view_poses(views, rng=np.random.default_rng([seed, 21, i]))):
+            try:
+                view = render_view(obj.mesh, X_OC)
+            except RenderError:
+                continue
+            for m, det in detectors.items():
+                t0 = time.perf_counter()
+                g = det.detect(Observation(points_C=view.points_C, X_WC=None))
+                seconds = time.perf_counter() - t0
+                g = g.subset(np.arange(min(grasps, len(g))))
+                labels = (label_grasps(obj.mesh, view.X_CO, g.poses, hand) if len(g) else np.zeros(0, bool))
+                out.append(Detection(m, i, v, obj.category, seconds, np.asarray(g.scores, float),
+                                     np.einsum("ij,njk->nik", X_OC, g.poses), np.asarray(labels, bool)))
+    return out
+
+
+def precision_dps(scores, labels, seconds_total: float, thresholds=None):
+    """(thresholds, precision, DPS): grasps scoring at least each threshold, their precision and
+    their count per second of detection."""
+    scores, labels = np.asarray(scores, float), np.asarray(labels, bool)
+    thresholds = np.unique(np.r_[scores, 0.0])[::-1] if thresholds is None else np.asarray(thresholds)
+    prec, dps = [], []
+    for t in thresholds:
+        m = scores >= t
+        prec.append(float(labels[m].mean()) if m.any() else float("nan"))
+        dps.append(float(m.sum() / seconds_total) if seconds_total > 0 else float("nan"))
+    return thresholds, np.array(prec), np.array(dps)
+
+
+def summarize(detections, store, methods) -> dict:
+    methods_out, all_a, all_p = {}, [], []
+    for m in methods:
+        ds = [d for d in detections if d.method == m]
+        scores, labels, anti, cats = [], [], [], []
+        n_missing = 0
+        for d in ds:
+            for g in range(len(d.scores)):
+                rec = store.get(_key(d, g))
+                if rec is None or not rec.get("ok"):
+                    n_missing += 1
+                    continue
+                scores.append(d.scores[g])
+                labels.append(rec["result"]["label"])
+                anti.append(bool(d.antipodal[g]))
+                cats.append(d.category)
+        seconds = float(sum(d.seconds for d in ds))
+        labels_a = np.array(labels, bool)
+        th, prec, dps = precision_dps(scores, labels_a, seconds)
+        per_cat = {c: float(np.mean([lab for lab, cc in zip(labels, cats) if cc == c]))
+                   for c in sorted(set(cats))}
+        methods_out[m] = {
+            "precision": float(labels_a.mean()) if len(labels_a) else None,
+            "antipodal_precision": float(np.mean(anti)) if anti else None,
+            "grasps_labelled": int(len(labels_a)), "not_labelled": n_missing, "views": len(ds),
+            "seconds_per_view": seconds / len(ds) if ds else None,
+            "dps": float(len(labels_a) / seconds) if seconds > 0 else None,
+            "curve": {"threshold": th.tolist(), "precision": prec.tolist(), "dps": dps.tolist()},
+            "per_category_precision": per_cat,
+        }
+        all_a += anti
+        all_p += labels
+    a, p = np.array(all_a, bool), np.array(all_p, bool)
+    agreement = {"antipodal+_physics+": int((a & p).sum()), "antipodal+_physics-": int((a & ~p).sum()),
+                 "antipodal-_physics+": int((~a & p).sum()), "antipodal-_physics-": int((~a & ~p).sum()),
+                 "agreement_rate": float((a == p).mean()) if len(a) else None, "grasps": int(len(a))}
+    trials = [r for r in store.records() if r.get("ok")]
+    outcomes: dict[str, int] = {}
+    walls = []
+    for r in trials:
+        for o in r["result"]["outcomes"]:
+            outcomes[o] = outcomes.get(o, 0) + 1
+        walls += r["result"]["trial_wall_s"]
+    return {"precision": {m: v["precision"] for m, v in methods_out.items()},
+            "dps": {m: v["dps"] for m, v in methods_out.items()},
+            "trials": int(sum(len(r["result"]["outcomes"]) for r in trials)),
+            "labels": len(trials), "failed_tasks": [r for r in store.records() if not r.get("ok")],
+            "trial_outcomes": outcomes,
+            "trial_wall_s": {"median": float(np.median(walls)) if walls else None,
+                             "max": float(np.max(walls)) if walls else None},
+            "agreement": agreement, "methods": methods_out}
+
+
+def _key(d: Detection, g: int) -> str:
+    return f"{d.method}/o{d.obj_index}/v{d.view}/g{g}"
+
+
+def plot(results: dict, plots_dir: str | Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plots_dir = Path(plots_dir)
+    plots_dir.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for m, v in results["methods"].items():
+        c = v["curve"]
+        ax.plot(c["dps"], c["precision"], label=f"{m} (precision {v['precision']:.2f})" if v["precision"] is not None else m)
+    ax.set_xscale("log")
+    ax.set_xlabel("grasps detected per second (score above threshold)")
+    ax.set_ylabel("physics precision")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("physics precision / DPS")
+    fig.tight_layout()
+    p1 = plots_dir / "physics_pdps.png"
+    fig.savefig(p1, dpi=110)
+    plt.close(fig)
+    ag = results["agreement"]
+    fig, ax = plt.subplots(figsize=(4, 3.6))
+    mat = np.array([[ag["antipodal+_physics+"], ag["antipodal+_physics-"]],
+                    [ag["antipodal-_physics+"], ag["antipodal-_physics-"]]])
+    ax.imshow(mat, cmap="Blues")
+    for (r, c), n in np.ndenumerate(mat):
+        ax.text(c, r, str(n), ha="center", va="center")
+    ax.set_xticks([0, 1], ["physics +", "physics -"])
+    ax.set_yticks([0, 1], ["antipodal +", "antipodal -"])
+    rate = ag["agreement_rate"]
+    ax.set_title(f"label agreement {100 * rate:.0f} %" if rate is not None else "label agreement")
+    fig.tight_layout()
+    p2 = plots_dir / "physics_agreement.png"
+    fig.savefig(p2, dpi=110)
+    plt.close(fig)
+    return [str(p1), str(p2)]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--object-set", default="bbbcm", help="a named set (default bbbcm) or a folder of meshes")
+    parser.add_argument("--detector", default="qd,gpd", help="comma-separated: qd, qd-rot, qd-gc, gpd (default qd,gpd)")
+    parser.add_argument("--objects", type=int, default=10)
+    parser.add_argument("--views", type=int, default=2)
+    parser.add_argument("--grasps", type=int, default=10, help="best grasps labelled per view and detector")
+    parser.add_argument("--perturbations", type=int, default=4)
+    parser.add_argument("--shake-cycles", type=int, default=4, help="cycles of each shake (4 + 4 at 1 Hz: 8 s)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--ray-address", default=None, help="run the trials on this Ray cluster ('auto' or HOST:PORT)")
+    parser.add_argument("--results", default="out/physics_eval/results.json")
+    parser.add_argument("--plots", default=None, help="folder for the PNG plots")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    import logging
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+    from stack.executor import ResultStore, run_tasks
+    from stack.hand import default_hand
+    from stack.objects import make_object_set
+    from stack.objects.sets import LOOP_STREAM
+    from stack.qd import MODES
+    from stack.run_clutter import check_object_set, write_json
+
+    methods = [m.strip() for m in args.detector.split(",") if m.strip()]
+    bad = [m for m in methods if m not in MODES + ("gpd",)]
+    if bad or not methods:
+        print(f"error: unknown detector(s) {bad or args.detector!r}; choose from {', '.join(MODES + ('gpd',))}",
+              file=sys.stderr)
+        return 2
+    if min(args.objects, args.views, args.grasps) < 1 or args.perturbations < 0 or args.shake_cycles < 0:
+        print("error: --objects, --views and --grasps must be >= 1; --perturbations, --shake-cycles >= 0",
+              file=sys.stderr)
+        return 2
+    try:
+        check_object_set(args.object_set)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    hand = default_hand()
+    objects = make_object_set(args.object_set, args.objects, args.seed, stream=LOOP_STREAM)
+    detections = detect_all(objects, methods, args.views, args.grasps, args.seed, hand, progress=not args.quiet)
+    results_path = Path(args.results)
+    store = ResultStore(results_path.with_name(results_path.stem + ".trials.jsonl"))
+    config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
+    tasks = [(_key(d, g), (objects[d.obj_index], d.poses_OG[g], int(np.random.SeedSequence([args.seed, d.obj_index, d.view, g]).generate_state(1)[0]),
+                           config, args.perturbations))
+             for d in detections for g in range(len(d.scores))]
+    # the key names the grasp; the config is part of the run: refuse to mix two configs in one store
+    meta_path = results_path.with_name(results_path.stem + ".config.json")
+    meta = {"object_set": args.object_set, "objects": args.objects, "views": args.views, "grasps": args.grasps,
+            "perturbations": args.perturbations, "shake_cycles": args.shake_cycles, "seed": args.seed}
+    if meta_path.exists() and len(store) and json.loads(meta_path.read_text()) != meta:
+        print(f"error: {store.path} holds trials of another configuration ({meta_path}); pass another --results",
+              file=sys.stderr)
+        return 2
+    meta_path.parent.mkdir(parents=True, exist_ok=True)
+    meta_path.write_text(json.dumps(meta, indent=1))
+    counts = run_tasks(physics_label_task, tasks, store, workers=args.workers, ray_address=args.ray_address,
+                       progress=not args.quiet, desc="physics labels", task_timeout=600)
+    results = summarize(detections, store, methods)
+    results.update(config=meta, executor=counts)
+    write_json(results, str(results_path))
+    print(f"physics precision on {args.objects} {args.object_set} objects x {args.views} views, "
+          f"{args.grasps} best grasps each ({results['trials']} trials; {counts['skipped']} labels from before)")
+    for m, v in results["methods"].items():
+        p = "n/a" if v["precision"] is None else f"{v['precision']:.3f}"
+        a = "n/a" if v["antipodal_precision"] is None else f"{v['antipodal_precision']:.3f}"
+        print(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, "
+              f"{v['seconds_per_view']:.3f} s per view")
+    ag = results["agreement"]
+    print(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
+    print(f"  trial wall time median {results['trial_wall_s']['median']} s; outcomes {results['trial_outcomes']}")
+    if args.plots:
+        for p in plot(results, args.plots):
+            print(f"plot: {p}")
+    print(f"results: {results_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
