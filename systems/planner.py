@@ -213,20 +213,31 @@ class TaskPlanner(LeafSystem):
         """A timed joint-space move from q0 to q1; if the straight joint path would hit the
         table or pedestal, one through the viewpoint configuration (high above the table); if
         that hits too (a tilted wrist low over the table), one that first retreats tool0 15 cm
-        straight up, then goes on directly or through the viewpoint."""
+        straight up, or turns the hand to look down in place, then goes on directly or through
+        the viewpoint."""
         q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
 
         def candidates():
             yield np.array([q0, q1])
             yield np.array([q0, self.q_view, q1])
-            X_up = kin.fk(q0)
+            X0 = kin.fk(q0)
+            X_up = X0.copy()
             X_up[2, 3] += 0.15
             try:
                 q_up = motion.solve_ik(X_up, q0, "retreat")
+                yield np.array([q0, q_up, q1])
+                yield np.array([q0, q_up, self.q_view, q1])
             except motion.MotionError:
-                return
-            yield np.array([q0, q_up, q1])
-            yield np.array([q0, q_up, self.q_view, q1])
+                pass
+            # turn the hand to look down 5 cm above where it is (a tilted wrist swinging
+            # round can hit the forearm), on the viewpoint's arm branch
+            try:
+                q_re = motion.solve_ik(motion.look_down_tool_pose(X0[:3, 3] + [0.0, 0.0, 0.05]), self.q_view,
+                                       "re-orientation")
+                yield np.array([q0, q_re, q1])
+                yield np.array([q0, q_re, self.q_view, q1])
+            except motion.MotionError:
+                pass
 
         for waypoints in candidates():
             waypoints = waypoints[np.r_[True, np.any(np.abs(np.diff(waypoints, axis=0)) > 1e-9, axis=1)]]
@@ -234,7 +245,9 @@ class TaskPlanner(LeafSystem):
                 waypoints = np.array([q0, q1])
             if self._checker is None or self._checker.path_ok(waypoints):
                 return motion.timed(waypoints, self._arm.speed_fraction)
-        raise motion.MotionError(f"the {what} move would hit the table or pedestal")
+        raise motion.MotionError(f"the {what} move would hit the table, the pedestal or the arm itself "
+                                 f"(from q = {np.round(q0, 3).tolist()}, direct, through the viewpoint, "
+                                 f"after a retreat or a re-orientation)")
 
     def _finish_attempt(self, m: PlannerMemory, t: float, success: bool, reason: str, poses):
         a = m.attempt

@@ -19,6 +19,8 @@ from systems.station import GripperCommandToDesiredState
 
 HAND = default_hand()
 Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])
+# the grasp of a missed attempt in a QD pile round (seed 0), radians
+Q_TILTED_GRASP = [3.153628, -0.832968, 1.452947, -0.849552, -1.750652, 1.726693]
 
 
 def test_gripper_command_maps_width_to_finger_slide():
@@ -170,3 +172,28 @@ def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
     assert planner._checker.config_ok(q_grasp) and planner._checker.config_ok(q_pre)
     with pytest.raises(motion.MotionError, match="lift would put the arm in collision"):
         planner._trajectories(planner.q_view, plan)
+
+
+def test_a_move_that_cannot_go_direct_reorients_the_hand_first():
+    """After a missed tilted grasp (a pile round), the straight joint move from the lift to the
+    viewpoint swings the tilted wrist into the arm; the planner turns the hand to look down in
+    place first instead of ending the round."""
+    from stack import motion, ur5_kinematics as kin
+    from stack.run_clutter import build_round
+
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
+    objects = make_object_set("household", 1, 0)
+    _, _, planner = build_round(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()],
+                                make_detector(scenario.detector, HAND))
+    q = np.array(Q_TILTED_GRASP)
+    X = kin.fk(q)
+    X_lift = X.copy()
+    X_lift[2, 3] += 0.2
+    q_lift = motion.cartesian_line(q, X, X_lift, what="lift")[-1]
+    checker = planner._checker
+    assert checker.config_ok(q_lift)
+    assert not checker.path_ok(np.array([q_lift, planner.q_view]))           # the old moves fail
+    traj = planner._move(q_lift, planner.q_view, "viewpoint")
+    np.testing.assert_allclose(traj.value(traj.duration), planner.q_view, atol=1e-6)
+    ts = np.linspace(0, traj.duration, 60)
+    assert all(checker.config_ok(traj.value(t)) for t in ts)

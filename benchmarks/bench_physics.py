@@ -1,0 +1,92 @@
+"""Benchmark: one physics grasp trial's wall time, and trials per second through the executor.
+
+The trials are top-down grasps at the centre of ``--objects`` BBBCM objects (the first few of
+``make_object_set("bbbcm", n, 1, stream=LOOP_STREAM)``), each repeated to make ``--trials``
+tasks, with the full protocol (close 0.6 s, 8 s shake, 0.5 s rest: 9.4 s simulated) unless
+``--shake-cycles`` says otherwise. Reported, in one run so the ratios compare on this shared
+machine: a trial's median and worst wall time in this process (serial), then trials per second
+through Ray with 1 and with 2 workers (a local Ray instance started for each) and through the
+local process pool with 2 workers; each backend's results land in a scratch result store.
+
+Usage: python benchmarks/bench_physics.py [--trials 8] [--objects 4] [--shake-cycles 4]
+           [--json out/bench_physics.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def trial_task(obj, X_OG, config):
+    from systems.physics_trial import TrialConfig, run_trial
+
+    r = run_trial(obj, np.asarray(X_OG), config=TrialConfig(**config))
+    return {"outcome": r.outcome, "wall_s": r.wall_s, "sim_time": r.sim_time}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=8)
+    parser.add_argument("--objects", type=int, default=4)
+    parser.add_argument("--shake-cycles", type=int, default=4)
+    parser.add_argument("--json", default="out/bench_physics.json")
+    args = parser.parse_args(argv)
+    logging.getLogger("drake").setLevel(logging.WARNING)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from stack.executor import ResultStore, run_tasks
+    from stack.grasp import make_pose
+    from stack.objects import make_object_set
+    from stack.objects.sets import LOOP_STREAM
+
+    objects = make_object_set("bbbcm", args.objects, 1, stream=LOOP_STREAM)
+    config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
+    tasks = []
+    for k in range(args.trials):
+        obj = objects[k % len(objects)]
+        e = obj.mesh.extents
+        axis = [1, 0, 0] if e[0] <= e[1] else [0, 1, 0]
+        top = float(obj.mesh.bounds[1, 2])
+        # G 1.5 cm below the top: the fingers straddle the top of the object
+        tasks.append((f"t{k}", (obj, make_pose([0, 0, -1], axis, [0, 0, top - 0.015]), config)))
+    out = {"trials": args.trials, "shake_cycles": args.shake_cycles, "cpus": os.cpu_count()}
+
+    # serial, in this process (after one warm-up trial)
+    trial_task(*tasks[0][1])
+    walls, outcomes = [], []
+    t0 = time.perf_counter()
+    for _, a in tasks:
+        r = trial_task(*a)
+        walls.append(r["wall_s"])
+        outcomes.append(r["outcome"])
+    serial = time.perf_counter() - t0
+    out["serial"] = {"trial_median_s": float(np.median(walls)), "trial_max_s": float(np.max(walls)),
+                     "trials_per_s": args.trials / serial, "sim_s_per_trial": r["sim_time"], "outcomes": outcomes}
+    print(f"one trial ({r['sim_time']:.1f} s simulated): median {np.median(walls):.2f} s, worst {np.max(walls):.2f} s "
+          f"wall; serial {args.trials / serial:.3f} trials/s", flush=True)
+    for backend, workers in (("ray", 1), ("ray", 2), ("process", 2)):
+        with tempfile.TemporaryDirectory() as d:
+            store = ResultStore(Path(d) / "r.jsonl")
+            c = run_tasks(trial_task, tasks, store, workers=workers, backend=backend, progress=False)
+            ok = sum(r["ok"] for r in store.records())
+        rate = args.trials / c["wall_s"]
+        out[f"{backend}_{workers}"] = {"wall_s": c["wall_s"], "trials_per_s": rate, "ok": ok}
+        print(f"{backend} with {workers} worker(s): {rate:.3f} trials/s ({c['wall_s']:.1f} s for {args.trials}, "
+              f"start-up included; {ok} ok)", flush=True)
+    s = out["serial"]["trials_per_s"]
+    print("ratios to serial: " + ", ".join(f"{k} {v['trials_per_s'] / s:.2f}x" for k, v in out.items()
+                                           if isinstance(v, dict) and k != "serial"))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
