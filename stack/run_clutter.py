@@ -182,6 +182,17 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
             "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None}
 
 
+def end_reason_class(reason: str) -> str:
+    """The class of a round's end reason: "cleared", "no_grasp", "unreachable",
+    "N_failures_in_a_row", "max_attempts", "motion_error", "detector_error",
+    "simulation_failed", "time_limit" or "clutter_failed" (the text after ":" is the detail)."""
+    for prefix, name in (("simulation failed", "simulation_failed"), ("stopped at the round's time limit", "time_limit"),
+                         ("clutter failed", "clutter_failed")):
+        if reason.startswith(prefix):
+            return name
+    return reason.split(":")[0]
+
+
 def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str,
               protocol: str = "dense_clutter") -> dict:
     """The results JSON of a run."""
@@ -205,7 +216,7 @@ def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str,
     for r in rounds:
         for e in r.get("empty_observations", []):
             empty[e["reason"]] = empty.get(e["reason"], 0) + 1
-        end = r["end_reason"].split(":")[0]
+        end = end_reason_class(r["end_reason"])
         ends[end] = ends.get(end, 0) + 1
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
     return {

@@ -133,3 +133,12 @@ def test_a_killed_run_resumes_without_repeating_rounds(tmp_path):
     assert rrd.is_file() and (tmp_path / "r.from-1.rrd").is_file()  # the first recording is kept
     # a results file of another run is refused, naming what differs
     assert run_clutter.main(base + ["--rounds", "3", "--resume", "--detector", "qd"]) == 2
+
+
+def test_end_reasons_are_classed():
+    c = run_clutter.end_reason_class
+    assert c("cleared") == "cleared" and c("no_grasp") == "no_grasp"
+    assert c("simulation failed at t = 30.00 s: RuntimeError: NaN") == "simulation_failed"
+    assert c("stopped at the round's time limit of 240.0 s simulated") == "time_limit"
+    assert c("motion_error: the viewpoint move would hit ...") == "motion_error"
+    assert c("clutter failed: RuntimeError: x") == "clutter_failed"
