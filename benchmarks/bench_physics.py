@@ -32,6 +32,12 @@ def trial_task(obj, X_OG, config):
     return {"outcome": r.outcome, "wall_s": r.wall_s, "sim_time": r.sim_time}
 
 
+def cfg_duration(config) -> float:
+    from systems.physics_trial import TrialConfig
+
+    return TrialConfig(**config).duration
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=8)
@@ -67,10 +73,15 @@ def main(argv=None):
         walls.append(r["wall_s"])
         outcomes.append(r["outcome"])
     serial = time.perf_counter() - t0
+    # trials that start in collision end at once: time the simulated ones apart
+    full = [w for w, o in zip(walls, outcomes) if o != "starts_in_collision"] or [float("nan")]
     out["serial"] = {"trial_median_s": float(np.median(walls)), "trial_max_s": float(np.max(walls)),
-                     "trials_per_s": args.trials / serial, "sim_s_per_trial": r["sim_time"], "outcomes": outcomes}
-    print(f"one trial ({r['sim_time']:.1f} s simulated): median {np.median(walls):.2f} s, worst {np.max(walls):.2f} s "
-          f"wall; serial {args.trials / serial:.3f} trials/s", flush=True)
+                     "simulated_trial_median_s": float(np.median(full)), "simulated_trials": len(full),
+                     "trials_per_s": args.trials / serial, "sim_s_per_trial": cfg_duration(config),
+                     "outcomes": outcomes}
+    print(f"one simulated trial ({cfg_duration(config):.1f} s simulated, {len(full)} of {args.trials}; the rest "
+          f"start in collision): median {np.median(full):.2f} s, worst {np.max(walls):.2f} s wall; serial "
+          f"{args.trials / serial:.3f} trials/s; outcomes {outcomes}", flush=True)
     for backend, workers in (("ray", 1), ("ray", 2), ("process", 2)):
         with tempfile.TemporaryDirectory() as d:
             store = ResultStore(Path(d) / "r.jsonl")
