@@ -432,7 +432,9 @@ class TaskPlanner(LeafSystem):
         if detection.error:  # a detector that cannot run will not run on a second look either
             return self._end_round(m, t, f"detector_error: {detection.error}")
         reason = "no_grasp" if plan_error == "no_grasp" else "unreachable"
-        detail = selection.detail if reason == "no_grasp" or plan_error == "unreachable" else plan_error
+        detail = (selection.detail if reason == "no_grasp" or plan_error == "unreachable"
+                  else f"{len(selection.plans)} reachable grasp(s), none with an executable motion; "
+                       f"the last: {plan_error.removeprefix('unreachable: ')}")
         event["reason"] = f"{reason}: {detail}"
         m.empty_observations = list(m.empty_observations) + [
             {"t": t, "reason": reason, "detail": detail, "candidates": len(detection.grasps_W),
