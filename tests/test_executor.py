@@ -1,5 +1,6 @@
 """The task executor: results written as they finish, resume without repeats, failures counted."""
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -75,8 +76,12 @@ def _free_port():
 
 
 @pytest.mark.slow
-def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path):
+def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path, monkeypatch):
     pytest.importorskip("ray")
+    # Ray 2.60 turns token authentication on for `ray start` when it finds a token (as a
+    # previous run may leave): off for both the head and this driver, on loopback only.
+    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
+    env = dict(os.environ, RAY_AUTH_MODE="disabled")
     ray_cli = Path(sys.executable).parent / "ray"
     port = _free_port()
     import tempfile
@@ -84,7 +89,7 @@ def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path):
     env_dir = Path(tempfile.mkdtemp(prefix="qdray", dir="/tmp"))  # Ray's socket paths must stay short
     start = subprocess.run([str(ray_cli), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
                             "--num-cpus=2", "--include-dashboard=false", f"--temp-dir={env_dir}",
-                            "--disable-usage-stats"], capture_output=True, text=True, timeout=120)
+                            "--disable-usage-stats"], capture_output=True, text=True, timeout=120, env=env)
     assert start.returncode == 0, start.stdout + start.stderr
     try:
         store = ResultStore(tmp_path / "r.jsonl")
@@ -96,5 +101,5 @@ def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path):
         # run again: nothing left to do
         assert run_tasks(example_task, tasks, store, ray_address=f"127.0.0.1:{port}", progress=False)["submitted"] == 0
     finally:
-        subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, timeout=120)
+        subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, timeout=120, env=env)
         shutil.rmtree(env_dir, ignore_errors=True)
