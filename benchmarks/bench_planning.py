@@ -30,8 +30,6 @@ import numpy as np
 
 
 def bench(detectors, seeds, repeats):
-    from pydrake.systems.framework import Context  # noqa: F401  (pydrake first: its logging)
-
     from stack.detector import make_detector
     from stack.hand import default_hand
     from stack.objects import make_object_set

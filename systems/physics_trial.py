@@ -245,7 +245,6 @@ def _initial_penetration(plant, scene_graph, context, body, gripper) -> float:
     """Deepest penetration between the object's and the hand's collision geometries, metres
     (0 when they are apart)."""
     query = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context))
-    inspector = query.inspector()
     obj_ids = set(plant.GetCollisionGeometriesForBody(body))
     hand_ids = set()
     for b in plant.GetBodyIndices(gripper):
@@ -255,7 +254,6 @@ def _initial_penetration(plant, scene_graph, context, body, gripper) -> float:
         ids = {pair.id_A, pair.id_B}
         if ids & obj_ids and ids & hand_ids:
             deepest = max(deepest, float(pair.depth))
-    del inspector
     return deepest
 
 
