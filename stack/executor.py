@@ -12,11 +12,15 @@ Backends:
     "HOST:PORT" of a running head), else on a local Ray instance started on demand with
     ``workers`` CPUs (``pip install ray``).
 
-Failures never hang or kill the job: a task that raises is recorded as failed with the
-exception as its reason; a worker process that dies (killed, out of memory, a crash in
-native code) has its task retried up to ``max_retries`` times, then recorded as failed with
-reason "worker died"; a task running longer than ``task_timeout`` seconds is recorded as
-failed "timed out" (on Ray it is cancelled; a process pool is restarted).
+Failures: a task that raises is recorded as failed with the exception as its reason (every
+backend). With the process pool and Ray, a worker process that dies (killed, out of memory, a
+crash in native code) has its task retried (pool: the tasks that were running beside it run
+again one at a time, so the one that kills its worker is found, and it gets ``max_retries``
+more runs alone; Ray: ``max_retries`` re-runs), then it is recorded as failed with reason
+"worker died"; a task running longer than ``task_timeout`` seconds is recorded as failed
+"timed out" (Ray cancels it; the pool is restarted). The serial backend runs in this process:
+it has no timeout, and a crash ends the job (the store keeps what finished). A failed record
+counts as done: a later run skips it (delete its line from the store to run it again).
 """
 from __future__ import annotations
 
@@ -55,10 +59,13 @@ class ResultStore:
                         good.append(raw if raw.endswith(b"\n") else raw + b"\n")
                     except (json.JSONDecodeError, KeyError, TypeError):
                         self.dropped_lines += 1
-            if self.dropped_lines:  # rewrite without the broken line(s), atomically
+            raw_all = self.path.read_bytes()
+            if self.dropped_lines or (raw_all and not raw_all.endswith(b"\n")):
+                # rewrite without the broken line(s) and with every line ended, atomically
                 tmp = self.path.with_suffix(self.path.suffix + ".tmp")
                 tmp.write_bytes(b"".join(good))
                 tmp.replace(self.path)
+
 
     def __contains__(self, key: str) -> bool:
         return str(key) in self._records
@@ -243,7 +250,10 @@ def _run_ray(fn, todo, record, workers, ray_address, max_retries, task_timeout):
         queue = list(todo)
         refs = {}
         started = {}
-        limit = max(1, workers) * 2
+        # As many in flight as the cluster has CPUs (so a task starts about when it is
+        # submitted, and its timeout clock is right); on a local instance, ``workers``.
+        cpus = int(ray.cluster_resources().get("CPU", workers)) if ray_address else workers
+        limit = max(1, cpus)
 
         def submit():
             while queue and len(refs) < limit:

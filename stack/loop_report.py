@@ -67,10 +67,11 @@ def _s(x):
 def format_rows(table: list[dict], markdown: bool = False) -> str:
     head = ["protocol", "detector", "rounds", "objects", "attempts", "successes", "grasp success",
             "removed (knocked off)", "removal", "planning s (median / worst)"] + list(ATTEMPT_FAILURES) + \
-           [f"looks: {e}" for e in EMPTY_LOOKS]
+           ["other failures"] + [f"looks: {e}" for e in EMPTY_LOOKS]
     body = [[t["protocol"], t["detector"], str(t["rounds"]), str(t["objects"]), str(t["attempts"]),
              str(t["successes"]), _pct(t["gsr"]), f"{t['removed']} ({t['knocked_off_objects']})", _pct(t["removal"]),
              f"{_s(t['plan_median'])} / {_s(t['plan_max'])}"] + [str(t[f]) for f in ATTEMPT_FAILURES] +
+            [", ".join(f"{k} {v}" for k, v in sorted(t["other_failures"].items())) or "0"] +
             [str(t[e]) for e in EMPTY_LOOKS] for t in table]
     if markdown:
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

@@ -10,8 +10,10 @@ grasps are labelled by the antipodal ground truth (:func:`stack.labels.label_gra
 robust physics label (:func:`systems.physics_trial.robust_label`: the pose and
 ``--perturbations`` perturbed copies, each a trial in Drake, majority vote). The trials run as
 tasks through :func:`stack.executor.run_tasks` (inline, a process pool with ``--workers``, or Ray
-with ``--ray-address``); each finished label is appended to ``RESULTS_DIR/trials.jsonl`` at
-once, so a killed run started again with the same arguments resumes without repeating a trial.
+with ``--ray-address``); each finished label is appended to ``RESULTS.trials.jsonl`` (beside
+``--results``, named after it) at once, so a killed run started again with the same arguments
+resumes without repeating a trial. A grasp's key names the method, object, view, rank and a
+hash of its pose, so a label never attaches to another grasp.
 
 Reported per detector: physics precision (share of its grasps with a positive robust label),
 the trials, seconds per detection, and the precision/DPS curve (grasps above a score threshold
@@ -96,6 +98,7 @@ def precision_dps(scores, labels, seconds_total: float, thresholds=None):
 
 
 def summarize(detections, store, methods) -> dict:
+    """The results of this run's grasps (records of other runs in the same store are ignored)."""
     methods_out, all_a, all_p = {}, [], []
     for m in methods:
         ds = [d for d in detections if d.method == m]
@@ -131,7 +134,9 @@ def summarize(detections, store, methods) -> dict:
     agreement = {"antipodal+_physics+": int((a & p).sum()), "antipodal+_physics-": int((a & ~p).sum()),
                  "antipodal-_physics+": int((~a & p).sum()), "antipodal-_physics-": int((~a & ~p).sum()),
                  "agreement_rate": float((a == p).mean()) if len(a) else None, "grasps": int(len(a))}
-    trials = [r for r in store.records() if r.get("ok")]
+    mine = {_key(d, g) for d in detections for g in range(len(d.scores))}
+    records = [r for r in store.records() if r["key"] in mine]
+    trials = [r for r in records if r.get("ok")]
     outcomes: dict[str, int] = {}
     walls = []
     for r in trials:
@@ -141,7 +146,7 @@ def summarize(detections, store, methods) -> dict:
     return {"precision": {m: v["precision"] for m, v in methods_out.items()},
             "dps": {m: v["dps"] for m, v in methods_out.items()},
             "trials": int(sum(len(r["result"]["outcomes"]) for r in trials)),
-            "labels": len(trials), "failed_tasks": [r for r in store.records() if not r.get("ok")],
+            "labels": len(trials), "failed_tasks": [r for r in records if not r.get("ok")],
             "trial_outcomes": outcomes,
             "trial_wall_s": {"median": float(np.median(walls)) if walls else None,
                              "max": float(np.max(walls)) if walls else None},
@@ -149,7 +154,10 @@ def summarize(detections, store, methods) -> dict:
 
 
 def _key(d: Detection, g: int) -> str:
-    return f"{d.method}/o{d.obj_index}/v{d.view}/g{g}"
+    import hashlib
+
+    pose = hashlib.sha1(np.round(d.poses_OG[g], 5).tobytes()).hexdigest()[:10]
+    return f"{d.method}/o{d.obj_index}/v{d.view}/g{g}/{pose}"
 
 
 def plot(results: dict, plots_dir: str | Path) -> list[str]:
@@ -263,8 +271,8 @@ def main(argv=None) -> int:
     for m, v in results["methods"].items():
         p = "n/a" if v["precision"] is None else f"{v['precision']:.3f}"
         a = "n/a" if v["antipodal_precision"] is None else f"{v['antipodal_precision']:.3f}"
-        print(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, "
-              f"{v['seconds_per_view']:.3f} s per view")
+        spv = "n/a" if v["seconds_per_view"] is None else f"{v['seconds_per_view']:.3f}"
+        print(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, {spv} s per view")
     ag = results["agreement"]
     print(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
     print(f"  trial wall time median {results['trial_wall_s']['median']} s; outcomes {results['trial_outcomes']}")

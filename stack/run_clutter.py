@@ -182,6 +182,15 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
             "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None}
 
 
+def scenario_sha256(scenario) -> str:
+    """A fingerprint of every scenario setting (its typed yaml dump)."""
+    import hashlib
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return hashlib.sha256(yaml_dump_typed(scenario).encode()).hexdigest()
+
+
 def end_reason_class(reason: str) -> str:
     """The class of a round's end reason: "cleared", "no_grasp", "unreachable",
     "N_failures_in_a_row", "max_attempts", "motion_error", "detector_error",
@@ -221,6 +230,7 @@ def summarize(rounds: list[dict], wall_s: float, scenario, detector_name: str,
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
     return {
         "protocol": protocol,
+        "scenario_sha256": scenario_sha256(scenario),
         "detector": detector_name,
         "object_set": scenario.objects.object_set,
         "attempts": attempts,
@@ -294,6 +304,9 @@ def resumed_rounds(results_path, scenario, seeds: list[int], rrd: str | None, pr
         if old.get(key) != want:
             raise ValueError(f"--resume: {path} is a run with {key} {old.get(key)!r}, not {want!r}; "
                              "pass another --results or drop --resume")
+    if old.get("scenario_sha256") not in (None, scenario_sha256(scenario)):
+        raise ValueError(f"--resume: {path} was run with another scenario (other settings or overrides); "
+                         "pass another --results or drop --resume")
     done = old.get("rounds", [])
     if [r["seed"] for r in done] != seeds[:len(done)]:
         raise ValueError(f"--resume: {path} holds rounds with seeds {[r['seed'] for r in done]}, "

@@ -103,3 +103,13 @@ def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path, monkeypatch)
     finally:
         subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, timeout=120, env=env)
         shutil.rmtree(env_dir, ignore_errors=True)
+
+
+def test_a_last_record_without_its_newline_is_kept_and_the_next_lands_on_its_own_line(tmp_path):
+    path = tmp_path / "r.jsonl"
+    path.write_text('{"key": "a", "ok": true, "result": 1}')   # killed just before the newline
+    store = ResultStore(path)
+    assert "a" in store and store.dropped_lines == 0
+    store.add({"key": "b", "ok": True, "result": 2})
+    again = ResultStore(path)
+    assert len(again) == 2 and again.dropped_lines == 0

@@ -133,6 +133,7 @@ def test_a_killed_run_resumes_without_repeating_rounds(tmp_path):
     assert rrd.is_file() and (tmp_path / "r.from-1.rrd").is_file()  # the first recording is kept
     # a results file of another run is refused, naming what differs
     assert run_clutter.main(base + ["--rounds", "3", "--resume", "--detector", "qd"]) == 2
+    assert run_clutter.main(base + ["--rounds", "3", "--resume", "--scenario-text", "{planner: {lift_height: 0.25}}"]) == 2
 
 
 def test_end_reasons_are_classed():
