@@ -48,6 +48,8 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--objects", type=int, default=10)
     parser.add_argument("--hold", type=float, default=5.0, help="simulated seconds of the hold run")
+    parser.add_argument("--detector", default="oracle",
+                        help="the round's detector (default oracle: the motion stack alone, as documented)")
     parser.add_argument("--json", default="out/bench_clutter.json")
     args = parser.parse_args()
 
@@ -55,6 +57,7 @@ def main():
     from systems.scenario import load_scenario
 
     scenario = load_scenario()
+    scenario.detector.name = args.detector
     scenario.objects.count = args.objects
     hold = bench_station_hold(scenario, args.hold)
     t0 = time.perf_counter()
