@@ -194,10 +194,16 @@ def _pool_pass(fn, batch, workers, record, task_timeout):
     in_flight, restart = [], False
     try:
         while queue or futures:
-            while queue and len(futures) < workers:
-                k, a = queue.pop(0)
-                f = pool.submit(_call, fn, a)
-                futures[f], started[f] = (k, a), time.monotonic()
+            try:
+                while queue and len(futures) < workers:
+                    f = pool.submit(_call, fn, queue[0][1])
+                    futures[f], started[f] = queue.pop(0), time.monotonic()
+            except cf.process.BrokenProcessPool:
+                # a worker died before its future said so: whatever was running went with it
+                in_flight = list(futures.values())
+                futures.clear()
+                restart = True
+                break
             done, _ = cf.wait(list(futures), timeout=1.0, return_when=cf.FIRST_COMPLETED)
             for f in done:
                 k, a = futures.pop(f)
