@@ -50,16 +50,15 @@ class ResultStore:
         self._records: dict[str, dict] = {}
         self.dropped_lines = 0
         if self.path.exists():
-            good = []
-            with open(self.path, "rb") as f:
-                for raw in f:
-                    try:
-                        rec = json.loads(raw)
-                        self._records[str(rec["key"])] = rec
-                        good.append(raw if raw.endswith(b"\n") else raw + b"\n")
-                    except (json.JSONDecodeError, KeyError, TypeError):
-                        self.dropped_lines += 1
             raw_all = self.path.read_bytes()
+            good = []
+            for raw in raw_all.splitlines(keepends=True):
+                try:
+                    rec = json.loads(raw)
+                    self._records[str(rec["key"])] = rec
+                    good.append(raw if raw.endswith(b"\n") else raw + b"\n")
+                except (json.JSONDecodeError, KeyError, TypeError):
+                    self.dropped_lines += 1
             if self.dropped_lines or (raw_all and not raw_all.endswith(b"\n")):
                 # rewrite without the broken line(s) and with every line ended, atomically
                 tmp = self.path.with_suffix(self.path.suffix + ".tmp")
@@ -81,22 +80,14 @@ class ResultStore:
 
     def add(self, record: dict) -> None:
         """Appends one record (it must have a "key") and flushes it to disk."""
+        from stack.run_clutter import _json_default
+
         line = json.dumps(record, default=_json_default) + "\n"
         with open(self.path, "a") as f:
             f.write(line)
             f.flush()
             os.fsync(f.fileno())
         self._records[str(record["key"])] = record
-
-
-def _json_default(x):
-    import numpy as np
-
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
 def _call(fn, args):

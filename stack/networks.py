@@ -133,8 +133,34 @@ def metadata_path(path) -> Path:
     return path.with_name(path.name + ".json")
 
 
+def provenance_card(name: str, meta: dict) -> str:
+    """A readable provenance card (markdown) of weights from their metadata: how they were
+    trained (command, seed, recipe), on what (dataset, manifest checksum, sizes) and the
+    validation metrics reached. The JSON beside the weights holds the whole record."""
+    t, d, m = meta.get("training", {}), meta.get("data", {}), meta.get("metrics", {}).get("val", {})
+    lines = [f"# {name}: the {meta.get('kind', '?').upper()} network's weights", "",
+             "Written by `stack.networks.save_weights` with the weights; the full record (architecture,",
+             f"input geometry, hand, orientation set, per-epoch history) is `{name}.json` beside them.", "",
+             "## How to rebuild", "", "```bash", f"./venv-run {t.get('command', '?')}", "```", "",
+             f"Seed {t.get('seed')}, {t.get('threads')} thread(s), torch {t.get('torch')}; {t.get('optimizer')} "
+             f"lr {t.get('lr')} x {t.get('lr_decay')} per epoch, momentum {t.get('momentum')}, batch "
+             f"{t.get('batch')}, {t.get('epochs')} epochs.", "", "## Data", "",
+             f"`{d.get('folder')}` (object set {d.get('object_set')}, objects per split {d.get('objects')}, "
+             f"manifest sha256 `{d.get('manifest_sha256')}`): {d.get('train_samples')} training and "
+             f"{d.get('val_samples')} validation samples.", "", "## Validation metrics reached", ""]
+    lines += [f"- {k}: {v:.4f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in sorted(m.items())]
+    return "\n".join(lines) + "\n"
+
+
+def card_path(path) -> Path:
+    """The provenance card beside a weights file: ``NAME.pt`` -> ``NAME.pt.md``."""
+    path = Path(path)
+    return path.with_name(path.name + ".md")
+
+
 def save_weights(path, net: QDNet, meta: dict) -> None:
-    """Writes ``path`` (.pt) and the metadata as JSON beside it (:func:`metadata_path`)."""
+    """Writes ``path`` (.pt), the metadata as JSON beside it (:func:`metadata_path`) and a
+    readable provenance card (:func:`card_path`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {**meta, "architecture": net.arch.to_dict()}
@@ -142,6 +168,7 @@ def save_weights(path, net: QDNet, meta: dict) -> None:
     torch.save({"state_dict": net.state_dict(), "meta": meta}, tmp)
     tmp.replace(path)
     metadata_path(path).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    card_path(path).write_text(provenance_card(path.name, meta))
 
 
 def load_network(path, kind: str, *, hand=None, input_config=None,

@@ -436,11 +436,16 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(format_table(results))
-    if args.rrd:
-        print(f"recording: {args.rrd}  (view: rerun {args.rrd}; table: python -m stack.replay {args.rrd})")
-    if args.results:
-        print(f"results:   {args.results}")
+    print_outputs(args.rrd, args.results)
     return 0
+
+
+def print_outputs(rrd: str, results: str) -> None:
+    """The lines that say where a run's recording and results JSON went."""
+    if rrd:
+        print(f"recording: {rrd}  (view: rerun {rrd}; table: python -m stack.replay {rrd})")
+    if results:
+        print(f"results:   {results}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ import time
 
 import numpy as np
 
-from stack.run_clutter import check_object_set, format_table, run_round, summarize, write_json
+from stack.run_clutter import (check_object_set, format_table, print_outputs, run_round, summarize,
+                               write_json)
 
 # A lying configuration's up direction (in the object frame) differs from upright's and from
 # the other lying ones' by at least this; rarer stable poses than MIN_PROBABILITY are skipped.
@@ -197,10 +198,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(format_isolated(results))
-    if args.rrd:
-        print(f"recording: {args.rrd}  (view: rerun {args.rrd}; table: python -m stack.replay {args.rrd})")
-    if args.results:
-        print(f"results:   {args.results}")
+    print_outputs(args.rrd, args.results)
     return 0
 
 

@@ -50,6 +50,7 @@ def test_round_trip_and_refusals(tmp_path):
     path = tmp_path / "rot.pt"
     save_weights(path, net, _meta("rot"))
     assert json.loads((tmp_path / "rot.pt.json").read_text())["architecture"]["conv1"] == 16
+    assert "# rot.pt: the ROT network's weights" in (tmp_path / "rot.pt.md").read_text()
     sha = orientation_checksum(orientation_set())
     loaded, _ = load_network(path, "rot", hand=default_hand(), input_config=RotInput(), orientation_sha256=sha)
     x = np.random.default_rng(0).random((4, 3, 32, 32)).astype(np.float32)

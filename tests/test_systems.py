@@ -51,21 +51,27 @@ def test_grasp_selector_eval():
     assert selection.plans == [] and selection.reason == "detector_error"
 
 
-def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
+def _select_on_cube_top(x0: float, p_grasp) -> object:
+    """The hierarchy selector's output for one top-down grasp at ``p_grasp`` over the top face
+    (seen from above) of a 4 cm cube centred at x = ``x0`` on the table."""
     from stack.grasp_hierarchy import HierarchyConfig
 
     selector = GraspSelector(HAND, pregrasp_distance=0.1, hierarchy=HierarchyConfig())
     context = selector.CreateDefaultContext()
-    # a 4 cm cube on the table seen from above (its top face), one grasp 1 cm off its middle
-    # and 1 cm above the face (the palm 3.25 cm from the nearest point: pushed forward)
     u = np.arange(-0.02, 0.0201, 0.002)
     x, y = np.meshgrid(u, u)
-    cloud = np.c_[0.5 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
-    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.01, 0.05])[None], [0.085], [0.8])
+    cloud = np.c_[x0 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], p_grasp)[None], [0.085], [0.8])
     detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=np.eye(4), visible_objects=[], detect_s=0.0)
     selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
     selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
-    selection = selector.GetOutputPort("selection").Eval(context)
+    return selector.GetOutputPort("selection").Eval(context)
+
+
+def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
+    # one grasp 1 cm off the face's middle and 1 cm above it (the palm 3.25 cm from the
+    # nearest point: pushed forward)
+    selection = _select_on_cube_top(0.5, [0.5, 0.01, 0.05])
     assert selection.reason == "" and selection.plans[0].group == "score_above"
     plan = selection.plans[0]
     assert abs(plan.X_WG[1, 3]) < 1e-6                     # centred on the visible points
@@ -114,18 +120,7 @@ def test_every_named_scenario_steps(name):
 
 def test_grasp_selector_says_why_when_nothing_is_reachable():
     # a grasp 3 m from the arm's base: the hierarchy keeps it, IK cannot reach it
-    from stack.grasp_hierarchy import HierarchyConfig
-
-    selector = GraspSelector(HAND, pregrasp_distance=0.1, hierarchy=HierarchyConfig())
-    context = selector.CreateDefaultContext()
-    u = np.arange(-0.02, 0.0201, 0.002)
-    x, y = np.meshgrid(u, u)
-    cloud = np.c_[3.0 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
-    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [3.0, 0.0, 0.04])[None], [0.085], [0.8])
-    detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=np.eye(4), visible_objects=[], detect_s=0.0)
-    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
-    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
-    selection = selector.GetOutputPort("selection").Eval(context)
+    selection = _select_on_cube_top(3.0, [3.0, 0.0, 0.04])
     assert selection.plans == [] and selection.reason == "unreachable"
     assert "none reachable" in selection.detail and "1 detected" in selection.detail
 
