@@ -21,10 +21,23 @@ more runs alone; Ray: ``max_retries`` re-runs), then it is recorded as failed wi
 "timed out" (Ray cancels it; the pool is restarted). The serial backend runs in this process:
 it has no timeout, and a crash ends the job (the store keeps what finished). A failed record
 counts as done: a later run skips it (delete its line from the store to run it again).
+
+Where the results go: any *sink*, an object with ``key in sink`` (already done?) and
+``sink.add(record)`` (called in the parent, in the order tasks finish, with the record
+``{"key", "attempts", "ok", "result" | "reason", "wall_s", ...}``). :class:`ResultStore` is
+the JSON-lines sink; :mod:`stack.generate_data` has its own (a chunk file plus its manifest
+entry), so physics trials, dataset chunks and evaluation rounds share this one executor.
+An exception raised by ``add`` (a full disk) stops the job: the workers are killed, and what
+was recorded stays. So does Ctrl-C or SIGTERM (as KeyboardInterrupt) in the parent; the
+workers ignore SIGINT, so the parent alone decides.
+
+Threads: each pool worker gets ``NUMBA_NUM_THREADS`` and ``OMP_NUM_THREADS`` of
+``cpus // workers`` (unless already set), so two workers on two cores do not fight.
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import json
 import multiprocessing
 import os
@@ -110,10 +123,12 @@ def choose_backend(workers: int, ray_address: str | None, backend: str | None) -
     return "serial" if workers <= 1 else "process"
 
 
-def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store: ResultStore, *, workers: int = 1,
+def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, workers: int = 1,
               backend: str | None = None, ray_address: str | None = None, max_retries: int = 2,
               task_timeout: float | None = None, progress: bool = True, desc: str = "tasks") -> dict:
-    """Runs ``fn(*args)`` for every ``(key, args)`` of ``tasks`` whose key is not in ``store``.
+    """Runs ``fn(*args)`` for every ``(key, args)`` of ``tasks`` whose key is not in ``store``
+    (a :class:`ResultStore` or another sink, see the module doc), adding each record to it as
+    it finishes.
 
     Returns counts: ``{"backend", "submitted", "skipped", "ok", "failed", "wall_s"}``.
     """
@@ -175,11 +190,43 @@ def _run_pool(fn, todo, record, workers, max_retries, task_timeout):
         normal = not_started + normal
 
 
+def _init_worker() -> None:
+    # Ctrl-C goes to the whole process group; the parent alone decides what to do about it.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _worker_threads(workers: int):
+    """While the pool starts its workers (spawn starts them at submit, copying the environment):
+    ``NUMBA_NUM_THREADS`` and ``OMP_NUM_THREADS`` of ``cpus // workers``, unless already set.
+    The parent's own libraries read them at import, long before, so it is not affected."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    saved = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
+    for k in saved:
+        os.environ.setdefault(k, str(max(1, cpus // workers)))
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _pool_pass(fn, batch, workers, record, task_timeout):
     """Runs ``batch`` on a fresh pool until done or broken; returns (tasks not started, tasks in
     flight when a worker died)."""
-    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding Drake/torch threads
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    with _worker_threads(workers):
+        return _pool_pass_inner(fn, batch, workers, record, task_timeout)
+
+
+def _pool_pass_inner(fn, batch, workers, record, task_timeout):
+    # spawn: no fork of a process holding Drake/torch threads
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                  initializer=_init_worker)
     queue = list(batch)
     futures, started = {}, {}
     in_flight, restart = [], False
@@ -218,6 +265,9 @@ def _pool_pass(fn, batch, workers, record, task_timeout):
                     queue = list(futures.values()) + queue  # the others start again, unharmed
                     futures.clear()
                     break
+    except BaseException:
+        restart = True  # interrupted, or the sink failed: stop the workers now, keep what is recorded
+        raise
     finally:
         if restart:
             for proc in list(getattr(pool, "_processes", {}).values()):

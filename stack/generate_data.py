@@ -4,7 +4,7 @@ Usage::
 
     python -m stack.generate_data --object-set household --views 20 --samples 100 --out data/qd300 \\
         [--objects 300] [--workers 2] [--seed 0] [--chunk-size 20] [--split 0.7,0.15,0.15] \\
-        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0]
+        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] [--ray-address ADDRESS]
 
 What it does, per object instance i (``make_object_set(object_set, objects, seed)``, object i
 scaled by ``random_scale`` with ``default_rng([seed, 10, i])``) and per view v of ``views``
@@ -93,14 +93,16 @@ Exit status: 0 done; 2 bad input (unknown object set, empty folder, bad argument
 differ from DIR's); 1 a write failed (disk full...) or a chunk raised; 130 interrupted. After 1
 or 130, rerunning the same command resumes.
 
-Workers: a process pool with the ``spawn`` start method (numba's OpenMP threads must not be
-forked); ``--workers 1`` runs in this process. Each worker gets ``NUMBA_NUM_THREADS =
-max(1, cpus // workers)`` unless that is set already.
+Workers: each chunk is a task of :func:`stack.executor.run_tasks`, the executor that physics
+trials use too. ``--workers 1`` runs in this process; more is a process pool with the ``spawn``
+start method (numba's OpenMP threads must not be forked), each worker with ``NUMBA_NUM_THREADS =
+OMP_NUM_THREADS = max(1, cpus // workers)`` unless set already; ``--ray-address`` makes the
+chunks on a running Ray cluster. A chunk that fails (raises, or its worker dies twice more)
+does not stop the others: the run ends with status 1 naming it, and a rerun makes it again.
 """
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import dataclasses
 import hashlib
 import importlib
@@ -108,7 +110,6 @@ import inspect
 import io
 import json
 import logging
-import multiprocessing
 import os
 import signal
 import subprocess
@@ -506,11 +507,6 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
     return spec["chunk_id"], npz_bytes(list(arrays.items())), stats
 
 
-def _init_worker() -> None:
-    # Ctrl-C goes to the whole process group; the parent alone decides what to do about it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 # ------------------------------------------------------------------------------------------
 # The run.
 
@@ -557,15 +553,22 @@ def _remove_temp_files(out_dir: Path) -> None:
 
 
 def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = True,
-             task_fn=None, max_chunks: int | None = None) -> dict:
+             task_fn=None, max_chunks: int | None = None, ray_address: str | None = None,
+             task_timeout: float | None = None) -> dict:
     """Makes (or resumes) the dataset ``cfg`` in ``out_dir``; returns the final manifest.
+
+    The chunks are tasks of :func:`stack.executor.run_tasks`: in this process (``workers=1``),
+    on a process pool of ``workers``, or on Ray (``ray_address``: "auto" or HOST:PORT of a
+    running cluster). A chunk that raises, whose worker dies (after retries) or that runs past
+    ``task_timeout`` s does not stop the others; once they are done, the run fails with
+    ChunkFailed naming it (and a rerun makes it again).
 
     Args:
       cfg: what to make.
       out_dir: the dataset folder (created if missing).
       workers: processes; 1 runs in this process.
       progress: show a tqdm bar on stderr.
-      task_fn: replaces :func:`make_chunk` (tests; only with ``workers=1``).
+      task_fn: replaces :func:`make_chunk` (tests; picklable for ``workers > 1``).
       max_chunks: stop after making this many chunks (tests and benchmarks; the manifest then
         says ``complete: false`` and a rerun resumes).
 
@@ -577,9 +580,9 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
     from stack.hand import default_hand
     from stack.objects import mesh_digest
 
+    from stack.executor import run_tasks
+
     cfg.validate()
-    if task_fn is not None and workers != 1:
-        raise ValueError("task_fn works in-process only (workers=1)")
     task_fn = task_fn or make_chunk
     out_dir = Path(out_dir)
     manifest_path = out_dir / MANIFEST_NAME
@@ -704,19 +707,36 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
         bar.update(1)
         bar.set_postfix(labels=labels_made, labels_per_s=f"{labels_made / max(time.perf_counter() - t0, 1e-9):.0f}")
 
+    class ChunkSink:
+        """The executor's sink: a finished chunk is written and entered in the manifest at once;
+        a failed one is remembered (not stored, so a rerun makes it again)."""
+
+        def __init__(self):
+            self.failed: list[dict] = []
+
+        def __contains__(self, key):
+            return key in done
+
+        def add(self, rec):
+            if rec["ok"]:
+                cid, data, stats = rec["result"]
+                record(cid, data, stats)
+                advance(stats)
+            else:
+                self.failed.append(rec)
+                bar.update(1)
+
+    sink = ChunkSink()
     old_term = signal.signal(signal.SIGTERM, signal.default_int_handler) \
         if threading_is_main() else None
     try:
-        if workers == 1:
-            for spec in todo:
-                try:
-                    cid, data, stats = task_fn(spec)
-                except Exception as e:
-                    raise ChunkFailed(f"chunk {spec['chunk_id']} failed:\n{traceback.format_exc()}") from e
-                record(cid, data, stats)
-                advance(stats)
-        elif todo:
-            _run_pool(todo, workers, record, advance)
+        run_tasks(task_fn, [(s["chunk_id"], (s,)) for s in todo], sink, workers=workers,
+                  ray_address=ray_address, progress=False, task_timeout=task_timeout)
+        if sink.failed:
+            first = sink.failed[0]
+            raise ChunkFailed(f"{len(sink.failed)} chunk(s) failed ({', '.join(r['key'] for r in sink.failed[:5])}"
+                              f"{', ...' if len(sink.failed) > 5 else ''}); the first, {first['key']}: "
+                              f"{first['reason']}\n{first.get('traceback', '')}")
     except BaseException as e:
         # Say in the manifest how this run ended, if the disk still takes it.
         this_run["ended"] = "interrupted" if isinstance(e, KeyboardInterrupt) else f"failed: {type(e).__name__}"
@@ -741,40 +761,6 @@ def threading_is_main() -> bool:
     import threading
 
     return threading.current_thread() is threading.main_thread()
-
-
-def _run_pool(todo, workers, record, advance) -> None:
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    saved = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
-    threads = str(max(1, cpus // workers))
-    for k in saved:
-        os.environ.setdefault(k, threads)
-    try:
-        ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                    initializer=_init_worker)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    try:
-        futures = {ex.submit(make_chunk, spec): spec["chunk_id"] for spec in todo}
-        for fut in cf.as_completed(futures):
-            try:
-                cid, data, stats = fut.result()
-            except Exception as e:
-                raise ChunkFailed(f"chunk {futures[fut]} failed: {e!r}") from e
-            record(cid, data, stats)
-            advance(stats)
-    except BaseException:
-        # Stop the workers now (a killed run resumes; nothing they were making is kept).
-        procs = list((getattr(ex, "_processes", None) or {}).values())
-        ex.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.terminate()
-        raise
-    ex.shutdown(wait=True)
 
 
 # ------------------------------------------------------------------------------------------
@@ -805,6 +791,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--objects", type=int, default=None,
                    help="object instances (default: 300 for a named set, one per usable mesh of a folder)")
     p.add_argument("--workers", type=int, default=_default_workers(), help="processes (1: in this process)")
+    p.add_argument("--ray-address", default=None,
+                   help="make the chunks on this Ray cluster ('auto' or HOST:PORT of a running head)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-size", type=int, default=20, help="views per chunk file (default 20)")
     p.add_argument("--split", type=_split_arg, default=(0.7, 0.15, 0.15), help="train,val,test fractions")
@@ -852,7 +840,7 @@ def main(argv=None) -> int:
             raise BadInput(f"--workers must be >= 1, got {args.workers}")
         cfg = config_from_args(args)
         m = generate(cfg, args.out, workers=args.workers, progress=not args.no_progress,
-                     max_chunks=args.max_chunks)
+                     max_chunks=args.max_chunks, ray_address=args.ray_address)
     except BadInput as e:
         print(f"generate_data: error: {e}", file=sys.stderr)
         return 2

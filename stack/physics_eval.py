@@ -41,7 +41,8 @@ def physics_label_task(obj, X_OG, seed: int, config: dict, perturbations: int) -
                        config=TrialConfig(**config))
     return {"label": bool(lab.label), "successes": lab.successes,
             "outcomes": [t.outcome for t in lab.trials],
-            "trial_wall_s": [t.wall_s for t in lab.trials], "messages": [t.message for t in lab.trials if t.message]}
+            "trial_wall_s": [t.wall_s for t in lab.trials], "messages": [t.message for t in lab.trials if t.message],
+            "colliding_parts": [t.colliding_part for t in lab.trials]}
 
 
 @dataclasses.dataclass
@@ -97,8 +98,55 @@ def precision_dps(scores, labels, seconds_total: float, thresholds=None):
     return thresholds, np.array(prec), np.array(dps)
 
 
-def summarize(detections, store, methods) -> dict:
-    """The results of this run's grasps (records of other runs in the same store are ignored)."""
+def task_seed(seed: int, d: Detection, g: int) -> int:
+    """The seed of grasp ``g`` of detection ``d``'s robust label (its perturbations)."""
+    return int(np.random.SeedSequence([seed, d.obj_index, d.view, g]).generate_state(1)[0])
+
+
+def pose_agreement(detections, store, objects, seed: int, perturbations: int, hand) -> dict:
+    """Antipodal label against the single trial, pose by pose: each grasp's own pose and its
+    ``perturbations`` perturbed copies (regenerated from the label's seed, as the trials had
+    them) are each labelled by :func:`stack.labels.label_grasps` and compared with that pose's
+    trial outcome. Also split by method, and the trial outcomes of antipodal positives."""
+    from stack.labels import label_grasps
+    from systems.physics_trial import perturbations as perturb
+
+    conf = {"antipodal+_physics+": 0, "antipodal+_physics-": 0, "antipodal-_physics+": 0, "antipodal-_physics-": 0}
+    by_method: dict[str, dict] = {}
+    outcomes_of_positive: dict[str, int] = {}
+    for d in detections:
+        mesh = objects[d.obj_index].mesh
+        for g in range(len(d.scores)):
+            rec = store.get(_key(d, g))
+            if rec is None or not rec.get("ok"):
+                continue
+            outcomes = rec["result"]["outcomes"]
+            poses = [d.poses_OG[g]] + perturb(d.poses_OG[g], np.random.default_rng(task_seed(seed, d, g)),
+                                              perturbations)
+            if len(poses) != len(outcomes):
+                continue  # a record of another --perturbations (refused by main; kept safe here)
+            anti = label_grasps(mesh, np.eye(4), np.stack(poses), hand)
+            m = by_method.setdefault(d.method, dict.fromkeys(conf, 0))
+            for a, o in zip(anti, outcomes):
+                k = f"antipodal{'+' if a else '-'}_physics{'+' if o == 'held' else '-'}"
+                conf[k] += 1
+                m[k] += 1
+                if a:
+                    outcomes_of_positive[o] = outcomes_of_positive.get(o, 0) + 1
+
+    def rate(c):
+        n = sum(c.values())
+        return {**c, "poses": n,
+                "agreement_rate": (c["antipodal+_physics+"] + c["antipodal-_physics-"]) / n if n else None}
+
+    return {**rate(conf), "per_method": {m: rate(c) for m, c in by_method.items()},
+            "trial_outcomes_of_antipodal_positives": outcomes_of_positive}
+
+
+def summarize(detections, store, methods, *, objects=None, seed=None, perturbations=None, hand=None) -> dict:
+    """The results of this run's grasps (records of other runs in the same store are ignored).
+    With ``objects``, ``seed``, ``perturbations`` and ``hand``, also the pose-by-pose agreement
+    (:func:`pose_agreement`)."""
     methods_out, all_a, all_p = {}, [], []
     for m in methods:
         ds = [d for d in detections if d.method == m]
@@ -139,10 +187,14 @@ def summarize(detections, store, methods) -> dict:
     trials = [r for r in records if r.get("ok")]
     outcomes: dict[str, int] = {}
     walls = []
+    parts: dict[str, int] = {}
     for r in trials:
         for o in r["result"]["outcomes"]:
             outcomes[o] = outcomes.get(o, 0) + 1
         walls += r["result"]["trial_wall_s"]
+        for part in r["result"].get("colliding_parts", []):
+            if part:
+                parts[part] = parts.get(part, 0) + 1
     return {"precision": {m: v["precision"] for m, v in methods_out.items()},
             "dps": {m: v["dps"] for m, v in methods_out.items()},
             "trials": int(sum(len(r["result"]["outcomes"]) for r in trials)),
@@ -150,7 +202,11 @@ def summarize(detections, store, methods) -> dict:
             "trial_outcomes": outcomes,
             "trial_wall_s": {"median": float(np.median(walls)) if walls else None,
                              "max": float(np.max(walls)) if walls else None},
-            "agreement": agreement, "methods": methods_out}
+            "starts_in_collision_by_part": parts,
+            "agreement": agreement,
+            "pose_agreement": (pose_agreement(detections, store, objects, seed, perturbations, hand)
+                               if objects is not None else None),
+            "methods": methods_out}
 
 
 def _key(d: Detection, g: int) -> str:
@@ -248,8 +304,7 @@ def main(argv=None) -> int:
     results_path = Path(args.results)
     store = ResultStore(results_path.with_name(results_path.stem + ".trials.jsonl"))
     config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
-    tasks = [(_key(d, g), (objects[d.obj_index], d.poses_OG[g], int(np.random.SeedSequence([args.seed, d.obj_index, d.view, g]).generate_state(1)[0]),
-                           config, args.perturbations))
+    tasks = [(_key(d, g), (objects[d.obj_index], d.poses_OG[g], task_seed(args.seed, d, g), config, args.perturbations))
              for d in detections for g in range(len(d.scores))]
     # the key names the grasp; the config is part of the run: refuse to mix two configs in one store
     meta_path = results_path.with_name(results_path.stem + ".config.json")
@@ -263,7 +318,8 @@ def main(argv=None) -> int:
     meta_path.write_text(json.dumps(meta, indent=1))
     counts = run_tasks(physics_label_task, tasks, store, workers=args.workers, ray_address=args.ray_address,
                        progress=not args.quiet, desc="physics labels", task_timeout=600)
-    results = summarize(detections, store, methods)
+    results = summarize(detections, store, methods, objects=objects, seed=args.seed,
+                        perturbations=args.perturbations, hand=hand)
     results.update(config=meta, executor=counts)
     write_json(results, str(results_path))
     print(f"physics precision on {args.objects} {args.object_set} objects x {args.views} views, "
@@ -275,6 +331,9 @@ def main(argv=None) -> int:
         print(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, {spv} s per view")
     ag = results["agreement"]
     print(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
+    pa = results["pose_agreement"]
+    print(f"  pose by pose ({pa['poses']} poses: each grasp and its perturbations): {pa['agreement_rate']}, "
+          f"antipodal+ trials ended {pa['trial_outcomes_of_antipodal_positives']}")
     print(f"  trial wall time median {results['trial_wall_s']['median']} s; outcomes {results['trial_outcomes']}")
     if args.plots:
         for p in plot(results, args.plots):

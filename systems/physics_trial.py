@@ -95,6 +95,8 @@ class TrialResult:
     sim_time: float
     wall_s: float
     message: str = ""
+    # For "starts_in_collision": the hand's collision geometry that is deepest in the object.
+    colliding_part: str = ""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -122,20 +124,26 @@ def _shake_trajectory(cfg: TrialConfig) -> PiecewisePolynomial:
     return PiecewisePolynomial.CubicShapePreserving(ts, np.vstack([z, th]), zero_end_point_derivatives=True)
 
 
-def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
-              config: TrialConfig = TrialConfig(), sdf_dir: str | Path | None = None) -> TrialResult:
-    """One physics trial of the grasp ``X_OG`` (4x4, the grasp frame in the object's frame O)
-    on ``obj`` (a :class:`stack.objects.ObjectModel`; its mass is set to ``object_mass``).
+@dataclasses.dataclass
+class _Trial:
+    """A trial's diagram, set to its initial state (the hand open, the object at X_WO)."""
 
-    Never raises for a bad simulation: a contact solve that fails, or a state that is no longer
-    finite, is the outcome "diverged" with the error in ``message``.
-    """
+    simulator: Simulator
+    plant: object
+    scene_graph: object
+    body: object
+    gripper: object
+    mount: object
+    X_Wc: RigidTransform
+    X_WG: np.ndarray
+    tmp: object  # the TemporaryDirectory holding the object's SDF, kept alive with the trial
+
+
+def _build_trial(obj, X_OG: np.ndarray, hand: HandGeometry, cfg: TrialConfig,
+                 sdf_dir: str | Path | None) -> _Trial:
     from stack.objects import write_sdf
     from systems.station import GRIPPER_URL, make_parser
 
-    wall0 = time.perf_counter()
-    hand = hand or default_hand()
-    cfg = config
     X_OG = np.asarray(X_OG, float)
     if X_OG.shape != (4, 4) or not np.all(np.isfinite(X_OG)):
         raise ValueError(f"run_trial: X_OG must be a finite 4x4 pose, got shape {X_OG.shape}")
@@ -195,11 +203,42 @@ def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
     plant.GetJointByName("right_finger_joint", gripper).set_translation(pc, cfg.initial_finger_q)
     X_WO = X_WG @ np.linalg.inv(X_OG)
     plant.SetFreeBodyPose(pc, body, RigidTransform(X_WO))
+    return _Trial(simulator, plant, scene_graph, body, gripper, mount, X_Wc, X_WG, tmp)
 
-    penetration = _initial_penetration(plant, scene_graph, context, body, gripper)
-    if penetration > 0.0:
+
+def initial_contacts(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
+                     config: TrialConfig = TrialConfig()) -> list[tuple[str, float]]:
+    """Where the open hand of a trial of ``X_OG`` starts inside the object, without simulating:
+    ``(hand geometry, depth in metres)`` for each penetrating pair, deepest first (empty when
+    the hand is free). The geometry names are the gripper SDF's collision names, e.g.
+    ``"body_collision"`` (the chassis), ``"palm_collision"``, ``"left_pad_collision"``."""
+    trial = _build_trial(obj, X_OG, hand or default_hand(), config, None)
+    return _penetrations(trial)
+
+
+def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
+              config: TrialConfig = TrialConfig(), sdf_dir: str | Path | None = None) -> TrialResult:
+    """One physics trial of the grasp ``X_OG`` (4x4, the grasp frame in the object's frame O)
+    on ``obj`` (a :class:`stack.objects.ObjectModel`; its mass is set to ``object_mass``).
+
+    Never raises for a bad simulation: a contact solve that fails, or a state that is no longer
+    finite, is the outcome "diverged" with the error in ``message``.
+    """
+    wall0 = time.perf_counter()
+    hand = hand or default_hand()
+    cfg = config
+    trial = _build_trial(obj, X_OG, hand, cfg, sdf_dir)
+    simulator, plant, body, mount = trial.simulator, trial.plant, trial.body, trial.mount
+    X_Wc, X_WG = trial.X_Wc, trial.X_WG
+    context = simulator.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(context)
+
+    contacts = _penetrations(trial)
+    if contacts:
+        part, penetration = contacts[0]
         return TrialResult(IN_COLLISION, False, float("nan"), penetration, 0.0, time.perf_counter() - wall0,
-                           f"the open hand starts {penetration * 1e3:.1f} mm inside the object")
+                           f"the open hand starts {penetration * 1e3:.1f} mm inside the object "
+                           f"(deepest at {part})", part)
 
     weight = cfg.object_mass * 9.81
     force = ExternallyAppliedSpatialForce()
@@ -241,20 +280,22 @@ def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
                        time.perf_counter() - wall0)
 
 
-def _initial_penetration(plant, scene_graph, context, body, gripper) -> float:
-    """Deepest penetration between the object's and the hand's collision geometries, metres
-    (0 when they are apart)."""
-    query = plant.get_geometry_query_input_port().Eval(plant.GetMyContextFromRoot(context))
-    obj_ids = set(plant.GetCollisionGeometriesForBody(body))
+def _penetrations(trial: _Trial) -> list[tuple[str, float]]:
+    """(hand geometry name, depth m) of each hand/object penetration, deepest first."""
+    plant = trial.plant
+    query = plant.get_geometry_query_input_port().Eval(
+        plant.GetMyContextFromRoot(trial.simulator.get_context()))
+    inspector = query.inspector()
+    obj_ids = set(plant.GetCollisionGeometriesForBody(trial.body))
     hand_ids = set()
-    for b in plant.GetBodyIndices(gripper):
+    for b in plant.GetBodyIndices(trial.gripper):
         hand_ids.update(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
-    deepest = 0.0
+    out = []
     for pair in query.ComputePointPairPenetration():
-        ids = {pair.id_A, pair.id_B}
-        if ids & obj_ids and ids & hand_ids:
-            deepest = max(deepest, float(pair.depth))
-    return deepest
+        if {pair.id_A, pair.id_B} & obj_ids and {pair.id_A, pair.id_B} & hand_ids:
+            hand_id = pair.id_A if pair.id_A in hand_ids else pair.id_B
+            out.append((inspector.GetName(hand_id).split("::")[-1], float(pair.depth)))
+    return sorted(out, key=lambda c: -c[1])
 
 
 def perturbations(X_OG: np.ndarray, rng: np.random.Generator, count: int = 4, *,
