@@ -115,7 +115,6 @@ import signal
 import subprocess
 import sys
 import time
-import traceback
 import zipfile
 from pathlib import Path
 

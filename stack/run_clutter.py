@@ -308,55 +308,141 @@ def resumed_rounds(results_path, scenario, seeds: list[int], rrd: str | None, pr
         raise ValueError(f"--resume: {path} was run with another scenario (other settings or overrides); "
                          "pass another --results or drop --resume")
     done = old.get("rounds", [])
-    if [r["seed"] for r in done] != seeds[:len(done)]:
-        raise ValueError(f"--resume: {path} holds rounds with seeds {[r['seed'] for r in done]}, "
-                         f"not the first of {seeds}")
+    # rounds run in parallel finish out of order: each kept round must be this run's round
+    if any(not 0 <= r["round"] < len(seeds) or r["seed"] != seeds[r["round"]] for r in done):
+        raise ValueError(f"--resume: {path} holds rounds {[(r['round'], r['seed']) for r in done]} "
+                         f"(round, seed), not rounds of this run's seeds {seeds}")
     if done and rrd:
         p = Path(rrd)
         rrd = str(p.with_name(f"{p.stem}.from-{len(done)}{p.suffix}"))
     return done, rrd
 
 
+class SharedRecording:
+    """One recording that in-process rounds share, each placed after the last on its timeline."""
+
+    def __init__(self, recorder, offset: float = 0.0):
+        self.recorder, self.offset = recorder, offset
+
+
+def round_task(scenario, round_index: int, seed: int, recording=None, placement=None, extra=None) -> dict:
+    """One round as a task of :func:`stack.executor.run_tasks`: :func:`run_round`, with
+    ``extra`` merged into its record. ``scenario``: a Scenario, or its typed yaml text. ``recording``: None, a :class:`SharedRecording` (in this
+    process, rounds one after another), or the path of this round's own ``.rrd`` (in a worker).
+    ``placement``: ``(objects, X_WO)`` for a scene of the caller's, else the box dump."""
+    from stack.recording import Recorder
+
+    if isinstance(scenario, str):  # a worker gets the scenario as its typed yaml (pydrake configs do not pickle)
+        from pydrake.common.yaml import yaml_load_typed
+
+        from systems.scenario import Scenario
+
+        scenario = yaml_load_typed(schema=Scenario, data=scenario)
+    objects, X_WO = placement if placement is not None else (None, None)
+    if isinstance(recording, SharedRecording):
+        r = run_round(scenario, round_index, seed, recorder=recording.recorder, time_offset=recording.offset,
+                      objects=objects, X_WO=X_WO)
+        recording.offset += r["sim_time_s"] + 1.0
+    elif recording:
+        recorder = Recorder(recording)
+        try:
+            r = run_round(scenario, round_index, seed, recorder=recorder, objects=objects, X_WO=X_WO)
+        finally:
+            recorder.close()
+    else:
+        r = run_round(scenario, round_index, seed, objects=objects, X_WO=X_WO)
+    r.update(extra or {})
+    return r
+
+
+def round_recording(rrd: str, round_index: int) -> str:
+    """The recording of one round run in a worker: ``NAME.round-007.rrd`` beside ``rrd``."""
+    p = Path(rrd)
+    return str(p.with_name(f"{p.stem}.round-{round_index:03d}{p.suffix}"))
+
+
+def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path: str | None,
+              summarize_fn, workers: int = 1, ray_address: str | None = None, quiet: bool = False,
+              desc: str = "rounds") -> dict:
+    """Runs rounds as tasks through :func:`stack.executor.run_tasks` and returns the results.
+
+    ``jobs``: ``(round_index, seed, placement, extra)`` per round (see :func:`round_task`);
+    ``kept``: records of rounds already done (a resumed run), not run again. In this process
+    (``workers == 1``, no Ray) the rounds share the recording ``rrd``, one after another; on a
+    pool or Ray each round writes its own (:func:`round_recording`). The results JSON is
+    rewritten after every round (``summarize_fn(rounds in order, wall_s)``), so a killed run
+    keeps what it did; a round whose task fails (raises, its worker dies, or it times out) is
+    listed in ``failed_rounds`` with its reason and is not kept: ``--resume`` runs it again.
+    """
+    from stack.executor import choose_backend, run_tasks
+    from stack.recording import Recorder
+
+    t0 = time.perf_counter()
+    in_process = choose_backend(workers, ray_address, None) == "serial"
+    rounds = {f"round {r['round']}": r for r in kept}
+    failed: dict[str, str] = {}
+
+    def results() -> dict:
+        out = summarize_fn([rounds[k] for k in sorted(rounds, key=lambda k: rounds[k]["round"])],
+                           time.perf_counter() - t0)
+        out["failed_rounds"] = [{"round": k, "reason": v} for k, v in sorted(failed.items())]
+        out["executor"] = {"backend": choose_backend(workers, ray_address, None), "workers": workers,
+                           "ray_address": ray_address}
+        return out
+
+    class Sink:
+        def __contains__(self, key):
+            return key in rounds
+
+        def add(self, rec):
+            if rec["ok"]:
+                rounds[rec["key"]] = rec["result"]
+                failed.pop(rec["key"], None)
+            else:
+                failed[rec["key"]] = rec["reason"]
+            if results_path:
+                write_json(results(), results_path)
+
+    shared = SharedRecording(Recorder(rrd), sum(r["sim_time_s"] + 1.0 for r in kept)) if rrd and in_process else None
+    if in_process:
+        sent, recording = scenario, (lambda k: shared)
+    else:
+        from pydrake.common.yaml import yaml_dump_typed
+
+        sent, recording = yaml_dump_typed(scenario), (lambda k: round_recording(rrd, k) if rrd else None)
+    try:
+        tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra)) for k, seed, placement, extra in jobs]
+        run_tasks(round_task, tasks, Sink(), workers=workers, ray_address=ray_address, progress=not quiet,
+                  desc=desc)
+    finally:
+        if shared is not None:
+            shared.recorder.close()
+    out = results()
+    if results_path:
+        write_json(out, results_path)
+    return out
+
+
 def run(scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None = None,
-        results_path: str | None = None, quiet: bool = False, resume: bool = False) -> dict:
-    """Runs ``rounds`` rounds with seeds ``seed, seed + 1, ...`` (default: the scenario's).
+        results_path: str | None = None, quiet: bool = False, resume: bool = False, workers: int = 1,
+        ray_address: str | None = None) -> dict:
+    """Runs ``rounds`` rounds with seeds ``seed, seed + 1, ...`` (default: the scenario's), in
+    this process or, with ``workers > 1`` or ``ray_address``, in parallel (:func:`run_sweep`).
 
     The results JSON is rewritten after every round; with ``resume`` the rounds it already
     holds are kept and not run again (see :func:`resumed_rounds`)."""
-    from tqdm import tqdm
-
-    from stack.recording import Recorder
-
     seed0 = scenario.random_seed if seed is None else seed
-    t0 = time.perf_counter()
-    results_rounds = []
+    kept = []
     if resume:
-        results_rounds, rrd = resumed_rounds(results_path, scenario, [seed0 + r for r in range(rounds)],
-                                             rrd, scenario.protocol)
-        if results_rounds and not quiet:
-            print(f"resuming after {len(results_rounds)} finished round(s); recording the rest to {rrd}",
-                  file=sys.stderr)
-    recorder = Recorder(rrd) if rrd else None
-    try:
-        bar = tqdm(range(len(results_rounds), rounds), desc="clutter rounds", unit="round", disable=quiet,
-                   file=sys.stderr)
-        offset = sum(r["sim_time_s"] + 1.0 for r in results_rounds)
-        for r in bar:
-            results_rounds.append(run_round(scenario, r, seed0 + r, recorder=recorder, progress=bar,
-                                            time_offset=offset))
-            offset += results_rounds[-1]["sim_time_s"] + 1.0
-            results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name,
-                                scenario.protocol)
-            if results_path:  # written after every round, so a killed run keeps what it did
-                write_json(results, results_path)
-    finally:
-        if recorder is not None:
-            recorder.close()
-    results = summarize(results_rounds, time.perf_counter() - t0, scenario, scenario.detector.name,
-                        scenario.protocol)
-    if results_path:
-        write_json(results, results_path)
-    return results
+        kept, rrd = resumed_rounds(results_path, scenario, [seed0 + r for r in range(rounds)],
+                                   rrd, scenario.protocol)
+        if kept and not quiet:
+            print(f"resuming after {len(kept)} finished round(s); recording the rest to {rrd}", file=sys.stderr)
+    jobs = [(r, seed0 + r, None, None) for r in range(rounds)]
+    return run_sweep(scenario, jobs, kept=kept, rrd=rrd, results_path=results_path, workers=workers,
+                     ray_address=ray_address, quiet=quiet, desc="clutter rounds",
+                     summarize_fn=lambda rs, wall: summarize(rs, wall, scenario, scenario.detector.name,
+                                                             scenario.protocol))
 
 
 def write_json(results: dict, path: str) -> None:
@@ -405,6 +491,7 @@ def main(argv=None) -> int:
     parser.add_argument("--results", default="out/clutter_results.json", help="results JSON to write ('' for none)")
     parser.add_argument("--resume", action="store_true",
                         help="keep the rounds already in --results (a killed run) and run the rest")
+    add_executor_args(parser, "rounds")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     import logging
@@ -423,26 +510,48 @@ def main(argv=None) -> int:
         if args.object_set:
             scenario.objects.object_set = args.object_set
         validate_scenario(scenario)
-        if args.rounds < 1:
-            raise ScenarioError(f"--rounds must be >= 1, got {args.rounds}")
+        if args.rounds < 1 or args.workers < 1:
+            raise ScenarioError(f"--rounds and --workers must be >= 1, got {args.rounds} and {args.workers}")
         check_object_set(scenario.objects.object_set)
     except (ScenarioError, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:
         results = run(scenario, rounds=args.rounds, seed=args.seed, rrd=args.rrd or None,
-                      results_path=args.results or None, quiet=args.quiet, resume=args.resume)
+                      results_path=args.results or None, quiet=args.quiet, resume=args.resume,
+                      workers=args.workers, ray_address=args.ray_address)
     except ValueError as e:  # a --resume that does not fit
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(format_table(results))
-    print_outputs(args.rrd, args.results)
-    return 0
+    print_outputs(args.rrd, args.results, results)
+    return report_failed_rounds(results)
 
 
-def print_outputs(rrd: str, results: str) -> None:
-    """The lines that say where a run's recording and results JSON went."""
+def add_executor_args(parser, what: str) -> None:
+    """``--workers`` and ``--ray-address``: where the rounds run (:func:`run_sweep`)."""
+    parser.add_argument("--workers", type=int, default=1,
+                        help=f"{what} in parallel on a process pool (default 1: one after another, here)")
+    parser.add_argument("--ray-address", default=None,
+                        help=f"run the {what} on this Ray cluster ('auto' or HOST:PORT of a running head)")
+
+
+def report_failed_rounds(results: dict) -> int:
+    """Exit status 0, or 1 with the failed rounds named (a rerun with --resume runs them)."""
+    if not results.get("failed_rounds"):
+        return 0
+    for f in results["failed_rounds"]:
+        print(f"error: {f['round']} failed: {f['reason']}", file=sys.stderr)
+    print(f"{len(results['failed_rounds'])} round(s) failed; the others are kept. Run the same command "
+          f"with --resume to run them again.", file=sys.stderr)
+    return 1
+
+
+def print_outputs(rrd: str, results: str, run_results: dict | None = None) -> None:
+    """The lines that say where a run's recording(s) and results JSON went."""
     if rrd:
+        if run_results and run_results.get("executor", {}).get("backend") not in (None, "serial"):
+            rrd = round_recording(rrd, 0).replace(".round-000", ".round-NNN")  # one file per round
         print(f"recording: {rrd}  (view: rerun {rrd}; table: python -m stack.replay {rrd})")
     if results:
         print(f"results:   {results}")

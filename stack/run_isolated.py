@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 import numpy as np
 
-from stack.run_clutter import (check_object_set, format_table, print_outputs, run_round, summarize,
-                               write_json)
+from stack.run_clutter import (add_executor_args, check_object_set, format_table, print_outputs,
+                               report_failed_rounds, summarize)
 
 # A lying configuration's up direction (in the object frame) differs from upright's and from
 # the other lying ones' by at least this; rarer stable poses than MIN_PROBABILITY are skipped.
@@ -75,54 +74,31 @@ def place(mesh, R_WO: np.ndarray, table_center_xy, rng: np.random.Generator, *,
 
 
 def run(scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3, rrd: str | None = None,
-        results_path: str | None = None, quiet: bool = False, resume: bool = False) -> dict:
+        results_path: str | None = None, quiet: bool = False, resume: bool = False, workers: int = 1,
+        ray_address: str | None = None) -> dict:
     """Every configuration of ``objects`` objects of the scenario's set (drawn with ``seed``
-    from the robot experiments' instance stream), one round each. With ``resume``, the
-    configurations already in ``results_path`` are kept and not run again."""
-    from tqdm import tqdm
-
+    from the robot experiments' instance stream), one round each, in this process or, with
+    ``workers > 1`` or ``ray_address``, in parallel (:func:`stack.run_clutter.run_sweep`). With
+    ``resume``, the configurations already in ``results_path`` are kept and not run again."""
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
-    from stack.recording import Recorder
+    from stack.run_clutter import resumed_rounds, run_sweep
 
-    t0 = time.perf_counter()
     models = make_object_set(scenario.objects.object_set, objects, seed, stream=LOOP_STREAM)
-    jobs = [(o, label, R) for o in models for label, R in configurations(o.mesh, max_lying=max_lying)]
-    rounds: list[dict] = []
+    configs = [(o, label, R) for o in models for label, R in configurations(o.mesh, max_lying=max_lying)]
+    kept: list[dict] = []
     if resume:
-        from stack.run_clutter import resumed_rounds
-
-        rounds, rrd = resumed_rounds(results_path, scenario, [seed] * len(jobs), rrd, "isolated")
-        if [(r["object"], r["configuration"]) for r in rounds] != [(o.name, label) for o, label, _ in jobs[:len(rounds)]]:
+        kept, rrd = resumed_rounds(results_path, scenario, [seed] * len(configs), rrd, "isolated")
+        if any((r["object"], r["configuration"]) != (configs[r["round"]][0].name, configs[r["round"]][1])
+               for r in kept):
             raise ValueError(f"--resume: {results_path} holds other configurations than this run's")
-    recorder = Recorder(rrd) if rrd else None
-    try:
-        bar = tqdm(total=len(jobs), desc="isolated configurations", unit="config", disable=quiet, file=sys.stderr,
-                   initial=len(rounds))
-        offset = sum(r["sim_time_s"] + 1.0 for r in rounds)
-        for k, (obj, label, R) in enumerate(jobs):
-            if k < len(rounds):
-                continue
-            bar.set_postfix_str(f"{obj.name} {label}")
-            rng = np.random.default_rng([seed, 7, k])
-            X_WO = place(obj.mesh, R, scenario.table.center_xy, rng)
-            r = run_round(scenario, k, seed, recorder=recorder, time_offset=offset, objects=[obj], X_WO=[X_WO])
-            r["configuration"] = label
-            r["object"] = obj.name
-            rounds.append(r)
-            offset += r["sim_time_s"] + 1.0
-            bar.update(1)
-            results = _summary(rounds, time.perf_counter() - t0, scenario)
-            if results_path:  # after every configuration, so a killed run keeps what it did
-                write_json(results, results_path)
-    finally:
-        bar.close()
-        if recorder is not None:
-            recorder.close()
-    results = _summary(rounds, time.perf_counter() - t0, scenario)
-    if results_path:
-        write_json(results, results_path)
-    return results
+    jobs = []
+    for k, (obj, label, R) in enumerate(configs):
+        X_WO = place(obj.mesh, R, scenario.table.center_xy, np.random.default_rng([seed, 7, k]))
+        jobs.append((k, seed, ([obj], [X_WO]), {"configuration": label, "object": obj.name}))
+    return run_sweep(scenario, jobs, kept=kept, rrd=rrd, results_path=results_path, workers=workers,
+                     ray_address=ray_address, quiet=quiet, desc="isolated configurations",
+                     summarize_fn=lambda rounds, wall: _summary(rounds, wall, scenario))
 
 
 def _summary(rounds, wall_s, scenario) -> dict:
@@ -167,6 +143,7 @@ def main(argv=None) -> int:
     parser.add_argument("--results", default="out/isolated_results.json", help="results JSON to write ('' for none)")
     parser.add_argument("--resume", action="store_true",
                         help="keep the configurations already in --results (a killed run) and run the rest")
+    add_executor_args(parser, "configurations")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     import logging
@@ -184,8 +161,8 @@ def main(argv=None) -> int:
             scenario.objects.object_set = args.object_set
         scenario.objects.count = 1
         validate_scenario(scenario)
-        if args.objects < 1 or args.max_lying < 0:
-            raise ScenarioError("--objects must be >= 1 and --max-lying >= 0")
+        if args.objects < 1 or args.max_lying < 0 or args.workers < 1:
+            raise ScenarioError("--objects and --workers must be >= 1 and --max-lying >= 0")
         check_object_set(scenario.objects.object_set)
     except (ScenarioError, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -193,13 +170,13 @@ def main(argv=None) -> int:
     try:
         results = run(scenario, objects=args.objects, seed=args.seed, max_lying=args.max_lying,
                       rrd=args.rrd or None, results_path=args.results or None, quiet=args.quiet,
-                      resume=args.resume)
+                      resume=args.resume, workers=args.workers, ray_address=args.ray_address)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(format_isolated(results))
-    print_outputs(args.rrd, args.results)
-    return 0
+    print_outputs(args.rrd, args.results, results)
+    return report_failed_rounds(results)
 
 
 if __name__ == "__main__":

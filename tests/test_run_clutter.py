@@ -136,6 +136,51 @@ def test_a_killed_run_resumes_without_repeating_rounds(tmp_path):
     assert run_clutter.main(base + ["--rounds", "3", "--resume", "--scenario-text", "{planner: {lift_height: 0.25}}"]) == 2
 
 
+@pytest.mark.slow
+def test_rounds_on_a_process_pool_match_the_rounds_run_here(tmp_path):
+    base = ["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1", "--rounds", "2", "--quiet"]
+    assert run_clutter.main(base + ["--results", str(tmp_path / "here.json"), "--rrd", str(tmp_path / "here.rrd")]) == 0
+    assert run_clutter.main(base + ["--results", str(tmp_path / "pool.json"), "--rrd", str(tmp_path / "pool.rrd"),
+                                    "--workers", "2"]) == 0
+    here, pool = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("here", "pool"))
+    assert pool["executor"]["backend"] == "process" and here["executor"]["backend"] == "serial"
+
+    def outcome(rounds):
+        return [(r["round"], r["seed"], r["removed"], r["end_reason"],
+                 [(a["object"], a["success"], a["failure_reason"]) for a in r["attempts"]]) for r in rounds]
+
+    assert outcome(pool["rounds"]) == outcome(here["rounds"])
+    assert pool["attempts"] == here["attempts"] and pool["successes"] == here["successes"]
+    # in a worker each round writes its own recording, and it reads back
+    for k in (0, 1):
+        rrd = tmp_path / f"pool.round-{k:03d}.rrd"
+        assert len(read_attempts(str(rrd))) == len(pool["rounds"][k]["attempts"])
+    assert not (tmp_path / "pool.rrd").exists() and (tmp_path / "here.rrd").is_file()
+
+
+@pytest.mark.slow
+def test_a_round_that_fails_is_reported_kept_out_and_run_again_on_resume(tmp_path, monkeypatch, capsys):
+    real = run_clutter.run_round
+
+    def fails_on_seed_1(scenario, round_index, seed, **kw):
+        if seed == 1:
+            raise RuntimeError("an injected bug")
+        return real(scenario, round_index, seed, **kw)
+
+    base = ["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1", "--rounds", "2", "--quiet",
+            "--results", str(tmp_path / "r.json"), "--rrd", ""]
+    monkeypatch.setattr(run_clutter, "run_round", fails_on_seed_1)
+    assert run_clutter.main(base) == 1
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert [x["seed"] for x in r["rounds"]] == [0]
+    assert r["failed_rounds"][0]["round"] == "round 1" and "an injected bug" in r["failed_rounds"][0]["reason"]
+    assert "--resume" in capsys.readouterr().err
+    monkeypatch.setattr(run_clutter, "run_round", real)
+    assert run_clutter.main(base + ["--resume"]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert [x["seed"] for x in r["rounds"]] == [0, 1] and r["failed_rounds"] == []
+
+
 def test_end_reasons_are_classed():
     c = run_clutter.end_reason_class
     assert c("cleared") == "cleared" and c("no_grasp") == "no_grasp"
