@@ -57,8 +57,31 @@ class Detection:
     antipodal: np.ndarray
 
 
-def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progress=True) -> list[Detection]:
-    """Renders each object's views and runs every method on each (interleaved, timed)."""
+def parse_qd_params(text: str):
+    """``--qd-params``: a yaml mapping of :class:`stack.qd.QDParams` fields, e.g.
+    ``{standoff: 0.003}``; an unknown field or a bad value is a ValueError naming it."""
+    import dataclasses as dc
+
+    import yaml
+
+    from stack.qd import QDParams
+
+    data = yaml.safe_load(text or "{}") or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"--qd-params must be a yaml mapping, got {text!r}")
+    names = {f.name for f in dc.fields(QDParams)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"--qd-params: unknown field(s) {unknown}; QDParams has {sorted(names)}")
+    params = QDParams(**data)
+    params.validate()
+    return params
+
+
+def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progress=True,
+               params=None) -> list[Detection]:
+    """Renders each object's views and runs every method on each (interleaved, timed);
+    ``params``: the detectors' :class:`stack.qd.QDParams` (default: the defaults)."""
     from tqdm import tqdm
 
     from stack.detector import Observation
@@ -66,7 +89,7 @@ def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progr
     from stack.qd import make_qd_detector
     from stack.render import RenderError, render_view, view_poses
 
-    detectors = {m: make_qd_detector(m, hand=hand, seed=seed) for m in methods}
+    detectors = {m: make_qd_detector(m, hand=hand, seed=seed, params=params) for m in methods}
     out = []
     for i, obj in enumerate(tqdm(objects, desc="detect", unit="object", disable=not progress, file=sys.stderr)):
         for v, X_OC in enumerate(view_poses(views, rng=np.random.default_rng([seed, 21, i]))):
@@ -271,6 +294,8 @@ def main(argv=None) -> int:
     parser.add_argument("--ray-address", default=None, help="run the trials on this Ray cluster ('auto' or HOST:PORT)")
     parser.add_argument("--results", default="out/physics_eval/results.json")
     parser.add_argument("--plots", default=None, help="folder for the PNG plots")
+    parser.add_argument("--qd-params", default="{}",
+                        help="yaml of QDParams fields for the detectors, e.g. '{standoff: 0.003}'")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     import logging
@@ -295,12 +320,14 @@ def main(argv=None) -> int:
         return 2
     try:
         check_object_set(args.object_set)
-    except (ValueError, FileNotFoundError) as e:
+        qd_params = parse_qd_params(args.qd_params)
+    except (ValueError, TypeError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     hand = default_hand()
     objects = make_object_set(args.object_set, args.objects, args.seed, stream=LOOP_STREAM)
-    detections = detect_all(objects, methods, args.views, args.grasps, args.seed, hand, progress=not args.quiet)
+    detections = detect_all(objects, methods, args.views, args.grasps, args.seed, hand, progress=not args.quiet,
+                            params=qd_params)
     results_path = Path(args.results)
     store = ResultStore(results_path.with_name(results_path.stem + ".trials.jsonl"))
     config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
@@ -310,6 +337,8 @@ def main(argv=None) -> int:
     meta_path = results_path.with_name(results_path.stem + ".config.json")
     meta = {"object_set": args.object_set, "objects": args.objects, "views": args.views, "grasps": args.grasps,
             "perturbations": args.perturbations, "shake_cycles": args.shake_cycles, "seed": args.seed}
+    if args.qd_params.strip() not in ("", "{}"):  # (absent when default, so older stores still match)
+        meta["qd_params"] = dataclasses.asdict(qd_params)
     if meta_path.exists() and len(store) and json.loads(meta_path.read_text()) != meta:
         print(f"error: {store.path} holds trials of another configuration ({meta_path}); pass another --results",
               file=sys.stderr)

@@ -88,6 +88,10 @@ class QDParams:
     # on objects alone; the push still sees them, so no hand goes through the table. None:
     # the networks see the whole cloud.
     network_min_height: float | None = None
+    # Each returned hand is moved back this far along its approach after scoring (m). The push
+    # stops a lattice step (2 mm) short of the cloud, so the palm sits 0-2 mm from the object;
+    # a standoff leaves room for the error of a real approach. 0: the pushed pose, as scored.
+    standoff: float = 0.0
 
     def validate(self) -> None:
         if self.n_samples < 1 or self.top_k < 1 or self.n_classify < 1:
@@ -96,6 +100,8 @@ class QDParams:
             raise ValueError("QDParams: n_keep must be >= 1 or None (all)")
         if not (self.max_depth > 0 and self.voxel > 0 and self.max_points > 0):
             raise ValueError("QDParams: max_depth, voxel and max_points must be > 0")
+        if not 0.0 <= self.standoff <= 0.02:
+            raise ValueError(f"QDParams: standoff must be in [0, 0.02] m, got {self.standoff}")
 
 
 @njit(cache=True)
@@ -394,7 +400,11 @@ class QDDetector(GraspDetector):
                 "rot_score": rot_scores[pi[order], oi[order]] if rot_scores is not None else np.full(len(order), np.nan)}
         self.last_reason = ""
         self.last_timing = {**timing, "total": time.perf_counter() - t0}
-        return Grasps(poses[order], widths[order], scores[order], "C", info)
+        poses = poses[order]
+        if P.standoff > 0.0:
+            poses = poses.copy()
+            poses[:, :3, 3] -= P.standoff * poses[:, :3, 2]
+        return Grasps(poses, widths[order], scores[order], "C", info)
 
 
 def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir=None,

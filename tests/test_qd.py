@@ -148,3 +148,25 @@ def test_dense_clouds_are_voxel_downsampled_keeping_first_points():
     _, first = np.unique(ijk, axis=0, return_index=True)
     np.testing.assert_array_equal(rd, rows[np.sort(first)])
     np.testing.assert_array_equal(qd, p[rd])
+
+
+def test_standoff_moves_each_hand_back_along_its_approach_and_nothing_else():
+    p = box_cloud(2)
+    g0 = QDDetector.load(params=QDParams(n_samples=60)).detect_cloud(p)
+    g3 = QDDetector.load(params=QDParams(n_samples=60, standoff=0.003)).detect_cloud(p)
+    assert len(g0) > 0
+    np.testing.assert_array_equal(g3.scores, g0.scores)
+    np.testing.assert_array_equal(g3.poses[:, :3, :3], g0.poses[:, :3, :3])
+    np.testing.assert_allclose(g3.poses[:, :3, 3], g0.poses[:, :3, 3] - 0.003 * g0.approaches, atol=1e-12)
+    with pytest.raises(ValueError, match="standoff"):
+        QDParams(standoff=-0.001).validate()
+
+
+def test_physics_eval_qd_params_are_checked():
+    from stack.physics_eval import parse_qd_params
+
+    assert parse_qd_params("{standoff: 0.004}").standoff == 0.004
+    with pytest.raises(ValueError, match="standof"):
+        parse_qd_params("{standof: 0.004}")
+    with pytest.raises(ValueError, match="standoff"):
+        parse_qd_params("{standoff: 0.5}")
