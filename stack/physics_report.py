@@ -1,0 +1,157 @@
+"""Physics precision and label agreement over several ``physics_eval`` runs, summed.
+
+    python -m stack.physics_report docs/physics/bbbcm_*.json [--plot docs/physics/physics_all.png]
+        [--json docs/physics/physics_all.json]
+
+Each input is a results JSON of :mod:`stack.physics_eval` (its own objects, views and seed; runs
+on the same instances would count their grasps twice, so pass runs of different ``--seed``).
+Prints one row per run and method, then the totals: per method the grasps labelled, physics
+precision (positive robust labels over grasps labelled, over all runs), antipodal precision
+and seconds per view (weighted by views); the grasp-level confusion matrix of antipodal label
+against robust physics label; the pose-by-pose one (each trial's own pose against its
+antipodal label, where the run has it); the trial outcomes and the hand parts that started in
+collision. ``--plot`` draws both confusion matrices; ``--json`` writes the totals.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+CELLS = ("antipodal+_physics+", "antipodal+_physics-", "antipodal-_physics+", "antipodal-_physics-")
+
+
+def _add(total: dict, part: dict | None) -> None:
+    for k, v in (part or {}).items():
+        total[k] = total.get(k, 0) + v
+
+
+def _rate(c: dict) -> float | None:
+    n = sum(c.get(k, 0) for k in CELLS)
+    return (c.get(CELLS[0], 0) + c.get(CELLS[3], 0)) / n if n else None
+
+
+def combine(runs: list[tuple[str, dict]]) -> dict:
+    """The totals of several physics_eval results (``[(name, results)]``)."""
+    methods: dict[str, dict] = {}
+    grasp_conf, pose_conf, outcomes, parts = {}, {}, {}, {}
+    pose_runs = 0
+    rows = []
+    for name, r in runs:
+        if "methods" not in r or "agreement" not in r:
+            raise ValueError(f"{name}: not a physics_eval results JSON (no 'methods' / 'agreement')")
+        for m, v in r["methods"].items():
+            n = v["grasps_labelled"]
+            t = methods.setdefault(m, {"grasps_labelled": 0, "physics_positive": 0, "antipodal_positive": 0,
+                                       "views": 0, "seconds": 0.0, "runs": 0})
+            t["grasps_labelled"] += n
+            t["physics_positive"] += round((v["precision"] or 0.0) * n)
+            t["antipodal_positive"] += round((v["antipodal_precision"] or 0.0) * n)
+            t["views"] += v["views"]
+            t["seconds"] += (v["seconds_per_view"] or 0.0) * v["views"]
+            t["runs"] += 1
+            rows.append({"run": name, "method": m, "grasps": n, "precision": v["precision"],
+                         "antipodal_precision": v["antipodal_precision"], "seconds_per_view": v["seconds_per_view"]})
+        _add(grasp_conf, {k: r["agreement"].get(k, 0) for k in CELLS})
+        if r.get("pose_agreement"):
+            _add(pose_conf, {k: r["pose_agreement"].get(k, 0) for k in CELLS})
+            pose_runs += 1
+        _add(outcomes, r.get("trial_outcomes"))
+        _add(parts, r.get("starts_in_collision_by_part"))
+    for t in methods.values():
+        n = t["grasps_labelled"]
+        t["precision"] = t["physics_positive"] / n if n else None
+        t["antipodal_precision"] = t["antipodal_positive"] / n if n else None
+        t["seconds_per_view"] = t["seconds"] / t["views"] if t["views"] else None
+    return {"runs": [name for name, _ in runs], "rows": rows, "methods": methods,
+            "agreement": {**grasp_conf, "grasps": sum(grasp_conf.get(k, 0) for k in CELLS),
+                          "agreement_rate": _rate(grasp_conf)},
+            "pose_agreement": ({**pose_conf, "poses": sum(pose_conf.get(k, 0) for k in CELLS),
+                                "agreement_rate": _rate(pose_conf), "runs_with_poses": pose_runs}
+                               if pose_runs else None),
+            "trial_outcomes": outcomes, "starts_in_collision_by_part": parts}
+
+
+def format_report(c: dict) -> str:
+    def f(x, spec=".3f"):
+        return "n/a" if x is None else format(x, spec)
+
+    lines = [f"{'run':>28} {'method':>6} {'grasps':>6} {'physics':>8} {'antipodal':>9} {'s/view':>7}"]
+    for row in c["rows"]:
+        lines.append(f"{row['run'][-28:]:>28} {row['method']:>6} {row['grasps']:>6} {f(row['precision']):>8} "
+                     f"{f(row['antipodal_precision']):>9} {f(row['seconds_per_view']):>7}")
+    for m, t in c["methods"].items():
+        lines.append(f"{'all runs':>28} {m:>6} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
+                     f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}")
+    ag = c["agreement"]
+    lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
+                 f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))
+    pa = c["pose_agreement"]
+    if pa:
+        lines.append(f"poses: antipodal vs the trial, pose by pose, over {pa['poses']} poses "
+                     f"({pa['runs_with_poses']} runs), agreement {f(pa['agreement_rate'])}: "
+                     + ", ".join(f"{k} {pa.get(k, 0)}" for k in CELLS))
+    lines.append("trial outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(c["trial_outcomes"].items())))
+    if c["starts_in_collision_by_part"]:
+        lines.append("started in collision, deepest at: " +
+                     ", ".join(f"{k} {v}" for k, v in sorted(c["starts_in_collision_by_part"].items(),
+                                                            key=lambda kv: -kv[1])))
+    return "\n".join(lines)
+
+
+def plot(c: dict, path: str | Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    panels = [("grasps (robust label)", c["agreement"])] + (
+        [("poses (single trial)", c["pose_agreement"])] if c["pose_agreement"] else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8), squeeze=False)
+    for ax, (title, ag) in zip(axes[0], panels):
+        mat = np.array([[ag.get(CELLS[0], 0), ag.get(CELLS[1], 0)], [ag.get(CELLS[2], 0), ag.get(CELLS[3], 0)]])
+        ax.imshow(mat, cmap="Blues")
+        for (r, col), n in np.ndenumerate(mat):
+            ax.text(col, r, str(n), ha="center", va="center", color="black" if n < mat.max() * 0.6 else "white")
+        ax.set_xticks([0, 1], ["physics +", "physics -"])
+        ax.set_yticks([0, 1], ["antipodal +", "antipodal -"])
+        rate = ag["agreement_rate"]
+        ax.set_title(f"{title}\nagreement {100 * rate:.1f} % of {int(mat.sum())}" if rate is not None else title)
+    prec = ", ".join(f"{m} {t['precision']:.3f}" for m, t in c["methods"].items() if t["precision"] is not None)
+    fig.suptitle(f"physics precision: {prec}", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", nargs="+", help="physics_eval results JSONs")
+    parser.add_argument("--plot", help="PNG of the confusion matrices")
+    parser.add_argument("--json", help="write the totals here")
+    args = parser.parse_args(argv)
+    runs = []
+    try:
+        for p in args.results:
+            runs.append((Path(p).stem, json.loads(Path(p).read_text())))
+        c = combine(runs)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(format_report(c))
+    if args.plot:
+        print(f"plot: {plot(c, args.plot)}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(c, indent=1))
+        print(f"totals: {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

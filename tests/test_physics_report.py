@@ -1,0 +1,38 @@
+"""stack.physics_report: several physics_eval runs summed."""
+import json
+
+import pytest
+
+from stack import physics_report
+
+
+def _run(qd_n, qd_p, conf, pose=None, parts=None):
+    return {"methods": {"qd": {"grasps_labelled": qd_n, "precision": qd_p, "antipodal_precision": 1.0,
+                               "views": 2, "seconds_per_view": 0.5}},
+            "agreement": dict(zip(physics_report.CELLS, conf)),
+            "pose_agreement": dict(zip(physics_report.CELLS, pose)) if pose else None,
+            "trial_outcomes": {"held": 3}, "starts_in_collision_by_part": parts or {}}
+
+
+def test_runs_are_summed_not_averaged(tmp_path):
+    a = _run(10, 0.5, (5, 5, 0, 0), pose=(20, 10, 5, 15), parts={"palm_collision": 2})
+    b = _run(30, 0.9, (27, 1, 0, 2))       # an older run without pose-by-pose agreement
+    c = physics_report.combine([("a", a), ("b", b)])
+    assert c["methods"]["qd"]["grasps_labelled"] == 40
+    assert c["methods"]["qd"]["precision"] == pytest.approx((5 + 27) / 40)
+    assert c["agreement"]["grasps"] == 40 and c["agreement"]["agreement_rate"] == pytest.approx(34 / 40)
+    assert c["pose_agreement"]["poses"] == 50 and c["pose_agreement"]["runs_with_poses"] == 1
+    assert c["pose_agreement"]["agreement_rate"] == pytest.approx(35 / 50)
+    assert c["trial_outcomes"] == {"held": 6} and c["starts_in_collision_by_part"] == {"palm_collision": 2}
+    for name, r in (("a", a), ("b", b)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(r))
+    out = tmp_path / "all.json"
+    assert physics_report.main([str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--json", str(out),
+                                "--plot", str(tmp_path / "all.png")]) == 0
+    assert json.loads(out.read_text())["agreement"]["grasps"] == 40 and (tmp_path / "all.png").stat().st_size > 0
+
+
+def test_a_file_that_is_not_a_physics_result_is_refused(tmp_path, capsys):
+    (tmp_path / "loop.json").write_text(json.dumps({"attempts": 3}))
+    assert physics_report.main([str(tmp_path / "loop.json")]) == 2
+    assert "not a physics_eval results JSON" in capsys.readouterr().err
