@@ -4,8 +4,8 @@ import pytest
 
 from stack.grasp import make_pose
 from stack.objects import make_object
-from systems.physics_trial import (DROPPED, HELD, IN_COLLISION, TrialConfig, perturbations, robust_label,
-                                   run_trial)
+from systems.physics_trial import (DIVERGED, DROPPED, HELD, IN_COLLISION, TrialConfig, initial_contacts,
+                                   perturbations, robust_label, run_trial)
 
 SHORT = TrialConfig(shake_cycles_z=1, shake_cycles_rot=1, shake_frequency=1.0)
 
@@ -46,7 +46,26 @@ def test_a_hand_that_starts_inside_the_object_fails_without_simulating(box):
     # G 3.5 cm below the top: the palm (2.25 cm behind G) is inside the box
     r = run_trial(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, box.mesh.extents[2] / 2 - 0.035]), config=SHORT)
     assert r.outcome == IN_COLLISION and not r.success and r.penetration > 0 and r.sim_time == 0.0
-    assert "inside the object" in r.message
+    assert "inside the object" in r.message and r.colliding_part == "palm_collision"
+    contacts = initial_contacts(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, box.mesh.extents[2] / 2 - 0.035]))
+    assert contacts[0] == ("palm_collision", pytest.approx(r.penetration))
+    assert initial_contacts(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, 0])) == []
+
+
+@pytest.mark.slow
+def test_a_simulation_that_fails_is_the_outcome_diverged_not_a_crash(box, monkeypatch):
+    import systems.physics_trial as pt
+
+    class Failing(pt.Simulator):
+        def AdvanceTo(self, t):
+            if t > 1.0:
+                raise RuntimeError("SAP did not converge (injected)")
+            return super().AdvanceTo(t)
+
+    monkeypatch.setattr(pt, "Simulator", Failing)
+    r = run_trial(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, 0]), config=SHORT)
+    assert r.outcome == DIVERGED and not r.success and "did not converge" in r.message
+    assert 0.0 < r.sim_time <= 1.0
 
 
 @pytest.mark.slow
