@@ -198,6 +198,10 @@ def summarize(detections, store, methods, *, objects=None, seed=None, perturbati
             "dps": float(len(labels_a) / seconds) if seconds > 0 else None,
             "curve": {"threshold": th.tolist(), "precision": prec.tolist(), "dps": dps.tolist()},
             "per_category_precision": per_cat,
+            "seconds": seconds,
+            # every labelled grasp (for curves over several runs: stack.physics_report)
+            "grasps": [{"score": float(sc), "physics": bool(lab), "antipodal": bool(an), "category": c}
+                       for sc, lab, an, c in zip(scores, labels, anti, cats)],
         }
         all_a += anti
         all_p += labels

@@ -35,6 +35,7 @@ def _rate(c: dict) -> float | None:
 def combine(runs: list[tuple[str, dict]]) -> dict:
     """The totals of several physics_eval results (``[(name, results)]``)."""
     methods: dict[str, dict] = {}
+    graded: dict[str, list] = {}   # per method: (score, physics label) of every grasp, where the runs list them
     grasp_conf, pose_conf, outcomes, parts = {}, {}, {}, {}
     pose_runs = 0
     rows = []
@@ -51,6 +52,11 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
             t["views"] += v["views"]
             t["seconds"] += (v["seconds_per_view"] or 0.0) * v["views"]
             t["runs"] += 1
+            if "grasps" in v:
+                g = graded.setdefault(m, {"pairs": [], "seconds": 0.0, "runs": 0})
+                g["pairs"] += [(x["score"], x["physics"]) for x in v["grasps"]]
+                g["seconds"] += v["seconds"]
+                g["runs"] += 1
             rows.append({"run": name, "method": m, "grasps": n, "precision": v["precision"],
                          "antipodal_precision": v["antipodal_precision"], "seconds_per_view": v["seconds_per_view"]})
         _add(grasp_conf, {k: r["agreement"].get(k, 0) for k in CELLS})
@@ -64,7 +70,15 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
         t["precision"] = t["physics_positive"] / n if n else None
         t["antipodal_precision"] = t["antipodal_positive"] / n if n else None
         t["seconds_per_view"] = t["seconds"] / t["views"] if t["views"] else None
-    return {"runs": [name for name, _ in runs], "rows": rows, "methods": methods,
+    from stack.physics_eval import precision_dps
+
+    curves = {}
+    for m, g in graded.items():
+        sc = [p[0] for p in g["pairs"]]
+        th, prec, dps = precision_dps(sc, [p[1] for p in g["pairs"]], g["seconds"])
+        curves[m] = {"runs": g["runs"], "grasps": len(sc), "threshold": th.tolist(), "precision": prec.tolist(),
+                     "dps": dps.tolist()}
+    return {"runs": [name for name, _ in runs], "rows": rows, "methods": methods, "curves": curves,
             "agreement": {**grasp_conf, "grasps": sum(grasp_conf.get(k, 0) for k in CELLS),
                           "agreement_rate": _rate(grasp_conf)},
             "pose_agreement": ({**pose_conf, "poses": sum(pose_conf.get(k, 0) for k in CELLS),
@@ -109,7 +123,19 @@ def plot(c: dict, path: str | Path) -> str:
 
     panels = [("grasps (robust label)", c["agreement"])] + (
         [("poses (single trial)", c["pose_agreement"])] if c["pose_agreement"] else [])
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8), squeeze=False)
+    n_ax = len(panels) + (1 if c.get("curves") else 0)
+    fig, axes = plt.subplots(1, n_ax, figsize=(4.2 * n_ax, 3.8), squeeze=False)
+    if c.get("curves"):
+        ax = axes[0][-1]
+        for m, cv in c["curves"].items():
+            ax.plot(cv["dps"], cv["precision"], label=f"{m} ({cv['grasps']} grasps, {cv['runs']} runs)")
+        ax.set_xscale("log")
+        ax.set_xlabel("grasps per second of detection (score above threshold)")
+        ax.set_ylabel("physics precision")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title("precision / DPS")
     for ax, (title, ag) in zip(axes[0], panels):
         mat = np.array([[ag.get(CELLS[0], 0), ag.get(CELLS[1], 0)], [ag.get(CELLS[2], 0), ag.get(CELLS[3], 0)]])
         ax.imshow(mat, cmap="Blues")

@@ -32,6 +32,17 @@ def test_runs_are_summed_not_averaged(tmp_path):
     assert json.loads(out.read_text())["agreement"]["grasps"] == 40 and (tmp_path / "all.png").stat().st_size > 0
 
 
+def test_curves_pool_the_grasps_of_runs_that_list_them():
+    a = _run(2, 0.5, (1, 1, 0, 0))
+    a["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.9, "physics": True}, {"score": 0.5, "physics": False}])
+    b = _run(1, 1.0, (1, 0, 0, 0))
+    b["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.7, "physics": True}])
+    cv = physics_report.combine([("a", a), ("b", b)])["curves"]["qd"]
+    assert cv["grasps"] == 3 and cv["runs"] == 2
+    assert cv["precision"][:3] == [1.0, 1.0, pytest.approx(2 / 3)]   # thresholds 0.9, 0.7, 0.5
+    assert cv["dps"][:3] == [0.5, 1.0, 1.5]                             # grasps per second over 2 s
+
+
 def test_a_file_that_is_not_a_physics_result_is_refused(tmp_path, capsys):
     (tmp_path / "loop.json").write_text(json.dumps({"attempts": 3}))
     assert physics_report.main([str(tmp_path / "loop.json")]) == 2
