@@ -327,9 +327,10 @@ class SharedRecording:
 
 def round_task(scenario, round_index: int, seed: int, recording=None, placement=None, extra=None) -> dict:
     """One round as a task of :func:`stack.executor.run_tasks`: :func:`run_round`, with
-    ``extra`` merged into its record. ``scenario``: a Scenario, or its typed yaml text. ``recording``: None, a :class:`SharedRecording` (in this
-    process, rounds one after another), or the path of this round's own ``.rrd`` (in a worker).
-    ``placement``: ``(objects, X_WO)`` for a scene of the caller's, else the box dump."""
+    ``extra`` merged into its record. ``scenario``: a Scenario, or its typed yaml text (what a
+    worker gets). ``recording``: None, a :class:`SharedRecording` (in this process, rounds one
+    after another), or the path of this round's own ``.rrd`` (in a worker). ``placement``:
+    ``(objects, X_WO)`` for a scene of the caller's, else the box dump."""
     from stack.recording import Recorder
 
     if isinstance(scenario, str):  # a worker gets the scenario as its typed yaml (pydrake configs do not pickle)
