@@ -1,7 +1,8 @@
 """Physics precision of grasp detectors: detect on rendered views, label each grasp by physics.
 
     python -m stack.physics_eval --object-set bbbcm --detector qd,gpd [--objects 10] [--views 2]
-        [--grasps 10] [--seed 1] [--workers 2 | --ray-address ADDRESS] [--results PATH] [--plots DIR]
+        [--grasps 10] [--seed 1] [--workers 2 | --ray-address ADDRESS] [--qd-params YAML]
+        [--results PATH] [--plots DIR]
 
 Per object (``--objects`` new instances of the set, drawn with ``--seed`` from the robot
 experiments' instance stream, never the training data's) and view (``--views`` cameras on a
@@ -20,6 +21,10 @@ the trials, seconds per detection, and the precision/DPS curve (grasps above a s
 per second of detection, against their precision, as the paper's Fig. 9); the agreement of the
 antipodal and physics labels as a confusion matrix; per category precision. Results JSON with
 ``precision``, ``trials``, ``dps``, ``agreement``, ``methods``; PNG plots in ``--plots``.
+Also the pose-by-pose agreement (each trial's own pose against its antipodal label), the hand
+parts that started in collision, and every labelled grasp (for :mod:`stack.physics_report`,
+which sums runs). ``--qd-params`` sets :class:`stack.qd.QDParams` fields of the detectors
+(e.g. ``'{standoff: 0.003}'``); it is part of the run's configuration.
 """
 from __future__ import annotations
 
