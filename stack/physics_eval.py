@@ -47,7 +47,10 @@ def physics_label_task(obj, X_OG, seed: int, config: dict, perturbations: int) -
     return {"label": bool(lab.label), "successes": lab.successes,
             "outcomes": [t.outcome for t in lab.trials],
             "trial_wall_s": [t.wall_s for t in lab.trials], "messages": [t.message for t in lab.trials if t.message],
-            "colliding_parts": [t.colliding_part for t in lab.trials]}
+            "colliding_parts": [t.colliding_part for t in lab.trials],
+            # the end state, so other rules of "held" can be applied to the same trials
+            "drifts": [t.drift for t in lab.trials], "distance_gains": [t.distance_gain for t in lab.trials],
+            "held_rule": "distance_gain <= held_distance"}
 
 
 @dataclasses.dataclass
@@ -345,7 +348,8 @@ def main(argv=None) -> int:
     # the key names the grasp; the config is part of the run: refuse to mix two configs in one store
     meta_path = results_path.with_name(results_path.stem + ".config.json")
     meta = {"object_set": args.object_set, "objects": args.objects, "views": args.views, "grasps": args.grasps,
-            "perturbations": args.perturbations, "shake_cycles": args.shake_cycles, "seed": args.seed}
+            "perturbations": args.perturbations, "shake_cycles": args.shake_cycles, "seed": args.seed,
+            "held_rule": "distance_gain"}
     if args.qd_params.strip() not in ("", "{}"):  # (absent when default, so older stores still match)
         meta["qd_params"] = dataclasses.asdict(qd_params)
     if meta_path.exists() and len(store) and json.loads(meta_path.read_text()) != meta:

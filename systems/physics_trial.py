@@ -65,8 +65,10 @@ class TrialConfig:
     shake_amplitude_z: float = 0.05
     shake_amplitude_deg: float = 30.0
     rest_time: float = 0.5
-    # Held at the end: the object's centre within this of where it was in G when the fingers
-    # had closed (a dropped object falls far away; one that turns in the fingers stays near).
+    # Held at the end: the object's centre no farther from G than it was when the fingers had
+    # closed, plus this (the loop's rule, systems/planner.py). An object that slips out falls
+    # away (there is no floor); one that turns in the fingers about the pads stays as near, and
+    # is held, as the paper's "falls below a certain distance from the gripper" has it.
     held_distance: float = 0.03
     # Finger drive (as the station's): force limit N, PD gains.
     force_limit: float = 100.0
@@ -97,6 +99,9 @@ class TrialResult:
     message: str = ""
     # For "starts_in_collision": the hand's collision geometry that is deepest in the object.
     colliding_part: str = ""
+    # |object centre - G| at the end minus at close, metres (held: <= held_distance); nan when
+    # not simulated. ``drift`` > held_distance with a held outcome: it turned in the fingers.
+    distance_gain: float = float("nan")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -266,18 +271,20 @@ def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
         while t < t_end - 1e-9:  # in steps, to stop early once the object has fallen away
             t = min(t + 0.5, t_end)
             simulator.AdvanceTo(t)
-            drift = float(np.linalg.norm(p_GO() - p_close))
-            if not np.isfinite(drift):
+            p = p_GO()
+            if not np.all(np.isfinite(p)):
                 raise RuntimeError("the state is no longer finite")
-            if drift > 0.25:  # fallen: no need to simulate the rest
+            if np.linalg.norm(p) - np.linalg.norm(p_close) > 0.25:  # fallen away: no need to simulate the rest
                 break
     except RuntimeError as e:
         return TrialResult(DIVERGED, False, float("nan"), 0.0, context.get_time(),
                            time.perf_counter() - wall0, f"{type(e).__name__}: {e}")
-    drift = float(np.linalg.norm(p_GO() - p_close))
-    held = drift <= cfg.held_distance
+    p_end = p_GO()
+    drift = float(np.linalg.norm(p_end - p_close))
+    gain = float(np.linalg.norm(p_end) - np.linalg.norm(p_close))
+    held = gain <= cfg.held_distance
     return TrialResult(HELD if held else DROPPED, held, drift, 0.0, context.get_time(),
-                       time.perf_counter() - wall0)
+                       time.perf_counter() - wall0, distance_gain=gain)
 
 
 def _penetrations(trial: _Trial) -> list[tuple[str, float]]:
