@@ -152,6 +152,13 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
         counts["ok" if rec["ok"] else "failed"] += 1
         bar.update(1)
 
+    import signal
+    import threading
+
+    # SIGTERM (a scheduler's or `kill`'s stop) ends the job as Ctrl-C does: the workers are
+    # stopped, what finished is kept. Without this the parent dies and leaves its workers behind.
+    old_term = (signal.signal(signal.SIGTERM, signal.default_int_handler)
+                if threading.current_thread() is threading.main_thread() else None)
     try:
         if backend == "serial":
             for key, args in todo:
@@ -162,6 +169,8 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
             _run_ray(fn, todo, record, workers, ray_address, max_retries, task_timeout)
     finally:
         bar.close()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     counts["wall_s"] = time.perf_counter() - t0
     return counts
 

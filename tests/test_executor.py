@@ -122,3 +122,40 @@ def test_a_last_record_without_its_newline_is_kept_and_the_next_lands_on_its_own
     store.add({"key": "b", "ok": True, "result": 2})
     again = ResultStore(path)
     assert len(again) == 2 and again.dropped_lines == 0
+
+
+def _children(pid):
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_pool_workers_too(tmp_path):
+    import signal
+    import time
+
+    code = ("import sys; from stack.executor import ResultStore, run_tasks, example_task\n"
+            f"store = ResultStore({str(tmp_path / 'r.jsonl')!r})\n"
+            "run_tasks(example_task, [('quick', (1.0,)), ('a', (2.0, 'sleep')), ('b', (3.0, 'sleep'))], store,\n"
+            "          workers=2, progress=False)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.time() + 60
+    workers = []
+    while time.time() < deadline and not (len(workers) >= 2 and (tmp_path / "r.jsonl").exists()):
+        time.sleep(0.2)
+        workers = [p for p in _children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="ignore")]
+    assert len(workers) >= 2, "the pool did not start"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) != 0
+    time.sleep(1.0)
+    alive = [p for p in workers if Path(f"/proc/{p}").exists()
+             and "Z" not in (Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split() or ["Z"])[0]]
+    assert not alive, f"workers {alive} outlived their parent"
+    assert ResultStore(tmp_path / "r.jsonl").get("quick")["ok"]      # what finished is kept
