@@ -38,6 +38,12 @@ from pathlib import Path
 import numpy as np
 
 
+# The first rule of "held" (until 2026-12-14): the object's centre within 3 cm of where it was
+# in G when the fingers closed; an object that turns about the pads fails it. Reported beside
+# the rule in use (systems.physics_trial.TrialConfig.held_distance) for comparison.
+DRIFT_RULE_DISTANCE = 0.03
+
+
 def physics_label_task(obj, X_OG, seed: int, config: dict, perturbations: int) -> dict:
     """One grasp's robust physics label (a task for the executor; JSON-able result)."""
     from systems.physics_trial import TrialConfig, robust_label
@@ -182,6 +188,7 @@ def summarize(detections, store, methods, *, objects=None, seed=None, perturbati
     for m in methods:
         ds = [d for d in detections if d.method == m]
         scores, labels, anti, cats = [], [], [], []
+        drift_rule = []   # the robust label had "held" been "the centre moved <= 3 cm in G" (stricter)
         n_missing = 0
         for d in ds:
             for g in range(len(d.scores)):
@@ -191,6 +198,10 @@ def summarize(detections, store, methods, *, objects=None, seed=None, perturbati
                     continue
                 scores.append(d.scores[g])
                 labels.append(rec["result"]["label"])
+                if "drifts" in rec["result"]:
+                    held = [o == "held" and dr <= DRIFT_RULE_DISTANCE
+                            for o, dr in zip(rec["result"]["outcomes"], rec["result"]["drifts"])]
+                    drift_rule.append(2 * sum(held) > len(held))
                 anti.append(bool(d.antipodal[g]))
                 cats.append(d.category)
         seconds = float(sum(d.seconds for d in ds))
@@ -206,6 +217,8 @@ def summarize(detections, store, methods, *, objects=None, seed=None, perturbati
             "dps": float(len(labels_a) / seconds) if seconds > 0 else None,
             "curve": {"threshold": th.tolist(), "precision": prec.tolist(), "dps": dps.tolist()},
             "per_category_precision": per_cat,
+            "precision_drift_rule": (float(np.mean(drift_rule)) if drift_rule and len(drift_rule) == len(labels)
+                                     else None),
             "seconds": seconds,
             # every labelled grasp (for curves over several runs: stack.physics_report)
             "grasps": [{"score": float(sc), "physics": bool(lab), "antipodal": bool(an), "category": c}
@@ -370,7 +383,8 @@ def main(argv=None) -> int:
         p = "n/a" if v["precision"] is None else f"{v['precision']:.3f}"
         a = "n/a" if v["antipodal_precision"] is None else f"{v['antipodal_precision']:.3f}"
         spv = "n/a" if v["seconds_per_view"] is None else f"{v['seconds_per_view']:.3f}"
-        print(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, {spv} s per view")
+        dr = "" if v["precision_drift_rule"] is None else f"; {v['precision_drift_rule']:.3f} by the 3 cm drift rule"
+        print(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, {spv} s per view{dr}")
     ag = results["agreement"]
     print(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
     pa = results["pose_agreement"]

@@ -32,8 +32,22 @@ def _rate(c: dict) -> float | None:
     return (c.get(CELLS[0], 0) + c.get(CELLS[3], 0)) / n if n else None
 
 
+def method_name(method: str, results: dict) -> str:
+    """``method``, with the run's non-default QDParams (``--qd-params``) appended, e.g.
+    ``qd (standoff=0.003)``, so runs of one detector with other settings are not summed together."""
+    import dataclasses as dc
+
+    from stack.qd import QDParams
+
+    given = (results.get("config") or {}).get("qd_params") or {}
+    defaults = dc.asdict(QDParams())
+    changed = {k: v for k, v in given.items() if k in defaults and v != defaults[k]}
+    return f"{method} ({', '.join(f'{k}={v}' for k, v in sorted(changed.items()))})" if changed else method
+
+
 def combine(runs: list[tuple[str, dict]]) -> dict:
-    """The totals of several physics_eval results (``[(name, results)]``)."""
+    """The totals of several physics_eval results (``[(name, results)]``); a detector run with
+    other ``--qd-params`` counts as its own method (:func:`method_name`)."""
     methods: dict[str, dict] = {}
     graded: dict[str, list] = {}   # per method: (score, physics label) of every grasp, where the runs list them
     grasp_conf, pose_conf, outcomes, parts = {}, {}, {}, {}
@@ -42,7 +56,8 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
     for name, r in runs:
         if "methods" not in r or "agreement" not in r:
             raise ValueError(f"{name}: not a physics_eval results JSON (no 'methods' / 'agreement')")
-        for m, v in r["methods"].items():
+        for m0, v in r["methods"].items():
+            m = method_name(m0, r)
             n = v["grasps_labelled"]
             t = methods.setdefault(m, {"grasps_labelled": 0, "physics_positive": 0, "antipodal_positive": 0,
                                        "views": 0, "seconds": 0.0, "runs": 0})
@@ -57,6 +72,9 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
                 g["pairs"] += [(x["score"], x["physics"]) for x in v["grasps"]]
                 g["seconds"] += v["seconds"]
                 g["runs"] += 1
+            if v.get("precision_drift_rule") is not None:
+                t["drift_rule_positive"] = t.get("drift_rule_positive", 0) + round(v["precision_drift_rule"] * n)
+                t["drift_rule_grasps"] = t.get("drift_rule_grasps", 0) + n
             rows.append({"run": name, "method": m, "grasps": n, "precision": v["precision"],
                          "antipodal_precision": v["antipodal_precision"], "seconds_per_view": v["seconds_per_view"]})
         _add(grasp_conf, {k: r["agreement"].get(k, 0) for k in CELLS})
@@ -70,6 +88,8 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
         t["precision"] = t["physics_positive"] / n if n else None
         t["antipodal_precision"] = t["antipodal_positive"] / n if n else None
         t["seconds_per_view"] = t["seconds"] / t["views"] if t["views"] else None
+        t["precision_drift_rule"] = (t["drift_rule_positive"] / t["drift_rule_grasps"]
+                                     if t.get("drift_rule_grasps") else None)
     from stack.physics_eval import precision_dps
 
     curves = {}
@@ -91,13 +111,15 @@ def format_report(c: dict) -> str:
     def f(x, spec=".3f"):
         return "n/a" if x is None else format(x, spec)
 
-    lines = [f"{'run':>28} {'method':>6} {'grasps':>6} {'physics':>8} {'antipodal':>9} {'s/view':>7}"]
+    lines = [f"{'run':>20} {'method':>20} {'grasps':>6} {'physics':>8} {'antipodal':>9} {'s/view':>7}"]
     for row in c["rows"]:
-        lines.append(f"{row['run'][-28:]:>28} {row['method']:>6} {row['grasps']:>6} {f(row['precision']):>8} "
+        lines.append(f"{row['run'][-20:]:>20} {row['method']:>20} {row['grasps']:>6} {f(row['precision']):>8} "
                      f"{f(row['antipodal_precision']):>9} {f(row['seconds_per_view']):>7}")
     for m, t in c["methods"].items():
-        lines.append(f"{'all runs':>28} {m:>6} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
-                     f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}")
+        dr = ("" if t["precision_drift_rule"] is None else
+              f"   (3 cm drift rule: {f(t['precision_drift_rule'])} over {t['drift_rule_grasps']})")
+        lines.append(f"{'all runs':>20} {m:>20} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
+                     f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}{dr}")
     ag = c["agreement"]
     lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
                  f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))

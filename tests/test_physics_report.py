@@ -47,3 +47,11 @@ def test_a_file_that_is_not_a_physics_result_is_refused(tmp_path, capsys):
     (tmp_path / "loop.json").write_text(json.dumps({"attempts": 3}))
     assert physics_report.main([str(tmp_path / "loop.json")]) == 2
     assert "not a physics_eval results JSON" in capsys.readouterr().err
+
+
+def test_a_run_with_other_qd_params_is_its_own_method():
+    a, b = _run(10, 0.5, (5, 5, 0, 0)), _run(10, 0.7, (7, 3, 0, 0))
+    b["config"] = {"qd_params": {"standoff": 0.003, "n_samples": 500}}
+    c = physics_report.combine([("a", a), ("b", b)])
+    assert set(c["methods"]) == {"qd", "qd (standoff=0.003)"}
+    assert c["methods"]["qd (standoff=0.003)"]["precision"] == pytest.approx(0.7)
