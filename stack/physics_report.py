@@ -11,6 +11,11 @@ and seconds per view (weighted by views); the grasp-level confusion matrix of an
 against robust physics label; the pose-by-pose one (each trial's own pose against its
 antipodal label, where the run has it); the trial outcomes and the hand parts that started in
 collision. ``--plot`` draws both confusion matrices; ``--json`` writes the totals.
+
+    python -m stack.physics_report --compare A.trials.jsonl B.trials.jsonl
+
+compares the labels two runs gave the same grasps (the keys name the grasp and its pose), e.g.
+a 2 + 2 cycle shake against the 4 + 4 one.
 """
 from __future__ import annotations
 
@@ -107,6 +112,27 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
             "trial_outcomes": outcomes, "starts_in_collision_by_part": parts}
 
 
+def compare_stores(path_a: str | Path, path_b: str | Path) -> dict:
+    """Two runs' labels of the same grasps (the keys both trial stores hold, e.g. one run with
+    ``--shake-cycles 2`` and one with 4): how many trial outcomes and robust labels are equal."""
+    from stack.executor import ResultStore
+
+    a, b = ResultStore(path_a), ResultStore(path_b)
+    keys = sorted(k for k in (r["key"] for r in a.records()) if k in b and a.get(k).get("ok") and b.get(k).get("ok"))
+    same_trials = n_trials = same_labels = 0
+    differ = []
+    for k in keys:
+        oa, ob = a.get(k)["result"]["outcomes"], b.get(k)["result"]["outcomes"]
+        n_trials += min(len(oa), len(ob))
+        same_trials += sum(x == y for x, y in zip(oa, ob))
+        if a.get(k)["result"]["label"] == b.get(k)["result"]["label"]:
+            same_labels += 1
+        if oa != ob:
+            differ.append({"key": k, "a": oa, "b": ob})
+    return {"a": str(path_a), "b": str(path_b), "grasps": len(keys), "same_labels": same_labels,
+            "trials": n_trials, "same_trial_outcomes": same_trials, "differing": differ}
+
+
 def format_report(c: dict) -> str:
     def f(x, spec=".3f"):
         return "n/a" if x is None else format(x, spec)
@@ -179,10 +205,27 @@ def plot(c: dict, path: str | Path) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("results", nargs="+", help="physics_eval results JSONs")
+    parser.add_argument("results", nargs="*", help="physics_eval results JSONs")
     parser.add_argument("--plot", help="PNG of the confusion matrices")
     parser.add_argument("--json", help="write the totals here")
+    parser.add_argument("--compare", nargs=2, metavar=("A.trials.jsonl", "B.trials.jsonl"),
+                        help="instead: the labels two runs gave the same grasps (e.g. two shake lengths)")
     args = parser.parse_args(argv)
+    if args.compare:
+        try:
+            c = compare_stores(*args.compare)
+        except (OSError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"{c['grasps']} grasps in both: {c['same_labels']} equal robust labels, "
+              f"{c['same_trial_outcomes']} of {c['trials']} trial outcomes equal")
+        for d in c["differing"]:
+            print(f"  {d['key']}: {d['a']} vs {d['b']}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(c, indent=1))
+        return 0
+    if not args.results:
+        parser.error("give results JSONs (or --compare A B)")
     runs = []
     try:
         for p in args.results:

@@ -55,3 +55,18 @@ def test_a_run_with_other_qd_params_is_its_own_method():
     c = physics_report.combine([("a", a), ("b", b)])
     assert set(c["methods"]) == {"qd", "qd (standoff=0.003)"}
     assert c["methods"]["qd (standoff=0.003)"]["precision"] == pytest.approx(0.7)
+
+
+def test_compare_counts_equal_outcomes_of_the_grasps_both_runs_labelled(tmp_path, capsys):
+    from stack.executor import ResultStore
+
+    a, b = ResultStore(tmp_path / "a.jsonl"), ResultStore(tmp_path / "b.jsonl")
+    for store, second in ((a, "held"), (b, "dropped")):
+        store.add({"key": "g0", "ok": True, "result": {"label": True, "outcomes": ["held", second, "held"]}})
+        store.add({"key": "g1", "ok": True, "result": {"label": False, "outcomes": ["dropped"] * 3}})
+    a.add({"key": "only_a", "ok": True, "result": {"label": True, "outcomes": ["held"] * 3}})
+    c = physics_report.compare_stores(a.path, b.path)
+    assert (c["grasps"], c["same_labels"], c["trials"], c["same_trial_outcomes"]) == (2, 2, 6, 5)
+    assert [d["key"] for d in c["differing"]] == ["g0"]
+    assert physics_report.main(["--compare", str(a.path), str(b.path)]) == 0
+    assert "5 of 6 trial outcomes equal" in capsys.readouterr().out
