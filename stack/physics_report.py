@@ -176,9 +176,10 @@ def plot(c: dict, path: str | Path) -> str:
     if c.get("curves"):
         ax = axes[0][-1]
         for m, cv in c["curves"].items():
-            ax.plot(cv["dps"], cv["precision"], label=f"{m} ({cv['grasps']} grasps, {cv['runs']} runs)")
+            ax.plot(cv["dps"], cv["precision"],
+                    label=f"{m} ({cv['grasps']} grasps, {cv['runs']} run{'s' if cv['runs'] > 1 else ''})")
         ax.set_xscale("log")
-        ax.set_xlabel("grasps per second of detection (score above threshold)")
+        ax.set_xlabel("grasps / s of detection, score >= threshold")
         ax.set_ylabel("physics precision")
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
