@@ -157,8 +157,9 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
 
     # SIGTERM (a scheduler's or `kill`'s stop) ends the job as Ctrl-C does: the workers are
     # stopped, what finished is kept. Without this the parent dies and leaves its workers behind.
-    old_term = (signal.signal(signal.SIGTERM, signal.default_int_handler)
-                if threading.current_thread() is threading.main_thread() else None)
+    catch_term = (threading.current_thread() is threading.main_thread()
+                  and signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN)
+    old_term = signal.signal(signal.SIGTERM, signal.default_int_handler) if catch_term else None
     try:
         if backend == "serial":
             for key, args in todo:
@@ -169,8 +170,8 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
             _run_ray(fn, todo, record, workers, ray_address, max_retries, task_timeout)
     finally:
         bar.close()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        if catch_term:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if old_term is None else old_term)
     counts["wall_s"] = time.perf_counter() - t0
     return counts
 
@@ -255,9 +256,13 @@ def _pool_pass_inner(fn, batch, workers, record, task_timeout):
             for f in done:
                 k, a = futures.pop(f)
                 try:
-                    record(k, f.result(), 1)
+                    rec = f.result()
                 except cf.process.BrokenProcessPool:
                     in_flight.append((k, a))
+                    continue
+                except Exception as e:  # noqa: BLE001: e.g. its arguments or result would not pickle
+                    rec = {"ok": False, "reason": f"{type(e).__name__}: {e}"}
+                record(k, rec, 1)
             if in_flight:  # the pool is broken: whatever else was running went with it
                 in_flight += list(futures.values())
                 futures.clear()

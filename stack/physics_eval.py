@@ -330,7 +330,7 @@ def main(argv=None) -> int:
     from stack.hand import default_hand
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
-    from stack.qd import MODES
+    from stack.qd import MODES, QDParams
     from stack.run_clutter import check_object_set, write_json
 
     methods = [m.strip() for m in args.detector.split(",") if m.strip()]
@@ -363,7 +363,7 @@ def main(argv=None) -> int:
     meta = {"object_set": args.object_set, "objects": args.objects, "views": args.views, "grasps": args.grasps,
             "perturbations": args.perturbations, "shake_cycles": args.shake_cycles, "seed": args.seed,
             "held_rule": "distance_gain"}
-    if args.qd_params.strip() not in ("", "{}"):  # (absent when default, so older stores still match)
+    if qd_params != QDParams():  # recorded when any field differs from the defaults
         meta["qd_params"] = dataclasses.asdict(qd_params)
     if meta_path.exists() and len(store) and json.loads(meta_path.read_text()) != meta:
         print(f"error: {store.path} holds trials of another configuration ({meta_path}); pass another --results",

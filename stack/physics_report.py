@@ -46,7 +46,9 @@ def method_name(method: str, results: dict) -> str:
 
     given = (results.get("config") or {}).get("qd_params") or {}
     defaults = dc.asdict(QDParams())
-    changed = {k: v for k, v in given.items() if k in defaults and v != defaults[k]}
+    # GPD (candidates scored by GC) uses only these of QDParams (stack.qd.make_qd_detector)
+    used = ("n_keep", "n_samples", "bf16", "network_min_height") if method == "gpd" else tuple(defaults)
+    changed = {k: v for k, v in given.items() if k in used and k in defaults and v != defaults[k]}
     return f"{method} ({', '.join(f'{k}={v}' for k, v in sorted(changed.items()))})" if changed else method
 
 
@@ -115,17 +117,29 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
 def compare_stores(path_a: str | Path, path_b: str | Path) -> dict:
     """Two runs' labels of the same grasps (the keys both trial stores hold, e.g. one run with
     ``--shake-cycles 2`` and one with 4): how many trial outcomes and robust labels are equal."""
-    from stack.executor import ResultStore
+    def read(path) -> dict:
+        """The store's records, read only (a live run may be appending; a cut last line is skipped)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"{path}: no such trial store")
+        out = {}
+        for line in path.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+                out[str(rec["key"])] = rec
+            except (ValueError, KeyError, TypeError):
+                continue
+        return out
 
-    a, b = ResultStore(path_a), ResultStore(path_b)
-    keys = sorted(k for k in (r["key"] for r in a.records()) if k in b and a.get(k).get("ok") and b.get(k).get("ok"))
+    a, b = read(path_a), read(path_b)
+    keys = sorted(k for k in a if k in b and a[k].get("ok") and b[k].get("ok"))
     same_trials = n_trials = same_labels = 0
     differ = []
     for k in keys:
-        oa, ob = a.get(k)["result"]["outcomes"], b.get(k)["result"]["outcomes"]
+        oa, ob = a[k]["result"]["outcomes"], b[k]["result"]["outcomes"]
         n_trials += min(len(oa), len(ob))
         same_trials += sum(x == y for x, y in zip(oa, ob))
-        if a.get(k)["result"]["label"] == b.get(k)["result"]["label"]:
+        if a[k]["result"]["label"] == b[k]["result"]["label"]:
             same_labels += 1
         if oa != ob:
             differ.append({"key": k, "a": oa, "b": ob})

@@ -341,8 +341,12 @@ def round_task(scenario, round_index: int, seed: int, recording=None, placement=
         scenario = yaml_load_typed(schema=Scenario, data=scenario)
     objects, X_WO = placement if placement is not None else (None, None)
     if isinstance(recording, SharedRecording):
-        r = run_round(scenario, round_index, seed, recorder=recording.recorder, time_offset=recording.offset,
-                      objects=objects, X_WO=X_WO)
+        try:
+            r = run_round(scenario, round_index, seed, recorder=recording.recorder, time_offset=recording.offset,
+                          objects=objects, X_WO=X_WO)
+        except BaseException:  # the next round must not be drawn over this one's partial recording
+            recording.offset += scenario.max_sim_time + 1.0
+            raise
         recording.offset += r["sim_time_s"] + 1.0
     elif recording:
         recorder = Recorder(recording)
@@ -372,8 +376,8 @@ def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path
     (``workers == 1``, no Ray) the rounds share the recording ``rrd``, one after another; on a
     pool or Ray each round writes its own (:func:`round_recording`). The results JSON is
     rewritten after every round (``summarize_fn(rounds in order, wall_s)``), so a killed run
-    keeps what it did; a round whose task fails (raises, its worker dies, or it times out) is
-    listed in ``failed_rounds`` with its reason and is not kept: ``--resume`` runs it again.
+    keeps what it did; a round whose task fails (raises, or its worker dies) is listed in
+    ``failed_rounds`` (round index and reason) and is not kept: ``--resume`` runs it again.
     """
     from stack.executor import choose_backend, run_tasks
     from stack.recording import Recorder
@@ -386,7 +390,8 @@ def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path
     def results() -> dict:
         out = summarize_fn([rounds[k] for k in sorted(rounds, key=lambda k: rounds[k]["round"])],
                            time.perf_counter() - t0)
-        out["failed_rounds"] = [{"round": k, "reason": v} for k, v in sorted(failed.items())]
+        out["failed_rounds"] = [{"round": int(k.split()[1]), "reason": v}
+                                for k, v in sorted(failed.items(), key=lambda kv: int(kv[0].split()[1]))]
         out["executor"] = {"backend": choose_backend(workers, ray_address, None), "workers": workers,
                            "ray_address": ray_address}
         return out
@@ -542,7 +547,7 @@ def report_failed_rounds(results: dict) -> int:
     if not results.get("failed_rounds"):
         return 0
     for f in results["failed_rounds"]:
-        print(f"error: {f['round']} failed: {f['reason']}", file=sys.stderr)
+        print(f"error: round {f['round']} failed: {f['reason']}", file=sys.stderr)
     print(f"{len(results['failed_rounds'])} round(s) failed; the others are kept. Run the same command "
           f"with --resume to run them again.", file=sys.stderr)
     return 1

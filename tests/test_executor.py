@@ -159,3 +159,12 @@ def test_sigterm_stops_the_pool_workers_too(tmp_path):
              and "Z" not in (Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split() or ["Z"])[0]]
     assert not alive, f"workers {alive} outlived their parent"
     assert ResultStore(tmp_path / "r.jsonl").get("quick")["ok"]      # what finished is kept
+
+
+@pytest.mark.slow
+def test_a_result_that_cannot_be_pickled_is_a_failed_record_on_the_pool(tmp_path):
+    import threading
+
+    store = ResultStore(tmp_path / "r.jsonl")
+    c = run_tasks(threading.Lock, [("lock", ())], store, workers=2, progress=False)
+    assert c["failed"] == 1 and "pickle" in store.get("lock")["reason"]

@@ -173,7 +173,7 @@ def test_a_round_that_fails_is_reported_kept_out_and_run_again_on_resume(tmp_pat
     assert run_clutter.main(base) == 1
     r = json.loads((tmp_path / "r.json").read_text())
     assert [x["seed"] for x in r["rounds"]] == [0]
-    assert r["failed_rounds"][0]["round"] == "round 1" and "an injected bug" in r["failed_rounds"][0]["reason"]
+    assert r["failed_rounds"][0]["round"] == 1 and "an injected bug" in r["failed_rounds"][0]["reason"]
     assert "--resume" in capsys.readouterr().err
     monkeypatch.setattr(run_clutter, "run_round", real)
     assert run_clutter.main(base + ["--resume"]) == 0
