@@ -125,7 +125,8 @@ def choose_backend(workers: int, ray_address: str | None, backend: str | None) -
 
 def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, workers: int = 1,
               backend: str | None = None, ray_address: str | None = None, max_retries: int = 2,
-              task_timeout: float | None = None, progress: bool = True, desc: str = "tasks") -> dict:
+              task_timeout: float | None = None, progress: bool = True, desc: str = "tasks",
+              unit: str = "task") -> dict:
     """Runs ``fn(*args)`` for every ``(key, args)`` of ``tasks`` whose key is not in ``store``
     (a :class:`ResultStore` or another sink, see the module doc), adding each record to it as
     it finishes.
@@ -143,7 +144,7 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
     counts = {"backend": backend, "submitted": len(todo), "skipped": len(all_tasks) - len(todo), "ok": 0,
               "failed": 0}
     t0 = time.perf_counter()
-    bar = tqdm(total=len(all_tasks), initial=counts["skipped"], desc=desc, unit="task", disable=not progress,
+    bar = tqdm(total=len(all_tasks), initial=counts["skipped"], desc=desc, unit=unit, disable=not progress,
                file=sys.stderr)
 
     def record(key, rec, attempts):

@@ -372,7 +372,7 @@ def main(argv=None) -> int:
     meta_path.parent.mkdir(parents=True, exist_ok=True)
     meta_path.write_text(json.dumps(meta, indent=1))
     counts = run_tasks(physics_label_task, tasks, store, workers=args.workers, ray_address=args.ray_address,
-                       progress=not args.quiet, desc="physics labels", task_timeout=600)
+                       progress=not args.quiet, desc="physics labels", unit="label", task_timeout=600)
     results = summarize(detections, store, methods, objects=objects, seed=args.seed,
                         perturbations=args.perturbations, hand=hand)
     results.update(config=meta, executor=counts)

@@ -419,7 +419,7 @@ def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path
     try:
         tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra)) for k, seed, placement, extra in jobs]
         run_tasks(round_task, tasks, Sink(), workers=workers, ray_address=ray_address, progress=not quiet,
-                  desc=desc)
+                  desc=desc, unit="round")
     finally:
         if shared is not None:
             shared.recorder.close()
