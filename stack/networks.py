@@ -133,6 +133,24 @@ def metadata_path(path) -> Path:
     return path.with_name(path.name + ".json")
 
 
+def generate_config(config: dict) -> dict:
+    """The ``generate_data`` arguments of a dataset manifest's config (for provenance)."""
+    keys = ("object_set", "objects", "views", "samples", "seed", "chunk_size", "split", "gc_per_view",
+            "max_cloud_points", "noise_std")
+    return {k: config[k] for k in keys if k in config}
+
+
+def generate_command(g: dict, folder: str) -> str:
+    """The ``python -m stack.generate_data`` command that makes the dataset of :func:`generate_config`."""
+    flags = {"object_set": "--object-set", "objects": "--objects", "views": "--views", "samples": "--samples",
+             "seed": "--seed", "chunk_size": "--chunk-size", "gc_per_view": "--gc-per-view",
+             "max_cloud_points": "--max-cloud-points", "noise_std": "--noise-std"}
+    parts = [f"{flags[k]} {g[k]}" for k in flags if k in g]
+    if "split" in g:
+        parts.append("--split " + ",".join(str(x) for x in g["split"]))
+    return "python -m stack.generate_data " + " ".join(parts) + f" --out {folder}"
+
+
 def provenance_card(name: str, meta: dict) -> str:
     """A readable provenance card (markdown) of weights from their metadata: how they were
     trained (command, seed, recipe), on what (dataset, manifest checksum, sizes) and the
@@ -147,7 +165,11 @@ def provenance_card(name: str, meta: dict) -> str:
              f"{t.get('batch')}, {t.get('epochs')} epochs.", "", "## Data", "",
              f"`{d.get('folder')}` (object set {d.get('object_set')}, objects per split {d.get('objects')}, "
              f"manifest sha256 `{d.get('manifest_sha256')}`): {d.get('train_samples')} training and "
-             f"{d.get('val_samples')} validation samples.", "", "## Validation metrics reached", ""]
+             f"{d.get('val_samples')} validation samples."]
+    if d.get("generate_config"):
+        lines += ["", "Made with:", "", "```bash",
+                  f"./venv-run {generate_command(d['generate_config'], d.get('folder', 'DATA'))}", "```"]
+    lines += ["", "## Validation metrics reached", ""]
     lines += [f"- {k}: {v:.4f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in sorted(m.items())]
     return "\n".join(lines) + "\n"
 

@@ -243,7 +243,7 @@ def train(args) -> dict:
 
     from stack.generate_data import orientation_checksum
     from stack.hypotheses import orientation_set
-    from stack.networks import make_network, metadata_path, save_weights
+    from stack.networks import generate_config, make_network, metadata_path, save_weights
 
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
@@ -349,7 +349,7 @@ def train(args) -> dict:
         "data": {"folder": str(args.data), "manifest_sha256": config["manifest_sha256"],
                  "object_set": ds.config.get("object_set"), "objects": objects,
                  "train_samples": len(x_all), "val_samples": len(val_a["x"]),
-                 "totals": ds.totals},
+                 "totals": ds.totals, "generate_config": generate_config(ds.config)},
         "training": {"command": "python -m stack.train " + " ".join(shlex.quote(a) for a in args.argv),
                      "seed": args.seed, "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
                      "momentum": args.momentum, "lr_decay": args.lr_decay, "threads": args.threads,

@@ -1,5 +1,6 @@
 """stack.networks: shapes, cost, weight files and their checks."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -82,3 +83,18 @@ def test_shipped_weights_fit_the_shipped_hand():
         assert meta["training"]["command"].startswith("python -m stack.train")
         assert meta["metrics"]["val"]["average_precision"] > 0.5
         assert (DEFAULT_WEIGHTS / f"{kind}.pt").stat().st_size < 5_000_000
+
+
+def test_the_card_s_data_command_parses_back_to_the_dataset_s_config():
+    import shlex
+
+    from stack import generate_data as gd
+    from stack.networks import generate_command, generate_config, provenance_card
+
+    manifest = json.loads((Path(__file__).resolve().parent.parent / "data_manifests" / "household300.json").read_text())
+    g = generate_config(manifest["config"])
+    cmd = generate_command(g, "data/household300")
+    args = gd.parse_args(shlex.split(cmd)[3:])
+    assert gd.config_from_args(args).to_dict() == {**gd.DataConfig(**{**g, "split": tuple(g["split"])}).to_dict()}
+    card = provenance_card("gc.pt", {"kind": "gc", "data": {"folder": "data/household300", "generate_config": g}})
+    assert cmd in card
