@@ -50,6 +50,24 @@ from typing import Callable, Iterable
 BACKENDS = ("serial", "process", "ray")
 
 
+def read_records(path: str | Path) -> tuple[dict[str, dict], list[bytes], int, bool]:
+    """A store file's records, read only: ``(records by key, the good lines each ending in a
+    newline, how many lines were dropped (cut by a kill), whether the file ended in a newline)``.
+    A later record of a key replaces an earlier one; a missing file is empty."""
+    path = Path(path)
+    records: dict[str, dict] = {}
+    good, dropped = [], 0
+    raw_all = path.read_bytes() if path.exists() else b""
+    for raw in raw_all.splitlines(keepends=True):
+        try:
+            rec = json.loads(raw)
+            records[str(rec["key"])] = rec
+            good.append(raw if raw.endswith(b"\n") else raw + b"\n")
+        except (json.JSONDecodeError, KeyError, TypeError):
+            dropped += 1
+    return records, good, dropped, (not raw_all or raw_all.endswith(b"\n"))
+
+
 class ResultStore:
     """An append-only JSON-lines file of task records ``{"key", "ok", "result" | "reason", ...}``.
 
@@ -60,24 +78,12 @@ class ResultStore:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._records: dict[str, dict] = {}
-        self.dropped_lines = 0
-        if self.path.exists():
-            raw_all = self.path.read_bytes()
-            good = []
-            for raw in raw_all.splitlines(keepends=True):
-                try:
-                    rec = json.loads(raw)
-                    self._records[str(rec["key"])] = rec
-                    good.append(raw if raw.endswith(b"\n") else raw + b"\n")
-                except (json.JSONDecodeError, KeyError, TypeError):
-                    self.dropped_lines += 1
-            if self.dropped_lines or (raw_all and not raw_all.endswith(b"\n")):
-                # rewrite without the broken line(s) and with every line ended, atomically
-                tmp = self.path.with_suffix(self.path.suffix + ".tmp")
-                tmp.write_bytes(b"".join(good))
-                tmp.replace(self.path)
-
+        self._records, good, self.dropped_lines, ended = read_records(self.path)
+        if self.dropped_lines or not ended:
+            # rewrite without the broken line(s) and with every line ended, atomically
+            tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+            tmp.write_bytes(b"".join(good))
+            tmp.replace(self.path)
 
     def __contains__(self, key: str) -> bool:
         return str(key) in self._records

@@ -111,7 +111,6 @@ import io
 import json
 import logging
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -726,9 +725,7 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
                 bar.update(1)
 
     sink = ChunkSink()
-    old_term = signal.signal(signal.SIGTERM, signal.default_int_handler) \
-        if threading_is_main() else None
-    try:
+    try:  # (SIGTERM arrives here as KeyboardInterrupt: run_tasks turns it into one)
         run_tasks(task_fn, [(s["chunk_id"], (s,)) for s in todo], sink, workers=workers,
                   ray_address=ray_address, progress=False, task_timeout=task_timeout)
         if sink.failed:
@@ -746,20 +743,12 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
         raise
     finally:
         bar.close()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
     this_run["ended"] = "complete" if len(done) == len(specs) else "stopped (--max-chunks)"
     this_run["elapsed_s"] = round(time.time() - started, 3)
     save_manifest()
     m = manifest(done)
     m["elapsed_s_this_run"] = this_run["elapsed_s"]
     return m
-
-
-def threading_is_main() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
 
 
 # ------------------------------------------------------------------------------------------

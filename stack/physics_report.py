@@ -117,19 +117,12 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
 def compare_stores(path_a: str | Path, path_b: str | Path) -> dict:
     """Two runs' labels of the same grasps (the keys both trial stores hold, e.g. one run with
     ``--shake-cycles 2`` and one with 4): how many trial outcomes and robust labels are equal."""
-    def read(path) -> dict:
-        """The store's records, read only (a live run may be appending; a cut last line is skipped)."""
-        path = Path(path)
-        if not path.is_file():
+    from stack.executor import read_records
+
+    def read(path) -> dict:  # read only: a live run may be appending
+        if not Path(path).is_file():
             raise ValueError(f"{path}: no such trial store")
-        out = {}
-        for line in path.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-                out[str(rec["key"])] = rec
-            except (ValueError, KeyError, TypeError):
-                continue
-        return out
+        return read_records(path)[0]
 
     a, b = read(path_a), read(path_b)
     keys = sorted(k for k in a if k in b and a[k].get("ok") and b[k].get("ok"))

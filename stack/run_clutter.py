@@ -383,7 +383,8 @@ def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path
     from stack.recording import Recorder
 
     t0 = time.perf_counter()
-    in_process = choose_backend(workers, ray_address, None) == "serial"
+    backend = choose_backend(workers, ray_address, None)
+    in_process = backend == "serial"
     rounds = {f"round {r['round']}": r for r in kept}
     failed: dict[str, str] = {}
 
@@ -392,7 +393,7 @@ def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path
                            time.perf_counter() - t0)
         out["failed_rounds"] = [{"round": int(k.split()[1]), "reason": v}
                                 for k, v in sorted(failed.items(), key=lambda kv: int(kv[0].split()[1]))]
-        out["executor"] = {"backend": choose_backend(workers, ray_address, None), "workers": workers,
+        out["executor"] = {"backend": backend, "workers": workers,
                            "ray_address": ray_address}
         return out
 
