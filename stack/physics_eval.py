@@ -24,7 +24,10 @@ antipodal and physics labels as a confusion matrix; per category precision. Resu
 Also the pose-by-pose agreement (each trial's own pose against its antipodal label), the hand
 parts that started in collision, and every labelled grasp (for :mod:`stack.physics_report`,
 which sums runs). ``--qd-params`` sets :class:`stack.qd.QDParams` fields of the detectors
-(e.g. ``'{standoff: 0.003}'``); it is part of the run's configuration.
+(e.g. ``'{standoff: 0.003}'``); it is part of the run's configuration. ``--instances train``
+draws the objects from the training data's instance stream instead of the held-out one, for
+physics labels to train on; every labelled grasp and its view are written to
+``RESULTS.detections.npz`` (:func:`save_detections`), which :mod:`stack.finetune_gc` reads.
 """
 from __future__ import annotations
 
@@ -69,6 +72,11 @@ class Detection:
     scores: np.ndarray
     poses_OG: np.ndarray
     antipodal: np.ndarray
+    # the camera of the view (the cloud is render_view(mesh, X_OC)), and each grasp's pose as
+    # its score was given (QD's pushed pose, before QDParams.standoff moved it back): what
+    # stack.finetune_gc rebuilds GC's images from
+    X_OC: np.ndarray | None = None
+    scored_OG: np.ndarray | None = None
 
 
 def parse_qd_params(text: str):
@@ -93,9 +101,10 @@ def parse_qd_params(text: str):
 
 
 def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progress=True,
-               params=None) -> list[Detection]:
+               params=None, weights_dir=None) -> list[Detection]:
     """Renders each object's views and runs every method on each (interleaved, timed);
-    ``params``: the detectors' :class:`stack.qd.QDParams` (default: the defaults)."""
+    ``params``: the detectors' :class:`stack.qd.QDParams` (default: the defaults);
+    ``weights_dir``: a folder with ``rot.pt`` and ``gc.pt`` (default: the shipped weights)."""
     from tqdm import tqdm
 
     from stack.detector import Observation
@@ -103,7 +112,8 @@ def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progr
     from stack.qd import make_qd_detector
     from stack.render import RenderError, render_view, view_poses
 
-    detectors = {m: make_qd_detector(m, hand=hand, seed=seed, params=params) for m in methods}
+    detectors = {m: make_qd_detector(m, hand=hand, seed=seed, params=params, weights_dir=weights_dir)
+                 for m in methods}
     out = []
     for i, obj in enumerate(tqdm(objects, desc="detect", unit="object", disable=not progress, file=sys.stderr)):
         for v, X_OC in enumerate(view_poses(views, rng=np.random.default_rng([seed, 21, i]))):
@@ -117,8 +127,12 @@ def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progr
                 seconds = time.perf_counter() - t0
                 g = g.subset(np.arange(min(grasps, len(g))))
                 labels = (label_grasps(obj.mesh, view.X_CO, g.poses, hand) if len(g) else np.zeros(0, bool))
+                poses_OG = np.einsum("ij,njk->nik", X_OC, g.poses)
+                scored_OG = poses_OG.copy()
+                if m != "gpd" and det.params.standoff > 0:   # QD moved its hands back after scoring
+                    scored_OG[:, :3, 3] += det.params.standoff * scored_OG[:, :3, 2]
                 out.append(Detection(m, i, v, obj.category, seconds, np.asarray(g.scores, float),
-                                     np.einsum("ij,njk->nik", X_OC, g.poses), np.asarray(labels, bool)))
+                                     poses_OG, np.asarray(labels, bool), np.asarray(X_OC, float), scored_OG))
     return out
 
 
@@ -257,6 +271,29 @@ def summarize(detections, store, methods, *, objects=None, seed=None, perturbati
             "methods": methods_out}
 
 
+def save_detections(detections, path) -> None:
+    """Every labelled grasp of a run, with its view, in one ``.npz`` (one row per grasp):
+    ``key`` (its key in the trial store), ``method``, ``object``, ``view``, ``rank``,
+    ``category``, ``score``, ``antipodal``, ``pose_OG`` (the labelled pose), ``scored_OG`` (the
+    pose the detector scored), ``X_OC`` (the view's camera)."""
+    rows = [(d, g) for d in detections for g in range(len(d.scores))]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, key=np.array([_key(d, g) for d, g in rows], dtype=str),
+             method=np.array([d.method for d, _ in rows], dtype=str),
+             object=np.array([d.obj_index for d, _ in rows], np.int32),
+             view=np.array([d.view for d, _ in rows], np.int32),
+             rank=np.array([g for _, g in rows], np.int32),
+             category=np.array([d.category for d, _ in rows], dtype=str),
+             score=np.array([d.scores[g] for d, g in rows], float),
+             antipodal=np.array([d.antipodal[g] for d, g in rows], bool),
+             pose_OG=np.array([d.poses_OG[g] for d, g in rows], float).reshape(-1, 4, 4),
+             scored_OG=np.array([d.scored_OG[g] for d, g in rows], float).reshape(-1, 4, 4),
+             X_OC=np.array([d.X_OC for d, _ in rows], float).reshape(-1, 4, 4))
+    tmp.replace(path)
+
+
 def _key(d: Detection, g: int) -> str:
     import hashlib
 
@@ -310,6 +347,9 @@ def main(argv=None) -> int:
     parser.add_argument("--object-set", default="bbbcm", help="a named set (default bbbcm) or a folder of meshes")
     parser.add_argument("--detector", default="qd,gpd", help="comma-separated: qd, qd-rot, qd-gc, gpd (default qd,gpd)")
     parser.add_argument("--objects", type=int, default=10)
+    parser.add_argument("--instances", choices=("test", "train"), default="test",
+                        help="test: the robot experiments' held-out instances (default); train: the training "
+                             "data's instance stream (for physics labels to train on, stack.finetune_gc)")
     parser.add_argument("--views", type=int, default=2)
     parser.add_argument("--grasps", type=int, default=10, help="best grasps labelled per view and detector")
     parser.add_argument("--perturbations", type=int, default=4)
@@ -321,6 +361,8 @@ def main(argv=None) -> int:
     parser.add_argument("--plots", default=None, help="folder for the PNG plots")
     parser.add_argument("--qd-params", default="{}",
                         help="yaml of QDParams fields for the detectors, e.g. '{standoff: 0.003}'")
+    parser.add_argument("--weights", default=None,
+                        help="folder with rot.pt and gc.pt for the detectors (default: the shipped models/qd)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     import logging
@@ -329,8 +371,8 @@ def main(argv=None) -> int:
     from stack.executor import ResultStore, run_tasks
     from stack.hand import default_hand
     from stack.objects import make_object_set
-    from stack.objects.sets import LOOP_STREAM
-    from stack.qd import MODES, QDParams
+    from stack.objects.sets import DATA_STREAM, LOOP_STREAM
+    from stack.qd import MODES, QDParams, make_qd_detector
     from stack.run_clutter import check_object_set, write_json
 
     methods = [m.strip() for m in args.detector.split(",") if m.strip()]
@@ -343,16 +385,19 @@ def main(argv=None) -> int:
         print("error: --objects, --views and --grasps must be >= 1; --perturbations, --shake-cycles >= 0",
               file=sys.stderr)
         return 2
+    hand = default_hand()
     try:
         check_object_set(args.object_set)
         qd_params = parse_qd_params(args.qd_params)
+        for m in methods:   # weights made for another hand or input fail here, before any work
+            make_qd_detector(m, hand=hand, params=qd_params, weights_dir=args.weights)
     except (ValueError, TypeError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    hand = default_hand()
-    objects = make_object_set(args.object_set, args.objects, args.seed, stream=LOOP_STREAM)
+    objects = make_object_set(args.object_set, args.objects, args.seed,
+                              stream=LOOP_STREAM if args.instances == "test" else DATA_STREAM)
     detections = detect_all(objects, methods, args.views, args.grasps, args.seed, hand, progress=not args.quiet,
-                            params=qd_params)
+                            params=qd_params, weights_dir=args.weights)
     results_path = Path(args.results)
     store = ResultStore(results_path.with_name(results_path.stem + ".trials.jsonl"))
     config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
@@ -365,12 +410,20 @@ def main(argv=None) -> int:
             "held_rule": "distance_gain"}
     if qd_params != QDParams():  # recorded when any field differs from the defaults
         meta["qd_params"] = dataclasses.asdict(qd_params)
+    if args.instances != "test":
+        meta["instances"] = args.instances
+    if args.weights is not None:   # the networks are part of the run (their checksums)
+        import hashlib
+
+        meta["weights"] = {n: hashlib.sha256((Path(args.weights) / n).read_bytes()).hexdigest()
+                           for n in ("rot.pt", "gc.pt") if (Path(args.weights) / n).is_file()}
     if meta_path.exists() and len(store) and json.loads(meta_path.read_text()) != meta:
         print(f"error: {store.path} holds trials of another configuration ({meta_path}); pass another --results",
               file=sys.stderr)
         return 2
     meta_path.parent.mkdir(parents=True, exist_ok=True)
     meta_path.write_text(json.dumps(meta, indent=1))
+    save_detections(detections, results_path.with_name(results_path.stem + ".detections.npz"))
     counts = run_tasks(physics_label_task, tasks, store, workers=args.workers, ray_address=args.ray_address,
                        progress=not args.quiet, desc="physics labels", unit="label", task_timeout=600)
     results = summarize(detections, store, methods, objects=objects, seed=args.seed,

@@ -1,0 +1,86 @@
+"""stack.finetune_gc: GC fine-tuned on physics trial outcomes of a physics_eval run."""
+import json
+
+import numpy as np
+import pytest
+
+from stack import finetune_gc, physics_eval
+
+
+@pytest.fixture(scope="module")
+def physics_run(tmp_path_factory):
+    """A small physics_eval run on training-stream instances (one trial and one perturbation per
+    grasp, no shake), with QD's standoff so its scored poses differ from the labelled ones."""
+    d = tmp_path_factory.mktemp("physics")
+    results = d / "train.json"
+    rc = physics_eval.main(["--object-set", "bbbcm", "--instances", "train", "--objects", "2", "--views", "1",
+                            "--grasps", "3", "--perturbations", "1", "--shake-cycles", "0", "--detector", "qd,gpd",
+                            "--qd-params", "{standoff: 0.003}", "--seed", "4", "--results", str(results),
+                            "--quiet"])
+    assert rc == 0
+    return results
+
+
+def test_physics_eval_writes_its_grasps_and_views(physics_run):
+    cfg = json.loads(physics_run.with_name("train.config.json").read_text())
+    assert cfg["instances"] == "train" and cfg["qd_params"]["standoff"] == 0.003
+    det = np.load(physics_run.with_name("train.detections.npz"))
+    results = json.loads(physics_run.read_text())
+    assert len(det["key"]) == results["labels"] == 12
+    qd = det["method"] == "qd"
+    # QD's labelled pose is its scored pose moved back 3 mm along the approach; GPD's is the same
+    back = np.einsum("ni,ni->n", det["scored_OG"][:, :3, 3] - det["pose_OG"][:, :3, 3], det["pose_OG"][:, :3, 2])
+    assert np.allclose(back[qd], 0.003) and np.allclose(back[~qd], 0.0)
+
+
+def test_rebuilt_images_give_the_detectors_scores(physics_run):
+    """The re-rendered views and scored poses are what GC saw: the shipped GC scores the
+    rebuilt images of the unperturbed poses exactly as the detectors did."""
+    from stack.hand import default_hand
+    from stack.descriptors import GCInput
+    from stack.networks import load_network, predict
+    from stack.qd import DEFAULT_WEIGHTS
+
+    s = finetune_gc.physics_samples(physics_run, default_hand())
+    det = np.load(physics_run.with_name("train.detections.npz"))
+    assert len(s["y"]) == 2 * len(det["key"])          # the pose and its one perturbation
+    net, _ = load_network(DEFAULT_WEIGHTS / "gc.pt", "gc", input_config=GCInput())
+    base = ~s["perturbed"]
+    scores = predict(net, s["x"][base].astype(np.float32))[:, 0]
+    want = {(m, int(o), int(r)): sc for m, o, r, sc in zip(det["method"], det["object"], det["rank"], det["score"])}
+    got = [want[(m, int(o), int(r))] for m, o, r in zip(s["method"][base], s["object"][base], s["rank"][base])]
+    # float16 storage of the images: a small tolerance
+    assert np.allclose(scores, got, atol=2e-3)
+    records = [json.loads(x) for x in physics_run.with_name("train.trials.jsonl").read_text().splitlines()]
+    outcomes = [o == "held" for r in records for o in r["result"]["outcomes"]]
+    assert sorted(s["y"].tolist()) == sorted(outcomes)
+
+
+def test_finetune_writes_loadable_weights_with_provenance(physics_run, tmp_path):
+    from stack.qd import QDDetector
+
+    out = tmp_path / "w" / "gc.pt"
+    rc = finetune_gc.main(["--physics", str(physics_run), "--out", str(out), "--epochs", "1", "--mix", "0",
+                           "--antipodal-val", "0", "--val-every", "2", "--quiet"])
+    assert rc == 0
+    meta = json.loads((tmp_path / "w" / "gc.pt.json").read_text())
+    assert meta["kind"] == "gc" and meta["data"]["physics"][0]["results"] == str(physics_run)
+    assert meta["data"]["physics_train_samples"] + meta["data"]["physics_val_samples"] == 24
+    assert "finetune_gc" in (tmp_path / "w" / "gc.pt.md").read_text()
+    det = QDDetector.load(tmp_path / "w")               # a complete weights folder (ROT copied)
+    assert det.gc is not None and det.rot_net is not None
+
+
+def test_finetune_refuses_a_run_without_detections(tmp_path, capsys):
+    assert finetune_gc.main(["--physics", str(tmp_path / "nothing.json"), "--out", str(tmp_path / "gc.pt"),
+                             "--mix", "0", "--antipodal-val", "0", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "nothing.config.json is missing" in err and "physics_eval" in err
+
+
+def test_npz_memmap_reads_a_member_without_loading(tmp_path):
+    a = np.arange(24, dtype=np.float16).reshape(2, 3, 4)
+    np.savez(tmp_path / "c.npz", x=a, y=np.array([True, False]))
+    m = finetune_gc.npz_memmap(tmp_path / "c.npz", "x")
+    assert isinstance(m, np.memmap) and np.array_equal(m, a)
+    assert np.array_equal(finetune_gc.npz_memmap(tmp_path / "c.npz", "y"), [True, False])
