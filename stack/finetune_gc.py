@@ -205,8 +205,10 @@ def antipodal_metrics(net, x, y) -> dict:
 # --------------------------------------------------------------------------------------------
 
 
-def _antipodal_cache(data_dir, split: str, extra_per_view: int):
-    """(x, y) memory maps of the GC inputs that stack.train cached for a split of a dataset."""
+def _antipodal_cache(data_dir, split: str, extra_per_view: int, samples: int | None = None):
+    """(x, y, path): memory maps of the GC inputs that stack.train cached for a split of a
+    dataset: the cache this code would make, or else the cache file holding exactly ``samples``
+    samples (the count the base's record gives: the very inputs it was trained on)."""
     from stack.dataset import Dataset, DatasetError
     from stack.descriptors import GCInput
     from stack.train import _cache_key
@@ -217,9 +219,18 @@ def _antipodal_cache(data_dir, split: str, extra_per_view: int):
         raise FinetuneError(str(e)) from None
     extra = {"extra_per_view": extra_per_view} if extra_per_view else {}
     path = ds.directory / "cache" / f"gc_{split}_{_cache_key(ds, 'gc', split, GCInput(), extra)}.npz"
+    if not path.is_file() and samples:
+        for other in sorted((ds.directory / "cache").glob(f"gc_{split}_*.npz")):
+            try:
+                if len(npz_memmap(other, "y")) == samples:
+                    path = other
+                    break
+            except (KeyError, OSError, ValueError, zipfile.BadZipFile):
+                continue
     if not path.is_file():
-        raise FinetuneError(f"no GC input cache {path}; make it with python -m stack.train gc --data {data_dir} "
-                            f"--gc-extra-per-view {extra_per_view} --epochs 1 --out /tmp/gc.pt (its first step)")
+        raise FinetuneError(f"no GC input cache of the {split} split in {ds.directory / 'cache'}; make it with "
+                            f"python -m stack.train gc --data {data_dir} --gc-extra-per-view {extra_per_view} "
+                            "(its first step), or pass --mix 0 --antipodal-val 0")
     return npz_memmap(path, "x"), npz_memmap(path, "y"), path
 
 
@@ -261,8 +272,11 @@ def finetune(args) -> dict:
     anti_val = None
     if args.mix > 0 or args.antipodal_val > 0:
         extra = int(base_meta.get("training", {}).get("gc_extra_per_view", 0))
-        x_mix, y_mix, _ = _antipodal_cache(args.mix_data, "train", extra)
-        xv, yv, _ = _antipodal_cache(args.mix_data, "val", extra)
+        d = base_meta.get("data", {})
+        x_mix, y_mix, mix_path = _antipodal_cache(args.mix_data, "train", extra, d.get("train_samples"))
+        xv, yv, _ = _antipodal_cache(args.mix_data, "val", extra, d.get("val_samples"))
+        if progress:
+            print(f"antipodal mix: {len(y_mix)} samples in {mix_path}", flush=True)
         pick = np.sort(np.random.default_rng([args.seed, 3]).choice(len(yv), min(args.antipodal_val, len(yv)),
                                                                      replace=False))
         anti_val = (np.asarray(xv[pick]), np.asarray(yv[pick]))

@@ -415,8 +415,9 @@ def main(argv=None) -> int:
     if args.weights is not None:   # the networks are part of the run (their checksums)
         import hashlib
 
-        meta["weights"] = {n: hashlib.sha256((Path(args.weights) / n).read_bytes()).hexdigest()
-                           for n in ("rot.pt", "gc.pt") if (Path(args.weights) / n).is_file()}
+        meta["weights"] = {"folder": str(args.weights),
+                           **{n: hashlib.sha256((Path(args.weights) / n).read_bytes()).hexdigest()
+                              for n in ("rot.pt", "gc.pt") if (Path(args.weights) / n).is_file()}}
     if meta_path.exists() and len(store) and json.loads(meta_path.read_text()) != meta:
         print(f"error: {store.path} holds trials of another configuration ({meta_path}); pass another --results",
               file=sys.stderr)

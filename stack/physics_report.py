@@ -38,8 +38,9 @@ def _rate(c: dict) -> float | None:
 
 
 def method_name(method: str, results: dict) -> str:
-    """``method``, with the run's non-default QDParams (``--qd-params``) appended, e.g.
-    ``qd (standoff=0.003)``, so runs of one detector with other settings are not summed together."""
+    """``method``, with the run's non-default QDParams (``--qd-params``) and its weights folder
+    (``--weights``) appended, e.g. ``qd (standoff=0.003, weights=qd_physics)``, so runs of one
+    detector with other settings are not summed together."""
     import dataclasses as dc
 
     from stack.qd import QDParams
@@ -49,7 +50,21 @@ def method_name(method: str, results: dict) -> str:
     # GPD (candidates scored by GC) uses only these of QDParams (stack.qd.make_qd_detector)
     used = ("n_keep", "n_samples", "bf16", "network_min_height") if method == "gpd" else tuple(defaults)
     changed = {k: v for k, v in given.items() if k in used and k in defaults and v != defaults[k]}
+    weights = (results.get("config") or {}).get("weights")
+    if weights:
+        changed["weights"] = Path(weights.get("folder", "?")).name
     return f"{method} ({', '.join(f'{k}={v}' for k, v in sorted(changed.items()))})" if changed else method
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
+    """The Wilson score interval (95 % by default) of a proportion ``k / n``."""
+    if n <= 0:
+        return None
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
+    return (c - h, c + h)
 
 
 def combine(runs: list[tuple[str, dict]]) -> dict:
@@ -93,6 +108,7 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
     for t in methods.values():
         n = t["grasps_labelled"]
         t["precision"] = t["physics_positive"] / n if n else None
+        t["precision_ci95"] = wilson_interval(t["physics_positive"], n)
         t["antipodal_precision"] = t["antipodal_positive"] / n if n else None
         t["seconds_per_view"] = t["seconds"] / t["views"] if t["views"] else None
         t["precision_drift_rule"] = (t["drift_rule_positive"] / t["drift_rule_grasps"]
@@ -144,15 +160,17 @@ def format_report(c: dict) -> str:
     def f(x, spec=".3f"):
         return "n/a" if x is None else format(x, spec)
 
-    lines = [f"{'run':>20} {'method':>20} {'grasps':>6} {'physics':>8} {'antipodal':>9} {'s/view':>7}"]
+    lines = [f"{'run':>20} {'method':>36} {'grasps':>6} {'physics':>8} {'antipodal':>9} {'s/view':>7}"]
     for row in c["rows"]:
-        lines.append(f"{row['run'][-20:]:>20} {row['method']:>20} {row['grasps']:>6} {f(row['precision']):>8} "
+        lines.append(f"{row['run'][-20:]:>20} {row['method']:>36} {row['grasps']:>6} {f(row['precision']):>8} "
                      f"{f(row['antipodal_precision']):>9} {f(row['seconds_per_view']):>7}")
     for m, t in c["methods"].items():
         dr = ("" if t["precision_drift_rule"] is None else
               f"   (3 cm drift rule: {f(t['precision_drift_rule'])} over {t['drift_rule_grasps']})")
-        lines.append(f"{'all runs':>20} {m:>20} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
-                     f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}{dr}")
+        ci = t.get("precision_ci95")
+        ci = "" if not ci else f"   (95 % interval {ci[0]:.3f}-{ci[1]:.3f})"
+        lines.append(f"{'all runs':>20} {m:>36} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
+                     f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}{ci}{dr}")
     ag = c["agreement"]
     lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
                  f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))

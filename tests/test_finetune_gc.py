@@ -84,3 +84,10 @@ def test_npz_memmap_reads_a_member_without_loading(tmp_path):
     m = finetune_gc.npz_memmap(tmp_path / "c.npz", "x")
     assert isinstance(m, np.memmap) and np.array_equal(m, a)
     assert np.array_equal(finetune_gc.npz_memmap(tmp_path / "c.npz", "y"), [True, False])
+
+
+def test_physics_eval_refuses_a_weights_folder_without_weights(tmp_path, capsys):
+    rc = physics_eval.main(["--detector", "qd", "--weights", str(tmp_path), "--results", str(tmp_path / "r.json"),
+                            "--quiet"])
+    assert rc == 2
+    assert f"no weights at {tmp_path / 'rot.pt'}" in capsys.readouterr().err

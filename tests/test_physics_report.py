@@ -70,3 +70,19 @@ def test_compare_counts_equal_outcomes_of_the_grasps_both_runs_labelled(tmp_path
     assert [d["key"] for d in c["differing"]] == ["g0"]
     assert physics_report.main(["--compare", str(a.path), str(b.path)]) == 0
     assert "5 of 6 trial outcomes equal" in capsys.readouterr().out
+
+
+def test_a_run_with_other_weights_is_its_own_method():
+    a, b = _run(10, 0.5, (5, 5, 0, 0)), _run(10, 1.0, (10, 0, 0, 0))
+    b["config"] = {"weights": {"folder": "models/qd_physics", "gc.pt": "abc"}}
+    c = physics_report.combine([("a", a), ("b", b)])
+    assert set(c["methods"]) == {"qd", "qd (weights=qd_physics)"}
+
+
+def test_precision_has_its_wilson_interval():
+    lo, hi = physics_report.wilson_interval(80, 100)
+    assert lo == pytest.approx(0.7112, abs=1e-4) and hi == pytest.approx(0.8666, abs=1e-4)
+    assert physics_report.wilson_interval(0, 0) is None
+    c = physics_report.combine([("a", _run(10, 0.5, (5, 5, 0, 0)))])
+    lo, hi = c["methods"]["qd"]["precision_ci95"]
+    assert lo < 0.5 < hi
