@@ -15,8 +15,8 @@ What it does:
    view again (the same camera, so the same cloud) and makes the GC image of every trial's pose
    as the detector scored it (QD's pushed pose, before its standoff), labelled by the trial's
    outcome (held or not). A label's perturbed poses are regenerated from its seed, each a sample.
-2. Holds out every ``--val-every``-th object of each run (default 5) as the physics validation
-   split; the others are the physics training split.
+2. Holds out every ``--val-every``-th object of each category and run (default 5) as the
+   physics validation split; the others are the physics training split.
 3. Starts from the ``--base`` weights (the shipped GC) and trains on the physics training split
    mixed with ``--mix`` antipodal samples per physics sample, drawn afresh each epoch from the
    GC training inputs of ``--mix-data`` (the dataset the base was trained on, read from its
@@ -79,7 +79,7 @@ def npz_memmap(path, name: str) -> np.ndarray:
 
 def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, np.ndarray]:
     """GC images of the trials of one physics_eval run: ``x`` (N, 4, S, S) float16, ``y`` (N,)
-    held, ``object``, ``view``, ``rank`` (in its detection), ``method``, ``perturbed`` (N,)."""
+    held, ``object``, ``view``, ``rank`` (in its detection), ``method``, ``perturbed``, ``category`` (N,)."""
     from tqdm import tqdm
 
     from stack.descriptors import GCInput, closing_region_mask, cloud_normals, gc_images
@@ -105,7 +105,7 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
     stream = DATA_STREAM if cfg.get("instances") == "train" else LOOP_STREAM
     objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
     gc_cfg = GCInput()
-    xs, ys, meta = [], [], {k: [] for k in ("object", "view", "rank", "method", "perturbed")}
+    xs, ys, meta = [], [], {k: [] for k in ("object", "view", "rank", "method", "perturbed", "category")}
     views = sorted({(int(o), int(v)) for o, v in zip(det["object"], det["view"])})
     for o, v in tqdm(views, desc=f"GC images ({results_path.name})", unit="view", disable=not progress,
                      file=sys.stderr):
@@ -146,11 +146,29 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
             meta["rank"].append(rank)
             meta["method"].append(m)
             meta["perturbed"].append(pert)
+            meta["category"].append(objects[o].category)
     if not xs:
         raise FinetuneError(f"{trials_path} has no finished trials of the grasps in {det_path}")
     return {"x": np.concatenate(xs), "y": np.array(ys, bool), "object": np.array(meta["object"], np.int32),
             "view": np.array(meta["view"], np.int32), "rank": np.array(meta["rank"], np.int32),
-            "method": np.array(meta["method"], dtype=str), "perturbed": np.array(meta["perturbed"], bool)}
+            "method": np.array(meta["method"], dtype=str), "perturbed": np.array(meta["perturbed"], bool),
+            "category": np.array(meta["category"], dtype=str)}
+
+
+def validation_objects(s: dict, every: int) -> np.ndarray:
+    """(N,) True for the samples of the held-out objects: of each run and category, every
+    ``every``-th object in index order, starting at the category's own offset (its place in
+    sorted order), so that small runs hold out some categories' objects and not others'. (Named
+    sets deal categories round-robin, so every ``every``-th object overall could all be of one
+    category.)"""
+    out = np.zeros(len(s["object"]), bool)
+    for src in np.unique(s["source"]):
+        for ci, c in enumerate(np.unique(s["category"])):
+            k = (s["source"] == src) & (s["category"] == c)
+            objs = np.unique(s["object"][k])
+            held = objs[[(p + ci) % every == 0 for p in range(len(objs))]]
+            out |= k & np.isin(s["object"], held)
+    return out
 
 
 class _Det:
@@ -259,7 +277,7 @@ def finetune(args) -> dict:
         s["source"] = np.full(len(s["y"]), i, np.int32)
         parts.append(s)
     allp = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    is_val = (allp["object"] % args.val_every) == 0
+    is_val = validation_objects(allp, args.val_every)
     train_p = {k: v[~is_val] for k, v in allp.items()}
     val_p = {k: v[is_val] for k, v in allp.items()}
     # views are told apart by source too (two runs' object 3 are different objects)
@@ -374,7 +392,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--lr", type=float, default=0.002)
     p.add_argument("--momentum", type=float, default=0.9)
     p.add_argument("--batch", type=int, default=64)
-    p.add_argument("--val-every", type=int, default=5, help="every Nth object of a run is physics validation")
+    p.add_argument("--val-every", type=int, default=5,
+                   help="every Nth object of each category is physics validation")
     p.add_argument("--top", type=int, default=5, help="re-ranking precision of the best N per view")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))

@@ -91,3 +91,16 @@ def test_physics_eval_refuses_a_weights_folder_without_weights(tmp_path, capsys)
                             "--quiet"])
     assert rc == 2
     assert f"no weights at {tmp_path / 'rot.pt'}" in capsys.readouterr().err
+
+
+def test_validation_objects_cover_every_category():
+    # 40 objects dealt round-robin over 5 categories, as the named sets do
+    cats = np.array(["bottle", "bowl", "box", "cylinder", "mug"])
+    obj = np.repeat(np.arange(40), 3)
+    s = {"object": obj, "category": cats[obj % 5], "source": np.zeros(len(obj), int)}
+    val = finetune_gc.validation_objects(s, 5)
+    held = np.unique(obj[val])
+    per_cat = np.unique(cats[held % 5], return_counts=True)
+    assert list(per_cat[0]) == list(cats) and set(per_cat[1]) <= {1, 2}   # every category, 1 or 2 of its 8
+    assert len(held) == 8                                                 # a fifth of the objects
+    assert (val == np.isin(obj, held)).all()                           # whole objects, never part of one
