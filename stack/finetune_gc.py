@@ -171,6 +171,29 @@ def validation_objects(s: dict, every: int) -> np.ndarray:
     return out
 
 
+def _shown(path) -> str:
+    """A path as a reader should see it: relative to the working folder when inside it."""
+    path = Path(path).resolve()
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def _physics_source(results) -> dict:
+    """A physics run's provenance: its results path, configuration and the command that made it."""
+    from stack.physics_eval import run_command
+
+    results = Path(results)
+    cfg = json.loads(results.with_name(results.stem + ".config.json").read_text())
+    detectors = ["qd", "gpd"]
+    if results.is_file():
+        r = json.loads(results.read_text())
+        detectors = r.get("detectors") or list(r.get("methods") or detectors)
+    return {"results": str(results), "config": cfg, "detectors": detectors,
+            "command": run_command(cfg, detectors, str(results))}
+
+
 class _Det:
     """What :func:`stack.physics_eval.task_seed` reads of a detection."""
 
@@ -350,13 +373,12 @@ def finetune(args) -> dict:
         "command": "python -m stack.finetune_gc " + " ".join(shlex.quote(a) for a in args.argv),
         "seed": args.seed, "epochs": args.epochs, "batch": args.batch, "lr": args.lr, "momentum": args.momentum,
         "lr_decay": 1.0, "threads": args.threads, "optimizer": "SGD", "torch": str(torch.__version__),
-        "finetuned_from": {"path": str(base_path), "training": base_meta.get("training"),
+        "finetuned_from": {"path": _shown(base_path), "training": base_meta.get("training"),
                            "metrics": base_meta.get("metrics")},
         "mix": args.mix, "val_every": args.val_every,
     }
     meta["data"] = {**base_meta.get("data", {}),
-                    "physics": [{"results": str(r), "config": json.loads(
-                        Path(f"{Path(r).with_name(Path(r).stem)}.config.json").read_text())} for r in args.physics],
+                    "physics": [_physics_source(r) for r in args.physics],
                     "physics_train_samples": int(n_p), "physics_val_samples": int(len(val_p["y"]))}
     meta["history"] = history
     meta["metrics"] = {"val": {**{f"physics_{k}": v for k, v in history[-1]["physics_val"].items()},

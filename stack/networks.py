@@ -173,9 +173,10 @@ def provenance_card(name: str, meta: dict) -> str:
         f = t["finetuned_from"]
         lines += ["", f"Fine-tuned from `{f.get('path')}` (made by `{(f.get('training') or {}).get('command')}`), "
                   f"on {d.get('physics_train_samples')} physics trial outcomes ({d.get('physics_val_samples')} "
-                  f"held out) mixed with {t.get('mix')} samples of the data above per outcome. The physics runs "
-                  "(`python -m stack.physics_eval`, configuration as recorded):", ""]
-        lines += [f"- `{r.get('results')}`: `{json.dumps(r.get('config'), sort_keys=True)}`" for r in d.get("physics", [])]
+                  f"held out) mixed with {t.get('mix')} samples of the data above per outcome, from the "
+                  "physics runs (add `--workers N` to run their trials in parallel; the labels are the same):", ""]
+        for r in d.get("physics", []):
+            lines += ["```bash", f"./venv-run {r.get('command') or r.get('results')}", "```"]
     lines += ["", "## Validation metrics reached", ""]
     lines += [f"- {k}: {v:.4f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in sorted(m.items())]
     return "\n".join(lines) + "\n"

@@ -294,6 +294,28 @@ def save_detections(detections, path) -> None:
     tmp.replace(path)
 
 
+def run_command(config: dict, detectors, results: str) -> str:
+    """The ``python -m stack.physics_eval`` command of a run's recorded configuration (its
+    ``RESULTS.config.json``) and detectors (for provenance: what made a set of physics labels)."""
+    import dataclasses as dc
+
+    from stack.qd import QDParams
+
+    flags = [("objects", "--objects"), ("views", "--views"), ("grasps", "--grasps"),
+             ("perturbations", "--perturbations"), ("shake_cycles", "--shake-cycles"), ("seed", "--seed")]
+    parts = [f"--object-set {config['object_set']}", f"--detector {','.join(detectors)}"]
+    if config.get("instances", "test") != "test":
+        parts.append(f"--instances {config['instances']}")
+    parts += [f"{flag} {config[k]}" for k, flag in flags if k in config]
+    defaults = dc.asdict(QDParams())
+    changed = {k: v for k, v in (config.get("qd_params") or {}).items() if defaults.get(k) != v}
+    if changed:
+        parts.append("--qd-params '{" + ", ".join(f"{k}: {v}" for k, v in sorted(changed.items())) + "}'")
+    if config.get("weights"):
+        parts.append(f"--weights {config['weights']['folder']}")
+    return "python -m stack.physics_eval " + " ".join(parts) + f" --results {results}"
+
+
 def _key(d: Detection, g: int) -> str:
     import hashlib
 
@@ -429,7 +451,7 @@ def main(argv=None) -> int:
                        progress=not args.quiet, desc="physics labels", unit="label", task_timeout=600)
     results = summarize(detections, store, methods, objects=objects, seed=args.seed,
                         perturbations=args.perturbations, hand=hand)
-    results.update(config=meta, executor=counts)
+    results.update(config=meta, detectors=methods, executor=counts)
     write_json(results, str(results_path))
     print(f"physics precision on {args.objects} {args.object_set} objects x {args.views} views, "
           f"{args.grasps} best grasps each ({results['trials']} trials; {counts['skipped']} labels from before)")

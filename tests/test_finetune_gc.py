@@ -104,3 +104,16 @@ def test_validation_objects_cover_every_category():
     assert list(per_cat[0]) == list(cats) and set(per_cat[1]) <= {1, 2}   # every category, 1 or 2 of its 8
     assert len(held) == 8                                                 # a fifth of the objects
     assert (val == np.isin(obj, held)).all()                           # whole objects, never part of one
+
+
+def test_the_recorded_command_remakes_the_run(physics_run, capsys):
+    """The command in the fine-tuned weights' provenance is the run's: run again on the same
+    results, it is accepted as the same configuration and every label comes from the store."""
+    import shlex
+
+    src = finetune_gc._physics_source(physics_run)
+    assert "--instances train" in src["command"] and "--qd-params '{standoff: 0.003}'" in src["command"]
+    argv = shlex.split(src["command"])[3:]
+    capsys.readouterr()
+    assert physics_eval.main(argv + ["--quiet"]) == 0
+    assert "(24 trials; 12 labels from before)" in capsys.readouterr().out
