@@ -310,7 +310,8 @@ def run_command(config: dict, detectors, results: str) -> str:
     defaults = dc.asdict(QDParams())
     changed = {k: v for k, v in (config.get("qd_params") or {}).items() if defaults.get(k) != v}
     if changed:
-        parts.append("--qd-params '{" + ", ".join(f"{k}: {v}" for k, v in sorted(changed.items())) + "}'")
+        # JSON values are YAML (null, true, numbers), so parse_qd_params reads them back
+        parts.append("--qd-params '{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in sorted(changed.items())) + "}'")
     if config.get("weights"):
         parts.append(f"--weights {config['weights']['folder']}")
     return "python -m stack.physics_eval " + " ".join(parts) + f" --results {results}"

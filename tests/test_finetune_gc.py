@@ -117,3 +117,14 @@ def test_the_recorded_command_remakes_the_run(physics_run, capsys):
     capsys.readouterr()
     assert physics_eval.main(argv + ["--quiet"]) == 0
     assert "(24 trials; 12 labels from before)" in capsys.readouterr().out
+
+
+def test_run_command_qd_params_parse_back():
+    import shlex
+
+    cfg = {"object_set": "bbbcm", "objects": 2, "seed": 1,
+           "qd_params": {"standoff": 0.003, "min_sample_height": None, "bf16": True, "n_keep": 150}}
+    argv = shlex.split(physics_eval.run_command(cfg, ["qd"], "r.json"))
+    text = argv[argv.index("--qd-params") + 1]
+    p = physics_eval.parse_qd_params(text)
+    assert p.standoff == 0.003 and p.min_sample_height is None and p.bf16 is True
