@@ -36,6 +36,7 @@ Exit status: 0 done, 2 bad arguments or unusable inputs.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import shlex
@@ -87,14 +88,13 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
     from stack.hand_collision import PointGrid
     from stack.objects import make_object_set
     from stack.objects.sets import DATA_STREAM, LOOP_STREAM
-    from stack.physics_eval import task_seed
+    from stack.physics_eval import label_seed, run_files
     from stack.render import render_view
     from systems.physics_trial import perturbations as perturb
 
     results_path = Path(results_path)
-    stem = results_path.with_name(results_path.stem)
-    cfg_path, det_path = Path(f"{stem}.config.json"), Path(f"{stem}.detections.npz")
-    trials_path = Path(f"{stem}.trials.jsonl")
+    files = run_files(results_path)
+    cfg_path, det_path, trials_path = files["config"], files["detections"], files["trials"]
     for p in (cfg_path, det_path, trials_path):
         if not p.is_file():
             raise FinetuneError(f"{p} is missing: --physics takes the --results path of a physics_eval run "
@@ -121,9 +121,8 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
             back = float(np.dot(scored[:3, 3] - pose[:3, 3], pose[:3, 2]))   # the standoff, if any
             poses = [pose]
             if len(outcomes) > 1:
-                d = _Det(o, v)
-                poses += perturb(pose, np.random.default_rng(task_seed(cfg["seed"], d, int(det["rank"][r]))),
-                                 len(outcomes) - 1)
+                seed = label_seed(cfg["seed"], o, v, int(det["rank"][r]))
+                poses += perturb(pose, np.random.default_rng(seed), len(outcomes) - 1)
             for j, (P, out) in enumerate(zip(poses, outcomes)):
                 Q = np.array(P, float)
                 Q[:3, 3] += back * Q[:3, 2]
@@ -182,23 +181,16 @@ def _shown(path) -> str:
 
 def _physics_source(results) -> dict:
     """A physics run's provenance: its results path, configuration and the command that made it."""
-    from stack.physics_eval import run_command
+    from stack.physics_eval import run_command, run_files
 
     results = Path(results)
-    cfg = json.loads(results.with_name(results.stem + ".config.json").read_text())
+    cfg = json.loads(run_files(results)["config"].read_text())
     detectors = ["qd", "gpd"]
     if results.is_file():
         r = json.loads(results.read_text())
         detectors = r.get("detectors") or list(r.get("methods") or detectors)
     return {"results": str(results), "config": cfg, "detectors": detectors,
             "command": run_command(cfg, detectors, str(results))}
-
-
-class _Det:
-    """What :func:`stack.physics_eval.task_seed` reads of a detection."""
-
-    def __init__(self, obj_index: int, view: int):
-        self.obj_index, self.view = obj_index, view
 
 
 # --------------------------------------------------------------------------------------------
@@ -216,31 +208,23 @@ def rerank_precision(scores, held, groups, top: int) -> float:
 
 
 def physics_metrics(net, s: dict, top: int) -> dict:
-    from stack.metrics import average_precision
+    """GC's validation metrics (:func:`stack.train.evaluate_split`) on physics samples, and the
+    re-ranking precision of the ``top`` best per view and detector, overall and per detector."""
     from stack.networks import predict
+    from stack.train import evaluate_split
 
     if len(s["x"]) == 0:
         return {"samples": 0}
+    out = evaluate_split(net, "gc", s)
     p = predict(net, s["x"].astype(np.float32))[:, 0]
     y = s["y"]
     unpert = ~s["perturbed"]
     groups = np.array([f"{m}/{o}/{v}" for m, o, v in zip(s["method"], s["object"], s["view"])])
-    out = {"samples": int(len(y)), "positive_rate": float(y.mean()),
-           "average_precision": average_precision(p, y), "accuracy": float(((p >= 0.5) == y).mean()),
-           f"top{top}_precision": rerank_precision(p[unpert], y[unpert], groups[unpert], top)}
+    out[f"top{top}_precision"] = rerank_precision(p[unpert], y[unpert], groups[unpert], top)
     for m in sorted(set(s["method"])):
         k = unpert & (s["method"] == m)
         out[f"top{top}_precision_{m}"] = rerank_precision(p[k], y[k], groups[k], top)
     return out
-
-
-def antipodal_metrics(net, x, y) -> dict:
-    from stack.metrics import average_precision
-    from stack.networks import predict
-
-    p = predict(net, np.asarray(x, np.float32))[:, 0]
-    return {"samples": int(len(y)), "average_precision": average_precision(p, y),
-            "accuracy": float(((p >= 0.5) == y).mean())}
 
 
 # --------------------------------------------------------------------------------------------
@@ -282,6 +266,7 @@ def finetune(args) -> dict:
     from stack.hand import default_hand
     from stack.networks import load_network, metadata_path, save_weights
     from stack.descriptors import GCInput
+    from stack.train import evaluate_split
 
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
@@ -290,9 +275,9 @@ def finetune(args) -> dict:
     base_path = Path(args.base)
     try:
         net, base_meta = load_network(base_path, "gc", hand=hand, input_config=GCInput())
-        base_net, _ = load_network(base_path, "gc", hand=hand, input_config=GCInput())
     except ValueError as e:
         raise FinetuneError(str(e)) from None
+    base_net = copy.deepcopy(net)
     t0 = time.perf_counter()
     parts = []
     for i, r in enumerate(args.physics):
@@ -320,7 +305,7 @@ def finetune(args) -> dict:
             print(f"antipodal mix: {len(y_mix)} samples in {mix_path}", flush=True)
         pick = np.sort(np.random.default_rng([args.seed, 3]).choice(len(yv), min(args.antipodal_val, len(yv)),
                                                                      replace=False))
-        anti_val = (np.asarray(xv[pick]), np.asarray(yv[pick]))
+        anti_val = {"x": np.asarray(xv[pick]), "y": np.asarray(yv[pick])}
     inputs_s = time.perf_counter() - t0
     if progress:
         print(f"physics samples: {len(train_p['y'])} training ({train_p['y'].mean():.2f} held), "
@@ -329,7 +314,7 @@ def finetune(args) -> dict:
     def report(n):
         r = {"physics_val": physics_metrics(n, val_p, args.top)}
         if anti_val is not None:
-            r["antipodal_val"] = antipodal_metrics(n, *anti_val)
+            r["antipodal_val"] = evaluate_split(n, "gc", anti_val)
         return r
 
     base_report = report(base_net)

@@ -149,9 +149,24 @@ def precision_dps(scores, labels, seconds_total: float, thresholds=None):
     return thresholds, np.array(prec), np.array(dps)
 
 
+def label_seed(seed: int, obj_index: int, view: int, g: int) -> int:
+    """The seed of the robust label (its perturbations) of the grasp at rank ``g`` of a view."""
+    return int(np.random.SeedSequence([seed, obj_index, view, g]).generate_state(1)[0])
+
+
 def task_seed(seed: int, d: Detection, g: int) -> int:
-    """The seed of grasp ``g`` of detection ``d``'s robust label (its perturbations)."""
-    return int(np.random.SeedSequence([seed, d.obj_index, d.view, g]).generate_state(1)[0])
+    """The seed of grasp ``g`` of detection ``d``'s robust label (:func:`label_seed`)."""
+    return label_seed(seed, d.obj_index, d.view, g)
+
+
+def run_files(results) -> dict[str, Path]:
+    """The files of a run beside its results JSON ``RESULTS.json``: ``config``
+    (``RESULTS.config.json``), ``trials`` (``RESULTS.trials.jsonl``), ``detections``
+    (``RESULTS.detections.npz``)."""
+    results = Path(results)
+    return {k: results.with_name(results.stem + suffix)
+            for k, suffix in (("config", ".config.json"), ("trials", ".trials.jsonl"),
+                              ("detections", ".detections.npz"))}
 
 
 def pose_agreement(detections, store, objects, seed: int, perturbations: int, hand) -> dict:
@@ -422,12 +437,13 @@ def main(argv=None) -> int:
     detections = detect_all(objects, methods, args.views, args.grasps, args.seed, hand, progress=not args.quiet,
                             params=qd_params, weights_dir=args.weights)
     results_path = Path(args.results)
-    store = ResultStore(results_path.with_name(results_path.stem + ".trials.jsonl"))
+    files = run_files(results_path)
+    store = ResultStore(files["trials"])
     config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
     tasks = [(_key(d, g), (objects[d.obj_index], d.poses_OG[g], task_seed(args.seed, d, g), config, args.perturbations))
              for d in detections for g in range(len(d.scores))]
     # the key names the grasp; the config is part of the run: refuse to mix two configs in one store
-    meta_path = results_path.with_name(results_path.stem + ".config.json")
+    meta_path = files["config"]
     meta = {"object_set": args.object_set, "objects": args.objects, "views": args.views, "grasps": args.grasps,
             "perturbations": args.perturbations, "shake_cycles": args.shake_cycles, "seed": args.seed,
             "held_rule": "distance_gain"}
@@ -447,7 +463,7 @@ def main(argv=None) -> int:
         return 2
     meta_path.parent.mkdir(parents=True, exist_ok=True)
     meta_path.write_text(json.dumps(meta, indent=1))
-    save_detections(detections, results_path.with_name(results_path.stem + ".detections.npz"))
+    save_detections(detections, files["detections"])
     counts = run_tasks(physics_label_task, tasks, store, workers=args.workers, ray_address=args.ray_address,
                        progress=not args.quiet, desc="physics labels", unit="label", task_timeout=600)
     results = summarize(detections, store, methods, objects=objects, seed=args.seed,
