@@ -30,8 +30,10 @@ PAPER = {"objects": 300, "views": 20, "samples": 100, "orientations": 196}
 
 def stage_times(object_set: str, seed: int, n_views: int, samples: int) -> dict:
     """Median seconds per view of render / push / label on ``n_views`` views of object 0..."""
-    from stack import hypotheses, labels, render
-    from stack.hand import default_hand
+    from stack.detection import hypotheses
+    from stack.groundtruth import labels
+    from stack.groundtruth import render
+    from stack.geometry.hand import default_hand
     from stack.objects import make_object_set
 
     hand = default_hand()

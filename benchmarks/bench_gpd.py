@@ -1,4 +1,4 @@
-"""Benchmark: GPD-style candidate generation (``stack.gpd.GPDCandidateGenerator.generate``).
+"""Benchmark: GPD-style candidate generation (``stack.detection.gpd.GPDCandidateGenerator.generate``).
 
 The scene: 3 boxes and 3 cylinders on a table, seen by one camera 0.55 m above it (tilted
 20 deg), ray cast at 200 x 150 pixels: 30 000 points in C. ``generate`` runs with the
@@ -75,9 +75,9 @@ def main():
 
     import numba
 
-    from stack.gpd import GPDCandidateGenerator, estimate_local_frames
-    from stack.hand import default_hand
-    from stack.hand_collision import PointGrid
+    from stack.detection.gpd import GPDCandidateGenerator, estimate_local_frames
+    from stack.geometry.hand import default_hand
+    from stack.geometry.hand_collision import PointGrid
 
     hand = default_hand()
     points_C, X_WC = scene_points_C()

@@ -1,4 +1,4 @@
-"""Benchmark: the QD push to contact (``stack.hypotheses.push_to_contact``) on one view.
+"""Benchmark: the QD push to contact (``stack.detection.hypotheses.push_to_contact``) on one view.
 
 One view's worth of hypotheses: 100 sampled points x 196 orientations = 19,600 hands against
 a rendered cloud of 30k points. The scene is a table (40 x 40 cm) with 10 random boxes,
@@ -72,9 +72,9 @@ def main():
     parser.add_argument("--json", default="out/bench_hypotheses.json")
     args = parser.parse_args()
 
-    from stack.hand import default_hand
-    from stack.hand_collision import PointGrid
-    from stack.hypotheses import (
+    from stack.geometry.hand import default_hand
+    from stack.geometry.hand_collision import PointGrid
+    from stack.detection.hypotheses import (
         STATUS_NAMES,
         orientation_set,
         push_offsets,

@@ -1,11 +1,11 @@
 """Benchmark: the geometric kernels of the motion stack, side by side in one run.
 
-  - UR5 analytic IK, 300 poses (``stack.ur5_kinematics.ik_batch``);
-  - hand collision, 300 grasps x 100k cloud points (``stack.hand_collision.hand_collides``,
+  - UR5 analytic IK, 300 poses (``stack.motion.ur5.ik_batch``);
+  - hand collision, 300 grasps x 100k cloud points (``stack.geometry.hand_collision.hand_collides``,
     grid build included) and the closing-region points of the same grasps;
-  - antipodal labels, 20k random grasps on a sampled box (``stack.antipodal``);
-  - the oracle on 10 separate objects (``stack.oracle.OracleGraspPlanner.plan``);
-  - toppra timing of a 6-waypoint joint path (``stack.trajectory.time_path``).
+  - antipodal labels, 20k random grasps on a sampled box (``stack.groundtruth.antipodal``);
+  - the oracle on 10 separate objects (``stack.detection.oracle.OracleGraspPlanner.plan``);
+  - toppra timing of a 6-waypoint joint path (``stack.motion.timing.time_path``).
 
 Each figure is the median of ``--repeats`` runs after one warm-up (numba compiles then).
 
@@ -30,11 +30,12 @@ def main():
     parser.add_argument("--json", default="out/bench_kernels.json")
     args = parser.parse_args()
 
-    from stack import trajectory, ur5_kinematics as kin
-    from stack.antipodal import antipodal_labels, sample_surface
-    from stack.hand import default_hand
-    from stack.hand_collision import closing_region_points, hand_collides
-    from stack.oracle import OracleGraspPlanner
+    from stack.motion import timing as trajectory
+    from stack.motion import ur5 as kin
+    from stack.groundtruth.antipodal import antipodal_labels, sample_surface
+    from stack.geometry.hand import default_hand
+    from stack.geometry.hand_collision import closing_region_points, hand_collides
+    from stack.detection.oracle import OracleGraspPlanner
 
     hand = default_hand()
     rng = np.random.default_rng(0)

@@ -1,12 +1,12 @@
 """Benchmark: ground-truth labels per second on realistic batches, and depth views per second.
 
 Realistic batches are what the data pipeline labels: for each of 15 household objects
-(``make_object_set("household", 15, 0)``, randomly scaled by ``stack.render.random_scale``),
+(``make_object_set("household", 15, 0)``, randomly scaled by ``stack.groundtruth.render.random_scale``),
 one 640 x 480 view from the 0.5 m sphere, and on its cloud ``--points`` (100) sampled points x
 ``--orientations`` (196) hand orientations, approach in the half dome away from the camera,
 each hand backed off 5 cm and pushed along its approach to contact with the cloud
-(``stack.labels.pushed_grasps_from_view``). They are labelled against the scaled mesh with
-``stack.labels.label_grasps`` (surface samples cached per mesh; the one-off sampling cost is
+(``stack.groundtruth.labels.pushed_grasps_from_view``). They are labelled against the scaled mesh with
+``stack.groundtruth.labels.label_grasps`` (surface samples cached per mesh; the one-off sampling cost is
 reported apart). The mix of outcomes is reported (positives, collisions, empty closing
 regions, non-antipodal), and so is the agreement with ``label_grasps_reference`` on a random
 subset.
@@ -51,11 +51,11 @@ def main():
 
     import numba
 
-    from stack.hand import default_hand
-    from stack.labels import (check_grasps, clear_sample_cache, label_grasps,
+    from stack.geometry.hand import default_hand
+    from stack.groundtruth.labels import (check_grasps, clear_sample_cache, label_grasps,
                               label_grasps_reference, pushed_grasps_from_view, surface_samples)
     from stack.objects import make_object_set
-    from stack.render import random_scale, render_view, view_poses
+    from stack.groundtruth.render import random_scale, render_view, view_poses
 
     hand = default_hand()
     objects = make_object_set("household", 15, 0)

@@ -47,8 +47,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from stack.executor import ResultStore, run_tasks
-    from stack.grasp import make_pose
+    from stack.executor.tasks import ResultStore, run_tasks
+    from stack.geometry.grasp import make_pose
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
 

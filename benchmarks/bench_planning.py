@@ -30,13 +30,13 @@ import numpy as np
 
 
 def bench(detectors, seeds, repeats):
-    from stack.detector import make_detector
-    from stack.hand import default_hand
+    from stack.detection.interface import make_detector
+    from stack.geometry.hand import default_hand
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
     from stack.run_clutter import build_round
     from systems.clutter_scene import make_clutter
-    from systems.detector import object_on_table
+    from systems.grasp_detector import object_on_table
     from systems.scenario import load_scenario
 
     logging.getLogger("drake").setLevel(logging.WARNING)

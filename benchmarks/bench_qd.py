@@ -50,7 +50,7 @@ def network_only(arch_kwargs, n, repeats, bf16=False):
     """(seconds, GFLOP/s) of the network alone on n random images."""
     from timing import median_time
 
-    from stack.networks import Architecture, QDNet, predict
+    from stack.detection.networks import Architecture, QDNet, predict
 
     net = QDNet(Architecture(**arch_kwargs))
     S = arch_kwargs["image_size"]
@@ -68,7 +68,7 @@ def main():
     import bench_gpd
     import torch
 
-    from stack.qd import QDDetector, QDParams
+    from stack.detection.qd import QDDetector, QDParams
 
     torch.set_num_threads(2)
     # The bench_gpd scene at the wrist camera's resolution.

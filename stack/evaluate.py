@@ -19,13 +19,13 @@ Protocol (the paper's "Antipodal Detection Experiments"):
    is an error.
 2. Each method runs on each view at the same sampled points, the methods interleaved view by
    view (so load on the machine hits them alike), each call timed whole (both stages): ``qd``,
-   ``qd-rot``, ``qd-gc`` (:class:`stack.qd.QDDetector`, every candidate kept: ``n_keep`` off)
-   and ``gpd`` (:class:`stack.gpd.GPDCandidateGenerator` at those points, scored by GC). The
+   ``qd-rot``, ``qd-gc`` (:class:`stack.detection.qd.QDDetector`, every candidate kept: ``n_keep`` off)
+   and ``gpd`` (:class:`stack.detection.gpd.GPDCandidateGenerator` at those points, scored by GC). The
    first view is run once untimed first (compilation).
 3. Labels: a QD-family candidate is a (point, orientation) hypothesis pushed exactly as in
    the data, so its label is the stored one; a GPD candidate is labelled with
-   :func:`stack.labels.label_grasps` on the true mesh, the same rule.
-4. Metrics (:mod:`stack.metrics`): precision/recall over each method's candidates, average
+   :func:`stack.groundtruth.labels.label_grasps` on the true mesh, the same rule.
+4. Metrics (:mod:`stack.evaluation.metrics`): precision/recall over each method's candidates, average
    precision, precision/DPS (DPS = candidates output at a threshold / the method's total
    seconds), the DPS at precision 0.9, per category the average precision and the maximum
    precision at recall >= 0.1. Plots: ``pr.png``, ``pdps.png``, ``per_category.png``.
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stack.metrics import (
+from stack.evaluation.metrics import (
     average_precision,
     dps_at_precision,
     max_precision,
@@ -71,7 +71,7 @@ class _GPD:
     """GPD's candidates at given sample points, scored by GC (timed as one call)."""
 
     def __init__(self, hand, gc_scorer, seed: int):
-        from stack.gpd import GPDCandidateGenerator
+        from stack.detection.gpd import GPDCandidateGenerator
 
         self.generator = GPDCandidateGenerator(hand, n_samples=10**6, seed=seed)
         self.scorer = gc_scorer
@@ -91,7 +91,7 @@ class _GPD:
 
 def check_new_instances(eval_ds, weights_meta: dict) -> dict:
     """Compares the evaluated meshes with the training data's; EvaluateError on overlap."""
-    from stack.dataset import Dataset, DatasetError
+    from stack.data.dataset import Dataset, DatasetError
 
     folder = weights_meta.get("data", {}).get("folder")
     out = {"training_data": folder, "checked": False, "overlap": 0}
@@ -249,11 +249,11 @@ def evaluate(args) -> dict:
     import torch
     from tqdm import tqdm
 
-    from stack.dataset import Dataset
-    from stack.hand import default_hand
-    from stack.labels import label_grasps
-    from stack.networks import WeightsError, metadata_path
-    from stack.qd import DEFAULT_WEIGHTS, QDDetector, QDParams
+    from stack.data.dataset import Dataset
+    from stack.geometry.hand import default_hand
+    from stack.groundtruth.labels import label_grasps
+    from stack.detection.networks import WeightsError, metadata_path
+    from stack.detection.qd import DEFAULT_WEIGHTS, QDDetector, QDParams
 
     torch.set_num_threads(args.threads)
     hand = default_hand()
@@ -282,7 +282,7 @@ def evaluate(args) -> dict:
                                 "choose another seed")
     folder = make_eval_data(args)
     ds = Dataset(folder)
-    from stack.hypotheses import orientation_set
+    from stack.detection.hypotheses import orientation_set
 
     if not ds.check_orientation_set(orientation_set()):
         raise EvaluateError(f"{folder} was labelled with another orientation set than the code's; "

@@ -28,7 +28,7 @@ What it does:
    ``--antipodal-val`` samples), the average precision (what it forgot).
 5. Writes ``OUT`` (``gc.pt`` with its ``.json`` and ``.md`` provenance) and copies the base
    folder's ROT weights beside it, so ``OUT``'s folder is a complete weights folder for
-   ``physics_eval --weights`` or :meth:`stack.qd.QDDetector.load`.
+   ``physics_eval --weights`` or :meth:`stack.detection.qd.QDDetector.load`.
 
 The same arguments give the same weights (deterministic torch, seeded draws, same thread count).
 Exit status: 0 done, 2 bad arguments or unusable inputs.
@@ -83,13 +83,13 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
     held, ``object``, ``view``, ``rank`` (in its detection), ``method``, ``perturbed``, ``category`` (N,)."""
     from tqdm import tqdm
 
-    from stack.descriptors import GCInput, closing_region_mask, cloud_normals, gc_images
-    from stack.executor import read_records
-    from stack.hand_collision import PointGrid
+    from stack.detection.descriptors import GCInput, closing_region_mask, cloud_normals, gc_images
+    from stack.executor.tasks import read_records
+    from stack.geometry.hand_collision import PointGrid
     from stack.objects import make_object_set
     from stack.objects.sets import DATA_STREAM, LOOP_STREAM
     from stack.physics_eval import label_seed, run_files
-    from stack.render import render_view
+    from stack.groundtruth.render import render_view
     from systems.physics_trial import perturbations as perturb
 
     results_path = Path(results_path)
@@ -210,7 +210,7 @@ def rerank_precision(scores, held, groups, top: int) -> float:
 def physics_metrics(net, s: dict, top: int) -> dict:
     """GC's validation metrics (:func:`stack.train.evaluate_split`) on physics samples, and the
     re-ranking precision of the ``top`` best per view and detector, overall and per detector."""
-    from stack.networks import predict
+    from stack.detection.networks import predict
     from stack.train import evaluate_split
 
     if len(s["x"]) == 0:
@@ -234,8 +234,8 @@ def _antipodal_cache(data_dir, split: str, extra_per_view: int, samples: int | N
     """(x, y, path): memory maps of the GC inputs that stack.train cached for a split of a
     dataset: the cache this code would make, or else the cache file holding exactly ``samples``
     samples (the count the base's record gives: the very inputs it was trained on)."""
-    from stack.dataset import Dataset, DatasetError
-    from stack.descriptors import GCInput
+    from stack.data.dataset import Dataset, DatasetError
+    from stack.detection.descriptors import GCInput
     from stack.train import _cache_key
 
     try:
@@ -263,9 +263,9 @@ def finetune(args) -> dict:
     import torch
     from tqdm import tqdm
 
-    from stack.hand import default_hand
-    from stack.networks import load_network, metadata_path, save_weights
-    from stack.descriptors import GCInput
+    from stack.geometry.hand import default_hand
+    from stack.detection.networks import load_network, metadata_path, save_weights
+    from stack.detection.descriptors import GCInput
     from stack.train import evaluate_split
 
     torch.set_num_threads(args.threads)
@@ -385,7 +385,7 @@ def finetune(args) -> dict:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    from stack.qd import DEFAULT_WEIGHTS
+    from stack.detection.qd import DEFAULT_WEIGHTS
 
     p = argparse.ArgumentParser(prog="python -m stack.finetune_gc", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -93,7 +93,7 @@ Exit status: 0 done; 2 bad input (unknown object set, empty folder, bad argument
 differ from DIR's); 1 a write failed (disk full...) or a chunk raised; 130 interrupted. After 1
 or 130, rerunning the same command resumes.
 
-Workers: each chunk is a task of :func:`stack.executor.run_tasks`, the executor that physics
+Workers: each chunk is a task of :func:`stack.executor.tasks.run_tasks`, the executor that physics
 trials use too. ``--workers 1`` runs in this process; more is a process pool with the ``spawn``
 start method (numba's OpenMP threads must not be forked), each worker with ``NUMBA_NUM_THREADS =
 OMP_NUM_THREADS = max(1, cpus // workers)`` unless set already; ``--ray-address`` makes the
@@ -133,8 +133,9 @@ CHUNK_KEYS = (
     "gc_labels", "gc_view", "gc_sample", "gc_orientation",
 )
 #: Source files whose bytes make up the code fingerprint stored in the manifest.
-_SOURCE_FILES = ("generate_data.py", "hypotheses.py", "render.py", "labels.py", "hand.py",
-                 "hand_collision.py", "antipodal.py")
+_SOURCE_FILES = ("generate_data.py", "detection/hypotheses.py", "groundtruth/render.py",
+                 "groundtruth/labels.py", "geometry/hand.py", "geometry/hand_collision.py",
+                 "groundtruth/antipodal.py")
 
 _log = logging.getLogger(__name__)
 
@@ -206,17 +207,17 @@ class DataConfig:
 
 
 class Backend:
-    """The geometric functions a task needs, from ``stack.hypotheses``, ``stack.render`` and
-    ``stack.labels`` (or from the module named by ``$QD_GENERATE_DATA_BACKEND``)."""
+    """The geometric functions a task needs, from ``stack.detection.hypotheses``, ``stack.groundtruth.render`` and
+    ``stack.groundtruth.labels`` (or from the module named by ``$QD_GENERATE_DATA_BACKEND``)."""
 
     def __init__(self, module_name: str | None = None):
         if module_name:
             m = importlib.import_module(module_name)
             hyp = ren = lab = m
         else:
-            from stack import hypotheses as hyp
-            from stack import labels as lab
-            from stack import render as ren
+            from stack.detection import hypotheses as hyp
+            from stack.groundtruth import labels as lab
+            from stack.groundtruth import render as ren
         self.name = module_name or "stack"
         self.orientation_set = hyp.orientation_set
         self.push_to_contact = hyp.push_to_contact
@@ -397,7 +398,7 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
     """
     import trimesh
 
-    from stack.hand import HandGeometry
+    from stack.geometry.hand import HandGeometry
 
     B = load_backend()
     cfg = DataConfig(**{**spec["config"], "split": tuple(spec["config"]["split"])})
@@ -555,7 +556,7 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
              task_timeout: float | None = None) -> dict:
     """Makes (or resumes) the dataset ``cfg`` in ``out_dir``; returns the final manifest.
 
-    The chunks are tasks of :func:`stack.executor.run_tasks`: in this process (``workers=1``),
+    The chunks are tasks of :func:`stack.executor.tasks.run_tasks`: in this process (``workers=1``),
     on a process pool of ``workers``, or on Ray (``ray_address``: "auto" or HOST:PORT of a
     running cluster). A chunk that raises, whose worker dies (after retries) or that runs past
     ``task_timeout`` s does not stop the others; once they are done, the run fails with
@@ -575,10 +576,10 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
       OSError: a write failed; the temporary file is gone and a rerun resumes.
       ChunkFailed: a task raised.
     """
-    from stack.hand import default_hand
+    from stack.geometry.hand import default_hand
     from stack.objects import mesh_digest
 
-    from stack.executor import run_tasks
+    from stack.executor.tasks import run_tasks
 
     cfg.validate()
     task_fn = task_fn or make_chunk

@@ -7,10 +7,10 @@
 Per object (``--objects`` new instances of the set, drawn with ``--seed`` from the robot
 experiments' instance stream, never the training data's) and view (``--views`` cameras on a
 0.5 m sphere, 640x480): each detector runs on the rendered cloud (timed), its ``--grasps`` best
-grasps are labelled by the antipodal ground truth (:func:`stack.labels.label_grasps`) and by a
+grasps are labelled by the antipodal ground truth (:func:`stack.groundtruth.labels.label_grasps`) and by a
 robust physics label (:func:`systems.physics_trial.robust_label`: the pose and
 ``--perturbations`` perturbed copies, each a trial in Drake, majority vote). The trials run as
-tasks through :func:`stack.executor.run_tasks` (inline, a process pool with ``--workers``, or Ray
+tasks through :func:`stack.executor.tasks.run_tasks` (inline, a process pool with ``--workers``, or Ray
 with ``--ray-address``); each finished label is appended to ``RESULTS.trials.jsonl`` (beside
 ``--results``, named after it) at once, so a killed run started again with the same arguments
 resumes without repeating a trial. A grasp's key names the method, object, view, rank and a
@@ -23,7 +23,7 @@ antipodal and physics labels as a confusion matrix; per category precision. Resu
 ``precision``, ``trials``, ``dps``, ``agreement``, ``methods``; PNG plots in ``--plots``.
 Also the pose-by-pose agreement (each trial's own pose against its antipodal label), the hand
 parts that started in collision, and every labelled grasp (for :mod:`stack.physics_report`,
-which sums runs). ``--qd-params`` sets :class:`stack.qd.QDParams` fields of the detectors
+which sums runs). ``--qd-params`` sets :class:`stack.detection.qd.QDParams` fields of the detectors
 (e.g. ``'{standoff: 0.003}'``); it is part of the run's configuration. ``--instances train``
 draws the objects from the training data's instance stream instead of the held-out one, for
 physics labels to train on; every labelled grasp and its view are written to
@@ -80,13 +80,13 @@ class Detection:
 
 
 def parse_qd_params(text: str):
-    """``--qd-params``: a yaml mapping of :class:`stack.qd.QDParams` fields, e.g.
+    """``--qd-params``: a yaml mapping of :class:`stack.detection.qd.QDParams` fields, e.g.
     ``{standoff: 0.003}``; an unknown field or a bad value is a ValueError naming it."""
     import dataclasses as dc
 
     import yaml
 
-    from stack.qd import QDParams
+    from stack.detection.qd import QDParams
 
     data = yaml.safe_load(text or "{}") or {}
     if not isinstance(data, dict):
@@ -103,14 +103,14 @@ def parse_qd_params(text: str):
 def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progress=True,
                params=None, weights_dir=None) -> list[Detection]:
     """Renders each object's views and runs every method on each (interleaved, timed);
-    ``params``: the detectors' :class:`stack.qd.QDParams` (default: the defaults);
+    ``params``: the detectors' :class:`stack.detection.qd.QDParams` (default: the defaults);
     ``weights_dir``: a folder with ``rot.pt`` and ``gc.pt`` (default: the shipped weights)."""
     from tqdm import tqdm
 
-    from stack.detector import Observation
-    from stack.labels import label_grasps
-    from stack.qd import make_qd_detector
-    from stack.render import RenderError, render_view, view_poses
+    from stack.detection.interface import Observation
+    from stack.groundtruth.labels import label_grasps
+    from stack.detection.qd import make_qd_detector
+    from stack.groundtruth.render import RenderError, render_view, view_poses
 
     detectors = {m: make_qd_detector(m, hand=hand, seed=seed, params=params, weights_dir=weights_dir)
                  for m in methods}
@@ -172,9 +172,9 @@ def run_files(results) -> dict[str, Path]:
 def pose_agreement(detections, store, objects, seed: int, perturbations: int, hand) -> dict:
     """Antipodal label against the single trial, pose by pose: each grasp's own pose and its
     ``perturbations`` perturbed copies (regenerated from the label's seed, as the trials had
-    them) are each labelled by :func:`stack.labels.label_grasps` and compared with that pose's
+    them) are each labelled by :func:`stack.groundtruth.labels.label_grasps` and compared with that pose's
     trial outcome. Also split by method, and the trial outcomes of antipodal positives."""
-    from stack.labels import label_grasps
+    from stack.groundtruth.labels import label_grasps
     from systems.physics_trial import perturbations as perturb
 
     conf = {"antipodal+_physics+": 0, "antipodal+_physics-": 0, "antipodal-_physics+": 0, "antipodal-_physics-": 0}
@@ -314,7 +314,7 @@ def run_command(config: dict, detectors, results: str) -> str:
     ``RESULTS.config.json``) and detectors (for provenance: what made a set of physics labels)."""
     import dataclasses as dc
 
-    from stack.qd import QDParams
+    from stack.detection.qd import QDParams
 
     flags = [("objects", "--objects"), ("views", "--views"), ("grasps", "--grasps"),
              ("perturbations", "--perturbations"), ("shake_cycles", "--shake-cycles"), ("seed", "--seed")]
@@ -406,11 +406,11 @@ def main(argv=None) -> int:
     import logging
 
     logging.getLogger("drake").setLevel(logging.WARNING)
-    from stack.executor import ResultStore, run_tasks
-    from stack.hand import default_hand
+    from stack.executor.tasks import ResultStore, run_tasks
+    from stack.geometry.hand import default_hand
     from stack.objects import make_object_set
     from stack.objects.sets import DATA_STREAM, LOOP_STREAM
-    from stack.qd import MODES, QDParams, make_qd_detector
+    from stack.detection.qd import MODES, QDParams, make_qd_detector
     from stack.run_clutter import check_object_set, write_json
 
     methods = [m.strip() for m in args.detector.split(",") if m.strip()]

@@ -43,11 +43,11 @@ def method_name(method: str, results: dict) -> str:
     detector with other settings are not summed together."""
     import dataclasses as dc
 
-    from stack.qd import QDParams
+    from stack.detection.qd import QDParams
 
     given = (results.get("config") or {}).get("qd_params") or {}
     defaults = dc.asdict(QDParams())
-    # GPD (candidates scored by GC) uses only these of QDParams (stack.qd.make_qd_detector)
+    # GPD (candidates scored by GC) uses only these of QDParams (stack.detection.qd.make_qd_detector)
     used = ("n_keep", "n_samples", "bf16", "network_min_height") if method == "gpd" else tuple(defaults)
     changed = {k: v for k, v in given.items() if k in used and k in defaults and v != defaults[k]}
     weights = (results.get("config") or {}).get("weights")
@@ -133,7 +133,7 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
 def compare_stores(path_a: str | Path, path_b: str | Path) -> dict:
     """Two runs' labels of the same grasps (the keys both trial stores hold, e.g. one run with
     ``--shake-cycles 2`` and one with 4): how many trial outcomes and robust labels are equal."""
-    from stack.executor import read_records
+    from stack.executor.tasks import read_records
 
     def read(path) -> dict:  # read only: a live run may be appending
         if not Path(path).is_file():

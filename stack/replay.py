@@ -19,7 +19,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from stack.recording import (ATTEMPT_JSON_FIELD, ATTEMPTS_ENTITY, METRICS_PREFIX, OBSERVATION_JSON_FIELD,
+from stack.io.recording import (ATTEMPT_JSON_FIELD, ATTEMPTS_ENTITY, METRICS_PREFIX, OBSERVATION_JSON_FIELD,
                              OBSERVATIONS_ENTITY, PLAN_ENTITY, PLAN_JSON_FIELD, SIM_TIME)
 
 _ROW_ID = "rerun.controls.RowId"
@@ -77,7 +77,7 @@ def _read_json(rrd_path, entity: str, field: str) -> list:
 
 
 def read_attempts(rrd_path: str | Path) -> list[dict]:
-    """The attempts logged by :meth:`stack.recording.Recorder.log_attempt`, in logging order.
+    """The attempts logged by :meth:`stack.io.recording.Recorder.log_attempt`, in logging order.
 
     Each is the dict that was logged (decoded from the ``attempt_json`` field at entity
     ``attempts``). Raises RecordingError for a missing or corrupt file.
@@ -86,20 +86,20 @@ def read_attempts(rrd_path: str | Path) -> list[dict]:
 
 
 def read_observations(rrd_path: str | Path) -> list[dict]:
-    """Every look of the wrist camera (:meth:`stack.recording.Recorder.log_observation`), in
+    """Every look of the wrist camera (:meth:`stack.io.recording.Recorder.log_observation`), in
     order: candidates, clusters, whether a grasp was executed and from which group, or why not."""
     return _read_json(rrd_path, OBSERVATIONS_ENTITY, OBSERVATION_JSON_FIELD)
 
 
 def read_plans(rrd_path: str | Path) -> list[dict]:
-    """The executed grasps' plans (:meth:`stack.recording.Recorder.log_plan`): group, score,
+    """The executed grasps' plans (:meth:`stack.io.recording.Recorder.log_plan`): group, score,
     IK solutions and trajectory durations; clears (None) are left out."""
     return [p for p in _read_json(rrd_path, PLAN_ENTITY, PLAN_JSON_FIELD) if p is not None]
 
 
 def read_metrics(rrd_path: str | Path, timeline: str = SIM_TIME
                  ) -> dict[str, list[tuple[float | int | None, float]]]:
-    """The scalars logged by :meth:`stack.recording.Recorder.log_metrics`.
+    """The scalars logged by :meth:`stack.io.recording.Recorder.log_metrics`.
 
     Returns key (the path under ``metrics/``) -> [(t, value), ...] in logging order, where t
     is the ``timeline`` value of the row: seconds for ``sim_time``, an int for the ``attempt``
@@ -190,7 +190,7 @@ def open_viewer(rrd_path: str | Path) -> subprocess.Popen:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stack.replay", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("file", type=Path, help="a .rrd recording written by stack.recording")
+    parser.add_argument("file", type=Path, help="a .rrd recording written by stack.io.recording")
     parser.add_argument("--open", action="store_true", help="also open the rerun viewer on it")
     args = parser.parse_args(argv)
     try:

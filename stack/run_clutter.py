@@ -2,7 +2,7 @@
 
 Each round: ``objects.count`` objects from the object set are dropped into a box, the box is
 turned over on the table and lifted away, and the UR5 clears the table, one observation from
-the wrist camera per attempt (see systems/planner.py for the cycle, how outcomes are judged and
+the wrist camera per attempt (see systems/task_planner.py for the cycle, how outcomes are judged and
 the stopping rule: the table is clear, no grasp is found or none is reachable, 3 failed
 attempts in a row, or 2 x objects attempts).
 
@@ -32,10 +32,10 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
     """
     from pydrake.systems.framework import DiagramBuilder
 
-    from systems.detector import GraspDetectorSystem
+    from systems.grasp_detector import GraspDetectorSystem
     from systems.grasp_selector import GraspSelector
-    from systems.planner import TaskPlanner
-    from systems.planning import ArmCollisionChecker
+    from systems.task_planner import TaskPlanner
+    from systems.arm_collision import ArmCollisionChecker
     from systems.rerun_logger import RerunLogger
     from systems.station import MakeStation
 
@@ -85,13 +85,13 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
     caller's (the isolated-object protocol places one object)."""
     from pydrake.systems.analysis import Simulator
 
-    from stack.detector import make_detector
-    from stack.hand import default_hand
+    from stack.detection.interface import make_detector
+    from stack.geometry.hand import default_hand
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
     from systems.clutter_scene import make_clutter
-    from systems.detector import object_on_table
-    from systems.planner import Mode
+    from systems.grasp_detector import object_on_table
+    from systems.task_planner import Mode
 
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -326,12 +326,12 @@ class SharedRecording:
 
 
 def round_task(scenario, round_index: int, seed: int, recording=None, placement=None, extra=None) -> dict:
-    """One round as a task of :func:`stack.executor.run_tasks`: :func:`run_round`, with
+    """One round as a task of :func:`stack.executor.tasks.run_tasks`: :func:`run_round`, with
     ``extra`` merged into its record. ``scenario``: a Scenario, or its typed yaml text (what a
     worker gets). ``recording``: None, a :class:`SharedRecording` (in this process, rounds one
     after another), or the path of this round's own ``.rrd`` (in a worker). ``placement``:
     ``(objects, X_WO)`` for a scene of the caller's, else the box dump."""
-    from stack.recording import Recorder
+    from stack.io.recording import Recorder
 
     if isinstance(scenario, str):  # a worker gets the scenario as its typed yaml (pydrake configs do not pickle)
         from pydrake.common.yaml import yaml_load_typed
@@ -369,7 +369,7 @@ def round_recording(rrd: str, round_index: int) -> str:
 def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path: str | None,
               summarize_fn, workers: int = 1, ray_address: str | None = None, quiet: bool = False,
               desc: str = "rounds") -> dict:
-    """Runs rounds as tasks through :func:`stack.executor.run_tasks` and returns the results.
+    """Runs rounds as tasks through :func:`stack.executor.tasks.run_tasks` and returns the results.
 
     ``jobs``: ``(round_index, seed, placement, extra)`` per round (see :func:`round_task`);
     ``kept``: records of rounds already done (a resumed run), not run again. In this process
@@ -379,8 +379,8 @@ def run_sweep(scenario, jobs, *, kept: list[dict], rrd: str | None, results_path
     keeps what it did; a round whose task fails (raises, or its worker dies) is listed in
     ``failed_rounds`` (round index and reason) and is not kept: ``--resume`` runs it again.
     """
-    from stack.executor import choose_backend, run_tasks
-    from stack.recording import Recorder
+    from stack.executor.tasks import choose_backend, run_tasks
+    from stack.io.recording import Recorder
 
     t0 = time.perf_counter()
     backend = choose_backend(workers, ray_address, None)

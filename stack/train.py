@@ -8,7 +8,7 @@ Usage::
 What it does:
 
 1. Builds the network inputs of the train and val splits from the stored clouds
-   (:mod:`stack.descriptors`): ROT, one 3 x 32 x 32 crop per sampled point with its 196 labels
+   (:mod:`stack.detection.descriptors`): ROT, one 3 x 32 x 32 crop per sampled point with its 196 labels
    (an invalid hypothesis, one the push cannot place, is a negative: no grasp exists there);
    GC, one 4 x 32 x 32 image per stored GC pose with its label, plus ``--gc-extra-per-view``
    (150) hypotheses per view drawn uniformly from the valid ones, labelled by the stored ROT
@@ -45,10 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stack.dataset import Dataset, DatasetError
-from stack.descriptors import GCInput, RotInput, cloud_normals, gc_images, rot_inputs
-from stack.hand_collision import PointGrid
-from stack.metrics import average_precision
+from stack.data.dataset import Dataset, DatasetError
+from stack.detection.descriptors import GCInput, RotInput, cloud_normals, gc_images, rot_inputs
+from stack.geometry.hand_collision import PointGrid
+from stack.evaluation.metrics import average_precision
 
 FORMAT = "qd-train-checkpoint-1"
 
@@ -67,7 +67,8 @@ def inputs_code_sha256() -> str:
     reuses inputs made by the old code."""
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for name in ("descriptors.py", "hypotheses.py", "hand_collision.py", "gpd.py"):
+    for name in ("detection/descriptors.py", "detection/hypotheses.py", "geometry/hand_collision.py",
+                 "detection/gpd.py"):
         h.update(name.encode() + b"\0" + (here / name).read_bytes())
     return h.hexdigest()
 
@@ -114,7 +115,7 @@ def gc_arrays(ds: Dataset, split: str, cfg: GCInput = GCInput(), *, extra_per_vi
     """
     from tqdm import tqdm
 
-    from stack.hypotheses import orientation_set, push_pairs
+    from stack.detection.hypotheses import orientation_set, push_pairs
 
     hand = ds.hand
     rotations = orientation_set()
@@ -199,7 +200,7 @@ def _batches(n: int, batch: int, seed: int, epoch: int) -> list[np.ndarray]:
 
 def evaluate_split(net, kind: str, arrays: dict, *, top_k: int = 20) -> dict:
     """Validation metrics of a network on inputs from :func:`cached_arrays`."""
-    from stack.networks import predict
+    from stack.detection.networks import predict
 
     x, y = arrays["x"], arrays["y"]
     if len(x) == 0:
@@ -242,8 +243,8 @@ def train(args) -> dict:
     from tqdm import tqdm
 
     from stack.generate_data import orientation_checksum
-    from stack.hypotheses import orientation_set
-    from stack.networks import generate_config, make_network, metadata_path, save_weights
+    from stack.detection.hypotheses import orientation_set
+    from stack.detection.networks import generate_config, make_network, metadata_path, save_weights
 
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)

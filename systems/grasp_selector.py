@@ -8,8 +8,8 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
-from stack.grasp_hierarchy import HierarchyConfig, refine, select_hierarchical
-from stack.selection import GraspPlan, RankingWeights, select_grasp
+from stack.selection.hierarchy import HierarchyConfig, refine, select_hierarchical
+from stack.selection.ranking import GraspPlan, RankingWeights, select_grasp
 
 
 @dataclasses.dataclass
@@ -19,14 +19,14 @@ class Selection:
 
     plans: list[GraspPlan]
     reason: str
-    detection: object  # systems.detector.Detection
+    detection: object  # systems.grasp_detector.Detection
     select_s: float
-    refined: object = None  # stack.grasp_hierarchy.Refined when the hierarchy ran
+    refined: object = None  # stack.selection.hierarchy.Refined when the hierarchy ran
     detail: str = ""  # when there is no plan: what the detector and the selection found
 
 
 class GraspSelector(LeafSystem):
-    """Chooses the best reachable grasp of a detection (:func:`stack.selection.select_grasp`).
+    """Chooses the best reachable grasp of a detection (:func:`stack.selection.ranking.select_grasp`).
 
     .. pydrake_system::
         name: GraspSelector
@@ -37,11 +37,11 @@ class GraspSelector(LeafSystem):
         - selection
 
     IK is seeded from the arm's current configuration; ``config_ok(q)`` (an
-    :class:`systems.planning.ArmCollisionChecker`'s) rejects configurations that hit the
+    :class:`systems.arm_collision.ArmCollisionChecker`'s) rejects configurations that hit the
     table, pedestal or floor. With ``hierarchy`` (a
-    :class:`stack.grasp_hierarchy.HierarchyConfig`) the grasps are first centred, pushed,
+    :class:`stack.selection.hierarchy.HierarchyConfig`) the grasps are first centred, pushed,
     clustered and checked against the detection's cloud and the table, and chosen group by
-    group (:func:`stack.grasp_hierarchy.select_hierarchical`); without, all are ranked at once.
+    group (:func:`stack.selection.hierarchy.select_hierarchical`); without, all are ranked at once.
     """
 
     def __init__(self, hand, *, X_WB=np.eye(4), table_z=0.0, pregrasp_distance=0.1,

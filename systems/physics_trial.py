@@ -38,7 +38,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from stack.hand import HandGeometry, default_hand
+from stack.geometry.hand import HandGeometry, default_hand
 
 # Outcomes of a trial.
 HELD = "held"
@@ -66,7 +66,7 @@ class TrialConfig:
     shake_amplitude_deg: float = 30.0
     rest_time: float = 0.5
     # Held at the end: the object's centre no farther from G than it was when the fingers had
-    # closed, plus this (the loop's rule, systems/planner.py). An object that slips out falls
+    # closed, plus this (the loop's rule, systems/task_planner.py). An object that slips out falls
     # away (there is no floor); one that turns in the fingers about the pads stays as near, and
     # is held, as the paper's "falls below a certain distance from the gripper" has it.
     held_distance: float = 0.03

@@ -13,7 +13,7 @@ from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Role, Sphere
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from stack.recording import Recorder
+from stack.io.recording import Recorder
 
 
 def shape_to_trimesh(shape) -> trimesh.Trimesh | None:
@@ -59,7 +59,7 @@ def body_meshes(plant, scene_graph, model_instances, role=Role.kIllustration) ->
 
 def tool0_path(traj, samples: int = 25) -> np.ndarray:
     """(samples, 3) tool0 positions along a timed joint trajectory (UR5 base frame = W)."""
-    from stack import ur5_kinematics as kin
+    from stack.motion import ur5 as kin
 
     ts = np.linspace(0.0, float(traj.duration), samples)
     return kin.fk_batch(np.array([traj.value(t) for t in ts]))[:, :3, 3]
@@ -74,9 +74,9 @@ class RerunLogger(LeafSystem):
         - body_poses
 
     Args:
-      recorder: a :class:`stack.recording.Recorder` (owned by the caller, who closes it).
+      recorder: a :class:`stack.io.recording.Recorder` (owned by the caller, who closes it).
       station: the station (bodies, meshes, hand).
-      planner: the :class:`systems.planner.TaskPlanner` whose events it drains.
+      planner: the :class:`systems.task_planner.TaskPlanner` whose events it drains.
       period: seconds between pose logs.
       round_index: prefixes the objects' entity names (``r<round>_<name>``).
       time_offset: added to the simulation time on the recording's ``sim_time`` timeline, so

@@ -18,7 +18,7 @@ from pydrake.geometry import SceneGraphConfig
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
-from stack.grasp_hierarchy import HierarchyConfig
+from stack.selection.hierarchy import HierarchyConfig
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "clutter.yaml"
@@ -176,7 +176,7 @@ class PlannerConfig:
     held_distance: float = 0.03
     # Grasp selection for the detectors that see only the cloud (all but the oracle): centre
     # each grasp on the visible points, push it forward, cluster aligned grasps and choose by
-    # groups (stack.grasp_hierarchy, parameters in the scenario's `selection` block); false:
+    # groups (stack.selection.hierarchy, parameters in the scenario's `selection` block); false:
     # rank all grasps at once.
     grasp_hierarchy: bool = True
 
@@ -227,7 +227,7 @@ class Scenario:
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
     # The grasp selection hierarchy's parameters, stage by stage (centre, push, cluster,
-    # collision check, groups); documented in stack/grasp_hierarchy.py.
+    # collision check, groups); documented in stack/selection/hierarchy.py.
     selection: HierarchyConfig = dc.field(default_factory=HierarchyConfig)
     # Add a fixed colour camera looking at the table (port overview.color_image) for pictures.
     overview_camera: bool = False
@@ -310,7 +310,7 @@ def validate_scenario(s: Scenario) -> None:
         need(v is None or v >= 0, f"selection.{name}", f"must be >= 0 or null, got {v}")
     need(h.width_margin >= 0 and h.table_clearance >= 0, "selection",
          "width_margin and table_clearance must be >= 0")
-    from stack.detector import DETECTORS
+    from stack.detection.interface import DETECTORS
 
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")

@@ -64,9 +64,9 @@ from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.common.value import Value
 
 import models
-from stack import ur5_kinematics
-from stack.cloud import Intrinsics, depth_to_points, transform_points
-from stack.hand import HandGeometry, default_hand
+from stack.motion import ur5 as ur5_kinematics
+from stack.geometry.cloud import Intrinsics, depth_to_points, transform_points
+from stack.geometry.hand import HandGeometry, default_hand
 from systems.scenario import Scenario
 
 UR5_URL = "package://qd_models/ur5/ur5.urdf"
@@ -262,7 +262,7 @@ class DepthToPointCloud(LeafSystem):
         output_ports:
         - point_cloud_W
 
-    Wraps :func:`stack.cloud.depth_to_points`; optional depth noise is seeded by the
+    Wraps :func:`stack.geometry.cloud.depth_to_points`; optional depth noise is seeded by the
     scenario's seed and the time of the picture, so runs repeat.
     """
 

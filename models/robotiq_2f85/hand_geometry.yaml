@@ -1,5 +1,5 @@
-# The Robotiq 2F-85 as the grasp detector sees it (see stack/hand.py for the frame and boxes).
-# Checked against robotiq_2f85.sdf by tests/test_gripper_model.py.
+# The Robotiq 2F-85 as the grasp detector sees it (see stack/geometry/hand.py for the frame and boxes).
+# Checked against robotiq_2f85.sdf by tests/systems/test_gripper_model.py.
 name: robotiq_2f85
 finger_width: 0.010     # m, finger thickness along the closing axis (DESIGN.md)
 outer_diameter: 0.105   # m, = 0.085 max aperture + 2 * finger_width

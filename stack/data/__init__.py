@@ -1,0 +1,1 @@
+"""Training data: the dataset format, its generation and its reader."""

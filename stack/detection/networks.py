@@ -1,0 +1,271 @@
+"""ROT and GC, the two convolutional networks of QD, and their weight files.
+
+Architecture (the paper's: "two convolutional layers (no zero padding, stride 1, kernel size
+5) followed by two FC layers", the same for both networks):
+
+  conv 5x5 (C_in -> 16) - ReLU - max-pool 2 - conv 5x5 (16 -> 32) - ReLU - max-pool 2
+  - FC (32 * s * s -> 256) - ReLU - FC (256 -> outputs)
+
+with s = ((S - 4) / 2 - 4) / 2 (5 for S = 32). ROT: 3 channels in, one logit per orientation
+(196), read through a sigmoid and trained with multi-label binary cross entropy. GC: 4
+channels in, one logit, trained with (binary) cross entropy.
+
+Choices: the paper does not give pooling or widths. Max-pooling after each convolution is
+what GPD's LeNet does (the network GC descends from) and cuts the first FC layer 16-fold;
+16 and 32 filters and 256 hidden units keep a forward pass at 2.4 M multiply-adds per image
+(500 ROT crops in about 40 ms on this machine's two cores, fp32), the widest that leaves the
+whole QD detection under 250 ms; GPD's 20/50/500 costs 2.8x the time for these inputs
+(``benchmarks/bench_qd.py`` measures both).
+
+Weight files: ``NAME.pt`` (a torch state dict and the metadata) and ``NAME.pt.json`` beside it
+(the same metadata, readable): kind, architecture, input geometry, hand geometry,
+orientation-set checksum (ROT), the data and command that made it, the metrics it reached.
+:func:`load_network` refuses weights made for another hand, another orientation set or
+another input geometry, and says which.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+KINDS = ("rot", "gc")
+IN_CHANNELS = {"rot": 3, "gc": 4}
+
+
+class WeightsError(ValueError):
+    """Weights that cannot be used here; the message says why and what to do."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Architecture:
+    """Sizes of a QD network (see the module docstring)."""
+
+    in_channels: int
+    image_size: int
+    outputs: int
+    conv1: int = 16
+    conv2: int = 32
+    hidden: int = 256
+    kernel: int = 5
+
+    @property
+    def feature_size(self) -> int:
+        s = ((self.image_size - self.kernel + 1) // 2 - self.kernel + 1) // 2
+        if s < 1:
+            raise ValueError(f"image size {self.image_size} is too small for two {self.kernel}x"
+                             f"{self.kernel} convolutions and two poolings")
+        return s
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def multiply_adds(self) -> int:
+        """Multiply-adds of one forward pass of one image."""
+        k, S = self.kernel, self.image_size
+        o1 = S - k + 1
+        p1 = o1 // 2
+        o2 = p1 - k + 1
+        f = self.feature_size
+        return (o1 * o1 * self.conv1 * self.in_channels * k * k
+                + o2 * o2 * self.conv2 * self.conv1 * k * k
+                + f * f * self.conv2 * self.hidden + self.hidden * self.outputs)
+
+
+class QDNet(nn.Module):
+    """Two 5x5 convolutions, two FC layers; returns logits (N, outputs)."""
+
+    def __init__(self, arch: Architecture):
+        super().__init__()
+        self.arch = arch
+        k = arch.kernel
+        self.features = nn.Sequential(
+            nn.Conv2d(arch.in_channels, arch.conv1, k), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(arch.conv1, arch.conv2, k), nn.ReLU(), nn.MaxPool2d(2), nn.Flatten())
+        f = arch.feature_size
+        self.classifier = nn.Sequential(nn.Linear(arch.conv2 * f * f, arch.hidden), nn.ReLU(),
+                                        nn.Linear(arch.hidden, arch.outputs))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.classifier(self.features(x))
+
+
+def make_network(kind: str, image_size: int, outputs: int | None = None, **sizes) -> QDNet:
+    """A fresh ROT (``outputs`` = orientations, default 196) or GC (1 output) network."""
+    if kind not in KINDS:
+        raise ValueError(f"network kind must be one of {KINDS}, got {kind!r}")
+    if outputs is None:
+        from stack.detection.hypotheses import N_ORIENTATIONS
+
+        outputs = N_ORIENTATIONS if kind == "rot" else 1
+    return QDNet(Architecture(IN_CHANNELS[kind], int(image_size), int(outputs), **sizes))
+
+
+@torch.inference_mode()
+def predict(net: QDNet, images: np.ndarray, *, batch: int = 1024, bf16: bool = False) -> np.ndarray:
+    """Sigmoid probabilities of ``images`` ((N, C, S, S) float32): (N, outputs) float32."""
+    x = torch.from_numpy(np.ascontiguousarray(images, dtype=np.float32))
+    if len(x) == 0:
+        return np.zeros((0, net.arch.outputs), np.float32)
+    net.eval()
+    out = []
+    for i in range(0, len(x), batch):
+        if bf16:
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                y = net(x[i:i + batch])
+        else:
+            y = net(x[i:i + batch])
+        out.append(torch.sigmoid(y.float()))
+    return torch.cat(out).numpy()
+
+
+# --------------------------------------------------------------------------------------------
+# Weight files.
+
+
+def metadata_path(path) -> Path:
+    """The provenance JSON beside a weights file: ``NAME.pt`` -> ``NAME.pt.json``."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
+def generate_config(config: dict) -> dict:
+    """The ``generate_data`` arguments of a dataset manifest's config (for provenance)."""
+    keys = ("object_set", "objects", "views", "samples", "seed", "chunk_size", "split", "gc_per_view",
+            "max_cloud_points", "noise_std")
+    return {k: config[k] for k in keys if k in config}
+
+
+def generate_command(g: dict, folder: str) -> str:
+    """The ``python -m stack.generate_data`` command that makes the dataset of :func:`generate_config`."""
+    flags = {"object_set": "--object-set", "objects": "--objects", "views": "--views", "samples": "--samples",
+             "seed": "--seed", "chunk_size": "--chunk-size", "gc_per_view": "--gc-per-view",
+             "max_cloud_points": "--max-cloud-points", "noise_std": "--noise-std"}
+    parts = [f"{flags[k]} {g[k]}" for k in flags if k in g]
+    if "split" in g:
+        parts.append("--split " + ",".join(str(x) for x in g["split"]))
+    return "python -m stack.generate_data " + " ".join(parts) + f" --out {folder}"
+
+
+def provenance_card(name: str, meta: dict) -> str:
+    """A readable provenance card (markdown) of weights from their metadata: how they were
+    trained (command, seed, recipe), on what (dataset, manifest checksum, sizes) and the
+    validation metrics reached. The JSON beside the weights holds the whole record."""
+    t, d, m = meta.get("training", {}), meta.get("data", {}), meta.get("metrics", {}).get("val", {})
+    lines = [f"# {name}: the {meta.get('kind', '?').upper()} network's weights", "",
+             "Written by `stack.detection.networks.save_weights` with the weights; the full record (architecture,",
+             f"input geometry, hand, orientation set, per-epoch history) is `{name}.json` beside them.", "",
+             "## How to rebuild", "", "```bash", f"./venv-run {t.get('command', '?')}", "```", "",
+             f"Seed {t.get('seed')}, {t.get('threads')} thread(s), torch {t.get('torch')}; {t.get('optimizer')} "
+             f"lr {t.get('lr')} x {t.get('lr_decay')} per epoch, momentum {t.get('momentum')}, batch "
+             f"{t.get('batch')}, {t.get('epochs')} epochs.", "", "## Data", "",
+             f"`{d.get('folder')}` (object set {d.get('object_set')}, objects per split {d.get('objects')}, "
+             f"manifest sha256 `{d.get('manifest_sha256')}`): {d.get('train_samples')} training and "
+             f"{d.get('val_samples')} validation samples."]
+    if d.get("generate_config"):
+        lines += ["", "Made with:", "", "```bash",
+                  f"./venv-run {generate_command(d['generate_config'], d.get('folder', 'DATA'))}", "```"]
+    if t.get("finetuned_from"):
+        f = t["finetuned_from"]
+        lines += ["", f"Fine-tuned from `{f.get('path')}` (made by `{(f.get('training') or {}).get('command')}`), "
+                  f"on {d.get('physics_train_samples')} physics trial outcomes ({d.get('physics_val_samples')} "
+                  f"held out) mixed with {t.get('mix')} samples of the data above per outcome, from the "
+                  "physics runs (add `--workers N` to run their trials in parallel; the labels are the same):", ""]
+        for r in d.get("physics", []):
+            lines += ["```bash", f"./venv-run {r.get('command') or r.get('results')}", "```"]
+    lines += ["", "## Validation metrics reached", ""]
+    lines += [f"- {k}: {v:.4f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in sorted(m.items())]
+    return "\n".join(lines) + "\n"
+
+
+def card_path(path) -> Path:
+    """The provenance card beside a weights file: ``NAME.pt`` -> ``NAME.pt.md``."""
+    path = Path(path)
+    return path.with_name(path.name + ".md")
+
+
+def save_weights(path, net: QDNet, meta: dict) -> None:
+    """Writes ``path`` (.pt), the metadata as JSON beside it (:func:`metadata_path`) and a
+    readable provenance card (:func:`card_path`)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {**meta, "architecture": net.arch.to_dict()}
+    tmp = path.with_suffix(".pt.tmp")
+    torch.save({"state_dict": net.state_dict(), "meta": meta}, tmp)
+    tmp.replace(path)
+    metadata_path(path).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    card_path(path).write_text(provenance_card(path.name, meta))
+
+
+def load_network(path, kind: str, *, hand=None, input_config=None,
+                 orientation_sha256: str | None = None) -> tuple[QDNet, dict]:
+    """Loads weights and checks them against what the caller will feed them.
+
+    Args:
+      path: the .pt file.
+      kind: "rot" or "gc".
+      hand: the HandGeometry in use (checked against the one the weights were trained with).
+      input_config: the RotInput / GCInput in use (checked).
+      orientation_sha256: checksum of the orientation set in use (ROT; checked).
+    Returns:
+      ``(net, meta)`` with the net in eval mode.
+    Raises:
+      WeightsError: a missing or unreadable file, another kind, or a mismatch (it names the
+        field, both values and how to get matching weights).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"no weights at {path}; train them with python -m stack.train {kind} "
+                           f"--data DIR --out {path}")
+    try:
+        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+        meta, state = blob["meta"], blob["state_dict"]
+    except Exception as e:  # noqa: BLE001 - torch raises many kinds for a bad file
+        raise WeightsError(f"{path} is not a weights file written by stack.train ({e})") from None
+    how = f"retrain with python -m stack.train {kind} (or pass weights made for this set-up)"
+    if meta.get("kind") != kind:
+        raise WeightsError(f"{path} holds {meta.get('kind')!r} weights, expected {kind!r}")
+    if hand is not None:
+        theirs = meta.get("hand", {})
+        for k, v in hand.to_dict().items():
+            if k == "name":
+                continue
+            t = theirs.get(k)
+            if t is None or not np.isclose(float(t), float(v), rtol=0, atol=1e-6):
+                raise WeightsError(f"{path} was trained for a hand with {k} = {t}, this hand has "
+                                   f"{k} = {v}; {how}")
+    if input_config is not None:
+        mine = input_config.to_dict()
+        theirs = meta.get("input", {})
+        if any(not np.isclose(float(theirs.get(k, np.nan)), float(v)) for k, v in mine.items()):
+            raise WeightsError(f"{path} was trained on inputs {theirs}, the detector makes {mine}; {how}")
+    if orientation_sha256 is not None and meta.get("orientation_set_sha256") != orientation_sha256:
+        raise WeightsError(f"{path} was trained for another orientation set (sha256 "
+                           f"{meta.get('orientation_set_sha256')}, this one {orientation_sha256}); {how}")
+    try:
+        arch = Architecture(**meta["architecture"])
+        net = QDNet(arch)
+        net.load_state_dict(state)
+    except (KeyError, TypeError, RuntimeError, ValueError) as e:
+        raise WeightsError(f"{path}: the weights do not fit their stated architecture ({e})") from None
+    net.eval()
+    return net, meta
+
+
+__all__ = [
+    "IN_CHANNELS",
+    "KINDS",
+    "Architecture",
+    "QDNet",
+    "WeightsError",
+    "load_network",
+    "make_network",
+    "metadata_path",
+    "predict",
+    "save_weights",
+]

@@ -1,0 +1,430 @@
+"""The QD grasp detector and its ablations, behind :class:`stack.detection.interface.GraspDetector`.
+
+Usage::
+
+    from stack.detection.qd import QDDetector
+    detector = QDDetector.load()                   # the shipped weights in models/qd/
+    grasps = detector.detect_cloud(points_C)       # (M, 3) cloud in the camera frame C
+    grasps.poses, grasps.widths, grasps.scores     # X_CG (N, 4, 4), metres, GC probabilities
+    detector.last_timing                           # seconds per stage of that call
+    detector.last_reason                           # why a result is empty ("" otherwise)
+
+Modes (``mode``; the name on the command line and in results):
+
+``qd`` (the paper's robot pipeline)
+  Draw ``n_samples`` (500) points; ROT scores all 196 orientations of each from its three
+  height-map crops; keep each point's ``top_k`` (20) orientations; draw ``n_classify`` (300) of
+  those ``n_samples * top_k`` (point, orientation) hypotheses uniformly without replacement;
+  push each to contact (:func:`stack.detection.hypotheses.push_pairs`, dropping those the push cannot
+  place); GC scores the GC image of each; return the best ``n_keep`` (150), scored by GC.
+``qd-rot`` (ROT alone)
+  Every (point, orientation) hypothesis, scored by ROT; the best ``n_keep`` that the push
+  places (pushed in score order until enough are found; ``n_keep=None`` pushes all).
+``qd-gc`` (GC alone)
+  Every hypothesis pushed; GC on each one placed; the best ``n_keep``.
+``gpd``
+  The GPD baseline's geometric candidates (:class:`stack.detection.gpd.GPDDetector`) scored by GC
+  (:class:`GCScorer`), built by :func:`make_qd_detector`.
+
+Samples are drawn from points at least ``min_sample_height`` above the table when the
+observation gives ``X_WC`` and ``table_z`` (all points still count for the push and GC's
+images), and from a fresh ``default_rng(seed)`` per call unless ``sample_indices`` or an
+``rng`` is given, so the same cloud gives the same grasps. Points farther than ``max_depth``
+from the camera are dropped (the networks were trained on clouds 0.5 m away); a cloud denser
+than ``max_points`` is voxel-downsampled at ``voxel`` first.
+
+Bad input never raises in the middle of a run: an empty cloud, too few finite points, only
+NaNs, everything beyond ``max_depth``, nothing above the table each give an empty result and
+say why in ``last_reason``. A cloud of the wrong shape is a DetectorError; weights for another
+hand or orientation set fail at :meth:`QDDetector.load` with a WeightsError naming the field.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from models import MODELS_DIR
+from stack.detection.descriptors import (
+    GCInput,
+    RotInput,
+    closing_region_mask,
+    cloud_normals,
+    gc_images,
+    grasp_widths,
+    rot_crops,
+    rot_height_maps,
+)
+from stack.detection.interface import DetectorError, GraspDetector, Observation
+from stack.geometry.grasp import Grasps
+from stack.geometry.hand import HandGeometry, default_hand
+from stack.geometry.hand_collision import PointGrid
+from stack.detection.hypotheses import orientation_set, push_pairs
+
+#: the shipped weights (``rot.pt``, ``gc.pt``; see models/qd/README.md).
+DEFAULT_WEIGHTS = MODELS_DIR / "qd"
+MODES = ("qd", "qd-rot", "qd-gc")
+MIN_POINTS = 20
+
+
+@dataclasses.dataclass
+class QDParams:
+    """The detector's numbers (the paper's robot pipeline by default)."""
+
+    n_samples: int = 500
+    top_k: int = 20
+    n_classify: int = 300
+    n_keep: int | None = 150
+    min_sample_height: float | None = 0.01
+    max_depth: float = 1.5
+    max_points: int = 40_000
+    voxel: float = 0.002
+    width_margin: float = 0.005
+    bf16: bool = False
+    # When the table is known (X_WC and table_z), points lower than this above it are left out
+    # of the networks' inputs (ROT's height maps, GC's images and widths), which were trained
+    # on objects alone; the push still sees them, so no hand goes through the table. None:
+    # the networks see the whole cloud.
+    network_min_height: float | None = None
+    # Each returned hand is moved back this far along its approach after scoring (m). The push
+    # stops a lattice step (2 mm) short of the cloud, so the palm sits 0-2 mm from the object;
+    # a standoff leaves room for the error of a real approach. 0: the pushed pose, as scored.
+    standoff: float = 0.0
+
+    def validate(self) -> None:
+        if self.n_samples < 1 or self.top_k < 1 or self.n_classify < 1:
+            raise ValueError("QDParams: n_samples, top_k and n_classify must be >= 1")
+        if self.n_keep is not None and self.n_keep < 1:
+            raise ValueError("QDParams: n_keep must be >= 1 or None (all)")
+        if not (self.max_depth > 0 and self.voxel > 0 and self.max_points > 0):
+            raise ValueError("QDParams: max_depth, voxel and max_points must be > 0")
+        if not 0.0 <= self.standoff <= 0.02:
+            raise ValueError(f"QDParams: standoff must be in [0, 0.02] m, got {self.standoff}")
+
+
+@njit(cache=True)
+def _finite_near_rows(p, max_depth2, out):
+    """Rows of finite points within the depth limit (squared distance), in order; their count
+    and the count of finite ones."""
+    n = 0
+    n_finite = 0
+    for i in range(p.shape[0]):
+        x, y, z = p[i, 0], p[i, 1], p[i, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        n_finite += 1
+        if x * x + y * y + z * z <= max_depth2:
+            out[n] = i
+            n += 1
+    return n, n_finite
+
+
+@njit(cache=True)
+def _voxel_keys(p, voxel):
+    n = p.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for d in range(3):
+        lo[d] = p[0, d]
+        hi[d] = p[0, d]
+    for i in range(n):
+        for d in range(3):
+            lo[d] = min(lo[d], p[i, d])
+            hi[d] = max(hi[d], p[i, d])
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        dims[d] = int(np.floor((hi[d] - lo[d]) / voxel)) + 1
+    keys = np.empty(n, np.int64)
+    for i in range(n):
+        ix = int(np.floor((p[i, 0] - lo[0]) / voxel))
+        iy = int(np.floor((p[i, 1] - lo[1]) / voxel))
+        iz = int(np.floor((p[i, 2] - lo[2]) / voxel))
+        keys[i] = (ix * dims[1] + iy) * dims[2] + iz
+    return keys
+
+
+def _clean_cloud(points_C, params: QDParams) -> tuple[np.ndarray, np.ndarray, str]:
+    """Finite points within max_depth: (points, their rows in the input, reason if unusable)."""
+    try:
+        p = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64))
+    except (TypeError, ValueError) as e:
+        raise DetectorError(f"qd: a cloud must be an (M, 3) array of numbers: {e}") from None
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise DetectorError(f"qd: a cloud must be an (M, 3) array, got shape {p.shape}")
+    rows = np.empty(len(p), np.int64)
+    n, n_finite = _finite_near_rows(p, float(params.max_depth) ** 2, rows)
+    if n_finite == 0:
+        return p[:0], rows[:0], (f"the cloud has no finite points ({len(p)} rows, all NaN/inf)" if len(p)
+                                 else "the cloud is empty")
+    if n == 0:
+        return p[:0], rows[:0], (f"all {n_finite} finite points are farther than max_depth = "
+                                 f"{params.max_depth} m from the camera")
+    rows = rows[:n]
+    return p[rows], rows, ""
+
+
+def _downsample(p: np.ndarray, rows: np.ndarray, params: QDParams) -> tuple[np.ndarray, np.ndarray]:
+    """The first point (in the cloud's order) of every ``voxel`` cube, when there are more
+    than ``max_points``."""
+    if len(p) <= params.max_points:
+        return p, rows
+    keys = _voxel_keys(p, float(params.voxel))
+    order = np.argsort(keys, kind="stable")
+    k = keys[order]
+    first = order[np.r_[True, k[1:] != k[:-1]]]
+    first.sort()
+    return p[first], rows[first]
+
+
+class GCScorer:
+    """GC as a scorer of any grasps in a cloud (``scorer(points_C, grasps) -> scores``).
+
+    Estimates normals at the points in the grasps' closing regions, makes the GC images and
+    runs the network. ``last_timing`` holds the seconds of its stages.
+    """
+
+    def __init__(self, net, hand: HandGeometry, config: GCInput = GCInput(), *, bf16: bool = False):
+        self.net, self.hand, self.config, self.bf16 = net, hand, config, bf16
+        self.last_timing: dict[str, float] = {}
+
+    def score_poses(self, points_C, poses_CG: np.ndarray, *, grid: PointGrid | None = None):
+        """(scores (N,), GraspImages) of poses X_CG in a finite cloud."""
+        from stack.detection.networks import predict
+
+        t0 = time.perf_counter()
+        grid = grid if grid is not None else PointGrid.build(points_C)
+        p = np.asarray(points_C, float) if points_C is not None else None
+        mask = closing_region_mask(grid, poses_CG, self.hand)
+        normals = cloud_normals(p, self.config.normal_radius, grid=grid, mask=mask)
+        t1 = time.perf_counter()
+        images = gc_images(p, normals, poses_CG, self.hand, self.config, grid=grid)
+        t2 = time.perf_counter()
+        scores = predict(self.net, images.images, bf16=self.bf16)[:, 0].astype(float)
+        t3 = time.perf_counter()
+        self.last_timing = {"normals": t1 - t0, "gc_images": t2 - t1, "gc": t3 - t2}
+        return scores, images
+
+    def __call__(self, points_C, grasps: Grasps) -> np.ndarray:
+        return self.score_poses(np.asarray(points_C, float), grasps.poses)[0]
+
+
+class QDDetector(GraspDetector):
+    """QD, QD:ROT or QD:GC (see the module docstring).
+
+    Args:
+      hand: the hand geometry the weights were trained for.
+      rot_net, gc_net: networks (:func:`stack.detection.networks.load_network`); a mode that needs one
+        it was not given raises ValueError.
+      mode: "qd", "qd-rot" or "qd-gc".
+      params: :class:`QDParams`.
+      rot_input, gc_input: the inputs' geometry (as recorded with the weights).
+      seed: seed of the sample draw.
+    """
+
+    def __init__(self, hand: HandGeometry, rot_net=None, gc_net=None, *, mode: str = "qd",
+                 params: QDParams | None = None, rot_input: RotInput = RotInput(),
+                 gc_input: GCInput = GCInput(), seed: int = 0):
+        if mode not in MODES:
+            raise ValueError(f"QDDetector mode must be one of {MODES}, got {mode!r}")
+        if mode in ("qd", "qd-rot") and rot_net is None:
+            raise ValueError(f"mode {mode!r} needs the ROT network")
+        if mode in ("qd", "qd-gc") and gc_net is None:
+            raise ValueError(f"mode {mode!r} needs the GC network")
+        self.hand, self.rot_net, self.mode, self.name = hand, rot_net, mode, mode
+        self.params = params or QDParams()
+        self.params.validate()
+        self.rot_input, self.gc_input, self.seed = rot_input, gc_input, int(seed)
+        self.gc = GCScorer(gc_net, hand, gc_input, bf16=self.params.bf16) if gc_net is not None else None
+        self.rotations = orientation_set()
+        self.last_timing: dict[str, float] = {}
+        self.last_reason = ""
+
+    @classmethod
+    def load(cls, weights_dir=None, *, hand: HandGeometry | None = None, mode: str = "qd",
+             params: QDParams | None = None, seed: int = 0) -> QDDetector:
+        """A detector with the weights in ``weights_dir`` (default: the shipped ones).
+
+        Raises:
+          stack.detection.networks.WeightsError: missing weights, or weights made for another hand,
+            input geometry or orientation set.
+        """
+        from stack.generate_data import orientation_checksum
+        from stack.detection.networks import load_network
+
+        folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
+        hand = hand or default_hand()
+        rot_net = gc_net = None
+        if mode in ("qd", "qd-rot"):
+            rot_net, _ = load_network(folder / "rot.pt", "rot", hand=hand, input_config=RotInput(),
+                                      orientation_sha256=orientation_checksum(orientation_set()))
+        if mode in ("qd", "qd-gc"):
+            gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
+        return cls(hand, rot_net, gc_net, mode=mode, params=params, seed=seed)
+
+    # ------------------------------------------------------------------------------------
+
+    def detect(self, observation: Observation) -> Grasps:
+        return self.detect_cloud(observation.points_C, X_WC=observation.X_WC, table_z=observation.table_z)
+
+    def _empty(self, reason: str, timing: dict) -> Grasps:
+        self.last_reason = reason
+        self.last_timing = {**timing, "total": sum(timing.values())}
+        g = Grasps.empty("C")
+        g.info.update(sample_index=np.zeros(0, np.int64), orientation_index=np.zeros(0, np.int64),
+                      rot_score=np.zeros(0))
+        return g
+
+    def detect_cloud(self, points_C, *, X_WC=None, table_z: float | None = None,
+                     sample_indices=None, rng: np.random.Generator | None = None) -> Grasps:
+        """Grasps in C, best first.
+
+        Args:
+          points_C: (M, 3) cloud in the camera frame, metres (NaN rows are dropped).
+          X_WC, table_z: camera pose and table height, to sample only above the table.
+          sample_indices: rows of ``points_C`` to use as the sampled points (instead of a draw).
+          rng: generator of the draws (default: a fresh ``default_rng(seed)``).
+        Returns:
+          Grasps (frame "C") with ``info``: ``sample_index`` (row in ``points_C``),
+          ``orientation_index`` (into :func:`stack.detection.hypotheses.orientation_set`), ``rot_score``
+          (NaN for qd-gc). ``last_timing`` and ``last_reason`` describe the call.
+        """
+        P = self.params
+        timing: dict[str, float] = {}
+        t0 = time.perf_counter()
+        p, rows, reason = _clean_cloud(points_C, P)
+        if reason:
+            return self._empty(reason, timing)
+        if len(p) < MIN_POINTS:
+            return self._empty(f"the cloud has {len(p)} usable points, fewer than {MIN_POINTS}", timing)
+        rng = np.random.default_rng(self.seed) if rng is None else rng
+        if sample_indices is not None:
+            wanted = np.asarray(sample_indices, np.int64).reshape(-1)
+            local_of = np.full(len(np.asarray(points_C)), -1, np.int64)
+            local_of[rows] = np.arange(len(rows))
+            bad = (wanted < 0) | (wanted >= len(local_of))
+            local = local_of[np.where(bad, 0, wanted)]
+            if bad.any() or (local < 0).any():
+                raise DetectorError("qd: sample_indices must be rows of finite points within max_depth; "
+                                    f"{int((bad | (local < 0)).sum())} are not")
+            p_all, rows_all = p, rows
+        else:
+            p_all, rows_all = _downsample(p, rows, P)
+            cand = np.arange(len(p_all))
+            if P.min_sample_height is not None and X_WC is not None and table_z is not None:
+                X = np.asarray(X_WC, float)
+                height = p_all @ X[2, :3] + X[2, 3] - float(table_z)
+                cand = np.flatnonzero(height >= P.min_sample_height)
+                if len(cand) == 0:
+                    return self._empty(f"no point lies {P.min_sample_height} m or more above the table "
+                                       "(nothing to grasp in view)", timing)
+            local = np.sort(rng.choice(cand, P.n_samples, replace=False)) if len(cand) > P.n_samples else cand
+        grid = PointGrid.build(p_all)
+        centers = p_all[local]
+        n, R = len(centers), len(self.rotations)
+        p_net, grid_net = p_all, grid
+        if P.network_min_height is not None and X_WC is not None and table_z is not None:
+            X = np.asarray(X_WC, float)
+            above = p_all @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
+            if not above.all():
+                p_net = p_all[above]
+                grid_net = PointGrid.build(p_net)
+        timing["prepare"] = time.perf_counter() - t0
+
+        rot_scores = None
+        if self.rot_net is not None:
+            from stack.detection.networks import predict
+
+            t = time.perf_counter()
+            maps = rot_height_maps(p_net, self.rot_input)
+            timing["height_maps"] = time.perf_counter() - t
+            t = time.perf_counter()
+            crops = rot_crops(maps, centers, self.rot_input)
+            timing["crops"] = time.perf_counter() - t
+            t = time.perf_counter()
+            rot_scores = predict(self.rot_net, crops, bf16=P.bf16).astype(float)
+            timing["rot"] = time.perf_counter() - t
+
+        # The hypotheses to push: (point, orientation) pairs.
+        if self.mode == "qd":
+            k = min(P.top_k, R)
+            top = np.argpartition(-rot_scores, k - 1, axis=1)[:, :k] if k < R else np.tile(np.arange(R), (n, 1))
+            pi = np.repeat(np.arange(n), k)
+            oi = top.reshape(-1)
+            if len(pi) > P.n_classify:
+                pick = np.sort(rng.choice(len(pi), P.n_classify, replace=False))
+                pi, oi = pi[pick], oi[pick]
+        else:
+            pi = np.repeat(np.arange(n), R)
+            oi = np.tile(np.arange(R), n)
+
+        t = time.perf_counter()
+        if self.mode == "qd-rot" and P.n_keep is not None:
+            order = np.argsort(-rot_scores[pi, oi], kind="stable")
+            poses_l, keep_l, pushed = [], [], 0
+            found = 0
+            chunk = 2 * P.n_keep
+            while pushed < len(order) and found < P.n_keep:
+                sl = order[pushed:pushed + chunk]
+                ps, ok = push_pairs(None, centers[pi[sl]], self.rotations[oi[sl]], self.hand, grid=grid)
+                poses_l.append(ps[ok])
+                keep_l.append(sl[ok])
+                found += int(ok.sum())
+                pushed += len(sl)
+                chunk *= 2
+            sel = np.concatenate(keep_l)[:P.n_keep]
+            poses = np.concatenate(poses_l)[:P.n_keep]
+            pi, oi = pi[sel], oi[sel]
+        else:
+            poses, ok = push_pairs(None, centers[pi], self.rotations[oi], self.hand, grid=grid)
+            poses, pi, oi = poses[ok], pi[ok], oi[ok]
+        timing["push"] = time.perf_counter() - t
+        if len(poses) == 0:
+            return self._empty(f"no hypothesis at the {n} sampled points could be pushed to contact", timing)
+
+        if self.mode == "qd-rot":
+            t = time.perf_counter()
+            scores = rot_scores[pi, oi]
+            widths = grasp_widths(None, poses, self.hand, P.width_margin, grid=grid_net)
+            timing["widths"] = time.perf_counter() - t
+        else:
+            scores, images = self.gc.score_poses(p_net, poses, grid=grid_net)
+            timing.update(self.gc.last_timing)
+            widths = images.widths(self.hand, P.width_margin)
+        order = np.argsort(-scores, kind="stable")
+        if P.n_keep is not None:
+            order = order[:P.n_keep]
+        info = {"sample_index": rows_all[local[pi[order]]].astype(np.int64),
+                "orientation_index": oi[order].astype(np.int64),
+                "rot_score": rot_scores[pi[order], oi[order]] if rot_scores is not None else np.full(len(order), np.nan)}
+        self.last_reason = ""
+        self.last_timing = {**timing, "total": time.perf_counter() - t0}
+        poses = poses[order]
+        if P.standoff > 0.0:
+            poses = poses.copy()
+            poses[:, :3, 3] -= P.standoff * poses[:, :3, 2]
+        return Grasps(poses, widths[order], scores[order], "C", info)
+
+
+def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir=None,
+                     params: QDParams | None = None, seed: int = 0) -> GraspDetector:
+    """``qd``, ``qd-rot``, ``qd-gc`` (:class:`QDDetector`) or ``gpd`` (GPD candidates scored by
+    the shipped GC) with the weights in ``weights_dir`` (default the shipped ones)."""
+    hand = hand or default_hand()
+    if name in MODES:
+        return QDDetector.load(weights_dir, hand=hand, mode=name, params=params, seed=seed)
+    if name == "gpd":
+        from stack.detection.gpd import GPDDetector
+        from stack.detection.networks import load_network
+
+        folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
+        gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
+        P = params or QDParams()
+        return GPDDetector(hand, scorer=GCScorer(gc_net, hand, bf16=P.bf16), max_grasps=P.n_keep,
+                           n_samples=P.n_samples, seed=seed, scorer_min_height=P.network_min_height)
+    raise DetectorError(f"unknown QD detector {name!r}; available: {', '.join(MODES + ('gpd',))}")
+
+
+__all__ = ["DEFAULT_WEIGHTS", "MODES", "GCScorer", "QDDetector", "QDParams", "make_qd_detector"]

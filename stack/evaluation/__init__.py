@@ -1,0 +1,1 @@
+"""Evaluation: metrics, the antipodal benchmark, loop and physics results."""

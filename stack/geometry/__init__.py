@@ -1,0 +1,1 @@
+"""Shared geometry: the hand, grasp batches, clouds, hand collision and the push to contact."""

@@ -1,0 +1,1 @@
+"""Grasp ground truth: antipodal checks, labels of hypotheses, rendered views."""

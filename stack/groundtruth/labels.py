@@ -1,0 +1,409 @@
+"""Ground-truth grasp labels on object meshes: the public labelling function of the data pipeline.
+
+The label (DESIGN.md, "Ground truth"; the paper's Sec. "Ground Truth Grasps"): a grasp is
+positive iff
+
+  1. the hand, fingers fully open, is collision-free with the object: no surface sample lies
+     inside either finger box or the palm box (:mod:`stack.geometry.hand`);
+  2. the closing region holds at least ``min_points`` (2) samples;
+  3. it is antipodal under soft contacts: closing, each finger stops at the outermost
+     closing-region sample on its side (``y_min`` on the left, -y_G; ``y_max`` on the right);
+     the samples within ``contact_distance`` of it along y_G are that finger's contact
+     candidates, and each side needs one whose outward normal lies inside the friction cone
+     about the direction the finger pushes (half-angle atan(mu)).
+
+Defaults (the paper fixes a distance and a coefficient without giving them):
+  - friction coefficient mu = 0.5, a cone of half-angle atan(0.5) = 26.57 deg;
+  - contact distance 3 mm, twice the sample spacing, so each side always has candidates;
+  - surface spacing 1.5 mm (one sample per 2.25 mm^2 of surface; a finger is 10 mm thick, so a
+    box cannot slip between samples).
+
+The surface is sampled once per mesh (:func:`stack.groundtruth.antipodal.sample_surface`, seeded) and the
+samples, with their :class:`stack.geometry.hand_collision.PointGrid`, are cached per mesh object (keyed
+by identity and checked against the mesh's data hash, so editing a mesh in place re-samples it).
+Grasps are moved into the mesh frame O, not the samples into C, so nothing is re-bucketed per
+call. The work is the numba kernel of :func:`stack.groundtruth.antipodal.antipodal_check`: about 120 k
+labels per CPU-second on this machine's cores for realistic batches (hands pushed to contact on
+household objects, 17 % positive, 37 % colliding; ``benchmarks/bench_labels.py``), so about
+twice that on two free cores.
+
+:func:`label_grasps_reference` is a deliberately plain re-implementation (numpy, one grasp at a
+time, all samples) to check the fast path against. :func:`push_along_approach` and
+:func:`pushed_grasps_from_view` make realistic batches, hands pushed along their approach until
+they touch a cloud (the paper's hypotheses), for tests, benchmarks and data generation.
+
+Frames: O the object's mesh frame, C the camera, G the grasp (+z_G approach, +y_G closing).
+Poses are 4x4 (``X_CO``: O in C). Metres throughout.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+import threading
+import weakref
+
+import numpy as np
+import trimesh
+from numba import njit, prange
+
+from stack.groundtruth.antipodal import (DEFAULT_CONTACT_DISTANCE, DEFAULT_FRICTION_COEFFICIENT,
+                             DEFAULT_MIN_POINTS, DEFAULT_SURFACE_SPACING, AntipodalResult,
+                             antipodal_check, sample_surface)
+from stack.geometry.hand import HandGeometry
+from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_poses
+
+#: Meshes whose samples are kept (least recently used dropped first).
+SAMPLE_CACHE_SIZE = 64
+
+
+# --------------------------------------------------------------------------------------------
+# Surface samples, cached per mesh.
+
+
+@dataclasses.dataclass(frozen=True)
+class SurfaceSamples:
+    """Dense samples of a mesh surface in its frame O, bucketed for the labelling kernel.
+
+    Attributes:
+      points_O: (K, 3) samples (m), in :func:`stack.groundtruth.antipodal.sample_surface` order.
+      normals_O: (K, 3) their outward unit face normals.
+      grid: PointGrid of ``points_O``.
+      spacing, seed: how they were drawn.
+    """
+
+    points_O: np.ndarray
+    normals_O: np.ndarray
+    grid: PointGrid
+    spacing: float
+    seed: int
+
+    def __len__(self) -> int:
+        return len(self.points_O)
+
+
+_cache_lock = threading.Lock()
+_cache: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+
+
+def _as_mesh(mesh) -> trimesh.Trimesh:
+    mesh = getattr(mesh, "mesh", mesh)  # an ObjectModel gives its mesh
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise TypeError(f"expected a trimesh.Trimesh (or an ObjectModel), got {type(mesh).__name__}")
+    return mesh
+
+
+def surface_samples(mesh, spacing: float = DEFAULT_SURFACE_SPACING, seed: int = 0
+                    ) -> SurfaceSamples:
+    """The cached surface samples of a mesh (drawn on first use).
+
+    Args:
+      mesh: trimesh in O (or an ObjectModel); watertight, outward face normals.
+      spacing: mean spacing of the samples (m).
+      seed: sampling seed.
+    Raises:
+      ValueError: the mesh has non-finite vertices or no surface to sample.
+    """
+    mesh = _as_mesh(mesh)
+    key = (id(mesh), float(spacing), int(seed))
+    data_hash = hash(mesh)
+    with _cache_lock:
+        entry = _cache.get(key)
+        if entry is not None:
+            ref, h, samples = entry
+            if ref() is mesh and h == data_hash:
+                _cache.move_to_end(key)
+                return samples
+            del _cache[key]
+    if not np.isfinite(np.asarray(mesh.vertices)).all():
+        raise ValueError("surface_samples: the mesh has non-finite vertices")
+    if not spacing > 0:
+        raise ValueError(f"surface_samples: spacing must be > 0, got {spacing}")
+    points, normals = sample_surface(mesh, spacing, seed)
+    if len(points) == 0:
+        raise ValueError("surface_samples: the mesh has no surface to sample (no faces or zero area)")
+    samples = SurfaceSamples(points, normals, PointGrid.build(points), float(spacing), int(seed))
+    with _cache_lock:
+        _cache[key] = (weakref.ref(mesh), data_hash, samples)
+        while len(_cache) > SAMPLE_CACHE_SIZE:
+            _cache.popitem(last=False)
+    return samples
+
+
+def clear_sample_cache() -> None:
+    """Forgets every cached set of samples."""
+    with _cache_lock:
+        _cache.clear()
+
+
+# --------------------------------------------------------------------------------------------
+# Labels.
+
+
+def _poses_OG(X_CO: np.ndarray, poses_CG: np.ndarray) -> np.ndarray:
+    X_CO = np.asarray(X_CO, dtype=float).reshape(4, 4)
+    R = X_CO[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+        raise ValueError("X_CO's rotation is not orthonormal")
+    poses = as_poses(poses_CG)
+    out = np.empty_like(poses)
+    out[:, :3, :3] = np.einsum("ji,njk->nik", R, poses[:, :3, :3])
+    out[:, :3, 3] = (poses[:, :3, 3] - X_CO[:3, 3]) @ R
+    out[:, 3] = (0.0, 0.0, 0.0, 1.0)
+    return out
+
+
+def check_grasps(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry, *,
+                 friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
+                 contact_distance: float = DEFAULT_CONTACT_DISTANCE,
+                 surface_spacing: float = DEFAULT_SURFACE_SPACING,
+                 min_points: int = DEFAULT_MIN_POINTS, seed: int = 0) -> AntipodalResult:
+    """:func:`label_grasps` with the reasons (collision, closing-region count, width, contacts).
+
+    ``width`` and ``y_center`` are in G (m), as :class:`stack.groundtruth.antipodal.AntipodalResult` says.
+    """
+    samples = surface_samples(mesh, surface_spacing, seed)
+    poses_OG = _poses_OG(X_CO, poses_CG)
+    return antipodal_check(None, samples.normals_O, poses_OG, hand,
+                           friction_coefficient=friction_coefficient,
+                           contact_distance=contact_distance, min_points=min_points,
+                           grid=samples.grid)
+
+
+def label_grasps(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry, *,
+                 friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
+                 contact_distance: float = DEFAULT_CONTACT_DISTANCE,
+                 surface_spacing: float = DEFAULT_SURFACE_SPACING,
+                 min_points: int = DEFAULT_MIN_POINTS, seed: int = 0) -> np.ndarray:
+    """(N,) bool ground-truth labels of grasps on a mesh (see the module docstring).
+
+    Positive iff the hand (fingers fully open, palm) is collision-free with the object's
+    surface samples, the closing region holds >= ``min_points`` samples, and both fingers have
+    a soft-contact candidate (a sample within ``contact_distance`` of the finger's outermost
+    closing-region sample, along y_G) whose outward normal is inside the friction cone of
+    half-angle atan(``friction_coefficient``) (default mu = 0.5: 26.57 deg) about the
+    finger's push direction.
+
+    Args:
+      mesh: the object, a trimesh in its frame O (or an ObjectModel), metres; watertight with
+        outward face normals.
+      X_CO: (4, 4) the object's pose in the frame C the grasps are given in (the camera's for
+        rendered data; np.eye(4) for grasps in O).
+      poses_CG: (N, 4, 4) or (4, 4) grasp poses X_CG.
+      hand: the hand geometry.
+      friction_coefficient: mu, dimensionless.
+      contact_distance: soft-contact distance along the closing axis, m (default 3 mm).
+      surface_spacing: mean spacing of the surface samples, m (default 1.5 mm); sampled once
+        per mesh and cached.
+      min_points: fewer closing-region samples than this is a negative.
+      seed: surface sampling seed.
+    Returns:
+      (N,) bool.
+    """
+    return check_grasps(mesh, X_CO, poses_CG, hand, friction_coefficient=friction_coefficient,
+                        contact_distance=contact_distance, surface_spacing=surface_spacing,
+                        min_points=min_points, seed=seed).labels
+
+
+def label_grasps_reference(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry, *,
+                           friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
+                           contact_distance: float = DEFAULT_CONTACT_DISTANCE,
+                           surface_spacing: float = DEFAULT_SURFACE_SPACING,
+                           min_points: int = DEFAULT_MIN_POINTS, seed: int = 0) -> np.ndarray:
+    """The label of :func:`label_grasps`, computed the slow, obvious way (for checking it).
+
+    Plain numpy, one grasp at a time, every sample: the same surface samples (drawn afresh,
+    not from the cache) are moved into C, then into each grasp's frame G; the boxes of
+    :mod:`stack.geometry.hand` are masked; the extremes along y_G of the closing region give each
+    finger's contact candidates, whose normals are checked against the friction cone.
+    Arguments as :func:`label_grasps`.
+    """
+    mesh = _as_mesh(mesh)
+    points_O, normals_O = sample_surface(mesh, surface_spacing, seed)
+    X_CO = np.asarray(X_CO, dtype=float)
+    points_C = points_O @ X_CO[:3, :3].T + X_CO[:3, 3]
+    normals_C = normals_O @ X_CO[:3, :3].T
+    normals_C = normals_C / np.linalg.norm(normals_C, axis=1, keepdims=True)
+    cos_cone = math.cos(math.atan(friction_coefficient))
+    half_x = 0.5 * hand.hand_height
+    half_depth = 0.5 * hand.finger_depth
+    pad = 0.5 * hand.max_aperture                 # |y| of the open fingers' pad faces
+    outer = pad + hand.finger_width               # |y| of their outer faces
+    palm_back = -half_depth - hand.palm_depth
+    labels = np.zeros(len(as_poses(poses_CG)), dtype=bool)
+    for i, X_CG in enumerate(as_poses(poses_CG)):
+        R, t = X_CG[:3, :3], X_CG[:3, 3]
+        p = (points_C - t) @ R                    # rows: R^T (p - t), the samples in G
+        x, y, z = p[:, 0], p[:, 1], p[:, 2]
+        in_slab = np.abs(x) <= half_x
+        along_fingers = in_slab & (z >= -half_depth) & (z <= half_depth)
+        in_fingers = along_fingers & (np.abs(y) >= pad) & (np.abs(y) <= outer)
+        in_palm = in_slab & (np.abs(y) <= 0.5 * hand.outer_diameter) & (z <= -half_depth) \
+            & (z >= palm_back)
+        if in_fingers.any() or in_palm.any():
+            continue
+        closing = along_fingers & (np.abs(y) <= pad)
+        if closing.sum() < min_points:
+            continue
+        y_c = y[closing]
+        n_y = normals_C[closing] @ R[:, 1]        # normals' component along the closing axis
+        y_min, y_max = y_c.min(), y_c.max()
+        if not y_max - y_min < hand.max_aperture:
+            continue
+        # The left finger (at y_min) pushes along +y_G: its contact's outward normal must point
+        # along -y_G within the cone; the right finger's along +y_G.
+        left = np.any((y_c <= y_min + contact_distance) & (-n_y >= cos_cone))
+        right = np.any((y_c >= y_max - contact_distance) & (n_y >= cos_cone))
+        labels[i] = bool(left and right)
+    return labels
+
+
+# --------------------------------------------------------------------------------------------
+# Realistic batches: hands pushed to contact.
+
+
+@njit(cache=True, parallel=True)
+def _push_kernel(pts, origin, cs, dims, cell_start, poses, a, fw, hh, fd, pd, od2, s_start,
+                 s_end, out_shift, out_start_hit):
+    """Shift along +z_G (from s_start, at most s_end) at which each hand first touches."""
+    n_grasps = poses.shape[0]
+    ny, nz = dims[1], dims[2]
+    zlo = -fd - pd
+    for n in prange(n_grasps):
+        R = poses[n, :3, :3]
+        t = poses[n, :3, 3]
+        # The hand's box swept from s_start to s_end along +z_G.
+        cz = 0.5 * (zlo + s_start + fd + s_end)
+        hz = 0.5 * (fd + s_end - zlo - s_start)
+        rg = _cell_ranges(R, t, 0.0, 0.0, cz, hh, od2, hz, origin, cs, dims)
+        best = s_end
+        start_hit = False
+        for ix in range(rg[0], rg[1] + 1):
+            if start_hit:
+                break
+            for iy in range(rg[2], rg[3] + 1):
+                if start_hit:
+                    break
+                base = (ix * ny + iy) * nz
+                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
+                    dx = pts[k, 0] - t[0]
+                    dy = pts[k, 1] - t[1]
+                    dz = pts[k, 2] - t[2]
+                    x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+                    if abs(x) > hh:
+                        continue
+                    y = abs(R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz)
+                    if y > od2:
+                        continue
+                    # z of the point relative to the hand at its start pose.
+                    z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz - s_start
+                    if z < zlo:
+                        continue  # behind the palm: never touched
+                    if y >= a and y <= a + fw:
+                        # In a finger's lane: the fingertip (z_G = fd) reaches it.
+                        if z <= fd:
+                            start_hit = True
+                            break
+                        s = s_start + z - fd
+                    else:
+                        # Between the fingers: the palm's front (z_G = -fd) reaches it.
+                        if z <= -fd:
+                            start_hit = True
+                            break
+                        s = s_start + z + fd
+                    if s < best:
+                        best = s
+        out_shift[n] = best
+        out_start_hit[n] = start_hit
+
+
+def push_along_approach(points_F, poses_FG: np.ndarray, hand: HandGeometry, *,
+                    retract: float = 0.0, max_push: float = 0.05, clearance: float = 0.0005
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Moves each hand (fingers fully open) forward along +z_G until it touches the points.
+
+    The paper's hypotheses: the closing region is centred on a sampled point and the hand moves
+    forward along its approach until some part (a fingertip or the palm) touches the cloud.
+    Here the hand starts ``retract`` behind the given pose (along -z_G) and moves at most to
+    ``max_push`` ahead of it.
+
+    Args:
+      points_F: (M, 3) points in F (m), or a PointGrid of them.
+      poses_FG: (N, 4, 4) or (4, 4) poses X_FG.
+      hand: the hand geometry.
+      retract: start this far behind the pose (m, >= 0).
+      max_push: the farthest ahead of the pose a hand moves (m); one that touches nothing stops
+        there.
+      clearance: a hand that touches stops this much (m) before the touching point (never
+        behind its start).
+    Returns:
+      ``(pushed_FG, ok)``: (N, 4, 4) poses and (N,) bool, False where the hand already
+      collides at its start (those are returned at the start pose).
+    """
+    if not -retract <= max_push:
+        raise ValueError(f"push_along_approach: need max_push >= -retract, got {max_push}, {retract}")
+    grid = points_F if isinstance(points_F, PointGrid) else PointGrid.build(points_F)
+    poses = as_poses(poses_FG)
+    n = len(poses)
+    shift = np.full(n, float(max_push))
+    start_hit = np.zeros(n, np.bool_)
+    if n and len(grid):
+        _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
+                     0.5 * hand.max_aperture, hand.finger_width, 0.5 * hand.hand_height,
+                     0.5 * hand.finger_depth, hand.palm_depth, 0.5 * hand.outer_diameter,
+                     -float(retract), float(max_push), shift, start_hit)
+    touched = shift < max_push
+    shift = np.where(touched, np.maximum(shift - clearance, -retract), shift)
+    shift[start_hit] = -retract
+    pushed = poses.copy()
+    pushed[:, :3, 3] += shift[:, None] * poses[:, :3, 2]
+    return pushed, ~start_hit
+
+
+def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3, 3) rotations uniform on SO(3) (from unit quaternions)."""
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
+def pushed_grasps_from_view(points_C: np.ndarray, n_points: int, orientations_per_point: int,
+                            hand: HandGeometry, rng, *, retract: float = 0.05,
+                            max_push: float = 0.0225, clearance: float = 0.0005) -> np.ndarray:
+    """Realistic grasp hypotheses on a single-view cloud (camera frame C), as QD makes them.
+
+    ``n_points`` cloud points are drawn uniformly; at each, ``orientations_per_point`` hand
+    orientations whose approach z_G lies in the half dome that points away from the camera
+    (``z_G . z_C > 0``, uniform on it) with a uniform rotation about the approach; the
+    closing region is centred on the point, the hand backed off by ``retract`` along -z_G and
+    pushed forward to contact with the cloud, at most ``max_push`` past the point
+    (:func:`push_along_approach`). Hands that collide even backed off are kept there (their label
+    is negative, like any hypothesis that collides).
+
+    Returns:
+      (n_points * orientations_per_point, 4, 4) poses X_CG.
+    """
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    points_C = np.asarray(points_C, dtype=float).reshape(-1, 3)
+    if len(points_C) == 0:
+        raise ValueError("pushed_grasps_from_view: the cloud is empty")
+    centres = points_C[gen.integers(len(points_C), size=n_points)]
+    n = n_points * orientations_per_point
+    R = random_rotations(n, gen)
+    flip = R[:, 2, 2] < 0          # approach z_G = R[:, :, 2]; make z_G . z_C >= 0
+    R[flip, :, 1:] *= -1.0         # rotate by pi about x_G: y_G, z_G flip, x_G stays
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, :3, :3] = R
+    poses[:, :3, 3] = np.repeat(centres, orientations_per_point, axis=0)
+    pushed, _ = push_along_approach(points_C, poses, hand, retract=retract, max_push=max_push,
+                                clearance=clearance)
+    return pushed
+
+
+__all__ = ["SurfaceSamples", "check_grasps", "clear_sample_cache", "label_grasps",
+           "label_grasps_reference", "push_along_approach", "pushed_grasps_from_view",
+           "random_rotations", "surface_samples"]

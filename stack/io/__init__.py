@@ -1,0 +1,1 @@
+"""Files: atomic writes, JSON, provenance, rerun recordings and reading them back."""

@@ -1,0 +1,1 @@
+"""Learning: training ROT and GC, fine-tuning GC on physics trials."""

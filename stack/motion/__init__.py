@@ -1,0 +1,1 @@
+"""Arm motion: UR5 kinematics, IK, straight-line and joint moves, toppra timing."""

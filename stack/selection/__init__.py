@@ -1,0 +1,1 @@
+"""Grasp selection: the paper's hierarchy and the ranking of reachable grasps."""

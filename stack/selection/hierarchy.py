@@ -1,0 +1,286 @@
+"""The paper's grasp selection for the robot: refine, cluster, check, then choose by groups.
+
+The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by step:
+
+1. **Centre** (:func:`center_on_points`): "translate each detected grasp pose in the hand
+   closing direction such that the visible points are centered in the grasp". The pose moves
+   along y_G by the midpoint of its closing-region points' extent; the width becomes that
+   extent plus a margin a side.
+2. **Push forward** (:func:`push_forward`): "for grasp poses where the hand is further than a
+   threshold distance (half the finger length) from the closest point in the hand closing
+   region, we translate the hand forward along its approach direction as far as possible
+   without generating collisions". The distance is that of the nearest closing-region point
+   from the palm (``z_G + finger_depth / 2``); the push is :func:`stack.detection.hypotheses.push_offsets`
+   from the current pose (forward only), stopping less than one step short of contact, and
+   never taking the hand below the table plane (the table may be missing from the cloud).
+3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
+   generate one additional grasp per cluster that corresponds to the geometric center of the
+   cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
+   ``cluster_distance`` of it whose approach and closing axes (the latter up to sign) are
+   within ``cluster_angle_deg``; a cluster needs ``cluster_min_inliers`` members, all scoring
+   above ``cluster_min_score`` (ours: clusters of grasps GC rejects, scores near 0, outranked
+   confident grasps in a first clutter run and were missed). Its centre
+   grasp has the members' mean position, their mean approach, their mean closing axis made
+   orthogonal to it, the widest member's width and the mean score.
+4. **Check** (:func:`collision_free`): every grasp and centre against the cloud (fingers opened
+   to the grasp's width plus a margin) and the table plane (the hand's lowest corner at least
+   ``table_clearance`` above it).
+5. **Choose** (:func:`select_hierarchical`): groups in order "cluster centers, cluster
+   inliers, grasps with a score above 0.5, and grasps with a score below 0.5"; in each, IK for
+   every grasp and the ranking heuristics of :func:`stack.selection.ranking.select_grasp` (height,
+   verticality, width); the next group only when none of a group is reachable.
+
+Everything works in one frame F (the world, for the selector) with the cloud in F.
+Units: metres, radians.
+"""
+# (no "from __future__ import annotations": the scenario loads HierarchyConfig with
+# yaml_load_typed, which reads the field types at run time)
+import dataclasses
+
+import numpy as np
+
+from stack.detection.descriptors import closing_extents
+from stack.geometry.grasp import Grasps
+from stack.geometry.hand import HandGeometry
+from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, hand_corners_G
+from stack.detection.hypotheses import VALID, push_offsets
+from stack.selection.ranking import RankingWeights
+
+GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")
+
+
+@dataclasses.dataclass
+class HierarchyConfig:
+    """Parameters of each stage (the scenario's ``selection`` block). Metres and degrees."""
+
+    # 1. Centre each grasp along its closing axis on the visible points in its closing region.
+    center: bool = True
+    # 2. Push forward when the nearest closing-region point is farther than this from the palm
+    # (null: half the finger depth, the paper's), in steps of push_step, at most push_max
+    # (null: the finger depth).
+    push_threshold: float | None = None
+    push_step: float = 0.002
+    push_max: float | None = None
+    # 3. Cluster: grasps within cluster_distance whose approach and closing axes are within
+    # cluster_angle_deg; a cluster needs cluster_min_inliers members, and only grasps scoring
+    # above cluster_min_score are clustered (so a cluster of grasps the classifier rejects
+    # never outranks a confident grasp).
+    cluster_distance: float = 0.02
+    cluster_angle_deg: float = 20.0
+    cluster_min_inliers: int = 3
+    cluster_min_score: float = 0.5
+    # 5. Groups: "score_above" / "score_below" split at this score; within a group the
+    # reachable grasps are ranked by these weights (score, height, verticality, width; also
+    # used without the hierarchy).
+    score_threshold: float = 0.5
+    ranking: RankingWeights = dataclasses.field(default_factory=RankingWeights)
+    # 1 and 4. The hand opens to the visible extent plus width_margin a side; its lowest
+    # corner must stay table_clearance above the table plane.
+    width_margin: float = 0.005
+    table_clearance: float = 0.005
+
+
+def lowest_height(poses_FG: np.ndarray, hand: HandGeometry, up_F=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(N,) height along ``up_F`` of the lowest corner of each open hand (fingers and palm)."""
+    P = np.asarray(poses_FG, float).reshape(-1, 4, 4)
+    pts = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
+    return (pts @ np.asarray(up_F, float)).min(axis=1)
+
+
+def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: float = 0.005,
+                     grid: PointGrid | None = None) -> Grasps:
+    """Grasps moved along their closing axes onto the middle of their closing-region points,
+    widths = the points' extent + ``margin`` a side (at most the aperture); grasps with an
+    empty closing region are returned unchanged."""
+    grid = as_grid(points_F) if grid is None else grid
+    count, y_lo, y_hi, _ = closing_extents(grid, grasps.poses, hand)
+    has = count > 0
+    shift = np.where(has, 0.5 * (y_lo + y_hi), 0.0)
+    poses = grasps.poses.copy()
+    poses[:, :3, 3] += shift[:, None] * poses[:, :3, 1]
+    widths = np.where(has, np.clip(y_hi - y_lo + 2 * margin, hand.min_aperture, hand.max_aperture),
+                      grasps.widths)
+    return Grasps(poses, widths, grasps.scores.copy(), grasps.frame, dict(grasps.info))
+
+
+def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: float | None = None,
+                 step: float = 0.002, max_forward: float | None = None,
+                 grid: PointGrid | None = None, table_z: float | None = None, up_F=(0.0, 0.0, 1.0),
+                 table_clearance: float = 0.005) -> tuple[Grasps, np.ndarray]:
+    """Grasps whose nearest closing-region point is farther than ``threshold`` from the palm,
+    pushed forward along the approach to the last collision-free offset (fully open fingers;
+    with ``table_z``, also no lower than ``table_clearance`` above the table plane
+    ``up_F . p = table_z``); returns the grasps and the (N,) offsets applied (metres, 0 where
+    not pushed)."""
+    grid = as_grid(points_F) if grid is None else grid
+    threshold = 0.5 * hand.finger_depth if threshold is None else float(threshold)
+    max_forward = hand.finger_depth if max_forward is None else float(max_forward)
+    count, _, _, z_lo = closing_extents(grid, grasps.poses, hand)
+    far = (count > 0) & (z_lo + 0.5 * hand.finger_depth > threshold)
+    offsets = np.zeros(len(grasps))
+    if far.any():
+        idx = np.flatnonzero(far)
+        off, status = push_offsets(None, grasps.poses[idx, :3, 3], grasps.poses[idx, :3, :3], hand,
+                                   step=step, max_back=0.0, max_forward=max_forward, grid=grid,
+                                   paired=True)
+        offsets[idx] = np.where(status == VALID, np.maximum(off, 0.0), 0.0)
+        if table_z is not None:
+            P = grasps.poses[idx]
+            room = lowest_height(P, hand, up_F) - (table_z + table_clearance)   # height to spare
+            descent = -(P[:, :3, 2] @ np.asarray(up_F, float))                  # drop per metre of push
+            limit = np.where(descent > 1e-9, np.floor(np.maximum(room, 0.0) / np.maximum(descent, 1e-9)
+                                                     / step + 1e-9) * step, np.inf)
+            offsets[idx] = np.minimum(offsets[idx], limit)
+    poses = grasps.poses.copy()
+    poses[:, :3, 3] += offsets[:, None] * poses[:, :3, 2]
+    return Grasps(poses, grasps.widths.copy(), grasps.scores.copy(), grasps.frame, dict(grasps.info)), offsets
+
+
+def cluster_grasps(grasps: Grasps, *, distance: float = 0.02, angle_deg: float = 20.0,
+                   min_inliers: int = 3) -> tuple[np.ndarray, Grasps]:
+    """Geometrically aligned grasps (see the module docstring).
+
+    Returns:
+      ``(labels, centers)``: (N,) cluster index of each grasp (-1: none) and one centre grasp
+      per cluster (``info["cluster"]`` its index, ``info["inliers"]`` its size).
+    """
+    n = len(grasps)
+    labels = np.full(n, -1, np.int64)
+    if n == 0:
+        return labels, _with_info(Grasps.empty(grasps.frame), cluster=np.zeros(0, np.int64),
+                                  inliers=np.zeros(0, np.int64))
+    p, a, c = grasps.positions, grasps.approaches, grasps.closing_axes
+    cos = np.cos(np.deg2rad(angle_deg))
+    near = np.linalg.norm(p[:, None] - p[None], axis=2) <= distance
+    aligned = near & (a @ a.T >= cos) & (np.abs(c @ c.T) >= cos)
+    centers = []
+    for i in np.argsort(-grasps.scores, kind="stable"):
+        if labels[i] >= 0:
+            continue
+        members = np.flatnonzero(aligned[i] & (labels < 0))
+        if len(members) < max(int(min_inliers), 1):
+            continue
+        k = len(centers)
+        labels[members] = k
+        approach = a[members].mean(axis=0)
+        approach /= np.linalg.norm(approach)
+        closing = (c[members] * np.sign(c[members] @ c[i])[:, None]).mean(axis=0)
+        closing -= (closing @ approach) * approach
+        closing /= np.linalg.norm(closing)
+        X = np.eye(4)
+        X[:3, 0] = np.cross(closing, approach)
+        X[:3, 1] = closing
+        X[:3, 2] = approach
+        X[:3, 3] = p[members].mean(axis=0)
+        centers.append((X, grasps.widths[members].max(), grasps.scores[members].mean(), k, len(members)))
+    if not centers:
+        return labels, _with_info(Grasps.empty(grasps.frame), cluster=np.zeros(0, np.int64),
+                                  inliers=np.zeros(0, np.int64))
+    X, w, s, k, m = zip(*centers)
+    return labels, Grasps(np.array(X), np.array(w), np.array(s), grasps.frame,
+                          {"cluster": np.array(k, np.int64), "inliers": np.array(m, np.int64)})
+
+
+def _with_info(g: Grasps, **info) -> Grasps:
+    g.info.update(info)
+    return g
+
+
+def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: float | None = None,
+                   up_F=(0.0, 0.0, 1.0), margin: float = 0.005, table_clearance: float = 0.005,
+                   grid: PointGrid | None = None) -> np.ndarray:
+    """(N,) True where the hand, opened to each grasp's width + ``margin`` a side, misses the
+    cloud, and (with ``table_z``) all its corners lie ``table_clearance`` above the plane
+    ``up_F . p = table_z``."""
+    grid = as_grid(points_F) if grid is None else grid
+    ok = ~hand_collides(grid, grasps.poses, hand, widths=grasps.widths, margin=margin)
+    if table_z is not None and len(grasps):
+        ok &= lowest_height(grasps.poses, hand, up_F) >= table_z + table_clearance
+    return ok
+
+
+@dataclasses.dataclass
+class Refined:
+    """What the hierarchy made of a detection (all in the detection's frame).
+
+    Attributes:
+      grasps: the refined detections (centred, pushed), in the detector's order.
+      labels: (N,) cluster of each (-1: none).
+      centers: the cluster centres.
+      free: (N,) and free_centers: (C,) collision-free flags.
+      pushed: (N,) forward offsets applied, metres.
+    """
+
+    grasps: Grasps
+    labels: np.ndarray
+    centers: Grasps
+    free: np.ndarray
+    free_centers: np.ndarray
+    pushed: np.ndarray
+
+    def groups(self, score_threshold: float = 0.5) -> dict[str, np.ndarray]:
+        """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
+        collision-free only."""
+        g = self.grasps
+        inl = (self.labels >= 0) & self.free
+        above = (self.labels < 0) & self.free & (g.scores > score_threshold)
+        below = (self.labels < 0) & self.free & (g.scores <= score_threshold)
+        return {"cluster_centers": np.flatnonzero(self.free_centers), "cluster_inliers": np.flatnonzero(inl),
+                "score_above": np.flatnonzero(above), "score_below": np.flatnonzero(below)}
+
+
+def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig = HierarchyConfig(),
+           *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0)) -> Refined:
+    """Steps 1-4 of the module docstring on one detection."""
+    pts = np.asarray(points_F, float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    grid = PointGrid.build(pts)
+    g = center_on_points(grid, grasps, hand, margin=config.width_margin) if config.center else grasps
+    g, pushed = push_forward(grid, g, hand, threshold=config.push_threshold, step=config.push_step,
+                             max_forward=config.push_max, table_z=table_z, up_F=up_F,
+                             table_clearance=config.table_clearance)
+    confident = np.flatnonzero(g.scores > config.cluster_min_score)
+    sub_labels, centers = cluster_grasps(g.subset(confident), distance=config.cluster_distance,
+                                         angle_deg=config.cluster_angle_deg,
+                                         min_inliers=config.cluster_min_inliers)
+    labels = np.full(len(g), -1, np.int64)
+    labels[confident] = sub_labels
+    kw = {"table_z": table_z, "up_F": up_F, "margin": config.width_margin,
+          "table_clearance": config.table_clearance, "grid": grid}
+    return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
+                   collision_free(grid, centers, hand, **kw), pushed)
+
+
+def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
+                        score_threshold: float = 0.5, **select_kwargs):
+    """Step 5: the plans of the first group with a reachable grasp, best first.
+
+    ``select_kwargs`` go to :func:`stack.selection.ranking.select_grasp` (``X_WB``,
+    ``pregrasp_distance``, ``config_ok``, ``weights``). Each plan's ``group`` names its group and
+    its ``index`` points into ``refined.centers`` (cluster_centers) or ``refined.grasps``.
+
+    Returns:
+      ``(plans, reason)``: reason "" when a plan was found, else "no_grasp" (nothing
+      collision-free in any group) or "unreachable".
+    """
+    from stack.selection.ranking import select_grasp
+
+    groups = refined.groups(score_threshold)
+    if not any(len(v) for v in groups.values()):
+        return [], "no_grasp"
+    for name in GROUPS:
+        idx = groups[name]
+        if len(idx) == 0:
+            continue
+        source = refined.centers if name == "cluster_centers" else refined.grasps
+        plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z, **select_kwargs)
+        if plans:
+            for p in plans:
+                p.index = int(idx[p.index])
+                p.group = name
+            return plans, ""
+    return [], "unreachable"
+
+
+__all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
+           "lowest_height", "push_forward", "refine", "select_hierarchical"]

@@ -1,0 +1,196 @@
+"""Single systems with fixed named inputs, and every named scenario stepped briefly."""
+import numpy as np
+import pytest
+import trimesh
+import yaml
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.perception import BaseField, Fields, PointCloud
+from pydrake.systems.analysis import Simulator
+
+from stack.detection.interface import make_detector
+from stack.geometry.grasp import Grasps, make_pose
+from stack.geometry.hand import default_hand
+from stack.objects import make_object_set
+from systems.grasp_detector import Detection, GraspDetectorSystem
+from systems.grasp_selector import GraspSelector
+from systems.scenario import DEFAULT_SCENARIO_FILE, load_scenario
+from systems.station import GripperCommandToDesiredState
+
+HAND = default_hand()
+Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])
+# the grasp of a missed attempt in a QD pile round (seed 0), radians
+Q_TILTED_GRASP = [3.153628, -0.832968, 1.452947, -0.849552, -1.750652, 1.726693]
+
+
+def test_gripper_command_maps_width_to_finger_slide():
+    system = GripperCommandToDesiredState(HAND.max_aperture)
+    context = system.CreateDefaultContext()
+    for width, q in [(0.085, 0.0), (0.0, 0.0425), (0.04, 0.0225), (0.2, 0.0), (-1.0, 0.0425)]:
+        system.GetInputPort("width").FixValue(context, [width])
+        out = system.GetOutputPort("desired_state").Eval(context)
+        np.testing.assert_allclose(out, [q, 0.0], atol=1e-12, err_msg=f"width {width}")
+
+
+def test_grasp_selector_eval():
+    selector = GraspSelector(HAND, pregrasp_distance=0.1)
+    context = selector.CreateDefaultContext()
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.05])[None], [0.04], [0.8])
+    detection = Detection(grasps_W=grasps, points_W=np.zeros((0, 3)), X_WC=np.eye(4),
+                          visible_objects=[], detect_s=0.0)
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    selection = selector.GetOutputPort("selection").Eval(context)
+    assert selection.reason == "" and len(selection.plans) == 1
+    np.testing.assert_allclose(selection.detection.grasps_W.poses, grasps.poses)
+    # a detector error comes through as the reason, with no plan
+    failed = Detection(grasps_W=Grasps.empty(), points_W=np.zeros((0, 3)), X_WC=np.eye(4),
+                       visible_objects=[], detect_s=0.0, error="DetectorError: bad cloud")
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(failed))
+    selection = selector.GetOutputPort("selection").Eval(context)
+    assert selection.plans == [] and selection.reason == "detector_error"
+
+
+def _select_on_cube_top(x0: float, p_grasp) -> object:
+    """The hierarchy selector's output for one top-down grasp at ``p_grasp`` over the top face
+    (seen from above) of a 4 cm cube centred at x = ``x0`` on the table."""
+    from stack.selection.hierarchy import HierarchyConfig
+
+    selector = GraspSelector(HAND, pregrasp_distance=0.1, hierarchy=HierarchyConfig())
+    context = selector.CreateDefaultContext()
+    u = np.arange(-0.02, 0.0201, 0.002)
+    x, y = np.meshgrid(u, u)
+    cloud = np.c_[x0 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], p_grasp)[None], [0.085], [0.8])
+    detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=np.eye(4), visible_objects=[], detect_s=0.0)
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    return selector.GetOutputPort("selection").Eval(context)
+
+
+def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
+    # one grasp 1 cm off the face's middle and 1 cm above it (the palm 3.25 cm from the
+    # nearest point: pushed forward)
+    selection = _select_on_cube_top(0.5, [0.5, 0.01, 0.05])
+    assert selection.reason == "" and selection.plans[0].group == "score_above"
+    plan = selection.plans[0]
+    assert abs(plan.X_WG[1, 3]) < 1e-6                     # centred on the visible points
+    assert plan.width == pytest.approx(0.04 + 0.01, abs=1e-6)
+    assert selection.refined is not None and selection.refined.pushed[0] > 0   # pushed down
+
+
+def test_detector_system_runs_the_oracle_on_objects_over_the_table():
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
+    box = trimesh.creation.box([0.04, 0.05, 0.06])
+    system = GraspDetectorSystem(make_detector(scenario.detector, HAND), object_meshes=[box, box],
+                                 object_body_indices=[0, 1], object_names=["on", "off"],
+                                 table_center_xy=scenario.table.center_xy,
+                                 table_size_xy=scenario.table.size_xy)
+    context = system.CreateDefaultContext()
+    cloud = PointCloud(3, Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = np.array([[0.5, 0, 0], [0.5, 0.01, 0], [0.5, 0.02, 0]]).T
+    system.GetInputPort("point_cloud_W").FixValue(context, AbstractValue.Make(cloud))
+    X_WC = RigidTransform(RigidTransform(p=[0.5, 0, 0.55]).rotation(), [0.5, 0, 0.55])
+    system.GetInputPort("X_WC").FixValue(context, AbstractValue.Make(X_WC))
+    poses = [RigidTransform([0.5, 0.0, 0.03]), RigidTransform([0.5, 2.0, -0.7])]  # one on the floor
+    system.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+    detection = system.GetOutputPort("detection").Eval(context)
+    assert detection.error == ""
+    assert detection.visible_objects == ["on"]
+    assert len(detection.grasps_W) > 0 and detection.grasps_W.frame == "W"
+    assert set(detection.grasps_W.info["object_name"]) == {"on"}
+    np.testing.assert_allclose(detection.points_W, cloud.xyzs().T)
+
+
+@pytest.mark.parametrize("name", list(yaml.safe_load(DEFAULT_SCENARIO_FILE.read_text())))
+def test_every_named_scenario_steps(name):
+    from stack.run_clutter import build_round
+    from systems.task_planner import Mode
+
+    scenario = load_scenario(scenario_name=name)
+    objects = make_object_set(scenario.objects.object_set, 2, scenario.random_seed)
+    X_WO = [RigidTransform([0.45 + 0.12 * i, 0.0, 0.1]).GetAsMatrix4() for i in range(2)]
+    diagram, station, planner = build_round(scenario, objects, X_WO,
+                                            make_detector(scenario.detector, HAND))
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.3)
+    memory = planner.memory(planner.GetMyContextFromRoot(simulator.get_context()))
+    assert memory.mode == Mode.MOVE_TO_VIEW
+
+
+def test_grasp_selector_says_why_when_nothing_is_reachable():
+    # a grasp 3 m from the arm's base: the hierarchy keeps it, IK cannot reach it
+    selection = _select_on_cube_top(3.0, [3.0, 0.0, 0.04])
+    assert selection.plans == [] and selection.reason == "unreachable"
+    assert "none reachable" in selection.detail and "1 detected" in selection.detail
+
+
+def test_detector_system_forwards_why_qd_found_nothing():
+    # a cloud of only the table: QD samples nothing above it and says so
+    system = GraspDetectorSystem(make_detector(load_scenario().detector, HAND))
+    context = system.CreateDefaultContext()
+    u = np.arange(-0.1, 0.1, 0.004)
+    x, y = np.meshgrid(u, u)
+    table = np.c_[0.5 + x.ravel(), y.ravel(), np.zeros(x.size)]
+    cloud = PointCloud(len(table), Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = table.T
+    system.GetInputPort("point_cloud_W").FixValue(context, AbstractValue.Make(cloud))
+    from stack.motion.ik import look_down_camera_pose
+
+    X_WC = RigidTransform(look_down_camera_pose(np.array([0.5, 0.0, 0.55])))
+    system.GetInputPort("X_WC").FixValue(context, AbstractValue.Make(X_WC))
+    system.GetInputPort("body_poses").FixValue(context, AbstractValue.Make([RigidTransform()]))
+    detection = system.GetOutputPort("detection").Eval(context)
+    assert detection.error == "" and len(detection.grasps_W) == 0
+    assert "above the table" in detection.reason, detection.reason
+
+
+def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
+    """A tilted grasp low over the table (from a GPD clutter round): IK reaches the grasp and
+    the pre-grasp, but the straight-line lift turns the wrist into the arm; the planner refuses
+    the plan (MotionError, so the next plan is tried) instead of lifting into a pose from which
+    no move is possible."""
+    from stack.motion import ik as motion
+    from stack.motion import ur5 as kin
+    from stack.run_clutter import build_round
+    from stack.selection.ranking import GraspPlan
+
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
+    objects = make_object_set("household", 1, 0)
+    diagram, station, planner = build_round(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()],
+                                            make_detector(scenario.detector, HAND))
+    q_grasp = np.array([2.98, -1.02, 1.69, -0.95, -1.76, 1.57])
+    X_WG = kin.fk(q_grasp) @ HAND.X_tool0_G()
+    back = np.eye(4)
+    back[2, 3] = -0.1
+    q_pre = motion.solve_ik(X_WG @ back @ np.linalg.inv(HAND.X_tool0_G()), q_grasp, "pre-grasp")
+    plan = GraspPlan(X_WG=X_WG, width=0.05, score=0.9, index=0, q_pregrasp=q_pre, q_grasp=q_grasp, rank_key=0.0)
+    assert planner._checker.config_ok(q_grasp) and planner._checker.config_ok(q_pre)
+    with pytest.raises(motion.MotionError, match="lift would put the arm in collision"):
+        planner._trajectories(planner.q_view, plan)
+
+
+def test_a_move_that_cannot_go_direct_reorients_the_hand_first():
+    """After a missed tilted grasp (a pile round), the straight joint move from the lift to the
+    viewpoint swings the tilted wrist into the arm; the planner turns the hand to look down in
+    place first instead of ending the round."""
+    from stack.motion import ik as motion
+    from stack.motion import ur5 as kin
+    from stack.run_clutter import build_round
+
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
+    objects = make_object_set("household", 1, 0)
+    _, _, planner = build_round(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()],
+                                make_detector(scenario.detector, HAND))
+    q = np.array(Q_TILTED_GRASP)
+    X = kin.fk(q)
+    X_lift = X.copy()
+    X_lift[2, 3] += 0.2
+    q_lift = motion.cartesian_line(q, X, X_lift, what="lift")[-1]
+    checker = planner._checker
+    assert checker.config_ok(q_lift)
+    assert not checker.path_ok(np.array([q_lift, planner.q_view]))           # the old moves fail
+    traj = planner._move(q_lift, planner.q_view, "viewpoint")
+    np.testing.assert_allclose(traj.value(traj.duration), planner.q_view, atol=1e-6)
+    ts = np.linspace(0, traj.duration, 60)
+    assert all(checker.config_ok(traj.value(t)) for t in ts)

@@ -1,0 +1,131 @@
+"""The grasp selection hierarchy's stages (stack.selection.hierarchy) on hand-made scenes."""
+import numpy as np
+import pytest
+
+from stack.geometry.grasp import Grasps, make_pose
+from stack.selection.hierarchy import (HierarchyConfig, center_on_points, cluster_grasps, collision_free,
+                                   push_forward, refine, select_hierarchical)
+from stack.geometry.hand import default_hand
+from stack.geometry.hand_collision import hand_collides
+
+HAND = default_hand()
+Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])
+DOWN, Y = np.array([0, 0, -1.0]), np.array([0, 1.0, 0])
+
+
+def block(center=(0.5, 0.0, 0.03), size=(0.03, 0.04, 0.06), step=0.002):
+    """Points on the top and the four sides of a block standing on the table (world frame)."""
+    c, s = np.asarray(center), np.asarray(size) / 2
+    u = np.arange(-1, 1 + 1e-9, step / s.min())
+    pts = []
+    for ax in range(3):
+        for sign in (-1, 1):
+            if ax == 2 and sign < 0:
+                continue          # the bottom face is on the table
+            o = [i for i in range(3) if i != ax]
+            a, b = np.meshgrid(u, u, indexing="ij")
+            q = np.zeros((a.size, 3))
+            q[:, ax] = sign
+            q[:, o[0]], q[:, o[1]] = a.ravel(), b.ravel()
+            pts.append(q * s + c)
+    return np.unique(np.concatenate(pts).round(6), axis=0)
+
+
+def grasps(positions, approaches=None, closings=None, scores=None, width=0.085):
+    n = len(positions)
+    approaches = [DOWN] * n if approaches is None else approaches
+    closings = [Y] * n if closings is None else closings
+    poses = np.array([make_pose(np.asarray(a, float), np.asarray(c, float), np.asarray(p, float))
+                      for p, a, c in zip(positions, approaches, closings)])
+    return Grasps(poses, np.full(n, width), np.full(n, 0.7) if scores is None else np.asarray(scores, float))
+
+
+def test_center_moves_onto_the_points_and_narrows_the_width():
+    pts = block()
+    g = grasps([[0.5, 0.015, 0.05]])        # closing along y, 15 mm off the block's middle
+    c = center_on_points(pts, g, HAND, margin=0.005)
+    assert c.positions[0, 1] == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_allclose(c.positions[0, [0, 2]], [0.5, 0.05])
+    assert c.widths[0] == pytest.approx(0.04 + 0.01, abs=1e-6)
+    far = grasps([[0.9, 0.0, 0.05]])        # nothing in its closing region: unchanged
+    np.testing.assert_array_equal(center_on_points(pts, far, HAND).poses, far.poses)
+
+
+def test_push_forward_only_when_the_points_are_far_from_the_palm():
+    pts = block()                           # top face at z = 0.06
+    # G at z = 0.08: the top face is 2 cm in, the fingertips 2.25 cm below G: the nearest
+    # point is 3.25 cm from the palm (> half the finger depth): pushed down to contact.
+    shallow = grasps([[0.5, 0.0, 0.08]], closings=[[1.0, 0, 0]])
+    g, off = push_forward(pts, shallow, HAND, step=0.001)
+    assert off[0] > 0.005
+    assert not hand_collides(pts, g.poses, HAND)[0]
+    one_more = g.poses.copy()
+    one_more[:, :3, 3] += 0.0015 * one_more[:, :3, 2]
+    assert hand_collides(pts, one_more, HAND)[0]
+    # palm 2 mm above the top face (G at 0.062 - 0.0225), fingers astride the 3 cm block:
+    # the nearest point is 2 mm from the palm: left alone
+    deep = grasps([[0.5, 0.0, 0.0395]], closings=[[1.0, 0, 0]])
+    assert not hand_collides(pts, deep.poses, HAND)[0]
+    _, off = push_forward(pts, deep, HAND)
+    assert off[0] == 0.0
+
+
+def test_clusters_of_aligned_grasps_and_their_centres():
+    rng = np.random.default_rng(0)
+    base = np.array([0.5, 0.0, 0.05])
+    pos = base + rng.uniform(-0.005, 0.005, (5, 3))
+    closings = [Y if i % 2 else -Y for i in range(5)]          # the closing sign does not matter
+    tilted = make_pose(np.array([0, np.sin(0.7), -np.cos(0.7)]), np.array([1.0, 0, 0]), base)
+    g = grasps(list(pos) + [base + [0.1, 0, 0], base], closings=closings + [Y, [1.0, 0, 0]],
+               scores=[0.9, 0.8, 0.7, 0.6, 0.5, 0.95, 0.4])
+    g.poses[6] = tilted                                           # near but not aligned
+    labels, centers = cluster_grasps(g, distance=0.02, angle_deg=20, min_inliers=3)
+    np.testing.assert_array_equal(labels, [0, 0, 0, 0, 0, -1, -1])
+    assert len(centers) == 1 and centers.info["inliers"][0] == 5
+    np.testing.assert_allclose(centers.positions[0], pos.mean(axis=0))
+    np.testing.assert_allclose(centers.approaches[0], DOWN, atol=1e-9)
+    assert abs(centers.closing_axes[0] @ Y) == pytest.approx(1.0)
+    assert centers.scores[0] == pytest.approx(0.7)
+    np.testing.assert_allclose(np.linalg.det(centers.poses[0, :3, :3]), 1.0)
+    none, c0 = cluster_grasps(g, min_inliers=6)
+    assert (none == -1).all() and len(c0) == 0
+
+
+def test_collision_and_table_checks():
+    pts = block()
+    through = grasps([[0.5, 0.0, 0.03]], width=0.02)              # fingers inside the block
+    ok_pose = grasps([[0.5, 0.0, 0.05]], width=0.05)
+    low = grasps([[0.7, 0.0, 0.01]], width=0.05)                  # fingertips below the table
+    g = Grasps(np.concatenate([through.poses, ok_pose.poses, low.poses]), [0.02, 0.05, 0.05], [0.5] * 3)
+    np.testing.assert_array_equal(collision_free(pts, g, HAND, table_z=0.0), [False, True, False])
+    np.testing.assert_array_equal(collision_free(pts, g, HAND), [False, True, True])
+
+
+def test_hierarchy_prefers_cluster_centres_then_falls_through():
+    pts = block()
+    rng = np.random.default_rng(1)
+    top = [[0.5, 0.0, 0.06 + 0.0225 - 0.01]] * 4
+    pos = np.asarray(top) + rng.uniform(-0.003, 0.003, (4, 3)) * [1, 1, 0]
+    lone = [[0.5, 0.0, 0.0825 - 0.01]]
+    g = grasps(list(pos) + lone, closings=[Y] * 4 + [[1.0, 0, 0]], scores=[0.6, 0.6, 0.6, 0.6, 0.99])
+    ref = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0)
+    assert len(ref.centers) == 1 and ref.free_centers.all()
+    plans, reason = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert reason == "" and plans[0].group == "cluster_centers"
+    # without clusters the best-scored free grasp's group answers
+    ref2 = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=10), table_z=0.0)
+    plans, reason = select_hierarchical(ref2, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert reason == "" and plans[0].group == "score_above"
+    # grasps the classifier rejects form no cluster: the confident lone grasp wins
+    low = Grasps(g.poses, g.widths, [0.1, 0.1, 0.1, 0.1, 0.99])
+    ref5 = refine(pts, low, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0)
+    assert len(ref5.centers) == 0 and (ref5.labels == -1).all()
+    plans, _ = select_hierarchical(ref5, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert plans[0].group == "score_above" and plans[0].index == 4
+    # everything out of reach: "unreachable"; nothing free at all: "no_grasp"
+    far = grasps([[1.6, 0.0, 0.3]])
+    ref3 = refine(pts, far, HAND, table_z=0.0)
+    assert select_hierarchical(ref3, hand=HAND, q_seed=Q_VIEW) == ([], "unreachable")
+    inside = grasps([[0.5, 0.0, 0.03]], width=0.02)
+    ref4 = refine(pts, inside, HAND, HierarchyConfig(center=False), table_z=0.0)
+    assert select_hierarchical(ref4, hand=HAND, q_seed=Q_VIEW) == ([], "no_grasp")

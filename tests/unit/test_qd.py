@@ -1,0 +1,172 @@
+"""The QD detector and its ablations (stack.detection.qd) with the shipped weights."""
+import numpy as np
+import pytest
+
+from stack.detection.interface import DETECTORS, DetectorError, Observation, make_detector
+from stack.geometry.hand import HandGeometry, default_hand
+from stack.detection.hypotheses import orientation_set
+from stack.detection.networks import WeightsError
+from stack.detection.qd import QDDetector, QDParams, make_qd_detector
+
+HAND = default_hand()
+R = orientation_set()
+
+
+def box_cloud(seed=0, n=5000, size=(0.05, 0.04, 0.06), center=(0.0, 0.0, 0.5)):
+    rng = np.random.default_rng(seed)
+    s = np.asarray(size)
+    p = rng.uniform(-0.5, 0.5, (n, 3)) * s
+    face = rng.integers(0, 3, n)
+    p[np.arange(n), face] = -0.5 * s[face]
+    return p + center
+
+
+@pytest.fixture(scope="module")
+def detectors():
+    params = QDParams(n_samples=40, n_keep=None)
+    return {m: QDDetector.load(mode=m, params=params) for m in ("qd", "qd-rot", "qd-gc")}
+
+
+def test_qd_output_is_well_formed(detectors):
+    p = box_cloud()
+    det = QDDetector.load()                   # the paper's numbers: 500 / 20 / 300 / 150
+    g = det.detect_cloud(p)
+    assert 0 < len(g) <= 150 and g.frame == "C" and det.last_reason == ""
+    assert (np.diff(g.scores) <= 0).all() and ((g.scores >= 0) & (g.scores <= 1)).all()
+    assert ((g.widths > 0) & (g.widths <= HAND.max_aperture + 1e-12)).all()
+    np.testing.assert_allclose(g.poses[:, :3, :3], R[g.info["orientation_index"]])
+    # each pose is its sampled point moved along its approach (the push)
+    d = g.poses[:, :3, 3] - p[g.info["sample_index"]]
+    along = np.einsum("ij,ij->i", d, g.approaches)
+    np.testing.assert_allclose(d, along[:, None] * g.approaches, atol=1e-9)
+    for k in ("height_maps", "crops", "rot", "push", "normals", "gc_images", "gc", "total"):
+        assert det.last_timing[k] >= 0
+    again = det.detect_cloud(p)
+    np.testing.assert_array_equal(again.poses, g.poses)
+
+
+def test_ablations_agree_with_qd(detectors):
+    p = box_cloud(1)
+    sample = np.arange(0, len(p), 250)
+    qd = detectors["qd"].detect_cloud(p, sample_indices=sample)
+    gc = detectors["qd-gc"].detect_cloud(p, sample_indices=sample)
+    rot = detectors["qd-rot"].detect_cloud(p, sample_indices=sample)
+    assert len(qd) <= 300 and len(gc) > len(qd)
+    key = lambda g: {(s, o): sc for s, o, sc in zip(g.info["sample_index"], g.info["orientation_index"], g.scores)}
+    kg, kq, kr = key(gc), key(qd), key(rot)
+    # QD's hypotheses are a subset of QD:GC's (every hypothesis the push places), same GC score
+    assert set(kq) <= set(kg) and set(kr) == set(kg)
+    assert max(abs(kq[k] - kg[k]) for k in kq) < 1e-5
+    np.testing.assert_allclose(rot.scores, rot.info["rot_score"])
+    # QD kept each point's top-20 ROT orientations only
+    for s, o, rs in zip(qd.info["sample_index"], qd.info["orientation_index"], qd.info["rot_score"]):
+        mine = sorted((v for (ss, _), v in kr.items() if ss == s), reverse=True)
+        assert rs >= mine[min(19, len(mine) - 1)] - 1e-6 or len(mine) < 20
+
+
+def test_qd_rot_keeps_the_best_pushable(detectors):
+    p = box_cloud(2)
+    sample = np.arange(0, len(p), 125)
+    full = detectors["qd-rot"].detect_cloud(p, sample_indices=sample)
+    top = QDDetector.load(mode="qd-rot", params=QDParams(n_keep=25)).detect_cloud(p, sample_indices=sample)
+    np.testing.assert_allclose(top.scores, full.scores[:25])
+
+
+def test_bad_clouds_give_empty_results_with_reasons():
+    det = QDDetector.load()
+    cases = {
+        "empty": (np.zeros((0, 3)), "empty"),
+        "nan": (np.full((50, 3), np.nan), "no finite points"),
+        "few": (box_cloud()[:7], "fewer than"),
+        "far": (box_cloud() + [0, 0, 4.0], "farther than"),
+    }
+    for name, (cloud, words) in cases.items():
+        g = det.detect_cloud(cloud)
+        assert len(g) == 0 and words in det.last_reason, name
+    with pytest.raises(DetectorError, match="shape"):
+        det.detect_cloud(np.zeros((10, 2)))
+    with pytest.raises(DetectorError, match="sample_indices"):
+        det.detect_cloud(box_cloud(), sample_indices=[0, 10**6])
+    # NaN rows among good ones are dropped; indices refer to the rows given
+    p = box_cloud()
+    p[::3] = np.nan
+    g = det.detect_cloud(p)
+    assert len(g) and np.isfinite(p[g.info["sample_index"]]).all()
+
+
+def test_samples_only_above_the_table():
+    det = QDDetector.load(params=QDParams(n_samples=100))
+    p = box_cloud()
+    # camera looking down (+z_C = -z_W) from 0.5 m: a point's height above a table at
+    # z_W = -0.02 is 0.52 - z_C, so only the points with z_C <= 0.51 are 1 cm above it.
+    X_WC = np.diag([1.0, -1.0, -1.0, 1.0])
+    X_WC[2, 3] = 0.5
+    g = det.detect(Observation(p, X_WC, table_z=-0.02))
+    heights = 0.5 - p[g.info["sample_index"], 2] + 0.02
+    assert len(g) and (heights >= 0.01 - 1e-9).all()
+    g = det.detect(Observation(p, X_WC, table_z=0.5))
+    assert len(g) == 0 and "above the table" in det.last_reason
+
+
+def test_weights_for_another_hand_are_refused():
+    other = HandGeometry(**{**HAND.to_dict(), "outer_diameter": 0.14})
+    with pytest.raises(WeightsError, match="outer_diameter"):
+        QDDetector.load(hand=other)
+    with pytest.raises(ValueError, match="needs the GC network"):
+        QDDetector(HAND, None, None, mode="qd-gc")
+
+
+def test_every_name_behind_make_detector():
+    from systems.scenario import DetectorConfig
+
+    assert set(DETECTORS) == {"oracle", "qd", "qd-rot", "qd-gc", "gpd"}
+    p = box_cloud()
+    for name in ("qd", "gpd"):
+        det = make_detector(DetectorConfig(name=name), HAND, seed=0)
+        g = det.detect(Observation(p, np.eye(4), table_z=-10.0))
+        assert len(g) and g.frame == "C" and (np.diff(g.scores) <= 0).all()
+        assert not np.allclose(g.scores, 0.5)          # GC scored the GPD candidates
+    with pytest.raises(DetectorError, match="no weights"):
+        make_detector(DetectorConfig(name="qd", weights="/nonexistent"), HAND)
+    with pytest.raises(DetectorError, match="unknown"):
+        make_qd_detector("qd-xyz")
+
+
+def test_dense_clouds_are_voxel_downsampled_keeping_first_points():
+    from stack.detection.qd import _clean_cloud, _downsample
+
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-0.05, 0.05, (6000, 3)) + [0, 0, 0.5]
+    p[::50] = np.nan
+    p[1::50] = [0, 0, 9.0]                       # beyond max_depth
+    P = QDParams(max_points=1000, voxel=0.01)
+    q, rows, reason = _clean_cloud(p, P)
+    ok = np.isfinite(p).all(axis=1) & (np.linalg.norm(np.nan_to_num(p, nan=99), axis=1) <= P.max_depth)
+    assert reason == "" and (rows == np.flatnonzero(ok)).all()
+    qd, rd = _downsample(q, rows, P)
+    ijk = np.floor((q - q.min(axis=0)) / P.voxel).astype(np.int64)
+    _, first = np.unique(ijk, axis=0, return_index=True)
+    np.testing.assert_array_equal(rd, rows[np.sort(first)])
+    np.testing.assert_array_equal(qd, p[rd])
+
+
+def test_standoff_moves_each_hand_back_along_its_approach_and_nothing_else():
+    p = box_cloud(2)
+    g0 = QDDetector.load(params=QDParams(n_samples=60)).detect_cloud(p)
+    g3 = QDDetector.load(params=QDParams(n_samples=60, standoff=0.003)).detect_cloud(p)
+    assert len(g0) > 0
+    np.testing.assert_array_equal(g3.scores, g0.scores)
+    np.testing.assert_array_equal(g3.poses[:, :3, :3], g0.poses[:, :3, :3])
+    np.testing.assert_allclose(g3.poses[:, :3, 3], g0.poses[:, :3, 3] - 0.003 * g0.approaches, atol=1e-12)
+    with pytest.raises(ValueError, match="standoff"):
+        QDParams(standoff=-0.001).validate()
+
+
+def test_physics_eval_qd_params_are_checked():
+    from stack.physics_eval import parse_qd_params
+
+    assert parse_qd_params("{standoff: 0.004}").standoff == 0.004
+    with pytest.raises(ValueError, match="standof"):
+        parse_qd_params("{standof: 0.004}")
+    with pytest.raises(ValueError, match="standoff"):
+        parse_qd_params("{standoff: 0.5}")
