@@ -53,7 +53,7 @@ def main():
     parser.add_argument("--json", default="out/bench_clutter.json")
     args = parser.parse_args()
 
-    from stack.run_clutter import run_round
+    from systems.pick_loop import run_round
     from systems.scenario import load_scenario
 
     scenario = load_scenario()

@@ -1,7 +1,7 @@
 """Benchmark: planning time per grasp attempt in the clutter loop, detector by detector.
 
 For each seed, a dense-clutter scene is made (``make_clutter``, the run's own objects) and the
-round's diagram built (``stack.run_clutter.build_round``); the arm is put at the viewpoint and,
+round's diagram built (``systems.pick_loop.build_round``); the arm is put at the viewpoint and,
 ``--repeats`` times on a fresh context, the wrist camera's cloud is rendered (timed apart: it
 is sensing, not planning), then the grasp selector's output is evaluated (the detector, then
 the selection hierarchy with IK for every grasp of a group) and the chosen plan's three
@@ -30,13 +30,13 @@ import numpy as np
 
 
 def bench(detectors, seeds, repeats):
-    from stack.detection.interface import make_detector
+    from stack.detection.factory import make_detector
     from stack.geometry.hand import default_hand
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
-    from stack.run_clutter import build_round
+    from stack.pick.judge import object_on_table
     from systems.clutter_scene import make_clutter
-    from systems.grasp_detector import object_on_table
+    from systems.pick_loop import build_round
     from systems.scenario import load_scenario
 
     logging.getLogger("drake").setLevel(logging.WARNING)
@@ -50,28 +50,22 @@ def bench(detectors, seeds, repeats):
         for name in detectors:
             scenario.detector.name = name
             detector = make_detector(scenario.detector, default_hand(), seed=seed)
-            diagram, station, planner = build_round(scenario, objects, X_WO, detector)
-            selector = diagram.GetSubsystemByName("grasp_selector")
+            diagram, station, loop = build_round(scenario, objects, X_WO, detector)
             st = diagram.GetSubsystemByName("station")
             for rep in range(repeats + 1):  # the first is a warm-up (numba, torch), not counted
                 context = diagram.CreateDefaultContext()
                 plant_context = station.plant.GetMyContextFromRoot(context)
-                station.plant.SetPositions(plant_context, station.ur5, planner.q_view)
+                station.plant.SetPositions(plant_context, station.ur5, loop.ik.q_view)
                 st_context = st.GetMyContextFromRoot(context)
                 t0 = time.perf_counter()
                 st.GetOutputPort("camera.point_cloud_W").Eval(st_context)
                 render_s = time.perf_counter() - t0
                 t0 = time.perf_counter()
-                selection = selector.GetOutputPort("selection").Eval(selector.GetMyContextFromRoot(context))
+                selection = loop.selector.GetOutputPort("selection").Eval(loop.selector.GetMyContextFromRoot(context))
                 t1 = time.perf_counter()
-                traj_s, reason = 0.0, selection.reason
-                for plan in selection.plans:  # the planner's loop: the first plan that can be timed
-                    try:
-                        planner._trajectories(planner.q_view, plan)
-                        reason = ""
-                        break
-                    except Exception as e:  # motion.MotionError
-                        reason = f"unreachable: {e}"
+                # IK and timing of the first executable plan (the selection is cached: not run again)
+                pick = loop.timer.GetOutputPort("pick_trajectories").Eval(loop.timer.GetMyContextFromRoot(context))
+                reason = pick.choice.reason
                 traj_s = time.perf_counter() - t1
                 if rep == 0:
                     continue

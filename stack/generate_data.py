@@ -118,6 +118,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+from stack.io.files import atomic_write, file_sha256
 
 FORMAT = "qd-grasp-dataset"
 FORMAT_VERSION = 1
@@ -293,36 +294,6 @@ def npz_bytes(arrays: list[tuple[str, np.ndarray]]) -> bytes:
             with zf.open(info, "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
     return buf.getvalue()
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Writes ``data`` to ``path`` through a temporary file in the same folder, fsynced, then
-    renamed; on any error the temporary file is removed and the error re-raised."""
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def file_sha256(path: Path) -> str | None:
-    """sha256 of a file, or None when it cannot be read."""
-    h = hashlib.sha256()
-    try:
-        with open(path, "rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                h.update(block)
-    except OSError:
-        return None
-    return h.hexdigest()
 
 
 # ------------------------------------------------------------------------------------------
@@ -668,7 +639,7 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
         }
 
     def save_manifest():
-        write_atomic(manifest_path, (json.dumps(manifest(done), indent=1) + "\n").encode())
+        atomic_write(manifest_path, (json.dumps(manifest(done), indent=1) + "\n").encode())
 
     try:
         save_manifest()
@@ -684,7 +655,7 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
         spec_obj = object_of_chunk[cid]
         path = out_dir / CHUNK_DIR / f"{cid}.npz"
         try:
-            write_atomic(path, data)
+            atomic_write(path, data)
         except OSError as e:
             raise OSError(e.errno, f"cannot write chunk {path.name} into {out_dir}: {e.strerror or e}; "
                           "the half-written file was removed") from e

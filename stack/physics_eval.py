@@ -39,6 +39,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from stack.io.files import atomic_write
 
 
 # The first rule of "held" (until 2026-12-14): the object's centre within 3 cm of where it was
@@ -294,8 +295,7 @@ def save_detections(detections, path) -> None:
     rows = [(d, g) for d in detections for g in range(len(d.scores))]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, key=np.array([_key(d, g) for d, g in rows], dtype=str),
+    atomic_write(path, lambda f: np.savez(f, key=np.array([_key(d, g) for d, g in rows], dtype=str),
              method=np.array([d.method for d, _ in rows], dtype=str),
              object=np.array([d.obj_index for d, _ in rows], np.int32),
              view=np.array([d.view for d, _ in rows], np.int32),
@@ -305,8 +305,7 @@ def save_detections(detections, path) -> None:
              antipodal=np.array([d.antipodal[g] for d, g in rows], bool),
              pose_OG=np.array([d.poses_OG[g] for d, g in rows], float).reshape(-1, 4, 4),
              scored_OG=np.array([d.scored_OG[g] for d, g in rows], float).reshape(-1, 4, 4),
-             X_OC=np.array([d.X_OC for d, _ in rows], float).reshape(-1, 4, 4))
-    tmp.replace(path)
+             X_OC=np.array([d.X_OC for d, _ in rows], float).reshape(-1, 4, 4)))
 
 
 def run_command(config: dict, detectors, results: str) -> str:
@@ -411,7 +410,8 @@ def main(argv=None) -> int:
     from stack.objects import make_object_set
     from stack.objects.sets import DATA_STREAM, LOOP_STREAM
     from stack.detection.qd import MODES, QDParams, make_qd_detector
-    from stack.run_clutter import check_object_set, write_json
+    from stack.io.files import write_json
+    from stack.objects.sets import check_object_set
 
     methods = [m.strip() for m in args.detector.split(",") if m.strip()]
     bad = [m for m in methods if m not in MODES + ("gpd",)]

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.io.files import atomic_write
 from stack.data.dataset import Dataset, DatasetError
 from stack.detection.descriptors import GCInput, RotInput, cloud_normals, gc_images, rot_inputs
 from stack.geometry.hand_collision import PointGrid
@@ -183,9 +184,7 @@ def cached_arrays(ds: Dataset, kind: str, split: str, input_cfg, *, cache_dir=No
             path.unlink(missing_ok=True)   # a torn cache file: rebuild it
     arrays = build()
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    atomic_write(path, lambda f: np.savez(f, **arrays))
     return arrays
 
 
@@ -333,12 +332,9 @@ def train(args) -> dict:
             print(f"{args.kind} epoch {epoch + 1}: train loss {rec['train_loss']:.4f}, val "
                   + ", ".join(f"{k} {v:.4f}" for k, v in metrics.items() if isinstance(v, float))
                   + f" ({rec['seconds']:.0f} s)", flush=True)
-        tmp = ckpt_path.with_suffix(".ckpt.tmp")
-        ckpt_path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save({"format": FORMAT, "config": config, "model": net.state_dict(),
-                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "epoch": epoch + 1, "history": history}, tmp)
-        tmp.replace(ckpt_path)
+        atomic_write(ckpt_path, lambda f: torch.save({
+            "format": FORMAT, "config": config, "model": net.state_dict(), "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(), "epoch": epoch + 1, "history": history}, f))
 
     objects = {s: len(ds.objects(s)) for s in ("train", "val", "test")}
     meta = {

@@ -1,9 +1,6 @@
 """The grasp detector as a Drake system: any :class:`stack.detection.interface.GraspDetector` inside."""
 from __future__ import annotations
 
-import dataclasses
-import time
-
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.math import RigidTransform
@@ -11,41 +8,8 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F
 
-from stack.geometry.cloud import transform_points
-from stack.detection.interface import GraspDetector, GroundTruthObject, Observation
-from stack.geometry.grasp import Grasps
-
-
-@dataclasses.dataclass
-class Detection:
-    """One detection: the cloud it saw and the grasps it found (in W).
-
-    Attributes:
-      grasps_W: the detector's grasps, in W, best first.
-      points_W: (M, 3) the cloud, W.
-      X_WC: 4x4 camera pose.
-      visible_objects: names of the ground-truth objects given to the detector.
-      detect_s: wall time of the detector call, seconds.
-      error: a message when the detector could not run (then grasps_W is empty).
-      reason: why a detector that ran found no grasp (its ``last_reason``: an empty cloud,
-        nothing above the table, ...), else "".
-    """
-
-    grasps_W: Grasps
-    points_W: np.ndarray
-    X_WC: np.ndarray
-    visible_objects: list
-    detect_s: float
-    error: str = ""
-    depth: np.ndarray | None = None
-    reason: str = ""
-
-
-def object_on_table(X_WO: np.ndarray, table_center_xy, table_size_xy, margin: float = 0.0) -> bool:
-    """Is the object's origin above the table top's footprint (and not fallen below it)?"""
-    p = np.asarray(X_WO)[:3, 3]
-    half = 0.5 * np.asarray(table_size_xy) + margin
-    return bool(np.all(np.abs(p[:2] - np.asarray(table_center_xy)) <= half) and p[2] > -0.05)
+from stack.detection.interface import Detection, GraspDetector, GroundTruthObject, detect_in_world
+from stack.pick.judge import object_on_table
 
 
 class GraspDetectorSystem(LeafSystem):
@@ -56,19 +20,32 @@ class GraspDetectorSystem(LeafSystem):
         input_ports:
         - point_cloud_W
         - X_WC
-        - body_poses
         - depth_image (optional: kept with the detection for the recording)
+        - body_poses (optional: the ground truth only the oracle reads)
+        - cycle_events (optional: the task planner's, see below)
         output_ports:
         - detection
 
-    ``body_poses`` feeds the ground truth that only the oracle reads (objects whose origin
-    is over the table). The output is computed lazily: the camera renders and the detector
-    runs only when someone (the task planner) evaluates ``detection``.
+    ``detection`` (:class:`stack.detection.interface.Detection`) is computed when someone
+    evaluates it (the task planner, when it looks): the camera renders and the detector runs
+    only then. ``body_poses`` feeds the ground truth that only the oracle reads (the objects whose
+    origin is over the table).
+
+    A detector that draws from one random stream across calls (``random_stream``: the oracle)
+    keeps the stream's state in this system's Context; the state moves on at each planner tick
+    whose ``cycle_events`` hold a "look", so that every look draws afresh and a re-evaluation of
+    the same look gives the same grasps. Other detectors are pure functions of the cloud.
+
+    Args:
+      detector: the detector.
+      object_meshes, object_body_indices, object_names: the ground truth (the oracle).
+      table_center_xy, table_size_xy, table_z: the table top.
+      period: the task planner's period, s (the ticks at which ``cycle_events`` are read).
     """
 
     def __init__(self, detector: GraspDetector, *, object_meshes=(), object_body_indices=(),
                  object_names=(), table_center_xy=(0.5, 0.0), table_size_xy=(0.6, 0.7),
-                 table_z: float = 0.0):
+                 table_z: float = 0.0, period: float = 0.02):
         super().__init__()
         self._detector = detector
         self._gt = list(zip(object_meshes, object_body_indices, object_names))
@@ -76,35 +53,39 @@ class GraspDetectorSystem(LeafSystem):
         self._table_z = table_z
         self._cloud = self.DeclareAbstractInputPort("point_cloud_W", Value(PointCloud(0)))
         self._X_WC = self.DeclareAbstractInputPort("X_WC", Value(RigidTransform()))
-        self._body_poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
         self._depth = self.DeclareAbstractInputPort("depth_image", Value(ImageDepth32F(1, 1)))
-        self.DeclareAbstractOutputPort("detection", lambda: Value(object()), self._calc)
+        self._body_poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
+        self._events = self.DeclareAbstractInputPort("cycle_events", Value([]))
+        sources = {self.input_port_ticket(p.get_index()) for p in (self._cloud, self._X_WC, self._depth,
+                                                                   self._body_poses)}
+        self._rng_index = None
+        if detector.random_stream:
+            state = np.random.default_rng(getattr(detector, "seed", 0)).bit_generator.state
+            self._rng_index = self.DeclareAbstractState(Value(state))
+            sources.add(self.abstract_state_ticket(self._rng_index))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._advance_stream)
+        self._detection = self.DeclareAbstractOutputPort(
+            "detection", lambda: Value(Detection.empty()), self._calc, prerequisites_of_calc=sources)
 
     def _calc(self, context, output):
         points_W = np.asarray(self._cloud.Eval(context).xyzs()).T.copy()
         X_WC = self._X_WC.Eval(context).GetAsMatrix4()
-        gt = None
-        if self._detector.name == "oracle":
+        ground_truth = None
+        if self._detector.reads_ground_truth:
             poses = self._body_poses.Eval(context)
-            gt = []
+            ground_truth = []
             for mesh, body_index, name in self._gt:
                 X_WO = poses[int(body_index)].GetAsMatrix4()
                 if object_on_table(X_WO, *self._table):
-                    gt.append(GroundTruthObject(mesh, X_WO, name))
-        points_C = transform_points(np.linalg.inv(X_WC), points_W)
-        obs = Observation(points_C=points_C, X_WC=X_WC, table_z=self._table_z, ground_truth=gt)
-        t0 = time.perf_counter()
-        error = ""
-        try:
-            grasps_C = self._detector.detect(obs)
-            grasps_W = grasps_C.transformed(X_WC, "W")
-        except Exception as e:  # a detector failure ends in an empty detection, with the reason
-            grasps_W, error = Grasps.empty("W"), f"{type(e).__name__}: {e}"
-        depth = (np.array(self._depth.Eval(context).data[..., 0])
-                 if self._depth.HasValue(context) else None)
-        reason = "" if error or len(grasps_W) else (getattr(self._detector, "last_reason", "")
-                                                   or "the detector returned no grasp")
-        output.set_value(Detection(grasps_W=grasps_W, points_W=points_W, X_WC=X_WC,
-                                   visible_objects=[g.name for g in (gt or [])],
-                                   detect_s=time.perf_counter() - t0, error=error, depth=depth,
-                                   reason=reason))
+                    ground_truth.append(GroundTruthObject(mesh, X_WO, name))
+        depth = np.array(self._depth.Eval(context).data[..., 0]) if self._depth.HasValue(context) else None
+        rng_state = None if self._rng_index is None else context.get_abstract_state(self._rng_index).get_value()
+        output.set_value(detect_in_world(self._detector, points_W, X_WC, table_z=self._table_z,
+                                         ground_truth=ground_truth, depth=depth, rng_state=rng_state))
+
+    def _advance_stream(self, context, state):
+        if not self._events.HasValue(context):
+            return
+        if any(e.kind == "look" for e in self._events.Eval(context)):
+            after = self._detection.Eval(context).rng_state
+            state.get_mutable_abstract_state(self._rng_index).set_value(after)

@@ -1,8 +1,10 @@
 """A sink that records a run into a rerun ``.rrd`` file (after Drake's VideoWriter).
 
-Each period it logs the true poses of the objects and of the robot's links; each time the
-task planner observes it logs the depth image, the cloud, the candidate grasps and the chosen
-one; each finished attempt, its record and the running metrics.
+Each ``period`` it logs the true poses of the objects and of the robot's links; from the task
+planner's ``cycle_status`` it logs each look of the camera (the depth image, the cloud, the
+candidate grasps, the hierarchy's groups, the chosen grasp and the planned tool paths), each
+finished attempt (its record, merged with the referee's judgement when there is one) and the
+running metrics, and the end of the round. It reads only its input ports.
 """
 from __future__ import annotations
 
@@ -14,6 +16,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from stack.io.recording import Recorder
+from stack.motion import ur5 as kin
+from stack.pick.cycle import CycleMemory, Mode
+from stack.pick.judge import merge_attempt
 
 
 def shape_to_trimesh(shape) -> trimesh.Trimesh | None:
@@ -59,8 +64,6 @@ def body_meshes(plant, scene_graph, model_instances, role=Role.kIllustration) ->
 
 def tool0_path(traj, samples: int = 25) -> np.ndarray:
     """(samples, 3) tool0 positions along a timed joint trajectory (UR5 base frame = W)."""
-    from stack.motion import ur5 as kin
-
     ts = np.linspace(0.0, float(traj.duration), samples)
     return kin.fk_batch(np.array([traj.value(t) for t in ts]))[:, :3, 3]
 
@@ -72,25 +75,31 @@ class RerunLogger(LeafSystem):
         name: RerunLogger
         input_ports:
         - body_poses
+        - cycle_status
+        - judgements (optional: a referee's)
 
     Args:
       recorder: a :class:`stack.io.recording.Recorder` (owned by the caller, who closes it).
-      station: the station (bodies, meshes, hand).
-      planner: the :class:`systems.task_planner.TaskPlanner` whose events it drains.
-      period: seconds between pose logs.
+      station: the station (bodies, meshes, hand, camera intrinsics).
+      period: seconds between pose logs (0: none).
+      cycle_period: the task planner's period, s: at each of its ticks the logger records what
+        the planner's ``cycle_status`` shows happened at the tick before (a look, an attempt's end,
+        the round's end; each happens at a tick and shows in the status from then on).
       round_index: prefixes the objects' entity names (``r<round>_<name>``).
       time_offset: added to the simulation time on the recording's ``sim_time`` timeline, so
         that the rounds of a run follow each other.
+
+    A forced publish logs the poses (call it at the end of a run).
     """
 
-    def __init__(self, recorder: Recorder, station, planner, *, period: float = 0.1,
+    def __init__(self, recorder: Recorder, station, *, period: float = 0.1, cycle_period: float = 0.02,
                  max_cloud_points: int = 20000, time_offset: float = 0.0, round_index: int = 0):
         super().__init__()
         self._t0 = float(time_offset)
         self._rec = recorder
-        self._planner = planner
         self._hand = station.hand
         self._max_points = max_cloud_points
+        self._cycle_period = float(cycle_period)
         plant = station.plant
         # Entity names carry the round, so the rounds of one recording do not overwrite each
         # other's meshes.
@@ -100,15 +109,15 @@ class RerunLogger(LeafSystem):
                          for b, o in zip(station.object_bodies, station.objects)]
         self._robot = [(int(i), plant.get_body(i).name())
                        for inst in (station.ur5, station.gripper) for i in plant.GetBodyIndices(inst)]
-        self._gripper_base = int(plant.GetBodyByName("robotiq_base", station.gripper).index())
         K = station.intrinsics
         self._intrinsics = (K.fx, K.fy, K.cx, K.cy, K.width, K.height)
-        self._successes = 0
-        self._attempts = 0
-        self._n_objects = len(self._objects)
         self._poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
-        self.DeclareForcedPublishEvent(self._publish)
+        self._status = self.DeclareAbstractInputPort("cycle_status", Value(CycleMemory()))
+        self._judgements = self.DeclareAbstractInputPort("judgements", Value(None))
+        if period > 0:
+            self.DeclarePeriodicPublishEvent(period, 0.0, self._publish_poses)
+        self.DeclarePeriodicPublishEvent(self._cycle_period, 0.0, self._publish_cycle)
+        self.DeclareForcedPublishEvent(self._publish_poses)
         # Static geometry, once.
         self._rec.log_meshes_static({prefix + o.name: (np.asarray(o.mesh.vertices),
                                                        np.asarray(o.mesh.faces), None)
@@ -116,64 +125,79 @@ class RerunLogger(LeafSystem):
         self._rec.log_robot_link_meshes(body_meshes(plant, station.scene_graph,
                                                     [station.ur5, station.gripper]))
 
-    def _publish(self, context):
-        t = context.get_time()
-        self._rec.set_time(self._t0 + t)
+    def _publish_poses(self, context):
+        self._rec.set_time(self._t0 + context.get_time())
         poses = self._poses.Eval(context)
         self._rec.log_body_poses({name: poses[i].GetAsMatrix4() for i, name in self._objects})
         self._rec.log_robot_links({name: poses[i].GetAsMatrix4() for i, name in self._robot})
-        for event in self._planner.drain_events():
-            self._log_event(event)
 
-    def _log_event(self, event: dict):
-        self._rec.set_time(self._t0 + event["t"])
-        kind = event["kind"]
-        if kind == "observation":
-            pts = event["points_W"]
-            if len(pts) > self._max_points:
-                pts = pts[np.random.default_rng(0).choice(len(pts), self._max_points, replace=False)]
-            self._rec.log_cloud(pts)
-            if event.get("depth") is not None:
-                self._rec.log_depth_image(event["depth"], X_WC=event["X_WC"], intrinsics=self._intrinsics)
-            self._rec.log_grasps(event["grasps_W"], self._hand)
-            refined = event.get("refined")
-            self._rec.log_selection(refined, self._hand)
-            plan = event["plan"]
-            self._rec.log_chosen_grasp(None if plan is None else plan.X_WG,
-                                       None if plan is None else plan.width, self._hand)
-            trajs = event.get("trajectories") or []
-            if plan is None:
-                self._rec.log_plan(None)
-            else:
-                self._rec.log_plan({
-                    "round": self._round, "group": plan.group, "score": plan.score, "width": plan.width,
-                    "X_WG": plan.X_WG, "q_pregrasp": plan.q_pregrasp, "q_grasp": plan.q_grasp,
-                    "trajectories": ["to_pregrasp", "approach", "lift"][:len(trajs)],
-                    "durations_s": [float(tr.duration) for tr in trajs]},
-                    [tool0_path(tr) for tr in trajs])
-            n_clusters = 0 if refined is None else len(refined.centers)
-            self._rec.log_observation({
-                "round": self._round, "t": event["t"], "candidates": len(event["grasps_W"]),
-                "points": len(event["points_W"]), "clusters": n_clusters,
-                "collision_free": None if refined is None else int(np.sum(refined.free) + np.sum(refined.free_centers)),
-                "executed": plan is not None, "group": None if plan is None else plan.group,
-                "reason": event["reason"] if plan is None else "", "detect_s": event["detect_s"],
-                "select_s": event["select_s"], "error": event.get("error", "")})
-            msg = (f"observation: {len(event['grasps_W'])} candidates, {n_clusters} clusters, detect "
-                   f"{event['detect_s'] * 1e3:.0f} ms, select {event['select_s'] * 1e3:.0f} ms")
-            if plan is None:
-                msg += f"; no grasp executed ({event['reason']})"
-            else:
-                msg += (f"; chose a grasp from {plan.group} (score {plan.score:.2f}, width "
-                        f"{plan.width * 1e3:.0f} mm), trajectories {sum(d.duration for d in trajs):.1f} s")
-            self._rec.log_text(msg, level="INFO" if plan is not None else "WARN")
-        elif kind == "attempt":
-            a = event["attempt"]
-            self._rec.set_attempt(int(a["attempt"]))
-            self._rec.log_attempt(a)
-            self._attempts += 1
-            self._successes += int(a["success"])
-            self._rec.log_metrics({"attempts": self._attempts, "successes": self._successes,
-                                   "grasp_success_rate": self._successes / self._attempts})
-        elif kind == "done":
-            self._rec.log_text(f"round over: {event['reason']}")
+    def _publish_cycle(self, context):
+        # What happened at the previous tick: events happen at ticks, and a publish at a tick may
+        # come before that tick's update (at the end of an AdvanceTo), so each tick's events are
+        # logged one tick later, exactly once.
+        t = context.get_time()
+        lo, hi = t - 1.5 * self._cycle_period, t - 0.5 * self._cycle_period
+        m = self._status.Eval(context)
+        look = m.last_look
+        if look is not None and lo <= look.t <= hi:
+            self._log_look(look)
+        judged = (self._judgements.Eval(context).judged if self._judgements.HasValue(context) else [])
+        for k, a in enumerate(m.attempts):
+            if lo <= a["t_end"] <= hi:
+                records = [merge_attempt(p, judged[j] if j < len(judged) else None)
+                           for j, p in enumerate(m.attempts[:k + 1])]
+                self._log_attempt(records[-1], sum(int(r["success"]) for r in records), k + 1)
+        if m.mode == Mode.DONE and lo <= m.mode_start <= hi:
+            self._rec.set_time(self._t0 + m.mode_start)
+            self._rec.log_text(f"round over: {m.done_reason}")
+
+    def _log_attempt(self, a: dict, successes: int, attempts: int):
+        self._rec.set_time(self._t0 + a["t_end"])
+        self._rec.set_attempt(int(a["attempt"]))
+        self._rec.log_attempt(a)
+        self._rec.log_metrics({"attempts": attempts, "successes": successes,
+                               "grasp_success_rate": successes / attempts})
+
+    def _log_look(self, look):
+        self._rec.set_time(self._t0 + look.t)
+        choice = look.pick.choice
+        selection = choice.selection
+        detection = selection.detection
+        pts = detection.points_W
+        if len(pts) > self._max_points:
+            pts = pts[np.random.default_rng(0).choice(len(pts), self._max_points, replace=False)]
+        self._rec.log_cloud(pts)
+        if detection.depth is not None:
+            self._rec.log_depth_image(detection.depth, X_WC=detection.X_WC, intrinsics=self._intrinsics)
+        self._rec.log_grasps(detection.grasps_W, self._hand)
+        refined = selection.refined
+        self._rec.log_selection(refined, self._hand)
+        plan = look.pick.plan if look.executed else None
+        self._rec.log_chosen_grasp(None if plan is None else plan.X_WG,
+                                   None if plan is None else plan.width, self._hand)
+        names = ("to_pregrasp", "approach", "lift")
+        trajs = [look.pick.moves[k].trajectory for k in names] if plan is not None else []
+        if plan is None:
+            self._rec.log_plan(None)
+        else:
+            self._rec.log_plan({
+                "round": self._round, "group": plan.group, "score": plan.score, "width": plan.width,
+                "X_WG": plan.X_WG, "q_pregrasp": plan.q_pregrasp, "q_grasp": plan.q_grasp,
+                "trajectories": list(names), "durations_s": [float(tr.duration) for tr in trajs]},
+                [tool0_path(tr) for tr in trajs])
+        n_clusters = 0 if refined is None else len(refined.centers)
+        self._rec.log_observation({
+            "round": self._round, "t": look.t, "candidates": len(detection.grasps_W),
+            "points": len(detection.points_W), "clusters": n_clusters,
+            "collision_free": None if refined is None else int(np.sum(refined.free) + np.sum(refined.free_centers)),
+            "executed": plan is not None, "group": None if plan is None else plan.group,
+            "reason": look.reason if plan is None else "", "detect_s": detection.detect_s,
+            "select_s": selection.select_s, "error": detection.error})
+        msg = (f"observation: {len(detection.grasps_W)} candidates, {n_clusters} clusters, detect "
+               f"{detection.detect_s * 1e3:.0f} ms, select {selection.select_s * 1e3:.0f} ms")
+        if plan is None:
+            msg += f"; no grasp executed ({look.reason})"
+        else:
+            msg += (f"; chose a grasp from {plan.group} (score {plan.score:.2f}, width "
+                    f"{plan.width * 1e3:.0f} mm), trajectories {sum(tr.duration for tr in trajs):.1f} s")
+        self._rec.log_text(msg, level="INFO" if plan is not None else "WARN")

@@ -11,13 +11,15 @@ origin, beside the table, whose top spans ``table.center_xy +- table.size_xy / 2
 # (no "from __future__ import annotations": yaml_load_typed reads the field types at run time)
 
 import dataclasses as dc
+import hashlib
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import SceneGraphConfig
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
+from stack.detection.interface import DETECTORS
 from stack.selection.hierarchy import HierarchyConfig
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -174,6 +176,9 @@ class PlannerConfig:
     # An object counts as held when it rose with the hand and its centre is no farther from
     # the grasp frame than when the fingers closed, plus this (it may swing), metres.
     held_distance: float = 0.03
+    # Without a referee (a hardware station), the hand holds an object when the fingers stopped
+    # this far apart or more after closing (the 2F-85 closes to 0 on nothing), metres.
+    holding_width: float = 0.002
     # Grasp selection for the detectors that see only the cloud (all but the oracle): centre
     # each grasp on the visible points, push it forward, cluster aligned grasps and choose by
     # groups (stack.selection.hierarchy, parameters in the scenario's `selection` block); false:
@@ -310,7 +315,20 @@ def validate_scenario(s: Scenario) -> None:
         need(v is None or v >= 0, f"selection.{name}", f"must be >= 0 or null, got {v}")
     need(h.width_margin >= 0 and h.table_clearance >= 0, "selection",
          "width_margin and table_clearance must be >= 0")
-    from stack.detection.interface import DETECTORS
-
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
+
+
+def scenario_to_text(scenario: Scenario) -> str:
+    """The scenario as its typed yaml (every field; what a worker process gets)."""
+    return yaml_dump_typed(scenario)
+
+
+def scenario_from_text(text: str) -> Scenario:
+    """The scenario of :func:`scenario_to_text`'s yaml."""
+    return yaml_load_typed(schema=Scenario, data=text)
+
+
+def scenario_sha256(scenario: Scenario) -> str:
+    """A fingerprint of every scenario setting (its typed yaml dump)."""
+    return hashlib.sha256(scenario_to_text(scenario).encode()).hexdigest()

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.io.files import file_sha256
 from stack.generate_data import (
     CHUNK_KEYS,
     FORMAT,

@@ -666,7 +666,7 @@ class GPDDetector(GraspDetector):
         self.min_sample_height = min_sample_height
         self.scorer_min_height = scorer_min_height
 
-    def detect(self, observation: Observation) -> Grasps:
+    def detect(self, observation: Observation, rng: np.random.Generator | None = None) -> Grasps:
         points_C = _as_cloud(observation.points_C)
         mask = None
         if self.min_sample_height is not None and observation.X_WC is not None:
@@ -674,7 +674,7 @@ class GPDDetector(GraspDetector):
             with np.errstate(invalid="ignore"):
                 height = points_C @ X_WC[2, :3] + X_WC[2, 3] - observation.table_z
                 mask = height >= self.min_sample_height
-        grasps = self.generator.generate(points_C, sample_mask=mask)
+        grasps = self.generator.generate(points_C, sample_mask=mask, rng=rng)
         if len(grasps) and self.scorer is not None:
             keep = np.isfinite(points_C).all(axis=1)
             if self.scorer_min_height is not None and observation.X_WC is not None:

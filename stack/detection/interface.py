@@ -1,16 +1,19 @@
 """The one detector interface: a single-view cloud in, scored grasps out.
 
-Every detector (the ground-truth oracle here; QD, QD:ROT, QD:GC and the GPD baseline later)
-implements :class:`GraspDetector`, so the evaluation harness, the Drake diagram and the
-command line can swap them.
+Every detector (QD, QD:ROT, QD:GC, the GPD baseline and the ground-truth oracle) implements
+:class:`GraspDetector`, so the evaluation harness, the Drake diagram and the command line can
+swap them (``stack.detection.factory.make_detector`` builds one by name). :func:`detect_in_world`
+runs one on a cloud in W and returns a :class:`Detection`, what the loop's systems pass on.
 """
 from __future__ import annotations
 
 import abc
 import dataclasses
+import time
 
 import numpy as np
 
+from stack.geometry.cloud import transform_points
 from stack.geometry.grasp import Grasps
 
 
@@ -46,6 +49,10 @@ class Observation:
     ground_truth: list[GroundTruthObject] | None = None
 
 
+#: The detectors ``stack.detection.factory.make_detector`` builds, by name.
+DETECTORS = ("oracle", "qd", "qd-rot", "qd-gc", "gpd")
+
+
 class DetectorError(RuntimeError):
     """A detector that cannot run on its input; the message says what to do."""
 
@@ -61,67 +68,82 @@ class GraspDetector(abc.ABC):
 
     #: short name used on the command line and in results ("oracle", "qd", ...).
     name: str = "detector"
+    #: True when successive calls should draw from one random stream (``rng``): the caller
+    #: keeps the stream (the detector system, in its Context). False: every call draws from a
+    #: fresh generator of the detector's seed, so the same cloud gives the same grasps.
+    random_stream: bool = False
+    #: True when the detector reads ``Observation.ground_truth`` (the oracle); the detector
+    #: system then gives it the true meshes and poses of the objects on the table.
+    reads_ground_truth: bool = False
 
     @abc.abstractmethod
-    def detect(self, observation: Observation) -> Grasps:
-        """Grasps in C for ``observation``."""
+    def detect(self, observation: Observation, rng: np.random.Generator | None = None) -> Grasps:
+        """Grasps in C for ``observation``; ``rng``: the draws' stream (see ``random_stream``)."""
 
 
-class OracleDetector(GraspDetector):
-    """Ground-truth grasps: antipodal and collision-free on the true meshes and poses.
+@dataclasses.dataclass(frozen=True)
+class Detection:
+    """One detection: the cloud a detector saw and the grasps it found, in W.
 
-    It ignores the cloud and plans on the objects it is given (the station passes those
-    still on the table). A reference for the learned detectors, and the way to test the motion
-    stack without perception.
+    Attributes:
+      grasps_W: the detector's grasps, in W, best first.
+      points_W: (M, 3) the cloud, W.
+      X_WC: 4x4 camera pose.
+      visible_objects: names of the ground-truth objects given to the detector (the oracle).
+      detect_s: wall time of the detector call, seconds.
+      error: a message when the detector could not run (then grasps_W is empty).
+      depth: the depth image it came from (for the recording), or None.
+      reason: why a detector that ran found no grasp (its ``last_reason``: an empty cloud,
+        nothing above the table, ...), else "".
+      rng_state: the state of the random stream after the call (``random_stream`` detectors),
+        else None.
     """
 
-    name = "oracle"
+    grasps_W: Grasps
+    points_W: np.ndarray
+    X_WC: np.ndarray
+    visible_objects: list
+    detect_s: float
+    error: str = ""
+    depth: np.ndarray | None = None
+    reason: str = ""
+    rng_state: dict | None = None
 
-    def __init__(self, hand, *, max_grasps_per_object: int = 20, approach_cone_deg: float = 60.0,
-                 friction_coefficient: float = 0.5, seed: int = 0):
-        from stack.detection.oracle import OracleGraspPlanner
+    @classmethod
+    def empty(cls) -> "Detection":
+        return cls(Grasps.empty("W"), np.zeros((0, 3)), np.eye(4), [], 0.0)
 
-        self._planner = OracleGraspPlanner(hand, max_grasps_per_object=max_grasps_per_object,
-                                           approach_cone_deg=approach_cone_deg,
-                                           friction_coefficient=friction_coefficient, seed=seed)
-        self._rng = np.random.default_rng(seed)
-
-    def detect(self, observation: Observation) -> Grasps:
-        if observation.ground_truth is None:
-            raise DetectorError("the oracle detector needs ground-truth objects in the observation")
-        objects = [(o.mesh, np.asarray(o.X_WO, float), o.name) for o in observation.ground_truth]
-        if not objects:
-            return Grasps.empty("C")
-        grasps_W = self._planner.plan(objects, observation.table_z, rng=self._rng)
-        X_CW = np.linalg.inv(np.asarray(observation.X_WC, float))
-        return grasps_W.transformed(X_CW, "C").sorted_by_score()
+    def __deepcopy__(self, memo):  # immutable and heavy: shared, not copied
+        return self
 
 
-DETECTORS = ("oracle", "qd", "qd-rot", "qd-gc", "gpd")
+def detect_in_world(detector: GraspDetector, points_W: np.ndarray, X_WC: np.ndarray, *,
+                    table_z: float = 0.0, ground_truth: list[GroundTruthObject] | None = None,
+                    depth: np.ndarray | None = None, rng_state: dict | None = None) -> Detection:
+    """Runs ``detector`` on a cloud in W (seen from ``X_WC``) and returns its grasps in W.
+
+    A detector that raises gives an empty detection with the error, never an exception (the
+    loop reports it). ``rng_state``: the random stream's state for a ``random_stream``
+    detector (``numpy`` bit-generator state; None: a fresh stream from seed 0)."""
+    X_WC = np.asarray(X_WC, float)
+    points_C = transform_points(np.linalg.inv(X_WC), points_W)
+    obs = Observation(points_C=points_C, X_WC=X_WC, table_z=table_z, ground_truth=ground_truth)
+    rng = None
+    if detector.random_stream:
+        rng = np.random.default_rng(0)
+        if rng_state is not None:
+            rng.bit_generator.state = rng_state
+    t0 = time.perf_counter()
+    error = ""
+    try:
+        grasps_W = detector.detect(obs, rng).transformed(X_WC, "W")
+    except Exception as e:  # a detector failure ends in an empty detection, with the reason
+        grasps_W, error = Grasps.empty("W"), f"{type(e).__name__}: {e}"
+    reason = "" if error or len(grasps_W) else (getattr(detector, "last_reason", "")
+                                               or "the detector returned no grasp")
+    return Detection(grasps_W=grasps_W, points_W=points_W, X_WC=X_WC,
+                     visible_objects=[g.name for g in (ground_truth or [])],
+                     detect_s=time.perf_counter() - t0, error=error, depth=depth, reason=reason,
+                     rng_state=None if rng is None else rng.bit_generator.state)
 
 
-def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
-    """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``).
-
-    ``oracle``: ground-truth grasps from the true meshes and poses; ``qd``, ``qd-rot``,
-    ``qd-gc``: :class:`stack.detection.qd.QDDetector` and its ablations; ``gpd``: the GPD-style
-    geometric candidates scored by GC. The learned ones load the weights in
-    ``config.weights`` (empty: the shipped ``models/qd``).
-    """
-    if config.name == "oracle":
-        return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
-                              approach_cone_deg=config.approach_cone_deg,
-                              friction_coefficient=config.friction_coefficient, seed=seed)
-    if config.name in ("qd", "qd-rot", "qd-gc", "gpd"):
-        from stack.detection.networks import WeightsError
-        from stack.detection.qd import make_qd_detector
-
-        try:
-            from stack.detection.qd import QDParams
-
-            params = QDParams(network_min_height=getattr(config, "network_min_height", None))
-            return make_qd_detector(config.name, hand=hand, weights_dir=getattr(config, "weights", "") or None,
-                                    seed=seed, params=params)
-        except WeightsError as e:
-            raise DetectorError(str(e)) from None
-    raise DetectorError(f"unknown detector {config.name!r}; available: {', '.join(DETECTORS)}")

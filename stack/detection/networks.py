@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+from stack.io.files import atomic_write
 
 KINDS = ("rot", "gc")
 IN_CHANNELS = {"rot": 3, "gc": 4}
@@ -194,9 +195,7 @@ def save_weights(path, net: QDNet, meta: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {**meta, "architecture": net.arch.to_dict()}
-    tmp = path.with_suffix(".pt.tmp")
-    torch.save({"state_dict": net.state_dict(), "meta": meta}, tmp)
-    tmp.replace(path)
+    atomic_write(path, lambda f: torch.save({"state_dict": net.state_dict(), "meta": meta}, f))
     metadata_path(path).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
     card_path(path).write_text(provenance_card(path.name, meta))
 

@@ -47,6 +47,7 @@ from numba import njit, prange
 
 from stack.groundtruth.antipodal import (DEFAULT_CONTACT_DISTANCE, antipodal_check, sample_surface,
                              transform_points)
+from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import (PointGrid, closing_region_any, closing_region_points,
@@ -455,3 +456,35 @@ class OracleGraspPlanner:
 
 
 __all__ = ["OracleGraspPlanner"]
+
+
+class OracleDetector(GraspDetector):
+    """Ground-truth grasps: antipodal and collision-free on the true meshes and poses.
+
+    It ignores the cloud and plans on the objects it is given (the detector system passes those
+    still on the table). A reference for the learned detectors, and the way to test the motion
+    stack without perception. Its surface samples and seeds come from a random stream that
+    continues from call to call (``random_stream``): pass ``rng`` to ``detect``.
+    """
+
+    name = "oracle"
+    random_stream = True
+    reads_ground_truth = True
+
+    def __init__(self, hand, *, max_grasps_per_object: int = 20, approach_cone_deg: float = 60.0,
+                 friction_coefficient: float = 0.5, seed: int = 0):
+        self._planner = OracleGraspPlanner(hand, max_grasps_per_object=max_grasps_per_object,
+                                           approach_cone_deg=approach_cone_deg,
+                                           friction_coefficient=friction_coefficient, seed=seed)
+        self.seed = int(seed)
+
+    def detect(self, observation: Observation, rng: np.random.Generator | None = None) -> Grasps:
+        if observation.ground_truth is None:
+            raise DetectorError("the oracle detector needs ground-truth objects in the observation")
+        objects = [(o.mesh, np.asarray(o.X_WO, float), o.name) for o in observation.ground_truth]
+        if not objects:
+            return Grasps.empty("C")
+        rng = np.random.default_rng(self.seed) if rng is None else rng
+        grasps_W = self._planner.plan(objects, observation.table_z, rng=rng)
+        X_CW = np.linalg.inv(np.asarray(observation.X_WC, float))
+        return grasps_W.transformed(X_CW, "C").sorted_by_score()

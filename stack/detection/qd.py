@@ -266,8 +266,9 @@ class QDDetector(GraspDetector):
 
     # ------------------------------------------------------------------------------------
 
-    def detect(self, observation: Observation) -> Grasps:
-        return self.detect_cloud(observation.points_C, X_WC=observation.X_WC, table_z=observation.table_z)
+    def detect(self, observation: Observation, rng: np.random.Generator | None = None) -> Grasps:
+        return self.detect_cloud(observation.points_C, X_WC=observation.X_WC, table_z=observation.table_z,
+                                 rng=rng)
 
     def _empty(self, reason: str, timing: dict) -> Grasps:
         self.last_reason = reason

@@ -46,6 +46,7 @@ import time
 import traceback
 from pathlib import Path
 from typing import Callable, Iterable
+from stack.io.files import atomic_write, to_json
 
 BACKENDS = ("serial", "process", "ray")
 
@@ -81,9 +82,7 @@ class ResultStore:
         self._records, good, self.dropped_lines, ended = read_records(self.path)
         if self.dropped_lines or not ended:
             # rewrite without the broken line(s) and with every line ended, atomically
-            tmp = self.path.with_suffix(self.path.suffix + ".tmp")
-            tmp.write_bytes(b"".join(good))
-            tmp.replace(self.path)
+            atomic_write(self.path, b"".join(good))
 
     def __contains__(self, key: str) -> bool:
         return str(key) in self._records
@@ -99,9 +98,7 @@ class ResultStore:
 
     def add(self, record: dict) -> None:
         """Appends one record (it must have a "key") and flushes it to disk."""
-        from stack.run_clutter import _json_default
-
-        line = json.dumps(record, default=_json_default) + "\n"
+        line = to_json(record) + "\n"
         with open(self.path, "a") as f:
             f.write(line)
             f.flush()

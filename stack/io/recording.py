@@ -47,6 +47,7 @@ import rerun as rr
 
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
+from stack.io.files import json_default
 
 SIM_TIME = "sim_time"
 ATTEMPT = "attempt"
@@ -152,17 +153,6 @@ def _rgba(color, n: int | None = None) -> np.ndarray | None:
     if c.shape[-1] == 3:
         c = np.concatenate([c, np.full(c.shape[:-1] + (1,), 255, np.uint8)], axis=-1)
     return c
-
-
-def _json_default(x):
-    """JSON for numpy values that sneak into attempt dicts (arrays become lists)."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, Path):
-        return str(x)
-    raise TypeError(f"log_attempt: {type(x).__name__} is not JSON serialisable")
 
 
 def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -462,7 +452,7 @@ class Recorder:
             self._rec.log(path, rr.LineStrips3D(np.zeros((0, 2, 3), np.float32)))
             self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: "null"}))
             return
-        self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: json.dumps(dict(plan), default=_json_default)}))
+        self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: json.dumps(dict(plan), default=json_default)}))
         if tool0_paths_W:
             colors = np.array([[255, 160, 0, 255], [255, 0, 255, 255], [0, 200, 120, 255]], np.uint8)
             self._rec.log(path, rr.LineStrips3D([np.asarray(p, np.float32) for p in tool0_paths_W],
@@ -475,7 +465,7 @@ class Recorder:
         if not self._active():
             return
         self._rec.log(OBSERVATIONS_ENTITY, rr.AnyValues(
-            **{OBSERVATION_JSON_FIELD: json.dumps(dict(observation), default=_json_default)}))
+            **{OBSERVATION_JSON_FIELD: json.dumps(dict(observation), default=json_default)}))
 
     # ---------------------------------------------------------------- outcomes and text
 
@@ -492,7 +482,7 @@ class Recorder:
         """
         if not self._active():
             return
-        text = json.dumps(dict(attempt), default=_json_default)
+        text = json.dumps(dict(attempt), default=json_default)
         self._rec.log(ATTEMPTS_ENTITY, rr.AnyValues(**{ATTEMPT_JSON_FIELD: text}))
         ok = bool(attempt.get("success", False))
         line = (f"round {attempt.get('round', '?')} attempt {attempt.get('attempt', '?')}: "

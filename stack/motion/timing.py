@@ -5,8 +5,8 @@ a geometric path through every waypoint (a straight line for K = 2, a cubic spli
 joint-space chord length for K > 2), timed by TOPP-RA (``toppra``) to be as fast as the
 limits allow, then sampled densely. The trajectory *is* the cubic Hermite interpolation of
 those samples (positions and velocities), so ``JointTrajectory.value`` and the Drake
-``PiecewisePolynomial`` from ``to_piecewise_polynomial`` are the same function; the limits are
-checked on that function exactly (its acceleration is linear on each sample interval) and the
+``PiecewisePolynomial`` from ``systems.trajectory_timer.to_piecewise_polynomial`` are the same
+function; the limits are checked on that function exactly (its acceleration is linear on each sample interval) and the
 timing is redone with tightened limits if sampling pushed it over.
 
 Units: rad, rad/s, rad/s^2, seconds. Joint order as in ``stack.motion.ur5.JOINT_NAMES``.
@@ -24,8 +24,6 @@ DUPLICATE_TOLERANCE = 1e-9
 DEFAULT_SAMPLE_DT = 0.01
 #: Relative slack allowed on the limits of the sampled (Hermite) trajectory.
 LIMIT_SLACK = 1e-6
-#: Duration given to a zero-length path when a Drake trajectory needs two breaks (s).
-MIN_PIECEWISE_DURATION = 1e-6
 
 
 @dataclasses.dataclass
@@ -50,6 +48,9 @@ class JointTrajectory:
             raise ValueError("JointTrajectory needs at least one sample")
         if np.any(np.diff(self.times) <= 0.0):
             raise ValueError("JointTrajectory.times must be strictly increasing")
+
+    def __deepcopy__(self, memo):  # never changed after it is made: shared, not copied
+        return self
 
     @property
     def duration(self) -> float:
@@ -250,19 +251,3 @@ def _toppra(Q, v_lim, a_lim, gridpoints, sample_dt) -> JointTrajectory:
     positions[0], positions[-1] = Q[0], Q[-1]
     velocities[0] = velocities[-1] = 0.0
     return JointTrajectory(times - times[0], positions, velocities)
-
-
-def to_piecewise_polynomial(traj: JointTrajectory):
-    """The same trajectory as a Drake ``PiecewisePolynomial.CubicHermite`` (rows = joints).
-
-    A zero-length trajectory becomes a constant one of ``MIN_PIECEWISE_DURATION`` seconds,
-    since Drake needs two breaks.
-    """
-    from pydrake.trajectories import PiecewisePolynomial
-
-    times, P, V = traj.times, traj.positions, traj.velocities
-    if len(times) == 1:
-        times = np.array([0.0, MIN_PIECEWISE_DURATION])
-        P = np.repeat(P, 2, axis=0)
-        V = np.zeros_like(P)
-    return PiecewisePolynomial.CubicHermite(times, P.T, V.T)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from stack.io.files import atomic_write
 from stack.objects.model import mesh_digest
 
 #: Most vertices of one convex piece.
@@ -162,14 +163,7 @@ def _write_pieces(path: Path, pieces: list[trimesh.Trimesh]) -> None:
     for i, piece in enumerate(pieces):
         arrays[f"v{i}"] = np.asarray(piece.vertices, dtype=np.float64)
         arrays[f"f{i}"] = np.asarray(piece.faces, dtype=np.int64)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, count=np.array(len(pieces)), **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda f: np.savez(f, count=np.array(len(pieces)), **arrays))
 
 
 def _read_pieces(path: Path) -> list[trimesh.Trimesh]:

@@ -1,6 +1,8 @@
 """Named, seeded sets of objects for experiments, and sets made from a folder of user meshes."""
 from __future__ import annotations
 
+import sys
+
 import dataclasses
 import logging
 from pathlib import Path
@@ -83,3 +85,16 @@ def make_object_set(name_or_dir, count: int, seed: int, *, stream: int = DATA_ST
         dataclasses.replace(accepted[j], name=sanitize_name(f"obj{i:02d}_{accepted[j].category}"))
         for i, j in enumerate(picks[:count])
     ]
+
+
+def check_object_set(name_or_dir: str) -> None:
+    """Raises a clear error before any simulation when the object set cannot be used."""
+    if name_or_dir in object_set_names():
+        return
+    path = Path(name_or_dir)
+    if not path.exists():
+        raise FileNotFoundError(f"object set {name_or_dir!r} is neither a named set "
+                                f"({', '.join(object_set_names())}) nor an existing directory")
+    accepted, rejected = load_mesh_dir(path)
+    for p, reason in rejected:
+        print(f"warning: skipping mesh {p}: {reason}", file=sys.stderr)

@@ -2,6 +2,7 @@
 import json
 
 from stack import loop_report
+from stack.evaluation.loop import load_runs, report_rows
 
 
 def _results(detector, attempts, successes, failures, empty):
@@ -22,7 +23,7 @@ def test_table_and_plot(tmp_path, capsys):
     assert "| qd | 1 | 10 | 10 | 8 | 80.0 % | 9 (1) | 90.0 % | 0.40 / 0.90 | 1 | 0 | 0 | 1 | 0 | 0 | 0 | 2 |" in lines[0]
     assert "| 50.0 %" in lines[1] and "| odd 1 | 3 | 0 |" in lines[1]
     assert (tmp_path / "p.png").stat().st_size > 1000
-    rows = loop_report.rows(loop_report.load([b]))
+    rows = report_rows(load_runs([b]))
     assert rows[0]["other_failures"] == {"odd": 1}        # a reason not in the list is kept, not lost
 
 

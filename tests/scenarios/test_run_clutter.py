@@ -10,6 +10,8 @@ import pytest
 import trimesh
 
 from stack import run_clutter
+from stack.evaluation.loop import end_reason_class
+from systems import pick_loop
 from stack.replay import read_attempts
 
 RESULT_KEYS = {"attempts", "successes", "grasp_success_rate", "objects", "removed",
@@ -107,13 +109,13 @@ def test_a_failing_simulation_ends_the_round_with_its_reason(monkeypatch):
     scenario.objects.count = 1
     # the dump fails
     monkeypatch.setattr(clutter_scene, "Simulator", Diverging)
-    r = run_clutter.run_round(scenario, 0, 0)
+    r = pick_loop.run_round(scenario, 0, 0)
     assert r["end_reason"].startswith("clutter failed: RuntimeError: SAP"), r["end_reason"]
     assert r["objects"] == 0 and r["attempts"] == []
     # the round's simulation fails
     monkeypatch.setattr(clutter_scene, "Simulator", real)
-    monkeypatch.setattr(analysis, "Simulator", Diverging)
-    r = run_clutter.run_round(scenario, 0, 0)
+    monkeypatch.setattr(pick_loop, "Simulator", Diverging)
+    r = pick_loop.run_round(scenario, 0, 0)
     assert r["end_reason"].startswith("simulation failed at t = 1.00 s"), r["end_reason"]
     assert "did not converge" in r["end_reason"]
 
@@ -160,7 +162,7 @@ def test_rounds_on_a_process_pool_match_the_rounds_run_here(tmp_path):
 
 @pytest.mark.slow
 def test_a_round_that_fails_is_reported_kept_out_and_run_again_on_resume(tmp_path, monkeypatch, capsys):
-    real = run_clutter.run_round
+    real = pick_loop.run_round
 
     def fails_on_seed_1(scenario, round_index, seed, **kw):
         if seed == 1:
@@ -169,20 +171,20 @@ def test_a_round_that_fails_is_reported_kept_out_and_run_again_on_resume(tmp_pat
 
     base = ["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1", "--rounds", "2", "--quiet",
             "--results", str(tmp_path / "r.json"), "--rrd", ""]
-    monkeypatch.setattr(run_clutter, "run_round", fails_on_seed_1)
+    monkeypatch.setattr(pick_loop, "run_round", fails_on_seed_1)
     assert run_clutter.main(base) == 1
     r = json.loads((tmp_path / "r.json").read_text())
     assert [x["seed"] for x in r["rounds"]] == [0]
     assert r["failed_rounds"][0]["round"] == 1 and "an injected bug" in r["failed_rounds"][0]["reason"]
     assert "--resume" in capsys.readouterr().err
-    monkeypatch.setattr(run_clutter, "run_round", real)
+    monkeypatch.setattr(pick_loop, "run_round", real)
     assert run_clutter.main(base + ["--resume"]) == 0
     r = json.loads((tmp_path / "r.json").read_text())
     assert [x["seed"] for x in r["rounds"]] == [0, 1] and r["failed_rounds"] == []
 
 
 def test_end_reasons_are_classed():
-    c = run_clutter.end_reason_class
+    c = end_reason_class
     assert c("cleared") == "cleared" and c("no_grasp") == "no_grasp"
     assert c("simulation failed at t = 30.00 s: RuntimeError: NaN") == "simulation_failed"
     assert c("stopped at the round's time limit of 240.0 s simulated") == "time_limit"

@@ -6,35 +6,37 @@ import numpy as np
 import pytest
 import trimesh
 
-from stack import run_clutter, run_isolated
+from stack import run_isolated
+from stack.evaluation import isolated
+from systems import pick_loop
 from stack.objects import make_object_set
 from stack.objects.sets import DATA_STREAM, LOOP_STREAM, make_object_set as _mos
 
 
 def test_box_has_lying_and_upright_configurations():
     box = trimesh.creation.box([0.04, 0.06, 0.10])
-    configs = run_isolated.configurations(box, max_lying=3)
+    configs = isolated.configurations(box, max_lying=3)
     labels = [label for label, _ in configs]
     assert labels[-1] == "upright" and 2 <= len(labels) <= 4
     ups = [R.T @ [0, 0, 1] for _, R in configs]           # which way is up, in the object frame
     for i in range(len(ups)):
         for j in range(i):
-            assert ups[i] @ ups[j] < np.cos(np.radians(run_isolated.MIN_UP_ANGLE_DEG)) + 1e-9
+            assert ups[i] @ ups[j] < np.cos(np.radians(isolated.MIN_UP_ANGLE_DEG)) + 1e-9
     for _, R in configs:
         np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
-    assert len(run_isolated.configurations(box, max_lying=1)) == 2
+    assert len(isolated.configurations(box, max_lying=1)) == 2
 
 
 def test_sphere_has_only_its_upright_configuration():
     sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
-    assert [label for label, _ in run_isolated.configurations(sphere)] == ["upright"]
+    assert [label for label, _ in isolated.configurations(sphere)] == ["upright"]
 
 
 def test_place_rests_on_the_table_near_its_centre():
     box = trimesh.creation.box([0.04, 0.06, 0.10])
     rng = np.random.default_rng(0)
-    for label, R in run_isolated.configurations(box):
-        X = run_isolated.place(box, R, [0.5, 0.0], rng)
+    for label, R in isolated.configurations(box):
+        X = isolated.place(box, R, [0.5, 0.0], rng)
         v = box.vertices @ X[:3, :3].T + X[:3, 3]
         assert v[:, 2].min() == pytest.approx(0.001, abs=1e-9)
         assert np.all(np.abs(X[:2, 3] - [0.5, 0.0]) <= 0.03)
@@ -70,9 +72,9 @@ def test_a_round_whose_objects_are_out_of_sight_ends_with_no_grasp():
 
     scenario = load_scenario(scenario_text="{table: {size_xy: [0.6, 1.4]}, planner: {max_empty_observations: 2}}")
     obj = make_object_set("household", 1, 0)[0]
-    _, R = run_isolated.configurations(obj.mesh)[0]
-    X = run_isolated.place(obj.mesh, R, [0.5, 0.6], np.random.default_rng(0), max_offset=0.0)
-    r = run_clutter.run_round(scenario, 0, 0, objects=[obj], X_WO=[X])
+    _, R = isolated.configurations(obj.mesh)[0]
+    X = isolated.place(obj.mesh, R, [0.5, 0.6], np.random.default_rng(0), max_offset=0.0)
+    r = pick_loop.run_round(scenario, 0, 0, objects=[obj], X_WO=[X])
     assert r["attempts"] == [] and r["end_reason"] == "no_grasp", r["end_reason"]
     assert len(r["empty_observations"]) == 2
     for e in r["empty_observations"]:

@@ -8,11 +8,12 @@ from pydrake.math import RigidTransform
 from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.systems.analysis import Simulator
 
-from stack.detection.interface import make_detector
+from stack.detection.factory import make_detector
+from stack.detection.interface import Detection
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import default_hand
 from stack.objects import make_object_set
-from systems.grasp_detector import Detection, GraspDetectorSystem
+from systems.grasp_detector import GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
 from systems.scenario import DEFAULT_SCENARIO_FILE, load_scenario
 from systems.station import GripperCommandToDesiredState
@@ -104,17 +105,16 @@ def test_detector_system_runs_the_oracle_on_objects_over_the_table():
 
 @pytest.mark.parametrize("name", list(yaml.safe_load(DEFAULT_SCENARIO_FILE.read_text())))
 def test_every_named_scenario_steps(name):
-    from stack.run_clutter import build_round
-    from systems.task_planner import Mode
+    from stack.pick.cycle import Mode
+    from systems.pick_loop import build_round
 
     scenario = load_scenario(scenario_name=name)
     objects = make_object_set(scenario.objects.object_set, 2, scenario.random_seed)
     X_WO = [RigidTransform([0.45 + 0.12 * i, 0.0, 0.1]).GetAsMatrix4() for i in range(2)]
-    diagram, station, planner = build_round(scenario, objects, X_WO,
-                                            make_detector(scenario.detector, HAND))
+    diagram, station, loop = build_round(scenario, objects, X_WO, make_detector(scenario.detector, HAND))
     simulator = Simulator(diagram)
     simulator.AdvanceTo(0.3)
-    memory = planner.memory(planner.GetMyContextFromRoot(simulator.get_context()))
+    memory = loop.planner.memory(loop.planner.GetMyContextFromRoot(simulator.get_context()))
     assert memory.mode == Mode.MOVE_TO_VIEW
 
 
@@ -145,52 +145,62 @@ def test_detector_system_forwards_why_qd_found_nothing():
     assert "above the table" in detection.reason, detection.reason
 
 
+def _checker_and_view():
+    from stack.motion import moves
+    from systems.arm_collision import ArmCollisionChecker
+    from systems.station import MakeStation
+
+    scenario = load_scenario()
+    station = MakeStation(scenario)
+    q_view = moves.viewpoint_configuration(scenario.planner.view_position, station.X_tool0_C, scenario.arm.q_home)
+    return ArmCollisionChecker(scenario), q_view
+
+
 def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
     """A tilted grasp low over the table (from a GPD clutter round): IK reaches the grasp and
-    the pre-grasp, but the straight-line lift turns the wrist into the arm; the planner refuses
-    the plan (MotionError, so the next plan is tried) instead of lifting into a pose from which
-    no move is possible."""
+    the pre-grasp, but the straight-line lift turns the wrist into the arm; the pick's paths
+    refuse the plan (MotionError, so the next plan is tried) instead of lifting into a pose from
+    which no move is possible."""
     from stack.motion import ik as motion
+    from stack.motion import moves
     from stack.motion import ur5 as kin
-    from stack.run_clutter import build_round
     from stack.selection.ranking import GraspPlan
 
-    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
-    objects = make_object_set("household", 1, 0)
-    diagram, station, planner = build_round(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()],
-                                            make_detector(scenario.detector, HAND))
+    checker, q_view = _checker_and_view()
     q_grasp = np.array([2.98, -1.02, 1.69, -0.95, -1.76, 1.57])
     X_WG = kin.fk(q_grasp) @ HAND.X_tool0_G()
     back = np.eye(4)
     back[2, 3] = -0.1
     q_pre = motion.solve_ik(X_WG @ back @ np.linalg.inv(HAND.X_tool0_G()), q_grasp, "pre-grasp")
     plan = GraspPlan(X_WG=X_WG, width=0.05, score=0.9, index=0, q_pregrasp=q_pre, q_grasp=q_grasp, rank_key=0.0)
-    assert planner._checker.config_ok(q_grasp) and planner._checker.config_ok(q_pre)
+    assert checker.config_ok(q_grasp) and checker.config_ok(q_pre)
+    q_drop = moves.drop_configuration([0.05, -0.55, 0.30], q_view)
     with pytest.raises(motion.MotionError, match="lift would put the arm in collision"):
-        planner._trajectories(planner.q_view, plan)
+        moves.pick_paths(q_view, plan, X_tool0_G=HAND.X_tool0_G(), lift_height=0.2, q_view=q_view,
+                         q_drop=q_drop, path_ok=checker.path_ok, config_ok=checker.config_ok)
+    paths, reason = moves.first_executable_pick(q_view, [plan], X_tool0_G=HAND.X_tool0_G(), lift_height=0.2,
+                                                q_view=q_view, q_drop=q_drop, path_ok=checker.path_ok,
+                                                config_ok=checker.config_ok)
+    assert paths is None and reason.startswith("unreachable: the lift"), reason
 
 
 def test_a_move_that_cannot_go_direct_reorients_the_hand_first():
     """After a missed tilted grasp (a pile round), the straight joint move from the lift to the
-    viewpoint swings the tilted wrist into the arm; the planner turns the hand to look down in
+    viewpoint swings the tilted wrist into the arm; the move turns the hand to look down in
     place first instead of ending the round."""
     from stack.motion import ik as motion
+    from stack.motion import moves
     from stack.motion import ur5 as kin
-    from stack.run_clutter import build_round
 
-    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
-    objects = make_object_set("household", 1, 0)
-    _, _, planner = build_round(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()],
-                                make_detector(scenario.detector, HAND))
+    checker, q_view = _checker_and_view()
     q = np.array(Q_TILTED_GRASP)
     X = kin.fk(q)
     X_lift = X.copy()
     X_lift[2, 3] += 0.2
     q_lift = motion.cartesian_line(q, X, X_lift, what="lift")[-1]
-    checker = planner._checker
     assert checker.config_ok(q_lift)
-    assert not checker.path_ok(np.array([q_lift, planner.q_view]))           # the old moves fail
-    traj = planner._move(q_lift, planner.q_view, "viewpoint")
-    np.testing.assert_allclose(traj.value(traj.duration), planner.q_view, atol=1e-6)
-    ts = np.linspace(0, traj.duration, 60)
-    assert all(checker.config_ok(traj.value(t)) for t in ts)
+    assert not checker.path_ok(np.array([q_lift, q_view]))           # the direct move fails
+    waypoints = moves.joint_move(q_lift, q_view, q_view=q_view, path_ok=checker.path_ok, what="viewpoint")
+    assert len(waypoints) >= 3 and checker.path_ok(waypoints)
+    traj = motion.timed(waypoints, 0.5)
+    np.testing.assert_allclose(traj.value(traj.duration), q_view, atol=1e-6)

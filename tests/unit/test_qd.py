@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from stack.detection.interface import DETECTORS, DetectorError, Observation, make_detector
+from stack.detection.factory import make_detector
+from stack.detection.interface import DETECTORS, DetectorError, Observation
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.detection.hypotheses import orientation_set
 from stack.detection.networks import WeightsError

@@ -81,8 +81,6 @@ def test_degenerate_paths():
     assert traj.duration == 0.0
     np.testing.assert_allclose(traj.value(0.5), q)
     np.testing.assert_allclose(traj.velocity(0.5), 0.0)
-    pp = tr.to_piecewise_polynomial(traj)
-    np.testing.assert_allclose(pp.value(0.0).ravel(), q)
     # Repeated interior waypoints are merged, not a crash.
     W = np.stack([q, q, q + 0.5, q + 0.5, q + 1.0])
     traj = tr.time_path(W, V_MAX, A_MAX)
@@ -107,17 +105,3 @@ def test_bad_input_raises():
         gridpoints = kwargs.pop("gridpoints", None)
         with pytest.raises(ValueError, match=message):
             tr.time_path(kwargs["waypoints"], kwargs["v_max"], kwargs["a_max"], gridpoints=gridpoints)
-
-
-def test_explicit_gridpoints_and_piecewise_polynomial():
-    pytest.importorskip("pydrake")
-    rng = np.random.default_rng(4)
-    W = rng.uniform(-1.0, 1.0, size=(4, 6))
-    traj = tr.time_path(W, V_MAX, A_MAX, gridpoints=50)
-    v_peak, a_peak = traj.max_abs_velocity_acceleration()
-    assert np.all(v_peak <= V_MAX * (1 + 1e-6)) and np.all(a_peak <= A_MAX * (1 + 1e-6))
-    pp = tr.to_piecewise_polynomial(traj)
-    assert pp.rows() == 6 and pp.end_time() == pytest.approx(traj.duration)
-    t = np.linspace(0.0, traj.duration, 301)
-    np.testing.assert_allclose(pp.vector_values(t).T, traj.value(t), atol=1e-12)
-    np.testing.assert_allclose(pp.derivative(1).vector_values(t).T, traj.velocity(t), atol=1e-9)

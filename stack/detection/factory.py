@@ -1,0 +1,28 @@
+"""Detectors by name: what the scenario, ``--detector`` and ``--methods`` choose from."""
+from __future__ import annotations
+
+from stack.detection.interface import DETECTORS, DetectorError, GraspDetector
+from stack.detection.networks import WeightsError
+from stack.detection.oracle import OracleDetector
+from stack.detection.qd import QDParams, make_qd_detector
+
+def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
+    """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``).
+
+    ``oracle``: ground-truth grasps from the true meshes and poses; ``qd``, ``qd-rot``,
+    ``qd-gc``: :class:`stack.detection.qd.QDDetector` and its ablations; ``gpd``: the GPD-style
+    geometric candidates scored by GC. The learned ones load the weights in
+    ``config.weights`` (empty: the shipped ``models/qd``).
+    """
+    if config.name == "oracle":
+        return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
+                              approach_cone_deg=config.approach_cone_deg,
+                              friction_coefficient=config.friction_coefficient, seed=seed)
+    if config.name in ("qd", "qd-rot", "qd-gc", "gpd"):
+        params = QDParams(network_min_height=getattr(config, "network_min_height", None))
+        try:
+            return make_qd_detector(config.name, hand=hand, weights_dir=getattr(config, "weights", "") or None,
+                                    seed=seed, params=params)
+        except WeightsError as e:
+            raise DetectorError(str(e)) from None
+    raise DetectorError(f"unknown detector {config.name!r}; available: {', '.join(DETECTORS)}")

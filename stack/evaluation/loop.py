@@ -1,0 +1,273 @@
+"""Results of the loop's protocols: one run's results JSON and table, and several runs side by side.
+
+A run is rounds of the pick cycle (``systems.pick_loop``); each round's record holds its
+attempts (merged planner and referee records, ``stack.pick.judge.ATTEMPT_FIELDS``), the looks
+without an executable grasp and why it ended. :func:`summarize` makes the run's results JSON
+(rates, failures by reason, per-category rows, planning time), :func:`format_table` the
+paper-style table; :func:`resumed_rounds` finds what a killed run already did. For several
+runs: :func:`load_runs`, :func:`report_rows`, :func:`format_report` and :func:`plot_report`
+(``python -m stack.loop_report``).
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ATTEMPT_FAILURES = ("missed", "collision_on_approach", "knocked_off", "slipped", "motion_error")
+EMPTY_LOOKS = ("no_grasp", "unreachable")
+
+
+def end_reason_class(reason: str) -> str:
+    """The class of a round's end reason: "cleared", "no_grasp", "unreachable",
+    "N_failures_in_a_row", "max_attempts", "motion_error", "detector_error",
+    "simulation_failed", "time_limit" or "clutter_failed" (the text after ":" is the detail)."""
+    for prefix, name in (("simulation failed", "simulation_failed"), ("stopped at the round's time limit", "time_limit"),
+                         ("clutter failed", "clutter_failed")):
+        if reason.startswith(prefix):
+            return name
+    return reason.split(":")[0]
+
+
+def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: str, object_set: str,
+              protocol: str = "dense_clutter") -> dict:
+    """The results JSON of a run of rounds (``fingerprint``: the scenario's sha256)."""
+    attempts = sum(len(r["attempts"]) for r in rounds)
+    successes = sum(r["successes"] for r in rounds)
+    objects = sum(r["objects"] for r in rounds)
+    removed = sum(r["removed"] for r in rounds)
+    failures: dict[str, int] = {}
+    per_category: dict[str, dict] = {}
+    for r in rounds:
+        for a in r["attempts"]:
+            c = per_category.setdefault(a["category"], {"attempts": 0, "successes": 0})
+            c["attempts"] += 1
+            c["successes"] += int(a["success"])
+            if not a["success"]:
+                failures[a["failure_reason"]] = failures.get(a["failure_reason"], 0) + 1
+    for c in per_category.values():
+        c["grasp_success_rate"] = c["successes"] / c["attempts"] if c["attempts"] else None
+    empty: dict[str, int] = {}
+    ends: dict[str, int] = {}
+    for r in rounds:
+        for e in r.get("empty_observations", []):
+            empty[e["reason"]] = empty.get(e["reason"], 0) + 1
+        end = end_reason_class(r["end_reason"])
+        ends[end] = ends.get(end, 0) + 1
+    plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
+    return {
+        "protocol": protocol,
+        "scenario_sha256": fingerprint,
+        "detector": detector,
+        "object_set": object_set,
+        "attempts": attempts,
+        "successes": successes,
+        "grasp_success_rate": successes / attempts if attempts else None,
+        "objects": objects,
+        "removed": removed,
+        "removed_by_grasp": sum(r["removed_by_grasp"] for r in rounds),
+        "object_removal_rate": removed / objects if objects else None,
+        "failures": failures,
+        "empty_observations": empty,
+        "round_end_reasons": ends,
+        "knocked_off": sum(len(r["knocked_off"]) for r in rounds),
+        "planning_s": {"median": float(np.median(plan_s)) if plan_s else None,
+                       "max": float(np.max(plan_s)) if plan_s else None},
+        "per_category": per_category,
+        "rounds": rounds,
+        "wall_s": wall_s,
+    }
+
+
+def format_table(results: dict) -> str:
+    """The paper-style results table, with per-round and per-category rows."""
+    def pct(x):
+        return "  n/a" if x is None else f"{100 * x:5.1f}"
+
+    title = {"dense_clutter": "Dense clutter", "pile": "Pile (VGN/GIGA protocol)",
+             "isolated": "Isolated objects"}.get(
+        results["protocol"], results["protocol"])
+    lines = [f"{title}, detector {results['detector']}, object set {results['object_set']}",
+             f"{'round':>5} {'seed':>4} {'objects':>7} {'attempts':>8} {'successes':>9} "
+             f"{'removed':>7}  end"]
+    for r in results["rounds"]:
+        lines.append(f"{r['round']:>5} {r['seed']:>4} {r['objects']:>7} {len(r['attempts']):>8} "
+                     f"{r['successes']:>9} {r['removed']:>7}  {r['end_reason']}"
+                     + (f"  ({r['object']}, {r['configuration']})" if "configuration" in r else ""))
+    lines.append("")
+    lines.append(f"attempts {results['attempts']}, successes {results['successes']}, "
+                 f"grasp success rate {pct(results['grasp_success_rate'])} %, "
+                 f"object removal rate {pct(results['object_removal_rate'])} % "
+                 f"({results['removed']}/{results['objects']}; {results['removed_by_grasp']} by grasps)")
+    if results["failures"]:
+        lines.append("failed attempts: " + ", ".join(f"{k} {v}" for k, v in sorted(results["failures"].items())))
+    if results.get("empty_observations"):
+        lines.append("observations without an executable grasp: " + ", ".join(
+            f"{k} {v}" for k, v in sorted(results["empty_observations"].items())))
+    lines.append("rounds ended: " + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
+                 + f"; objects knocked off the table {results['knocked_off']}")
+    if results["planning_s"]["median"] is not None:
+        lines.append(f"planning per attempt (detect + select + IK + timing): median "
+                     f"{results['planning_s']['median']:.2f} s, worst {results['planning_s']['max']:.2f} s")
+    if results["per_category"]:
+        lines.append(f"{'category':>10} {'attempts':>8} {'successes':>9} {'GSR %':>6}")
+        for name, c in sorted(results["per_category"].items()):
+            lines.append(f"{name:>10} {c['attempts']:>8} {c['successes']:>9} {pct(c['grasp_success_rate']):>6}")
+    lines.append(f"wall time {results['wall_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def resumed_rounds(results_path, seeds: list[int], rrd: str | None, *, protocol: str, detector: str,
+                   object_set: str, fingerprint: str):
+    """The rounds a killed run already finished (from its results JSON), and the recording path
+    for the rest (the finished rounds' recording is kept: the rest go to ``NAME.from-K.rrd``).
+
+    Raises ValueError when the JSON is of another run (detector, object set, protocol or seeds)."""
+    path = Path(results_path) if results_path else None
+    if path is None or not path.is_file():
+        return [], rrd
+    old = json.loads(path.read_text())
+    for key, want in (("detector", detector), ("object_set", object_set), ("protocol", protocol)):
+        if old.get(key) != want:
+            raise ValueError(f"--resume: {path} is a run with {key} {old.get(key)!r}, not {want!r}; "
+                             "pass another --results or drop --resume")
+    if old.get("scenario_sha256") not in (None, fingerprint):
+        raise ValueError(f"--resume: {path} was run with another scenario (other settings or overrides); "
+                         "pass another --results or drop --resume")
+    done = old.get("rounds", [])
+    # rounds run in parallel finish out of order: each kept round must be this run's round
+    if any(not 0 <= r["round"] < len(seeds) or r["seed"] != seeds[r["round"]] for r in done):
+        raise ValueError(f"--resume: {path} holds rounds {[(r['round'], r['seed']) for r in done]} "
+                         f"(round, seed), not rounds of this run's seeds {seeds}")
+    if done and rrd:
+        p = Path(rrd)
+        rrd = str(p.with_name(f"{p.stem}.from-{len(done)}{p.suffix}"))
+    return done, rrd
+
+
+def round_recording(rrd: str, round_index: int) -> str:
+    """The recording of one round run in a worker: ``NAME.round-007.rrd`` beside ``rrd``."""
+    p = Path(rrd)
+    return str(p.with_name(f"{p.stem}.round-{round_index:03d}{p.suffix}"))
+
+
+def report_failed_rounds(results: dict) -> int:
+    """Exit status 0, or 1 with the failed rounds named (a rerun with --resume runs them)."""
+    if not results.get("failed_rounds"):
+        return 0
+    for f in results["failed_rounds"]:
+        print(f"error: round {f['round']} failed: {f['reason']}", file=sys.stderr)
+    print(f"{len(results['failed_rounds'])} round(s) failed; the others are kept. Run the same command "
+          f"with --resume to run them again.", file=sys.stderr)
+    return 1
+
+
+def print_outputs(rrd: str, results: str, run_results: dict | None = None) -> None:
+    """The lines that say where a run's recording(s) and results JSON went."""
+    if rrd:
+        if run_results and run_results.get("executor", {}).get("backend") not in (None, "serial"):
+            rrd = round_recording(rrd, 0).replace(".round-000", ".round-NNN")  # one file per round
+        print(f"recording: {rrd}  (view: rerun {rrd}; table: python -m stack.replay {rrd})")
+    if results:
+        print(f"results:   {results}")
+
+
+def load_runs(paths) -> list[dict]:
+    """The results of each path; a missing or unreadable file is a clear error."""
+    out = []
+    for p in paths:
+        p = Path(p)
+        if not p.is_file():
+            raise FileNotFoundError(f"results file not found: {p}")
+        try:
+            r = json.loads(p.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p} is not a results JSON: {e}") from None
+        for key in ("protocol", "detector", "attempts", "successes", "rounds"):
+            if key not in r:
+                raise ValueError(f"{p} has no {key!r}: not a run_clutter / run_isolated results file")
+        r["_path"] = str(p)
+        out.append(r)
+    return out
+
+
+def report_rows(results: list[dict]) -> list[dict]:
+    table = []
+    for r in results:
+        fails = r.get("failures", {})
+        empty = r.get("empty_observations", {})
+        plan = r.get("planning_s", {})
+        table.append({
+            "protocol": r["protocol"], "detector": r["detector"], "rounds": len(r["rounds"]),
+            "objects": r["objects"], "attempts": r["attempts"], "successes": r["successes"],
+            "gsr": r["grasp_success_rate"], "removed": r["removed"], "knocked_off_objects": r.get("knocked_off", 0),
+            "removal": r["object_removal_rate"], "plan_median": plan.get("median"), "plan_max": plan.get("max"),
+            **{f: fails.get(f, 0) for f in ATTEMPT_FAILURES}, **{e: empty.get(e, 0) for e in EMPTY_LOOKS},
+            "other_failures": {k: v for k, v in fails.items() if k not in ATTEMPT_FAILURES},
+        })
+    return table
+
+
+def _pct(x):
+    return "n/a" if x is None else f"{100 * x:.1f} %"
+
+
+def _s(x):
+    return "n/a" if x is None else f"{x:.2f}"
+
+
+def format_report(table: list[dict], markdown: bool = False) -> str:
+    head = ["protocol", "detector", "rounds", "objects", "attempts", "successes", "grasp success",
+            "removed (knocked off)", "removal", "planning s (median / worst)"] + list(ATTEMPT_FAILURES) + \
+           ["other failures"] + [f"looks: {e}" for e in EMPTY_LOOKS]
+    body = [[t["protocol"], t["detector"], str(t["rounds"]), str(t["objects"]), str(t["attempts"]),
+             str(t["successes"]), _pct(t["gsr"]), f"{t['removed']} ({t['knocked_off_objects']})", _pct(t["removal"]),
+             f"{_s(t['plan_median'])} / {_s(t['plan_max'])}"] + [str(t[f]) for f in ATTEMPT_FAILURES] +
+            [", ".join(f"{k} {v}" for k, v in sorted(t["other_failures"].items())) or "0"] +
+            [str(t[e]) for e in EMPTY_LOOKS] for t in table]
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(b) + " |" for b in body]
+        return "\n".join(lines)
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    fmt = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))  # noqa: E731
+    return "\n".join([fmt(head)] + [fmt(b) for b in body])
+
+
+def plot_report(table: list[dict], path: str | Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    labels = [f"{t['protocol']}\n{t['detector']}" for t in table]
+    x = np.arange(len(table))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(4 + 2.2 * len(table), 4.2))
+    gsr = [100 * (t["gsr"] or 0) for t in table]
+    rem = [100 * (t["removal"] or 0) for t in table]
+    a1.bar(x - 0.2, gsr, 0.4, label="grasp success")
+    a1.bar(x + 0.2, rem, 0.4, label="object removal")
+    for xi, g, r in zip(x, gsr, rem):
+        a1.text(xi - 0.2, g + 1, f"{g:.0f}", ha="center", fontsize=8)
+        a1.text(xi + 0.2, r + 1, f"{r:.0f}", ha="center", fontsize=8)
+    a1.set_xticks(x, labels, fontsize=8)
+    a1.set_ylim(0, 110)
+    a1.set_ylabel("%")
+    a1.set_title("rates")
+    a1.legend(loc="lower right", fontsize=8)
+    bottom = np.zeros(len(table))
+    for key in ATTEMPT_FAILURES + EMPTY_LOOKS:
+        v = np.array([t[key] for t in table], float)
+        if v.any():
+            a2.bar(x, v, 0.6, bottom=bottom, label=key if key in ATTEMPT_FAILURES else f"look: {key}",
+                   hatch="//" if key in EMPTY_LOOKS else None)
+            bottom += v
+    a2.set_xticks(x, labels, fontsize=8)
+    a2.set_ylabel("count")
+    a2.set_title("failed attempts and looks without a grasp")
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,71 @@
+"""Files that are never half-written, and JSON that takes numpy values.
+
+Every file the project writes for later (results, weights, checkpoints, dataset chunks, caches,
+trial stores) goes through :func:`atomic_write`: a temporary file beside the target
+(``NAME.<pid>.tmp``), flushed and fsynced, then renamed over the target; on any error the
+temporary file is removed and the error raised. A reader sees the old file or the new one,
+never a torn one, and a killed job leaves at most a ``*.tmp`` file behind.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import BinaryIO, Callable
+
+import numpy as np
+
+
+def atomic_write(path: str | Path, data: bytes | str | Callable[[BinaryIO], None]) -> Path:
+    """Writes ``data`` (bytes, text, or a function that writes to a binary file object) to
+    ``path`` atomically (module docstring); creates the folder; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            if callable(data):
+                data(f)
+            else:
+                f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def json_default(x):
+    """The JSON of values ``json`` does not know: numpy arrays (lists), numpy scalars, paths."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def to_json(obj, *, indent: int | None = None, sort_keys: bool = False) -> str:
+    """``json.dumps`` with :func:`json_default`."""
+    return json.dumps(obj, indent=indent, sort_keys=sort_keys, default=json_default)
+
+
+def write_json(obj, path: str | Path, *, indent: int = 1, sort_keys: bool = False) -> Path:
+    """Writes ``obj`` as JSON, atomically."""
+    return atomic_write(path, to_json(obj, indent=indent, sort_keys=sort_keys))
+
+
+def file_sha256(path: str | Path) -> str | None:
+    """sha256 of a file, or None when it cannot be read."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()

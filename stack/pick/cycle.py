@@ -1,0 +1,375 @@
+"""The pick cycle: the state machine that a task planner runs, from what a robot can sense.
+
+Modes: MOVE_TO_VIEW -> OBSERVE -> DETECT -> PREGRASP -> APPROACH -> CLOSE -> LIFT -> CARRY
+-> RELEASE -> (MOVE_TO_VIEW ...) -> DONE. :func:`step` advances the cycle by one planner tick:
+it takes the memory of the last tick, the time and what the robot senses now (:class:`Senses`:
+the arm's joint angles, the gripper's opening, the view move and, when the arm looks, the timed
+pick of the best executable grasp), and returns the new memory and the :class:`Event` s of the
+tick. It is a pure function: ``systems.task_planner.TaskPlanner`` runs it in a Drake periodic
+update, tests run it on hand-made senses.
+
+What the cycle senses about grasps (:class:`Verdict`) comes from a referee in simulation (the
+true body poses, ``stack.pick.judge``) or, without one, from the gripper: after the lift the
+hand holds something when the fingers stopped ``holding_width`` or more apart; an attempt
+succeeded when the hand still held it at the drop point; the table is never known to be clear.
+
+A look of the camera that yields no executable grasp is not an attempt: it is recorded in
+``empty_observations`` as ``no_grasp`` (none found, or none collision-free) or ``unreachable``
+(none with an IK solution and a path), with the detail, and the arm looks again.
+
+The round ends when the table is clear, after ``max_empty_observations`` looks in a row
+without an executable grasp (the end reason is the last one's: ``no_grasp`` or
+``unreachable``), after ``max_consecutive_failures`` failed attempts in a row, after
+``max_attempts`` attempts, when the detector cannot run (``detector_error: ...``) or when a
+move cannot be made between attempts (``motion_error: ...``).
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import enum
+import time
+from typing import Protocol
+
+import numpy as np
+
+from stack.motion.ik import MotionError
+
+#: Seconds a finished trajectory is given to settle before the next mode.
+TRAJECTORY_MARGIN = 0.05
+#: Seconds after the gripper opened before the drop is judged.
+RELEASE_WAIT = 0.6
+
+
+class Mode(enum.Enum):
+    START = "start"
+    MOVE_TO_VIEW = "move_to_view"
+    OBSERVE = "observe"
+    DETECT = "detect"
+    PREGRASP = "pregrasp"
+    APPROACH = "approach"
+    CLOSE = "close"
+    LIFT = "lift"
+    CARRY = "carry"
+    RELEASE = "release"
+    DONE = "done"
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """What the cycle is told about grasps at a tick.
+
+    Attributes:
+      held_after_lift: the hand holds an object (asked when the lift ends).
+      delivered: the attempt succeeded (asked when the gripper has opened at the drop point).
+      table_clear: no object is left on the table (asked before each look and attempt end).
+    """
+
+    held_after_lift: bool = False
+    delivered: bool = False
+    table_clear: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class CycleConfig:
+    """The cycle's numbers (``systems.scenario.PlannerConfig`` and the hand make one)."""
+
+    settle_time: float = 0.3
+    close_time: float = 0.8
+    open_time: float = 0.4
+    max_consecutive_failures: int = 3
+    max_empty_observations: int = 3
+    max_attempts: float = float("inf")
+    max_aperture: float = 0.085
+    holding_width: float = 0.002
+    round_index: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Look:
+    """One look of the camera: what was seen and what the cycle chose (shared, never copied).
+
+    Attributes:
+      t: time of the look, s.
+      pick: the ``stack.motion.moves.TimedPick`` of the look (detection, selection, IK, timing).
+      executed: whether it started an attempt.
+      reason: when not executed: "no_grasp: ..." or "unreachable: ...".
+    """
+
+    t: float
+    pick: object
+    executed: bool
+    reason: str = ""
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """Something the cycle did at a tick, for the referee, the detector and the logger.
+
+    ``kind``: "look", "attempt_started", "pregrasp_reached", "closed", "lift_done",
+    "carry_done", "released", "attempt_ended" or "round_ended". ``attempt``: the attempt's
+    index (-1 for none); ``data``: the kind's details (the plan and the grasp's label for
+    "attempt_started"; ``success``, ``sensed`` reason and ``motion_error`` for
+    "attempt_ended"; ``reason`` for "round_ended").
+    """
+
+    kind: str
+    t: float
+    attempt: int = -1
+    data: dict = dataclasses.field(default_factory=dict)
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+@dataclasses.dataclass
+class CycleMemory:
+    """The cycle's state (copied at every tick: heavy payloads are shared, see Look)."""
+
+    mode: Mode = Mode.START
+    mode_start: float = 0.0
+    traj: object = None  # stack.motion.timing.JointTrajectory being followed, or None
+    traj_start: float = 0.0
+    q_hold: np.ndarray = None
+    gripper_width: float = 0.085
+    # the attempt in progress
+    attempt: dict | None = None
+    pick: object = None  # the last attempt's stack.motion.moves.TimedPick (its moves, timed)
+    holding_at_drop: bool = False
+    # the round
+    attempts: list = dataclasses.field(default_factory=list)
+    consecutive_failures: int = 0
+    done_reason: str = ""
+    observations: int = 0
+    empty_observations: list = dataclasses.field(default_factory=list)
+    consecutive_empty: int = 0
+    last_look: Look | None = None
+
+    def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's desired joint positions and velocities at time t."""
+        if self.traj is not None:
+            s = t - self.traj_start
+            return self.traj.value(s), self.traj.velocity(s)
+        return self.q_hold, np.zeros(6)
+
+
+class Senses(Protocol):
+    """What the cycle reads at a tick (each called only when needed: a look is expensive)."""
+
+    def arm_q(self) -> np.ndarray:
+        """(6,) measured joint angles, rad."""
+
+    def gripper_width(self) -> float:
+        """Measured opening, m."""
+
+    def verdict(self) -> Verdict | None:
+        """The referee's verdict now, or None without a referee."""
+
+    def view_move(self):
+        """The timed move (``stack.motion.moves.TimedMove``) from the measured arm state to the
+        viewpoint."""
+
+    def look(self):
+        """The ``stack.motion.moves.TimedPick`` of what the camera sees now."""
+
+
+def step(memory: CycleMemory, t: float, senses: Senses, cfg: CycleConfig) -> tuple[CycleMemory, list[Event]]:
+    """One tick of the cycle (module docstring): the new memory and the tick's events.
+    ``memory`` is not modified."""
+    m = copy.copy(memory)
+    m.attempts = list(m.attempts)
+    if m.attempt is not None:
+        m.attempt = dict(m.attempt)
+    events: list[Event] = []
+    try:
+        _step(m, t, senses, cfg, events)
+    except MotionError as e:
+        # A move that cannot be made ends the attempt (counted) or, between attempts, the round.
+        _hold_at_end(m)
+        m.gripper_width = cfg.max_aperture
+        if m.attempt is not None:
+            m.attempt["motion_error"] = str(e)
+            _finish_attempt(m, t, False, "motion_error", events)
+            try:
+                _next_or_done(m, t, senses, cfg, events, "back_to_view")
+            except MotionError as e2:
+                _end_round(m, t, f"motion_error: {e2}", events)
+        else:
+            _end_round(m, t, f"motion_error: {e}", events)
+    return m, events
+
+
+def _start(m: CycleMemory, mode: Mode, t: float, traj=None) -> None:
+    m.mode, m.mode_start = mode, t
+    if traj is not None:
+        m.traj, m.traj_start = traj, t
+
+
+def _hold_at_end(m: CycleMemory) -> None:
+    if m.traj is not None:
+        m.q_hold = m.traj.value(m.traj.duration)
+        m.traj = None
+
+
+def _traj_done(m: CycleMemory, t: float) -> bool:
+    return m.traj is None or t - m.traj_start >= m.traj.duration + TRAJECTORY_MARGIN
+
+
+def _trajectory(move):
+    """The trajectory of a timed move; MotionError with its reason when it has none."""
+    if move.trajectory is None:
+        raise MotionError(move.error)
+    return move.trajectory
+
+
+def _verdict(senses: Senses) -> Verdict | None:
+    return senses.verdict()
+
+
+def _held_after_lift(senses: Senses, cfg: CycleConfig) -> bool:
+    v = _verdict(senses)
+    return v.held_after_lift if v is not None else senses.gripper_width() >= cfg.holding_width
+
+
+def _table_clear(senses: Senses) -> bool:
+    v = _verdict(senses)
+    return v is not None and v.table_clear
+
+
+def _finish_attempt(m: CycleMemory, t: float, success: bool, reason: str, events: list[Event]) -> None:
+    a = m.attempt
+    a.update(success=bool(success), failure_reason="" if success else reason, t_end=t)
+    m.attempts.append(a)
+    events.append(Event("attempt_ended", t, a["attempt"], {"success": bool(success), "sensed": reason,
+                                                          "motion_error": a.get("motion_error", "")}))
+    m.consecutive_failures = 0 if success else m.consecutive_failures + 1
+    m.attempt, m.holding_at_drop = None, False  # m.pick stays: its moves lead back to the view
+
+
+def _end_round(m: CycleMemory, t: float, reason: str, events: list[Event]) -> None:
+    m.done_reason = reason
+    _start(m, Mode.DONE, t)
+    events.append(Event("round_ended", t, -1, {"reason": reason}))
+
+
+def _next_or_done(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: list[Event],
+                  return_move: str) -> None:
+    if _table_clear(senses):
+        return _end_round(m, t, "cleared", events)
+    if m.consecutive_failures >= cfg.max_consecutive_failures:
+        return _end_round(m, t, f"{m.consecutive_failures}_failures_in_a_row", events)
+    if len(m.attempts) >= cfg.max_attempts:
+        return _end_round(m, t, "max_attempts", events)
+    _start(m, Mode.MOVE_TO_VIEW, t, _trajectory(m.pick.moves[return_move]))
+
+
+def _step(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: list[Event]) -> None:
+    if m.q_hold is None:
+        m.q_hold = np.asarray(senses.arm_q(), float).copy()
+    mode = m.mode
+    elapsed = t - m.mode_start
+    i = -1 if m.attempt is None else m.attempt["attempt"]
+
+    if mode == Mode.START:
+        m.gripper_width = cfg.max_aperture
+        _start(m, Mode.MOVE_TO_VIEW, t, _trajectory(senses.view_move()))
+    elif mode == Mode.MOVE_TO_VIEW:
+        if _traj_done(m, t):
+            _hold_at_end(m)
+            _start(m, Mode.OBSERVE, t)
+    elif mode == Mode.OBSERVE:
+        if elapsed >= cfg.settle_time:
+            _start(m, Mode.DETECT, t)
+    elif mode == Mode.DETECT:
+        _detect(m, t, senses, cfg, events)
+    elif mode in (Mode.PREGRASP, Mode.APPROACH):
+        if _traj_done(m, t):
+            _hold_at_end(m)
+            if mode == Mode.PREGRASP:
+                events.append(Event("pregrasp_reached", t, i))
+                _start(m, Mode.APPROACH, t, _trajectory(m.pick.moves["approach"]))
+            else:
+                m.gripper_width = 0.0
+                _start(m, Mode.CLOSE, t)
+    elif mode == Mode.CLOSE:
+        if elapsed >= cfg.close_time:
+            m.attempt["width_after_close"] = float(senses.gripper_width())
+            events.append(Event("closed", t, i))
+            _start(m, Mode.LIFT, t, _trajectory(m.pick.moves["lift"]))
+    elif mode == Mode.LIFT:
+        if _traj_done(m, t):
+            _hold_at_end(m)
+            events.append(Event("lift_done", t, i))
+            if not _held_after_lift(senses, cfg):
+                _finish_attempt(m, t, False, "missed", events)
+                m.gripper_width = cfg.max_aperture
+                _next_or_done(m, t, senses, cfg, events, "back_to_view")
+            else:
+                _start(m, Mode.CARRY, t, _trajectory(m.pick.moves["carry"]))
+    elif mode == Mode.CARRY:
+        if _traj_done(m, t):
+            _hold_at_end(m)
+            events.append(Event("carry_done", t, i))
+            m.holding_at_drop = senses.gripper_width() >= cfg.holding_width
+            m.gripper_width = cfg.max_aperture
+            _start(m, Mode.RELEASE, t)
+    elif mode == Mode.RELEASE:
+        if elapsed >= cfg.open_time + RELEASE_WAIT:
+            events.append(Event("released", t, i))
+            v = _verdict(senses)
+            delivered = v.delivered if v is not None else m.holding_at_drop
+            _finish_attempt(m, t, delivered, "" if delivered else "slipped", events)
+            _next_or_done(m, t, senses, cfg, events, "return_to_view")
+
+
+def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: list[Event]) -> None:
+    if _table_clear(senses):
+        return _end_round(m, t, "cleared", events)
+    t0 = time.perf_counter()
+    pick = senses.look()
+    m.observations += 1
+    choice = pick.choice
+    selection = choice.selection
+    detection = selection.detection
+    plan_error = choice.reason if choice.paths is None else ""
+    if choice.paths is not None:
+        plan = choice.paths.plan
+        trajs = [_trajectory(pick.moves[k]) for k in ("to_pregrasp", "approach", "lift")]
+        labels = detection.grasps_W.info.get("object_name")
+        m.pick = pick
+        m.attempt = {
+            "round": cfg.round_index, "attempt": len(m.attempts),
+            "X_WG": np.round(plan.X_WG, 6).tolist(), "width": plan.width, "score": plan.score,
+            "group": plan.group, "t_start": t, "detect_s": detection.detect_s,
+            "select_s": selection.select_s, "plan_s": time.perf_counter() - t0,
+            "candidates": len(detection.grasps_W), "q_grasp": np.round(plan.q_grasp, 6).tolist(),
+            "trajectory_s": float(sum(tr.duration for tr in trajs)),
+            "empty_observations_before": m.consecutive_empty,
+        }
+        m.consecutive_empty = 0
+        m.last_look = Look(t, pick, True)
+        events.append(Event("look", t, m.attempt["attempt"]))
+        events.append(Event("attempt_started", t, m.attempt["attempt"], {
+            "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
+        # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).
+        m.gripper_width = float(np.clip(plan.width, 0.0, cfg.max_aperture))
+        return _start(m, Mode.PREGRASP, t, trajs[0])
+    events.append(Event("look", t))
+    if detection.error:  # a detector that cannot run will not run on a second look either
+        m.last_look = Look(t, pick, False, f"detector_error: {detection.error}")
+        return _end_round(m, t, f"detector_error: {detection.error}", events)
+    reason = "no_grasp" if plan_error == "no_grasp" else "unreachable"
+    detail = (selection.detail if reason == "no_grasp" or plan_error == "unreachable"
+              else f"{len(selection.plans)} reachable grasp(s), none with an executable motion; "
+                   f"the last: {plan_error.removeprefix('unreachable: ')}")
+    m.last_look = Look(t, pick, False, f"{reason}: {detail}")
+    m.empty_observations = list(m.empty_observations) + [
+        {"t": t, "reason": reason, "detail": detail, "candidates": len(detection.grasps_W),
+         "detect_s": detection.detect_s, "select_s": selection.select_s}]
+    m.consecutive_empty += 1
+    if m.consecutive_empty >= cfg.max_empty_observations:
+        return _end_round(m, t, reason, events)
+    _start(m, Mode.OBSERVE, t)  # look again (a detector that samples may find another grasp)

@@ -1,0 +1,81 @@
+"""From a detection to reachable grasp plans, best first: the paper's hierarchy or one ranking.
+
+With a :class:`stack.selection.hierarchy.HierarchyConfig` the grasps are centred, pushed,
+clustered and checked against the cloud and the table, then chosen group by group
+(:func:`stack.selection.hierarchy.select_hierarchical`); without, all are ranked at once
+(:func:`stack.selection.ranking.select_grasp`). IK is seeded from the arm's configuration
+``q_seed``; ``config_ok(q)`` rejects configurations that hit the fixed scene.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable
+
+import numpy as np
+
+from stack.geometry.hand import HandGeometry
+from stack.selection.hierarchy import HierarchyConfig, refine, select_hierarchical
+from stack.selection.ranking import GraspPlan, RankingWeights, select_grasp
+
+
+@dataclasses.dataclass(frozen=True)
+class Selection:
+    """Reachable grasp plans, best first (empty, with the reason, when there is none), and
+    the detection they came from.
+
+    Attributes:
+      plans: the plans, best first.
+      reason: "" or, when there is no plan, "no_grasp", "unreachable" or "detector_error".
+      detection: the :class:`stack.detection.interface.Detection` selected from.
+      select_s: wall time of the selection, seconds.
+      refined: the hierarchy's :class:`stack.selection.hierarchy.Refined` when it ran.
+      detail: when there is no plan, what the detector and the selection found.
+    """
+
+    plans: list[GraspPlan]
+    reason: str
+    detection: object
+    select_s: float
+    refined: object = None
+    detail: str = ""
+
+    @classmethod
+    def empty(cls) -> "Selection":
+        return cls([], "no_grasp", None, 0.0)
+
+    def __deepcopy__(self, memo):  # immutable and heavy: shared, not copied
+        return self
+
+
+def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: HierarchyConfig | None,
+           weights: RankingWeights = RankingWeights(), X_WB: np.ndarray = np.eye(4), table_z: float = 0.0,
+           pregrasp_distance: float = 0.1, config_ok: Callable[[np.ndarray], bool] | None = None) -> Selection:
+    """The reachable plans of ``detection`` (a :class:`stack.detection.interface.Detection`)."""
+    t0 = time.perf_counter()
+    refined = None
+    kwargs = {"X_WB": X_WB, "pregrasp_distance": pregrasp_distance, "config_ok": config_ok, "weights": weights}
+    if detection.error:
+        plans, reason = [], "detector_error"
+    elif hierarchy is not None and len(detection.grasps_W):
+        refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z)
+        plans, reason = select_hierarchical(refined, hand=hand, q_seed=q_seed, table_z=table_z,
+                                            score_threshold=hierarchy.score_threshold, **kwargs)
+    else:
+        plans, reason = select_grasp(detection.grasps_W, hand=hand, q_seed=q_seed, table_z=table_z, **kwargs)
+    detail = ""
+    if not plans:
+        n = len(detection.grasps_W)
+        if detection.error:
+            detail = detection.error
+        elif n == 0:
+            detail = detection.reason or "the detector returned no grasp"
+        elif refined is not None:
+            free = int(refined.free.sum() + refined.free_centers.sum())
+            detail = (f"{n} detected, {free} of {len(refined.free) + len(refined.free_centers)} "
+                      f"refined grasps and cluster centres collision-free, none reachable"
+                      if reason == "unreachable" else
+                      f"{n} detected, none collision-free after refinement")
+        else:
+            detail = f"{n} detected, none reachable"
+    return Selection(plans, reason, detection, time.perf_counter() - t0, refined, detail)

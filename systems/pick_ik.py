@@ -1,0 +1,78 @@
+"""IK for the pick as a Drake system: grasp plans in, the joint paths of the pick out."""
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem
+
+from stack.motion import moves
+from stack.motion.ik import MotionError
+from stack.selection.selector import Selection
+
+
+class PickIK(LeafSystem):
+    """The joint paths of the first executable grasp plan, and of the move to the viewpoint.
+
+    .. pydrake_system::
+        name: PickIK
+        input_ports:
+        - selection
+        - ur5.state
+        output_ports:
+        - view_path
+        - pick_paths
+
+    ``view_path`` (:class:`stack.motion.moves.JointPath`): from the measured arm configuration to
+    the viewpoint. ``pick_paths`` (:class:`stack.motion.moves.PickChoice`): the paths of the
+    first plan of ``selection`` that can be executed (to the pre-grasp, the straight approach and
+    lift, the carry to the drop point and the moves back to the viewpoint;
+    :func:`stack.motion.moves.pick_paths`), or none with the reason. Both are computed when
+    evaluated (the task planner asks for ``pick_paths`` when it looks).
+
+    Args:
+      hand: the hand geometry (its tool0 -> G offset).
+      X_tool0_C: the wrist camera's pose in the flange frame, 4x4.
+      view_position: where the camera looks down from (W), m.
+      drop_position: where tool0 drops objects (W), m.
+      q_home: the seed of the viewpoint's IK, rad.
+      lift_height: the lift above the grasp, m.
+      checker: an :class:`systems.arm_collision.ArmCollisionChecker` (or None: no checks).
+
+    Raises:
+      MotionError: when the viewpoint or the drop point cannot be reached, or the drop point
+        puts the arm in collision.
+    """
+
+    def __init__(self, hand, *, X_tool0_C: np.ndarray, view_position, drop_position, q_home,
+                 lift_height: float, checker=None):
+        super().__init__()
+        self.q_view = moves.viewpoint_configuration(view_position, X_tool0_C, q_home)
+        self.q_drop = moves.drop_configuration(drop_position, self.q_view)
+        if checker is not None and not checker.config_ok(self.q_drop):
+            raise MotionError(f"the drop point {np.asarray(drop_position).tolist()} puts the arm in "
+                              "collision; move planner.drop_position")
+        self._kwargs = dict(X_tool0_G=hand.X_tool0_G(), lift_height=lift_height, q_view=self.q_view,
+                            q_drop=self.q_drop, path_ok=None if checker is None else checker.path_ok,
+                            config_ok=None if checker is None else checker.config_ok)
+        self._path_ok = self._kwargs["path_ok"]
+        self._selection = self.DeclareAbstractInputPort("selection", Value(Selection.empty()))
+        self._state = self.DeclareVectorInputPort("ur5.state", 12)
+        state = {self.input_port_ticket(self._state.get_index())}
+        self.DeclareAbstractOutputPort("view_path", lambda: Value(moves.JointPath("view", None)),
+                                       self._calc_view, prerequisites_of_calc=state)
+        self.DeclareAbstractOutputPort("pick_paths", lambda: Value(moves.PickChoice(Selection.empty(), None)),
+                                       self._calc_pick, prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _calc_view(self, context, output):
+        q = self._state.Eval(context)[:6]
+        try:
+            path = moves.JointPath("view", moves.joint_move(q, self.q_view, q_view=self.q_view,
+                                                            path_ok=self._path_ok, what="viewpoint"))
+        except MotionError as e:
+            path = moves.JointPath("view", None, error=str(e))
+        output.set_value(path)
+
+    def _calc_pick(self, context, output):
+        selection = self._selection.Eval(context)
+        paths, reason = moves.first_executable_pick(self._state.Eval(context)[:6], selection.plans, **self._kwargs)
+        output.set_value(moves.PickChoice(selection, paths, "" if paths is not None else reason or selection.reason))
