@@ -31,6 +31,7 @@ PAPER = {"objects": 300, "views": 20, "samples": 100, "orientations": 196}
 def stage_times(object_set: str, seed: int, n_views: int, samples: int) -> dict:
     """Median seconds per view of render / push / label on ``n_views`` views of object 0..."""
     from stack.detection import hypotheses
+    from stack.geometry import push
     from stack.groundtruth import labels
     from stack.groundtruth import render
     from stack.geometry.hand import default_hand
@@ -51,7 +52,7 @@ def stage_times(object_set: str, seed: int, n_views: int, samples: int) -> dict:
         if len(pts) > 8192:
             pts = pts[np.sort(rng.choice(len(pts), 8192, replace=False))]
         centers = pts[rng.choice(len(pts), samples, replace=False)]
-        poses, valid = hypotheses.push_to_contact(pts, centers, R, hand)
+        poses, valid = push.push_to_contact(pts, centers, R, hand)
         t2 = time.perf_counter()
         labels.label_grasps(mesh, np.linalg.inv(X_OC), poses[valid], hand)
         t3 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Benchmark: the QD push to contact (``stack.detection.hypotheses.push_to_contact``) on one view.
+"""Benchmark: the QD push to contact (``stack.geometry.push.push_to_contact``) on one view.
 
 One view's worth of hypotheses: 100 sampled points x 196 orientations = 19,600 hands against
 a rendered cloud of 30k points. The scene is a table (40 x 40 cm) with 10 random boxes,
@@ -74,12 +74,8 @@ def main():
 
     from stack.geometry.hand import default_hand
     from stack.geometry.hand_collision import PointGrid
-    from stack.detection.hypotheses import (
-        STATUS_NAMES,
-        orientation_set,
-        push_offsets,
-        push_to_contact,
-    )
+    from stack.detection.hypotheses import orientation_set
+    from stack.geometry.push import STATUS_NAMES, push_offsets, push_to_contact
 
     hand = default_hand()
     rng = np.random.default_rng(0)

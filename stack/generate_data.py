@@ -133,9 +133,9 @@ CHUNK_KEYS = (
     "gc_labels", "gc_view", "gc_sample", "gc_orientation",
 )
 #: Source files whose bytes make up the code fingerprint stored in the manifest.
-_SOURCE_FILES = ("generate_data.py", "detection/hypotheses.py", "groundtruth/render.py",
-                 "groundtruth/labels.py", "geometry/hand.py", "geometry/hand_collision.py",
-                 "groundtruth/antipodal.py")
+_SOURCE_FILES = ("generate_data.py", "detection/hypotheses.py", "geometry/push.py",
+                 "groundtruth/render.py", "groundtruth/labels.py", "geometry/hand.py",
+                 "geometry/hand_collision.py", "groundtruth/antipodal.py")
 
 _log = logging.getLogger(__name__)
 
@@ -203,24 +203,26 @@ class DataConfig:
 
 
 # ------------------------------------------------------------------------------------------
-# The functions this module calls (hypotheses, rendering, labels), loaded lazily.
+# The functions this module calls (hypotheses, the push, rendering, labels), loaded lazily.
 
 
 class Backend:
-    """The geometric functions a task needs, from ``stack.detection.hypotheses``, ``stack.groundtruth.render`` and
-    ``stack.groundtruth.labels`` (or from the module named by ``$QD_GENERATE_DATA_BACKEND``)."""
+    """The geometric functions a task needs, from ``stack.detection.hypotheses``, ``stack.geometry.push``,
+    ``stack.groundtruth.render`` and ``stack.groundtruth.labels`` (or from the module named by
+    ``$QD_GENERATE_DATA_BACKEND``)."""
 
     def __init__(self, module_name: str | None = None):
         if module_name:
             m = importlib.import_module(module_name)
-            hyp = ren = lab = m
+            hyp = push = ren = lab = m
         else:
             from stack.detection import hypotheses as hyp
+            from stack.geometry import push
             from stack.groundtruth import labels as lab
             from stack.groundtruth import render as ren
         self.name = module_name or "stack"
         self.orientation_set = hyp.orientation_set
-        self.push_to_contact = hyp.push_to_contact
+        self.push_to_contact = push.push_to_contact
         self.view_poses = ren.view_poses
         self.render_view = ren.render_view
         self.random_scale = ren.random_scale

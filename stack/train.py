@@ -67,8 +67,8 @@ def inputs_code_sha256() -> str:
     reuses inputs made by the old code."""
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for name in ("detection/descriptors.py", "detection/hypotheses.py", "geometry/hand_collision.py",
-                 "detection/gpd.py"):
+    for name in ("detection/descriptors.py", "detection/hypotheses.py", "geometry/push.py",
+                 "geometry/hand_collision.py", "detection/gpd.py"):
         h.update(name.encode() + b"\0" + (here / name).read_bytes())
     return h.hexdigest()
 
@@ -115,7 +115,8 @@ def gc_arrays(ds: Dataset, split: str, cfg: GCInput = GCInput(), *, extra_per_vi
     """
     from tqdm import tqdm
 
-    from stack.detection.hypotheses import orientation_set, push_pairs
+    from stack.detection.hypotheses import orientation_set
+    from stack.geometry.push import push_pairs
 
     hand = ds.hand
     rotations = orientation_set()

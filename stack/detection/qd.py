@@ -15,7 +15,7 @@ Modes (``mode``; the name on the command line and in results):
   Draw ``n_samples`` (500) points; ROT scores all 196 orientations of each from its three
   height-map crops; keep each point's ``top_k`` (20) orientations; draw ``n_classify`` (300) of
   those ``n_samples * top_k`` (point, orientation) hypotheses uniformly without replacement;
-  push each to contact (:func:`stack.detection.hypotheses.push_pairs`, dropping those the push cannot
+  push each to contact (:func:`stack.geometry.push.push_pairs`, dropping those the push cannot
   place); GC scores the GC image of each; return the best ``n_keep`` (150), scored by GC.
 ``qd-rot`` (ROT alone)
   Every (point, orientation) hypothesis, scored by ROT; the best ``n_keep`` that the push
@@ -62,7 +62,8 @@ from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.geometry.hand_collision import PointGrid
-from stack.detection.hypotheses import orientation_set, push_pairs
+from stack.detection.hypotheses import orientation_set
+from stack.geometry.push import push_pairs
 
 #: the shipped weights (``rot.pt``, ``gc.pt``; see models/qd/README.md).
 DEFAULT_WEIGHTS = MODELS_DIR / "qd"

@@ -10,7 +10,7 @@ The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by ste
    threshold distance (half the finger length) from the closest point in the hand closing
    region, we translate the hand forward along its approach direction as far as possible
    without generating collisions". The distance is that of the nearest closing-region point
-   from the palm (``z_G + finger_depth / 2``); the push is :func:`stack.detection.hypotheses.push_offsets`
+   from the palm (``z_G + finger_depth / 2``); the push is :func:`stack.geometry.push.push_offsets`
    from the current pose (forward only), stopping less than one step short of contact, and
    never taking the hand below the table plane (the table may be missing from the cloud).
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
@@ -43,7 +43,7 @@ from stack.detection.descriptors import closing_extents
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, hand_corners_G
-from stack.detection.hypotheses import VALID, push_offsets
+from stack.geometry.push import VALID, push_offsets
 from stack.selection.ranking import RankingWeights
 
 GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")

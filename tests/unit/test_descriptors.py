@@ -17,7 +17,8 @@ from stack.detection.descriptors import (
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import closing_region_points
-from stack.detection.hypotheses import orientation_set, push_pairs, push_to_contact
+from stack.detection.hypotheses import orientation_set
+from stack.geometry.push import push_pairs, push_to_contact
 
 HAND = default_hand()
 
@@ -174,6 +175,6 @@ def test_push_pairs_equals_all_combinations():
     np.testing.assert_allclose(pp, poses[i, j])
     np.testing.assert_array_equal(vv, valid[i, j])
     with pytest.raises(ValueError, match="paired"):
-        from stack.detection.hypotheses import push_offsets
+        from stack.geometry.push import push_offsets
 
         push_offsets(p, centers[:3], R[:4], HAND, paired=True)

@@ -1,0 +1,355 @@
+"""The push of a hand along its approach until it touches a cloud: one lattice push for every caller.
+
+QD's hypotheses (:mod:`stack.detection.hypotheses`; the paper: "the closing region of the hand
+is centered on the sampled point and the hand is pushed forward until some part of it contacts
+the point cloud"), the training data (:mod:`stack.generate_data`, :mod:`stack.train`), the
+selection hierarchy's push forward (:func:`stack.selection.hierarchy.push_forward`) all push
+with :func:`push_offsets`.
+
+Frames: the cloud, the centres and the rotations R_CG are in one frame (C for the detectors,
+F for the selection); grasp frame G as in :mod:`stack.geometry.hand` (+z_G approach, +y_G
+closing axis, origin at the centre of the closing region).
+
+The rule (:func:`push_to_contact`)
+  For a sampled point c and an orientation R_CG, the hand starts centred: G's origin at c.
+  It moves only along its approach, to offsets s on the lattice ``s = k * step`` (G's origin
+  at ``c + s z_G``), and the collision test is :mod:`stack.geometry.hand_collision`'s (fingers fully
+  open, closed boxes: fingers and palm; the closing region does not collide).
+
+  - Centred pose free: push forward, k = 1, 2, ..., to the last free offset before the first
+    colliding one (the hand stops less than one ``step`` short of touching). No contact
+    within ``max_forward``: invalid.
+  - Centred pose in collision: back off, k = -1, -2, ..., to the first free offset (the hand
+    then touches the cloud at the next step forward, so pushing from there ends at once). No
+    free offset within ``max_back``: invalid.
+  - After either, the pose is invalid if its closing region holds no cloud point.
+
+  Why back off instead of rejecting: the sampled point lies on a surface, and the centred
+  hand's fingers reach ``finger_depth / 2`` past it, so for nearly every point on a face the
+  centred hand is inside that face (every head-on approach to a flat face is). Rejecting
+  those would leave no hypotheses where a grasp is most plausible. Backing off the least
+  amount keeps the closing region as near the sampled point as the cloud allows, and the
+  result is a pose where "some part of [the hand] contacts the point cloud", which is what
+  the paper's push produces.
+
+  How far: by default both ``max_back`` and ``max_forward`` are ``finger_depth / 2 + step``,
+  so the sampled point ends within the closing region's depth (``|z_G| <= finger_depth / 2``)
+  or less than one step in front of the fingertips: the hypothesis stays a grasp *at* the
+  sampled point, which is what the proposal network sees centred in its crop. (From a cloud
+  point the forward push always ends in time: the palm meets that very point at
+  ``s = finger_depth / 2``.) Allowing more back-off finds more collision-free hands with
+  points in the closing region, but they hold what lies in front of the sampled point; on
+  the benchmark's rendered table scene (``benchmarks/bench_hypotheses.py``, camera 45 deg
+  down), a back-off of up to ``finger_depth`` gives 6325 valid hands of 19,600 instead of
+  4690, the 1635 more all with the sampled point 3.5 to 21.5 mm in front of the fingertips.
+
+  The result is exactly that of the step search above (up to floating-point ties of a point
+  exactly on a box face at a lattice offset), computed without stepping: each cloud point in
+  the hand's swept box covers one interval of colliding offsets (a finger-strip point
+  ``[z - d/2, z + d/2 + p]``, a point between the fingers ``[z + d/2, z + d/2 + p]``, in
+  terms of its z_G in the centred frame, finger depth d, palm depth p) and one interval of
+  offsets where it lies in the closing region (``[z - d/2, z + d/2]`` between the fingers);
+  a difference array over the lattice gives both for every offset in one pass over the
+  points (numba, parallel over hands, the points bucketed in a
+  :class:`stack.geometry.hand_collision.PointGrid`).
+
+Status codes (one per hand): VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET
+(:data:`STATUS_NAMES`).
+
+Units: metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from stack.geometry.hand import HandGeometry
+from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_grid
+
+# push_offsets status codes, one per hand.
+VALID = 0
+EMPTY_CLOSING_REGION = 1   # the pushed hand's closing region holds no cloud point
+NO_CONTACT = 2             # centred pose free and nothing touched within max_forward
+NO_FREE_OFFSET = 3         # centred pose in collision and still so at every offset back to max_back
+STATUS_NAMES = {VALID: "valid", EMPTY_CLOSING_REGION: "empty closing region",
+                NO_CONTACT: "no contact within max_forward",
+                NO_FREE_OFFSET: "no free offset within max_back"}
+
+@njit(cache=True, parallel=True)
+def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, hh, fd, pd, od2,
+                 step, k_back, k_fwd, out_k, out_status, paired):
+    """Per hand (center i, rotation r; n = i * R + r, or i = r = n when ``paired``):
+    lattice offset k* and status."""
+    n_c = centers.shape[0]
+    n_r = rotations.shape[0]
+    n_lat = k_back + k_fwd + 1
+    ny, nz = dims[1], dims[2]
+    inv_step = 1.0 / step
+    inv_cs = 1.0 / cs
+    y_fing_out = a + fw
+    y_max = max(y_fing_out, od2)
+    # The G-frame box swept by fingers and palm over every offset of the lattice.
+    z_lo = -k_back * step - fd - pd
+    z_hi = k_fwd * step + fd
+    bz = 0.5 * (z_lo + z_hi)
+    bhz = 0.5 * (z_hi - z_lo)
+    # Paired: i = r = n; else i = n // R, r = n % R (integer arithmetic keeps numba's
+    # parallel loop free of branches on the index types).
+    n_total = n_c if paired else n_c * n_r
+    div = 1 if paired else n_r
+    mod = n_total + 1 if paired else n_r
+    for n in prange(n_total):
+        i = n // div
+        r = n % mod
+        R = rotations[r]
+        t = centers[i]
+        coll = np.zeros(n_lat + 1, np.int32)   # difference arrays over the lattice
+        occ = np.zeros(n_lat + 1, np.int32)
+        rg = _cell_ranges(R, t, 0.0, 0.0, bz, hh, y_max, bhz, origin, cs, dims)
+        # Column culling: the swept box is |u_j . (p - c)| <= h_j for its axes u_j (the
+        # columns of R) about its centre c. Over one grid column (a cell's x-y square, all z)
+        # each slab j bounds z; their intersection (a superset of the exact range) picks the
+        # column's cells. The cloud of one view is nearly a surface along z_C, so this skips
+        # most cells of the box's axis-aligned bounds when the approach is oblique.
+        cx = t[0] + R[0, 2] * bz
+        cy = t[1] + R[1, 2] * bz
+        cz = t[2] + R[2, 2] * bz
+        slab = np.empty((3, 6))   # per axis j: uy, min(0, uy cs), span, h, 1/uz (0: flat), x term
+        for j in range(3):
+            ux, uy, uz = R[0, j], R[1, j], R[2, j]
+            slab[j, 0] = uy
+            slab[j, 1] = min(0.0, uy * cs)
+            slab[j, 2] = (abs(ux) + abs(uy)) * cs
+            slab[j, 3] = hh if j == 0 else (y_max if j == 1 else bhz)
+            slab[j, 4] = 1.0 / uz if abs(uz) > 1e-9 else 0.0
+        for ix in range(rg[0], rg[1] + 1):
+            x0 = origin[0] + ix * cs
+            for j in range(3):
+                ux = R[0, j]
+                slab[j, 5] = ux * (x0 - cx) + min(0.0, ux * cs)
+            for iy in range(rg[2], rg[3] + 1):
+                y0 = origin[1] + iy * cs
+                zmin = -1e300
+                zmax = 1e300
+                empty = False
+                for j in range(3):
+                    w_lo = slab[j, 5] + slab[j, 0] * (y0 - cy) + slab[j, 1]
+                    w_hi = w_lo + slab[j, 2]
+                    h = slab[j, 3]
+                    inv = slab[j, 4]
+                    if inv == 0.0:
+                        if w_lo > h or w_hi < -h:
+                            empty = True
+                        continue
+                    if inv > 0.0:
+                        lo = (-h - w_hi) * inv
+                        hi = (h - w_lo) * inv
+                    else:
+                        lo = (h - w_lo) * inv
+                        hi = (-h - w_hi) * inv
+                    zmin = max(zmin, lo)
+                    zmax = min(zmax, hi)
+                if empty or zmin > zmax:
+                    continue
+                iz0 = max(rg[4], int(np.floor((zmin + cz - origin[2]) * inv_cs)))
+                iz1 = min(rg[5], int(np.floor((zmax + cz - origin[2]) * inv_cs)))
+                if iz0 > iz1:
+                    continue
+                base = (ix * ny + iy) * nz
+                for q in range(cell_start[base + iz0], cell_start[base + iz1 + 1]):
+                    dx = pts[q, 0] - t[0]
+                    dy = pts[q, 1] - t[1]
+                    dz = pts[q, 2] - t[2]
+                    x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+                    if abs(x) > hh:
+                        continue
+                    y = abs(R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz)
+                    if y > y_max:
+                        continue
+                    z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+                    if z < z_lo or z > z_hi:
+                        continue
+                    # Offsets s at which this point is inside a finger or the palm: the hand at
+                    # s sees it at z_G = z - s.
+                    in_finger = y >= a and y <= y_fing_out
+                    in_palm = y <= od2
+                    lo = 1.0
+                    hi = -1.0
+                    if in_finger:
+                        lo = z - fd
+                        hi = z + fd + pd if in_palm else z + fd
+                    elif in_palm:
+                        lo = z + fd
+                        hi = z + fd + pd
+                    if lo <= hi:
+                        klo = int(np.ceil(lo * inv_step))
+                        khi = int(np.floor(hi * inv_step))
+                        klo = max(klo, -k_back)
+                        khi = min(khi, k_fwd)
+                        if klo <= khi:
+                            coll[klo + k_back] += 1
+                            coll[khi + k_back + 1] -= 1
+                    if y <= a:  # between the pads: in the closing region for |z - s| <= fd
+                        klo = int(np.ceil((z - fd) * inv_step))
+                        khi = int(np.floor((z + fd) * inv_step))
+                        klo = max(klo, -k_back)
+                        khi = min(khi, k_fwd)
+                        if klo <= khi:
+                            occ[klo + k_back] += 1
+                            occ[khi + k_back + 1] -= 1
+        for j in range(1, n_lat + 1):
+            coll[j] += coll[j - 1]
+            occ[j] += occ[j - 1]
+        j0 = k_back
+        status = 0
+        kstar = j0
+        if coll[j0] == 0:            # centred pose free: push forward
+            j = j0 + 1
+            while j < n_lat and coll[j] == 0:
+                j += 1
+            if j == n_lat:
+                status = 2
+            else:
+                kstar = j - 1
+        else:                        # centred pose in collision: back off
+            j = j0 - 1
+            while j >= 0 and coll[j] > 0:
+                j -= 1
+            if j < 0:
+                status = 3
+            else:
+                kstar = j
+        if status == 0 and occ[kstar] == 0:
+            status = 1
+        out_k[n] = kstar - k_back
+        out_status[n] = status
+
+
+def _lattice_count(distance: float, step: float) -> int:
+    """Number of whole steps in ``distance`` (a distance that is a multiple of step counts it)."""
+    return int(np.floor(distance / step + 1e-9))
+
+
+def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
+                 step: float = 0.002, max_back: float | None = None,
+                 max_forward: float | None = None, grid: PointGrid | None = None,
+                 paired: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The push of :func:`push_to_contact`, as offsets along the approach and a reason.
+
+    Arguments as for :func:`push_to_contact`; with ``paired=True`` centre i goes with rotation
+    i only (K == R) and the results are (K,) instead of (K, R).
+
+    Returns:
+      ``(offsets, status)``: (K, R) float offsets s (metres, multiples of ``step``) of G's
+      origin from the centre along z_G (the pose is ``c + s z_G``; s < 0 backed off); (K, R)
+      int8 status: VALID, EMPTY_CLOSING_REGION, NO_CONTACT or NO_FREE_OFFSET. The offset is
+      that of the pushed pose whenever the push found one (VALID, EMPTY_CLOSING_REGION), else 0.
+    """
+    step = float(step)
+    if not step > 0:
+        raise ValueError(f"push_offsets: step must be > 0, got {step}")
+    if step > hand.palm_depth:
+        # Every colliding interval is at least palm_depth long, which is what lets the
+        # lattice search see every contact; a coarser step could jump through the palm.
+        raise ValueError(f"push_offsets: step {step} m is coarser than the palm depth {hand.palm_depth} m")
+    reach = 0.5 * hand.finger_depth + step   # the default (module docstring: "How far")
+    max_back = reach if max_back is None else float(max_back)
+    max_forward = reach if max_forward is None else float(max_forward)
+    if max_back < 0 or max_forward < 0:
+        raise ValueError("push_offsets: max_back and max_forward must be >= 0")
+    centers = np.ascontiguousarray(np.asarray(centers_C, dtype=float).reshape(-1, 3))
+    rots = np.ascontiguousarray(np.asarray(rotations, dtype=float).reshape(-1, 3, 3))
+    err = np.abs(np.einsum("nji,njk->nik", rots, rots) - np.eye(3)).max(initial=0.0)
+    if err > 1e-6 or (len(rots) and np.linalg.det(rots).min() < 0):
+        raise ValueError("push_offsets: rotations must be proper rotation matrices R_CG")
+    if grid is None:
+        grid = as_grid(points_C)
+    elif points_C is not None and len(grid) != len(points_C):
+        raise ValueError(f"push_offsets: grid holds {len(grid)} points, the cloud {len(points_C)}")
+    n_c, n_r = len(centers), len(rots)
+    if paired and n_c != n_r:
+        raise ValueError(f"push_offsets: paired needs as many centres as rotations, got {n_c} and {n_r}")
+    shape = (n_c,) if paired else (n_c, n_r)
+    n_total = n_c if paired else n_c * n_r
+    k_back, k_fwd = _lattice_count(max_back, step), _lattice_count(max_forward, step)
+    out_k = np.zeros(n_total, np.int64)
+    out_status = np.zeros(n_total, np.int8)
+    if n_total == 0:
+        return np.zeros(shape), out_status.reshape(shape)
+    if len(grid) == 0:
+        out_status[:] = NO_CONTACT
+    else:
+        _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
+                     centers, rots, 0.5 * hand.max_aperture, hand.finger_width,
+                     0.5 * hand.hand_height, 0.5 * hand.finger_depth, hand.palm_depth,
+                     0.5 * hand.outer_diameter, step, k_back, k_fwd, out_k, out_status, bool(paired))
+    return (out_k * step).reshape(shape), out_status.reshape(shape)
+
+
+def push_to_contact(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
+                    step: float = 0.002, max_back: float | None = None,
+                    max_forward: float | None = None, grid: PointGrid | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Centres the closing region on each point and pushes the hand along its approach to contact.
+
+    See the module docstring for the exact rule (push forward from a free centred pose, back
+    off from a colliding one, both on the lattice ``k * step``; invalid without a contact, a
+    free offset, or a point in the closing region).
+
+    Args:
+      points_C: (M, 3) cloud in the camera frame C, metres (may be None when ``grid`` is given).
+      centers_C: (K, 3) sampled points in C, metres: where each closing region is centred.
+      rotations: (R, 3, 3) orientations R_CG (for instance :func:`orientation_set`).
+      hand: the hand geometry; fingers fully open.
+      step: lattice spacing of the offsets along the approach, metres (<= palm_depth): the
+        pushed hand stops within one step short of touching.
+      max_back: farthest back-off from the centred pose, metres (default
+        ``finger_depth / 2 + step``: the sampled point ends at most a step beyond the tips).
+      max_forward: farthest push forward from the centred pose, metres (default
+        ``finger_depth / 2 + step``; from a sampled cloud point the palm meets that very
+        point at ``finger_depth / 2``, so the default never binds there).
+      grid: a :class:`stack.geometry.hand_collision.PointGrid` of ``points_C``, to reuse one across calls.
+    Returns:
+      ``(poses, valid)``: (K, R, 4, 4) poses X_CG (G's origin at ``c + s z_G``, rotation
+      R_CG) and (K, R) bool. An invalid hypothesis's pose is the pushed one if the push ended
+      (closing region empty), else the centred one.
+    """
+    offsets, status = push_offsets(points_C, centers_C, rotations, hand, step=step,
+                                   max_back=max_back, max_forward=max_forward, grid=grid)
+    centers = np.asarray(centers_C, dtype=float).reshape(-1, 3)
+    rots = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+    n_c, n_r = len(centers), len(rots)
+    poses = np.zeros((n_c, n_r, 4, 4))
+    poses[..., :3, :3] = rots[None]
+    poses[..., :3, 3] = centers[:, None, :] + offsets[..., None] * rots[None, :, :, 2]
+    poses[..., 3, 3] = 1.0
+    return poses, status == VALID
+
+
+def push_pairs(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
+               step: float = 0.002, max_back: float | None = None,
+               max_forward: float | None = None, grid: PointGrid | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`push_to_contact` for N (centre, orientation) pairs instead of every combination.
+
+    Args:
+      centers_C: (N, 3) points in C; rotations: (N, 3, 3) R_CG, hand i = (centre i, rotation i).
+      Others as for :func:`push_to_contact`.
+    Returns:
+      ``(poses, valid)``: (N, 4, 4) X_CG and (N,) bool, identical to the matching entries of
+      :func:`push_to_contact` over all combinations.
+    """
+    offsets, status = push_offsets(points_C, centers_C, rotations, hand, step=step,
+                                   max_back=max_back, max_forward=max_forward, grid=grid,
+                                   paired=True)
+    centers = np.asarray(centers_C, dtype=float).reshape(-1, 3)
+    rots = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+    poses = np.zeros((len(centers), 4, 4))
+    poses[:, :3, :3] = rots
+    poses[:, :3, 3] = centers + offsets[:, None] * rots[:, :, 2]
+    poses[:, 3, 3] = 1.0
+    return poses, status == VALID
+
+
+__all__ = ["EMPTY_CLOSING_REGION", "NO_CONTACT", "NO_FREE_OFFSET", "STATUS_NAMES",
+           "VALID", "push_offsets", "push_pairs", "push_to_contact"]

@@ -1,0 +1,234 @@
+"""The push to contact (stack.geometry.push), on QD's orientation set and on random rotations.
+
+Hand-known answers use the 2F-85's geometry from models/robotiq_2f85/hand_geometry.yaml
+(finger depth d = 0.045, palm depth 0.0275, aperture 0.085, outer diameter 0.105, hand
+height 0.022); each expected number is derived in the comment beside it. The brute-force
+reference walks the lattice one step at a time with stack.geometry.hand_collision.points_in_hand, as
+the module docstring states the rule, independently of the numba kernel.
+"""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from stack.detection.hypotheses import orientation_set
+from stack.geometry.hand import default_hand
+from stack.geometry.hand_collision import (
+    PointGrid,
+    closing_region_any,
+    hand_collides,
+    points_in_hand,
+)
+from stack.geometry.push import (
+    EMPTY_CLOSING_REGION,
+    NO_CONTACT,
+    NO_FREE_OFFSET,
+    VALID,
+    push_offsets,
+    push_to_contact,
+)
+
+HAND = default_hand()
+STEP = 0.002
+FD = HAND.finger_depth / 2          # 0.0225: closing region's half depth
+
+
+def plane(z, half=0.2, spacing=0.002):
+    """A square grid of points on the plane z_C = z, facing the camera head-on."""
+    g = np.arange(-half, half + 1e-12, spacing)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    return np.column_stack([x.ravel(), y.ravel(), np.full(x.size, z)])
+
+
+def cube_surface(centre, edge=0.04, spacing=0.002):
+    """Grid samples on the six faces of an axis-aligned cube."""
+    g = np.arange(-edge / 2, edge / 2 + 1e-12, spacing)
+    u, v = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    h = np.full(u.size, edge / 2)
+    faces = [np.column_stack(c) for c in ((u, v, h), (u, v, -h), (u, h, v), (u, -h, v),
+                                          (h, u, v), (-h, u, v))]
+    return np.unique(np.round(np.concatenate(faces), 12), axis=0) + centre
+
+
+# --------------------------------------------------------------------------------------------
+# Push to contact: hand-known geometry.
+
+
+def test_plane_head_on_fingertips_stop_at_plane():
+    cloud = plane(0.5)
+    O = orientation_set()
+    centres = np.array([[0.0, 0.0, 0.5], [0.031, -0.017, 0.5]])
+    offsets, status = push_offsets(cloud, centres, O[:4], HAND, step=STEP)
+    # The centred hand's fingers reach d/2 = 0.0225 past the plane: back off to the first free
+    # lattice offset, -0.024 (-0.022 still has the fingertips 0.5 mm inside). The fingertips
+    # then stop 1.5 mm short of the plane, the closing-region centre d/2 + 1.5 mm = 0.024 in
+    # front of it, and the closing region is empty: a face seen head-on is no grasp.
+    np.testing.assert_allclose(offsets, -0.024, atol=1e-12, err_msg="back-off from a head-on plane")
+    np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
+    poses, valid = push_to_contact(cloud, centres, O[:4], HAND, step=STEP)
+    assert not valid.any()
+    tips_z = poses[..., 2, 3] + FD
+    assert np.all((tips_z < 0.5) & (tips_z >= 0.5 - STEP)), f"fingertips at {tips_z}, plane at 0.5"
+    np.testing.assert_allclose(poses[..., 2, 3], 0.476, atol=1e-12)
+    np.testing.assert_allclose(poses[..., :2, 3], np.broadcast_to(centres[:, None, :2], (2, 4, 2)),
+                               atol=1e-12, err_msg="a head-on push moved the hand sideways")
+
+    # A centre 5 cm in front of the plane: free, pushed forward until the fingertips meet the
+    # plane at s = 0.5 - 0.45 - 0.0225 = 0.0275; the last free lattice offset is 0.026.
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], O[:4], HAND, step=STEP, max_forward=0.03)
+    np.testing.assert_allclose(offsets, 0.026, atol=1e-12, err_msg="forward push onto a plane")
+    np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
+    # By default the push reaches only d/2 + step = 0.0245: no contact from 5 cm in front.
+    _, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], O[:4], HAND, step=STEP)
+    np.testing.assert_array_equal(status, NO_CONTACT)
+    # No back-off allowed: the centred hand on the plane cannot be freed.
+    _, status = push_offsets(cloud, centres, O[:4], HAND, step=STEP, max_back=0.0)
+    np.testing.assert_array_equal(status, NO_FREE_OFFSET)
+
+
+@pytest.mark.parametrize("rotation", [0, 1, 2, 3])
+def test_cube_top_face(rotation):
+    # A 4 cm cube standing on the plane z_C = 0.5, its top face at z_C = 0.46; the closing
+    # region centred on the top face's centre. The cube (|y| <= 0.02) fits between the open
+    # pads (|y| = 0.0425) at every rotation about the straight-on approach, and the centred
+    # hand is free (fingers span z_C 0.4375..0.4825, palm 0.41..0.4375).
+    O = orientation_set()[[rotation]]
+    cube = cube_surface([0.0, 0.0, 0.48])
+    table = plane(0.5)
+    table = table[np.any(np.abs(table[:, :2]) > 0.02 + 1e-9, axis=1)]
+    centre = [[0.0, 0.0, 0.46]]
+    # With the table: the fingertips (0.4825 + s) meet it first, at s = 0.0175, before the
+    # palm (0.4375 + s) meets the top face at s = 0.0225. Last free lattice offset 0.016.
+    offsets, status = push_offsets(np.concatenate([cube, table]), centre, O, HAND, step=STEP)
+    np.testing.assert_allclose(offsets, 0.016, atol=1e-12, err_msg="fingertip contact on the table")
+    np.testing.assert_array_equal(status, VALID)
+    # The cube alone: the palm meets the top face at s = 0.0225; last free offset 0.022.
+    offsets, status = push_offsets(cube, centre, O, HAND, step=STEP)
+    np.testing.assert_allclose(offsets, 0.022, atol=1e-12, err_msg="palm contact on the top face")
+    np.testing.assert_array_equal(status, VALID)
+    poses, valid = push_to_contact(cube, centre, O, HAND, step=STEP)
+    assert valid.all()
+    np.testing.assert_allclose(poses[0, 0, :3, 3], [0.0, 0.0, 0.482], atol=1e-12)
+    np.testing.assert_allclose(poses[0, 0, :3, :3], O[0], atol=1e-12)
+
+
+def test_point_in_empty_space_is_invalid():
+    cloud = np.concatenate([plane(0.5), cube_surface([0.0, 0.0, 0.48])])
+    centres = np.array([[0.5, 0.5, 0.3], [0.0, 0.0, 0.2]])  # far from everything, and 0.3 in front
+    poses, valid = push_to_contact(cloud, centres, orientation_set(), HAND, step=STEP)
+    assert not valid.any()
+    _, status = push_offsets(cloud, centres, orientation_set(), HAND, step=STEP)
+    np.testing.assert_array_equal(status, NO_CONTACT)
+    np.testing.assert_allclose(poses[..., :3, 3], np.broadcast_to(centres[:, None], (2, 196, 3)),
+                               atol=1e-12, err_msg="an invalid push that found nothing moved the hand")
+    # An empty cloud: nothing to touch.
+    _, status = push_offsets(np.zeros((0, 3)), centres, orientation_set(), HAND, step=STEP)
+    np.testing.assert_array_equal(status, NO_CONTACT)
+
+
+def test_bad_arguments():
+    O = orientation_set()[:2]
+    with pytest.raises(ValueError, match="palm depth"):
+        push_to_contact(plane(0.5), [[0, 0, 0.5]], O, HAND, step=0.05)
+    with pytest.raises(ValueError, match="proper rotation"):
+        push_to_contact(plane(0.5), [[0, 0, 0.5]], O * 1.1, HAND)
+    with pytest.raises(ValueError, match="proper rotation"):
+        push_to_contact(plane(0.5), [[0, 0, 0.5]], O @ np.diag([1.0, 1, -1]), HAND)
+
+
+# --------------------------------------------------------------------------------------------
+# Push to contact: agreement with a brute-force step search.
+
+
+def reference_push(cloud, centre, R, hand, step, max_back, max_forward):
+    """The documented rule, one lattice offset at a time: (offset, status)."""
+    # Only points within reach of the swept hand can touch it (its farthest corner is
+    # sqrt(0.011^2 + 0.0525^2 + (0.0225 + 0.0275 + max_back)^2) from the centre).
+    reach = np.linalg.norm([hand.hand_height / 2, hand.outer_diameter / 2,
+                            hand.finger_depth / 2 + hand.palm_depth + max(max_back, max_forward)])
+    near = cloud[np.linalg.norm(cloud - centre, axis=1) <= reach + 1e-6]
+    p_G = (near - centre) @ R
+    # Moving along z_G leaves x_G, y_G alone: a point outside the hand's x-y extent never
+    # touches it, at any offset.
+    p_G = p_G[(np.abs(p_G[:, 0]) <= hand.hand_height / 2 + 1e-9)
+              & (np.abs(p_G[:, 1]) <= hand.outer_diameter / 2 + 1e-9)]
+    k_back, k_fwd = int(np.floor(max_back / step + 1e-9)), int(np.floor(max_forward / step + 1e-9))
+    ks = np.arange(-k_back, k_fwd + 1)
+    shifted = (p_G[None] - np.outer(ks * step, [0, 0, 1])[:, None]).reshape(-1, 3)
+    masks = points_in_hand(shifted, hand)
+    collides = dict(zip(ks, masks.collision.reshape(len(ks), -1).any(axis=1)))
+    closing = dict(zip(ks, masks.closing.reshape(len(ks), -1).any(axis=1)))
+    if not collides[0]:
+        k = 1
+        while k <= k_fwd and not collides[k]:
+            k += 1
+        if k > k_fwd:
+            return 0.0, NO_CONTACT
+        k -= 1
+    else:
+        k = -1
+        while k >= -k_back and collides[k]:
+            k -= 1
+        if k < -k_back:
+            return 0.0, NO_FREE_OFFSET
+    return k * step, (VALID if closing[k] else EMPTY_CLOSING_REGION)
+
+
+def random_scene_C(rng, spacing=0.004):
+    """A few random boxes and cylinders on a table plane 0.6 m in front of a tilted camera."""
+    parts = []
+    for i in range(5):
+        mesh = (trimesh.creation.box(rng.uniform(0.02, 0.08, 3)) if i % 2 else
+                trimesh.creation.cylinder(radius=rng.uniform(0.01, 0.04), height=rng.uniform(0.03, 0.12)))
+        X = np.eye(4)
+        X[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        X[:3, 3] = [*rng.uniform(-0.1, 0.1, 2), rng.uniform(0.0, 0.05)]
+        pts, _ = trimesh.sample.sample_surface(mesh, int(mesh.area / spacing ** 2),
+                                               seed=int(rng.integers(1 << 30)))
+        parts.append(pts @ X[:3, :3].T + X[:3, 3])
+    parts.append(np.column_stack([rng.uniform(-0.15, 0.15, (4000, 2)), np.zeros(4000)]))
+    pts_W = np.concatenate(parts)
+    # World z up, table at z_W = 0; the camera 0.6 m away looking down at 50 deg from vertical.
+    R_WC = Rotation.from_euler("x", 180 - 50, degrees=True).as_matrix()
+    p_WC = R_WC @ [0, 0, -0.6]
+    return (pts_W - p_WC) @ R_WC
+
+
+@pytest.mark.parametrize("seed, step, max_back, max_forward",
+                         [(0, 0.002, 0.045, 0.03), (1, 0.002, None, None), (2, 0.001, 0.03, 0.04)])
+def test_agrees_with_step_search(seed, step, max_back, max_forward):
+    rng = np.random.default_rng(seed)
+    cloud = random_scene_C(rng)
+    centres = np.concatenate([cloud[rng.choice(len(cloud), 6, replace=False)],
+                              cloud[rng.choice(len(cloud), 2)] + rng.normal(0, 0.02, (2, 3)),
+                              [cloud.mean(axis=0) - [0.0, 0.0, 0.3]]])  # in front of everything
+    rotations = np.concatenate([orientation_set(),
+                                Rotation.random(16, random_state=seed).as_matrix()])
+    offsets, status = push_offsets(cloud, centres, rotations, HAND, step=step, max_back=max_back,
+                                   max_forward=max_forward)
+    reach = FD + step  # the documented default of both
+    ref = np.array([[reference_push(cloud, c, R, HAND, step, max_back or reach, max_forward or reach)
+                     for R in rotations] for c in centres])
+    np.testing.assert_array_equal(status, ref[..., 1].astype(int), err_msg="status differs from the step search")
+    np.testing.assert_allclose(offsets, ref[..., 0], atol=1e-12, err_msg="offset differs from the step search")
+    if max_forward is None:  # by default a centre on the cloud always meets it (the palm, at d/2)
+        assert not np.any(status[:6] == NO_CONTACT), "a cloud-point centre found no contact"
+    counts = {s: int((status == s).sum()) for s in (VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET)}
+    assert min(counts.values()) >= 1 and counts[VALID] >= 50, f"the scene does not exercise every outcome: {counts}"
+
+    # The other kernels agree: each pushed hand is free, one step further it collides, and the
+    # valid ones hold points; the same with a reused grid of another cell size.
+    poses, valid = push_to_contact(cloud, centres, rotations, HAND, step=step, max_back=max_back,
+                                   max_forward=max_forward)
+    pushed = poses[status <= EMPTY_CLOSING_REGION]
+    assert not hand_collides(cloud, pushed, HAND).any(), "a pushed hand collides"
+    further = pushed.copy()
+    further[:, :3, 3] += step * pushed[:, :3, 2]
+    assert hand_collides(cloud, further, HAND).all(), "a pushed hand is still free one step further"
+    assert closing_region_any(cloud, poses[valid], HAND).all()
+    assert not closing_region_any(cloud, poses[status == EMPTY_CLOSING_REGION], HAND).any()
+    poses2, valid2 = push_to_contact(None, centres, rotations, HAND, step=step, max_back=max_back,
+                                     max_forward=max_forward, grid=PointGrid.build(cloud, 0.023))
+    np.testing.assert_array_equal(valid2, valid)
+    np.testing.assert_allclose(poses2, poses, atol=1e-12)
