@@ -53,6 +53,21 @@ The rule (:func:`push_to_contact`)
   points (numba, parallel over hands, the points bucketed in a
   :class:`stack.geometry.hand_collision.PointGrid`).
 
+Options of :func:`push_offsets` the other callers need
+  - ``paired``: centre i goes with rotation i only (N hands), instead of every (centre,
+    rotation) combination (:func:`push_pairs`).
+  - ``no_contact="farthest"``: a hand whose centred pose is free and that touches nothing within
+    ``max_forward`` ends at the farthest lattice offset instead of being invalid (GPD's
+    deepening: a hand goes as deep as ``max_bite`` when nothing stops it); its status is then
+    VALID or EMPTY_CLOSING_REGION by its closing region there. The default, ``"invalid"``,
+    is the rule above.
+  - ``inflate``: every finger and palm box grows by this much on every side (as
+    :func:`stack.geometry.hand_collision.hand_collides`'s ``inflate``), so that a point on a box
+    face in floating-point round-off counts as a collision (GPD's 1e-9 m); the closing region
+    keeps its size.
+  - the hand's boxes are those of ``hand``: a caller that searches with a longer palm (GPD's
+    ``palm_clearance``) passes ``dataclasses.replace(hand, palm_depth=...)``.
+
 Status codes (one per hand): VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET
 (:data:`STATUS_NAMES`).
 
@@ -75,22 +90,31 @@ STATUS_NAMES = {VALID: "valid", EMPTY_CLOSING_REGION: "empty closing region",
                 NO_CONTACT: "no contact within max_forward",
                 NO_FREE_OFFSET: "no free offset within max_back"}
 
+#: Values of push_offsets' ``no_contact``.
+NO_CONTACT_MODES = ("invalid", "farthest")
+
 @njit(cache=True, parallel=True)
-def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, hh, fd, pd, od2,
-                 step, k_back, k_fwd, out_k, out_status, paired):
+def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a_in, a_out, hh, tip, base,
+                 front, pd, od2, a_cr, hh_cr, fd_cr, step, k_back, k_fwd, farthest, out_k,
+                 out_status, paired):
     """Per hand (center i, rotation r; n = i * R + r, or i = r = n when ``paired``):
-    lattice offset k* and status."""
+    lattice offset k* and status.
+
+    The boxes in G: fingers ``a_in <= |y| <= a_out``, ``-base <= z <= tip``; palm
+    ``|y| <= od2``, ``-front - pd <= z <= -front`` (``front <= base``, so a point in both lanes
+    collides over one interval of offsets); both ``|x| <= hh``. Closing region ``|y| <= a_cr``,
+    ``|x| <= hh_cr``, ``|z| <= fd_cr``. ``farthest``: a free centred hand that touches nothing
+    ends at k_fwd instead of NO_CONTACT."""
     n_c = centers.shape[0]
     n_r = rotations.shape[0]
     n_lat = k_back + k_fwd + 1
     ny, nz = dims[1], dims[2]
     inv_step = 1.0 / step
     inv_cs = 1.0 / cs
-    y_fing_out = a + fw
-    y_max = max(y_fing_out, od2)
+    y_max = max(a_out, od2)
     # The G-frame box swept by fingers and palm over every offset of the lattice.
-    z_lo = -k_back * step - fd - pd
-    z_hi = k_fwd * step + fd
+    z_lo = -k_back * step - front - pd
+    z_hi = k_fwd * step + tip
     bz = 0.5 * (z_lo + z_hi)
     bhz = 0.5 * (z_hi - z_lo)
     # Paired: i = r = n; else i = n // R, r = n % R (integer arithmetic keeps numba's
@@ -171,16 +195,16 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, h
                         continue
                     # Offsets s at which this point is inside a finger or the palm: the hand at
                     # s sees it at z_G = z - s.
-                    in_finger = y >= a and y <= y_fing_out
+                    in_finger = y >= a_in and y <= a_out
                     in_palm = y <= od2
                     lo = 1.0
                     hi = -1.0
                     if in_finger:
-                        lo = z - fd
-                        hi = z + fd + pd if in_palm else z + fd
+                        lo = z - tip
+                        hi = z + front + pd if in_palm else z + base
                     elif in_palm:
-                        lo = z + fd
-                        hi = z + fd + pd
+                        lo = z + front
+                        hi = z + front + pd
                     if lo <= hi:
                         klo = int(np.ceil(lo * inv_step))
                         khi = int(np.floor(hi * inv_step))
@@ -189,9 +213,10 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, h
                         if klo <= khi:
                             coll[klo + k_back] += 1
                             coll[khi + k_back + 1] -= 1
-                    if y <= a:  # between the pads: in the closing region for |z - s| <= fd
-                        klo = int(np.ceil((z - fd) * inv_step))
-                        khi = int(np.floor((z + fd) * inv_step))
+                    if y <= a_cr and abs(x) <= hh_cr:  # between the pads: in the closing
+                        # region for |z - s| <= fd_cr
+                        klo = int(np.ceil((z - fd_cr) * inv_step))
+                        khi = int(np.floor((z + fd_cr) * inv_step))
                         klo = max(klo, -k_back)
                         khi = min(khi, k_fwd)
                         if klo <= khi:
@@ -207,10 +232,12 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a, fw, h
             j = j0 + 1
             while j < n_lat and coll[j] == 0:
                 j += 1
-            if j == n_lat:
-                status = 2
-            else:
+            if j < n_lat:
                 kstar = j - 1
+            elif farthest:
+                kstar = n_lat - 1
+            else:
+                status = 2
         else:                        # centred pose in collision: back off
             j = j0 - 1
             while j >= 0 and coll[j] > 0:
@@ -233,11 +260,20 @@ def _lattice_count(distance: float, step: float) -> int:
 def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
                  step: float = 0.002, max_back: float | None = None,
                  max_forward: float | None = None, grid: PointGrid | None = None,
-                 paired: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                 paired: bool = False, no_contact: str = "invalid", inflate: float = 0.0
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """The push of :func:`push_to_contact`, as offsets along the approach and a reason.
 
-    Arguments as for :func:`push_to_contact`; with ``paired=True`` centre i goes with rotation
-    i only (K == R) and the results are (K,) instead of (K, R).
+    Arguments as for :func:`push_to_contact`, and:
+      paired: centre i goes with rotation i only (K == R); the results are (K,) instead of (K, R).
+      no_contact: ``"invalid"`` (the rule): a free centred hand that touches nothing within
+        ``max_forward`` is NO_CONTACT; ``"farthest"``: it ends at the farthest lattice offset
+        (``floor(max_forward / step) * step``), VALID or EMPTY_CLOSING_REGION by its closing
+        region there.
+      inflate: grows every finger and palm box by this much on every side (metres, >= 0), as
+        :func:`stack.geometry.hand_collision.hand_collides` does; the closing region is unchanged.
+      hand: its boxes are the ones pushed (pass ``dataclasses.replace(hand, palm_depth=...)``
+        for a longer palm).
 
     Returns:
       ``(offsets, status)``: (K, R) float offsets s (metres, multiples of ``step``) of G's
@@ -252,6 +288,11 @@ def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: H
         # Every colliding interval is at least palm_depth long, which is what lets the
         # lattice search see every contact; a coarser step could jump through the palm.
         raise ValueError(f"push_offsets: step {step} m is coarser than the palm depth {hand.palm_depth} m")
+    if no_contact not in NO_CONTACT_MODES:
+        raise ValueError(f"push_offsets: no_contact must be one of {NO_CONTACT_MODES}, got {no_contact!r}")
+    inflate = float(inflate)
+    if not 0.0 <= inflate < np.inf:
+        raise ValueError(f"push_offsets: inflate must be >= 0, got {inflate}")
     reach = 0.5 * hand.finger_depth + step   # the default (module docstring: "How far")
     max_back = reach if max_back is None else float(max_back)
     max_forward = reach if max_forward is None else float(max_forward)
@@ -272,17 +313,25 @@ def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: H
     shape = (n_c,) if paired else (n_c, n_r)
     n_total = n_c if paired else n_c * n_r
     k_back, k_fwd = _lattice_count(max_back, step), _lattice_count(max_forward, step)
+    farthest = no_contact == "farthest"
     out_k = np.zeros(n_total, np.int64)
     out_status = np.zeros(n_total, np.int8)
     if n_total == 0:
         return np.zeros(shape), out_status.reshape(shape)
-    if len(grid) == 0:
-        out_status[:] = NO_CONTACT
+    if len(grid) == 0:   # nothing to touch: every centred hand is free and meets nothing
+        if farthest:
+            out_k[:] = k_fwd
+            out_status[:] = EMPTY_CLOSING_REGION
+        else:
+            out_status[:] = NO_CONTACT
     else:
+        # The boxes in G (module docstring of stack.geometry.hand), each grown by inflate.
+        a, e = 0.5 * hand.max_aperture, inflate
+        fd, hh = 0.5 * hand.finger_depth, 0.5 * hand.hand_height
         _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
-                     centers, rots, 0.5 * hand.max_aperture, hand.finger_width,
-                     0.5 * hand.hand_height, 0.5 * hand.finger_depth, hand.palm_depth,
-                     0.5 * hand.outer_diameter, step, k_back, k_fwd, out_k, out_status, bool(paired))
+                     centers, rots, a - e, a + hand.finger_width + e, hh + e, fd + e, fd + e,
+                     fd - e, hand.palm_depth + 2.0 * e, 0.5 * hand.outer_diameter + e, a, hh, fd,
+                     step, k_back, k_fwd, farthest, out_k, out_status, bool(paired))
     return (out_k * step).reshape(shape), out_status.reshape(shape)
 
 
@@ -351,5 +400,5 @@ def push_pairs(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: Han
     return poses, status == VALID
 
 
-__all__ = ["EMPTY_CLOSING_REGION", "NO_CONTACT", "NO_FREE_OFFSET", "STATUS_NAMES",
+__all__ = ["EMPTY_CLOSING_REGION", "NO_CONTACT", "NO_CONTACT_MODES", "NO_FREE_OFFSET", "STATUS_NAMES",
            "VALID", "push_offsets", "push_pairs", "push_to_contact"]

@@ -4,6 +4,9 @@ Collision and closing-region checks use a plain-numpy reference of the hand's bo
 / stack.geometry.hand), written out here independently of the numba kernels.
 """
 
+import json
+from pathlib import Path
+
 import numpy as np
 import open3d as o3d
 import pytest
@@ -217,6 +220,35 @@ def test_deterministic_for_a_seed(scene):
     other = GPDCandidateGenerator(HAND, n_samples=150, seed=1).generate(points_C, sample_mask=height_W > 0.01)
     assert not np.array_equal(np.unique(other.info["sample_index"]), np.unique(grasps.info["sample_index"])), \
         "another seed should draw other samples"
+
+
+REFERENCE = Path(__file__).parent / "data" / "gpd_candidates.npz"
+
+
+def reference_cases():
+    with np.load(REFERENCE) as z:
+        return sorted({k.rsplit("/", 1)[0] for k in z.files if k.endswith("/kwargs")})
+
+
+@pytest.mark.parametrize("case", reference_cases())
+def test_candidates_equal_the_stored_reference(case):
+    # tests/unit/data/gpd_candidates.npz holds the candidates of the code before GPD's
+    # deepening moved to the shared push (stack.geometry.push), made by
+    # tests/unit/data/make_gpd_candidates.py on its stored clouds: the same clouds must give
+    # the same candidates, bit for bit (poses, widths, every info array).
+    with np.load(REFERENCE) as z:
+        kwargs = json.loads(str(z[f"{case}/kwargs"]))
+        cloud = z[f"{kwargs.pop('cloud')}/cloud"].astype(np.float64)
+        want = {k[len(case) + 1:]: z[k] for k in z.files if k.startswith(case + "/") and k != f"{case}/kwargs"}
+    got = GPDCandidateGenerator(HAND, **kwargs).generate(cloud)
+    assert len(got) == len(want["widths"]) and len(got) > 100, f"{len(got)} candidates, want {len(want['widths'])}"
+    assert sorted(f"info/{k}" for k in got.info) == sorted(k for k in want if k.startswith("info/"))
+    np.testing.assert_array_equal(got.poses, want["poses"])
+    np.testing.assert_array_equal(got.widths, want["widths"])
+    np.testing.assert_array_equal(got.scores, want["scores"])
+    for k, v in got.info.items():
+        assert v.dtype == want[f"info/{k}"].dtype, k
+        np.testing.assert_array_equal(v, want[f"info/{k}"], err_msg=f"info[{k!r}]")
 
 
 def test_empty_and_bad_clouds():

@@ -7,6 +7,8 @@ reference walks the lattice one step at a time with stack.geometry.hand_collisio
 the module docstring states the rule, independently of the numba kernel.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
@@ -127,6 +129,61 @@ def test_point_in_empty_space_is_invalid():
     np.testing.assert_array_equal(status, NO_CONTACT)
 
 
+def test_farthest_instead_of_no_contact():
+    cloud = plane(0.5)
+    O = orientation_set()[:4]
+    # 5 cm in front of the plane nothing is touched within the default reach d/2 + step =
+    # 0.0245: with no_contact="farthest" the hand ends at the last lattice offset, 0.024
+    # (12 steps), its closing region empty; the hand on the plane still backs off as before.
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45], [0.0, 0.0, 0.5]], O, HAND, step=STEP,
+                                   no_contact="farthest")
+    np.testing.assert_allclose(offsets, [[0.024] * 4, [-0.024] * 4], atol=1e-12)
+    np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
+    # A hand that does touch is unaffected: 0.026 as in the forward push above.
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], O, HAND, step=STEP, max_forward=0.03,
+                                   no_contact="farthest")
+    np.testing.assert_allclose(offsets, 0.026, atol=1e-12)
+    # Its closing region holding a point at the farthest offset: VALID. A point 2.9 cm ahead
+    # of the centre is in the closing region (|z_G| <= d/2) at s = 0.024 and touches nothing.
+    offsets, status = push_offsets(np.array([[0.0, 0.0, 0.479]]), [[0.0, 0.0, 0.45]], O, HAND,
+                                   step=STEP, no_contact="farthest")
+    np.testing.assert_allclose(offsets, 0.024, atol=1e-12)
+    np.testing.assert_array_equal(status, VALID)
+    # An empty cloud: every hand goes all the way, holding nothing.
+    offsets, status = push_offsets(np.zeros((0, 3)), [[0.0, 0.0, 0.45]], O, HAND, step=STEP,
+                                   no_contact="farthest")
+    np.testing.assert_allclose(offsets, 0.024, atol=1e-12)
+    np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
+    with pytest.raises(ValueError, match="no_contact"):
+        push_offsets(cloud, [[0.0, 0.0, 0.45]], O, HAND, no_contact="stop")
+
+
+def test_inflate_and_a_longer_palm():
+    O = orientation_set()[:1]
+    # A hand centred at z = 0.45, the plane at 0.45 + d/2 + 0.026 + 5e-10: at s = 0.026 (13
+    # steps) the fingertips (z_G = d/2) stop 0.5 nm short of it, free; boxes grown by 1 nm touch
+    # it there, and the push ends one step earlier.
+    z = 0.45 + FD + 0.026 + 5e-10
+    offsets, _ = push_offsets(plane(z), [[0.0, 0.0, 0.45]], O, HAND, step=STEP, max_forward=0.03)
+    np.testing.assert_allclose(offsets, 0.026, atol=1e-12)
+    offsets, _ = push_offsets(plane(z), [[0.0, 0.0, 0.45]], O, HAND, step=STEP, max_forward=0.03,
+                              inflate=1e-9)
+    np.testing.assert_allclose(offsets, 0.024, atol=1e-12, err_msg="an inflated fingertip touches first")
+    # The palm: backing off from a head-on plane ends at s = -0.024 (above); a point on the
+    # axis 1 cm behind that hand's palm (z_G = -d/2 - p - 0.01) does not change that.
+    cloud = np.concatenate([plane(0.5), [[0.0, 0.0, 0.5 - FD - 0.024 - HAND.palm_depth - 0.01]]])
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.5]], O, HAND, step=STEP, max_back=0.05)
+    np.testing.assert_allclose(offsets, -0.024, atol=1e-12)   # as the head-on plane above
+    long_palm = dataclasses.replace(HAND, palm_depth=HAND.palm_depth + 0.02)
+    _, status = push_offsets(cloud, [[0.0, 0.0, 0.5]], O, long_palm, step=STEP, max_back=0.05)
+    # A palm 2 cm longer holds the point at s = -0.024, and every offset back to -0.05 has the
+    # point in the palm or the fingers in the plane (the palm's front passes the point only at
+    # s = -0.0615): no free offset.
+    np.testing.assert_array_equal(status, NO_FREE_OFFSET)
+    with pytest.raises(ValueError, match="inflate"):
+        push_offsets(plane(0.5), [[0.0, 0.0, 0.45]], O, HAND, inflate=-1e-9)
+
+
 def test_bad_arguments():
     O = orientation_set()[:2]
     with pytest.raises(ValueError, match="palm depth"):
@@ -232,3 +289,76 @@ def test_agrees_with_step_search(seed, step, max_back, max_forward):
                                      max_forward=max_forward, grid=PointGrid.build(cloud, 0.023))
     np.testing.assert_array_equal(valid2, valid)
     np.testing.assert_allclose(poses2, poses, atol=1e-12)
+
+
+def reference_push_poses(cloud, centres, rotations, hand, step, max_back, max_forward, *,
+                         inflate=0.0, no_contact="invalid"):
+    """The documented rule with the options, one lattice offset at a time, every offset of
+    every hand tested by stack.geometry.hand_collision.hand_collides (its own ``inflate``) and
+    closing_region_any: (offsets, status), both (K, R)."""
+    k_back, k_fwd = int(np.floor(max_back / step + 1e-9)), int(np.floor(max_forward / step + 1e-9))
+    ks = np.arange(-k_back, k_fwd + 1)
+    K, R = len(centres), len(rotations)
+    poses = np.tile(np.eye(4), (K, R, len(ks), 1, 1))
+    poses[..., :3, :3] = rotations[None, :, None]
+    poses[..., :3, 3] = (centres[:, None, None, :]
+                         + (ks * step)[None, None, :, None] * rotations[None, :, None, :, 2])
+    flat = poses.reshape(-1, 4, 4)
+    collides = hand_collides(cloud, flat, hand, inflate=inflate).reshape(K, R, len(ks))
+    closing = closing_region_any(cloud, flat, hand).reshape(K, R, len(ks))
+    offsets, status = np.zeros((K, R)), np.zeros((K, R), int)
+    j0 = k_back
+    for i in range(K):
+        for r in range(R):
+            c = collides[i, r]
+            if not c[j0]:
+                hit = np.flatnonzero(c[j0 + 1:])
+                if len(hit):
+                    j = j0 + hit[0]
+                elif no_contact == "farthest":
+                    j = len(ks) - 1
+                else:
+                    status[i, r] = NO_CONTACT
+                    continue
+            else:
+                free = np.flatnonzero(~c[:j0][::-1])
+                if not len(free):
+                    status[i, r] = NO_FREE_OFFSET
+                    continue
+                j = j0 - 1 - free[0]
+            offsets[i, r] = ks[j] * step
+            status[i, r] = VALID if closing[i, r, j] else EMPTY_CLOSING_REGION
+    return offsets, status
+
+
+@pytest.mark.parametrize("seed, inflate, palm_extra, no_contact",
+                         [(3, 0.0, 0.0, "farthest"), (4, 0.003, 0.0, "invalid"),
+                          (5, 0.002, 0.02, "farthest")])
+def test_options_agree_with_step_search(seed, inflate, palm_extra, no_contact):
+    # Inflated boxes (a few mm, so that the results differ from the plain push), a longer palm
+    # and the farthest offset for hands that touch nothing, against hand_collides step by step.
+    rng = np.random.default_rng(seed)
+    cloud = random_scene_C(rng)
+    hand = dataclasses.replace(HAND, palm_depth=HAND.palm_depth + palm_extra)
+    centres = np.concatenate([cloud[rng.choice(len(cloud), 5, replace=False)],
+                              cloud[rng.choice(len(cloud), 3)] + rng.normal(0, 0.02, (3, 3)),
+                              [cloud.mean(axis=0) - [0.0, 0.0, 0.3]]])  # in front of everything
+    rotations = np.concatenate([orientation_set()[::3], Rotation.random(12, random_state=seed).as_matrix()])
+    step, max_back, max_forward = 0.002, 0.03, 0.04
+    kw = dict(step=step, max_back=max_back, max_forward=max_forward)
+    offsets, status = push_offsets(cloud, centres, rotations, hand, inflate=inflate,
+                                   no_contact=no_contact, **kw)
+    ref_off, ref_status = reference_push_poses(cloud, centres, rotations, hand, inflate=inflate,
+                                               no_contact=no_contact, **kw)
+    np.testing.assert_array_equal(status, ref_status, err_msg="status differs from the step search")
+    np.testing.assert_allclose(offsets, ref_off, atol=1e-12, err_msg="offset differs from the step search")
+    counts = np.bincount(status.ravel(), minlength=4)
+    assert counts[VALID] >= 30 and counts[NO_FREE_OFFSET] >= 1, f"outcomes {counts}"
+    if no_contact == "farthest":
+        assert counts[NO_CONTACT] == 0
+        assert np.sum(np.isclose(offsets, max_forward)) >= 1, "no hand went all the way"
+    else:
+        assert counts[NO_CONTACT] >= 1
+    plain_off, _ = push_offsets(cloud, centres, rotations, hand, no_contact=no_contact, **kw)
+    if inflate:
+        assert np.any(plain_off != offsets), "inflating the boxes changed nothing"
