@@ -44,7 +44,10 @@ The steps, exactly:
    c. the hand is pushed forward along the approach in ``deepen_step`` (5 mm) steps up to
       ``max_bite`` (default: the finger depth, the sample reaching the palm) and stops at the
       last pose whose fingers and palm are still collision-free (GPD's ``deepenHand``): it
-      goes as far onto the object as it can, never touching the cloud;
+      goes as far onto the object as it can, never touching the cloud; a hand that touches
+      nothing ends at the deepest step. This is the shared lattice push,
+      :func:`stack.geometry.push.push_offsets` (paired, no back-off, ``no_contact="farthest"``,
+      the search's boxes);
    d. kept if the closing region at that pose holds at least ``min_points`` points.
 
    The opening width is the symmetric opening that clears the closing-region points about
@@ -85,6 +88,7 @@ from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid
+from stack.geometry.push import push_offsets
 
 # Boxes grow by this much in the search (see the module docstring).
 _EPS = 1e-9
@@ -347,62 +351,65 @@ def _placement_collides(x, y, n_pts, bite, yc, a, fw, fd, pd, od2, eps):
     return False
 
 
+@njit(cache=True)
+def _slab_points(pts, origin, cs, dims, cell_start, q, frame, slab, reach2, r3):
+    """The cloud points near sample q that a hand rotated about its curvature axis can meet:
+    those in the hand-height slab ``|w| <= slab`` and within ``sqrt(reach2)`` of q in the
+    cutting plane, as (u, v, w), their coordinates along the frame's normal, binormal and
+    curvature axis (the first k_n entries of each array)."""
+    ny, nz = dims[1], dims[2]
+    rg = _cube_cells(q, r3, origin, cs, dims)
+    # Pass 1: count the points of the cells; pass 2: keep those in the slab and within reach.
+    total = 0
+    for ix in range(rg[0], rg[1] + 1):
+        for iy in range(rg[2], rg[3] + 1):
+            base = (ix * ny + iy) * nz
+            total += cell_start[base + rg[5] + 1] - cell_start[base + rg[4]]
+    u = np.empty(total)
+    v = np.empty(total)
+    w = np.empty(total)
+    k_n = 0
+    for ix in range(rg[0], rg[1] + 1):
+        for iy in range(rg[2], rg[3] + 1):
+            base = (ix * ny + iy) * nz
+            for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
+                dx = pts[k, 0] - q[0]
+                dy = pts[k, 1] - q[1]
+                dz = pts[k, 2] - q[2]
+                wk = frame[0, 2] * dx + frame[1, 2] * dy + frame[2, 2] * dz
+                if abs(wk) > slab:
+                    continue
+                uk = frame[0, 0] * dx + frame[1, 0] * dy + frame[2, 0] * dz
+                vk = frame[0, 1] * dx + frame[1, 1] * dy + frame[2, 1] * dz
+                if uk * uk + vk * vk > reach2:
+                    continue
+                u[k_n] = uk
+                v[k_n] = vk
+                w[k_n] = wk
+                k_n += 1
+    return u, v, w, k_n
+
+
 @njit(cache=True, parallel=True)
 def _hand_search_kernel(pts, origin, cs, dims, cell_start, samples, frames, angles, offsets,
-                        hh, a, fw, fd, pd, od2, init_bite, step, n_steps, reach, min_points,
-                        all_placements, eps):
-    """GPD's hand search (module docstring, step 3) for every sample and orientation.
+                        hh, a, fw, fd, pd, od2, init_bite, reach, all_placements, eps):
+    """GPD's free placements at ``init_bite`` (module docstring, steps 3a-b) for every sample
+    and orientation.
 
-    Returns per (sample, orientation, slot) - slot 0 only, unless all_placements: kept, the
-    placement index, the bite, the count of closing-region points and their min/max lateral
-    coordinate relative to the closing-region centre.
+    Returns (sample, orientation, slot) -> the placement index of the hand to push, -1 for
+    none; slot 0 only (GPD's middle free placement), unless all_placements (every free one).
     """
     n_s = samples.shape[0]
     n_o = angles.shape[0]
     n_p = offsets.shape[0]
     n_slot = n_p if all_placements else 1
-    kept = np.zeros((n_s, n_o, n_slot), np.bool_)
     place = np.full((n_s, n_o, n_slot), -1, np.int64)
-    bites = np.zeros((n_s, n_o, n_slot))
-    counts = np.zeros((n_s, n_o, n_slot), np.int64)
-    y_lo = np.zeros((n_s, n_o, n_slot))
-    y_hi = np.zeros((n_s, n_o, n_slot))
-    ny, nz = dims[1], dims[2]
     slab = hh + eps
     reach2 = reach * reach
     r3 = math.sqrt(reach2 + slab * slab)
     for s in prange(n_s):
-        q = samples[s]
-        rg = _cube_cells(q, r3, origin, cs, dims)
-        # Pass 1: count the points of the cells; pass 2: keep those in the hand-height slab
-        # and within reach in the cutting plane, as (u, v, w) = coordinates along n, b, c.
-        total = 0
-        for ix in range(rg[0], rg[1] + 1):
-            for iy in range(rg[2], rg[3] + 1):
-                base = (ix * ny + iy) * nz
-                total += cell_start[base + rg[5] + 1] - cell_start[base + rg[4]]
-        u = np.empty(total)
-        v = np.empty(total)
-        w = np.empty(total)
-        k_n = 0
-        for ix in range(rg[0], rg[1] + 1):
-            for iy in range(rg[2], rg[3] + 1):
-                base = (ix * ny + iy) * nz
-                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
-                    dx = pts[k, 0] - q[0]
-                    dy = pts[k, 1] - q[1]
-                    dz = pts[k, 2] - q[2]
-                    wk = frames[s, 0, 2] * dx + frames[s, 1, 2] * dy + frames[s, 2, 2] * dz
-                    if abs(wk) > slab:
-                        continue
-                    uk = frames[s, 0, 0] * dx + frames[s, 1, 0] * dy + frames[s, 2, 0] * dz
-                    vk = frames[s, 0, 1] * dx + frames[s, 1, 1] * dy + frames[s, 2, 1] * dz
-                    if uk * uk + vk * vk > reach2:
-                        continue
-                    u[k_n] = uk
-                    v[k_n] = vk
-                    w[k_n] = wk
-                    k_n += 1
+        u, v, w, k_n = _slab_points(pts, origin, cs, dims, cell_start, samples[s], frames[s],
+                                    slab, reach2, r3)
         x = np.empty(k_n)
         y = np.empty(k_n)
         free = np.zeros(n_p, np.bool_)
@@ -430,39 +437,95 @@ def _hand_search_kernel(pts, origin, cs, dims, cell_start, samples, frames, angl
                 i_free += 1
                 if not all_placements and i_free != middle:
                     continue
-                yc = offsets[j]
-                bite = init_bite
-                for t in range(1, n_steps + 1):
-                    b_try = init_bite + t * step
-                    if _placement_collides(x, y, k_n, b_try, yc, a, fw, fd, pd, od2, eps):
-                        break
-                    bite = b_try
-                # The closing region (shrunk by eps, so each point counted is surely in it).
-                c = 0
-                lo = 1e300
-                hi = -1e300
-                z_lo = bite - fd + eps
-                z_hi = bite - eps
-                for k in range(k_n):
-                    if x[k] < z_lo or x[k] > z_hi or abs(w[k]) > hh - eps:
+                place[s, o, slot] = j
+                slot += 1
+    return place
+
+
+@njit(cache=True, parallel=True)
+def _closing_region_kernel(pts, origin, cs, dims, cell_start, samples, frames, angles, offsets,
+                           hands, bites, hh, a, fd, reach, eps):
+    """The closing region of each pushed hand (module docstring, step 3d).
+
+    ``hands``: (N, 3) sample, orientation and placement index of each hand; ``bites``: (N,).
+    Returns (N,) the count of the cloud points in the closing region (shrunk by eps, so each
+    point counted is surely in it) and their min/max lateral coordinate relative to the
+    closing-region centre (0 when none). The points are those the search kernel sees, in its
+    coordinates (:func:`_slab_points`, then the rotation about the curvature axis), taken
+    from the cells of the closing region only.
+    """
+    n_h = hands.shape[0]
+    counts = np.zeros(n_h, np.int64)
+    y_lo = np.zeros(n_h)
+    y_hi = np.zeros(n_h)
+    ny, nz = dims[1], dims[2]
+    slab = hh + eps
+    reach2 = reach * reach
+    for h in prange(n_h):
+        s = hands[h, 0]
+        o = hands[h, 1]
+        yc = offsets[hands[h, 2]]
+        bite = bites[h]
+        q = samples[s]
+        F = frames[s]
+        ct = math.cos(angles[o])
+        st = math.sin(angles[o])
+        # The closing region's box in C (approach -n ct + b st, closing n st + b ct, height
+        # along the curvature axis), a little larger: its cells hold every point tested below.
+        xm = bite - 0.5 * fd
+        cell_lo = np.empty(3, np.int64)
+        cell_hi = np.empty(3, np.int64)
+        empty = False
+        for i in range(3):
+            ap = -F[i, 0] * ct + F[i, 1] * st
+            cl = F[i, 0] * st + F[i, 1] * ct
+            c_i = q[i] + xm * ap + yc * cl
+            h_i = abs(F[i, 2]) * hh + abs(cl) * a + abs(ap) * 0.5 * fd + 1e-6
+            lo = int(np.floor((c_i - h_i - origin[i]) / cs))
+            hi = int(np.floor((c_i + h_i - origin[i]) / cs))
+            lo = max(lo, 0)
+            hi = min(hi, dims[i] - 1)
+            if lo > hi:
+                empty = True
+            cell_lo[i] = lo
+            cell_hi[i] = hi
+        if empty:
+            continue
+        c = 0
+        lo_y = 1e300
+        hi_y = -1e300
+        z_lo = bite - fd + eps
+        z_hi = bite - eps
+        for ix in range(cell_lo[0], cell_hi[0] + 1):
+            for iy in range(cell_lo[1], cell_hi[1] + 1):
+                base = (ix * ny + iy) * nz
+                for k in range(cell_start[base + cell_lo[2]], cell_start[base + cell_hi[2] + 1]):
+                    # The search kernel's arithmetic, point by point (_slab_points).
+                    dx = pts[k, 0] - q[0]
+                    dy = pts[k, 1] - q[1]
+                    dz = pts[k, 2] - q[2]
+                    wk = F[0, 2] * dx + F[1, 2] * dy + F[2, 2] * dz
+                    if abs(wk) > slab:
                         continue
-                    yg = y[k] - yc
+                    uk = F[0, 0] * dx + F[1, 0] * dy + F[2, 0] * dz
+                    vk = F[0, 1] * dx + F[1, 1] * dy + F[2, 1] * dz
+                    if uk * uk + vk * vk > reach2:
+                        continue
+                    xk = -uk * ct + vk * st
+                    if xk < z_lo or xk > z_hi or abs(wk) > hh - eps:
+                        continue
+                    yg = (uk * st + vk * ct) - yc
                     if abs(yg) > a - eps:
                         continue
                     c += 1
-                    if yg < lo:
-                        lo = yg
-                    if yg > hi:
-                        hi = yg
-                if c >= min_points:
-                    kept[s, o, slot] = True
-                place[s, o, slot] = j
-                bites[s, o, slot] = bite
-                counts[s, o, slot] = c
-                y_lo[s, o, slot] = lo if c > 0 else 0.0
-                y_hi[s, o, slot] = hi if c > 0 else 0.0
-                slot += 1
-    return kept, place, bites, counts, y_lo, y_hi
+                    if yg < lo_y:
+                        lo_y = yg
+                    if yg > hi_y:
+                        hi_y = yg
+        counts[h] = c
+        y_lo[h] = lo_y if c > 0 else 0.0
+        y_hi[h] = hi_y if c > 0 else 0.0
+    return counts, y_lo, y_hi
 
 
 def orientation_angles(n_orientations: int) -> np.ndarray:
@@ -514,6 +577,11 @@ class GPDCandidateGenerator:
             raise ValueError("gpd: normal_radius, frame_radius and deepen_step must be > 0")
         if palm_clearance < 0 or width_margin < 0 or min_points < 0:
             raise ValueError("gpd: palm_clearance, width_margin and min_points must be >= 0")
+        if deepen_step > hand.palm_depth + palm_clearance:
+            # The push's own rule (stack.geometry.push.push_offsets): a coarser step could
+            # jump through the palm.
+            raise ValueError(f"gpd: deepen_step {deepen_step} m is coarser than the palm depth "
+                             f"{hand.palm_depth + palm_clearance} m")
         self.hand = hand
         self.n_samples = int(n_samples)
         self.n_orientations = int(n_orientations)
@@ -595,36 +663,74 @@ class GPDCandidateGenerator:
                     hand.finger_depth + pd - self.init_bite)
         reach = math.hypot(x_far, np.abs(self.offsets).max() + od2) + 1e-6
         R = np.ascontiguousarray(frames.rotations)
-        kept, place, bites, counts, y_lo, y_hi = _hand_search_kernel(
-            *_grid_args(grid), np.ascontiguousarray(frames.samples), R, self.angles, self.offsets,
-            0.5 * hand.hand_height, a, hand.finger_width, hand.finger_depth, pd, od2,
-            self.init_bite, self.deepen_step, n_steps, reach, self.min_points,
+        samples = np.ascontiguousarray(frames.samples)
+        # 3a-b: the free placements at init_bite.
+        place = _hand_search_kernel(
+            *_grid_args(grid), samples, R, self.angles, self.offsets, 0.5 * hand.hand_height, a,
+            hand.finger_width, hand.finger_depth, pd, od2, self.init_bite, reach,
             self.keep_all_placements, _EPS)
-        s, o, k = np.nonzero(kept)
+        # 3c: each pushed forward by the shared lattice push, from its pose at init_bite.
+        s, o, k = np.nonzero(place >= 0)
         if len(s) == 0:
             return self._empty()
-        theta = self.angles[o]
-        n, b, c = frames.normals[s], frames.binormals[s], frames.curvature_axes[s]
-        ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        approach = -n * ct + b * st
-        closing = n * st + b * ct
         j = place[s, o, k]
-        bite = bites[s, o, k]
+        bite = self.init_bite + self._deepen(grid, frames, s, o, j, n_steps, pd)
+        # 3d: the closing region at the pushed pose.
+        counts, y_lo, y_hi = _closing_region_kernel(
+            *_grid_args(grid), samples, R, self.angles, self.offsets,
+            np.ascontiguousarray(np.stack([s, o, j], axis=1)), bite, 0.5 * hand.hand_height, a,
+            hand.finger_depth, reach, _EPS)
+        keep = counts >= self.min_points
+        if not keep.any():
+            return self._empty()
+        s, o, j, bite, counts, lo, hi = (v[keep] for v in (s, o, j, bite, counts, y_lo, y_hi))
+        approach, closing = self._hand_axes(frames, s, o)
+        n, c = frames.normals[s], frames.curvature_axes[s]
+        theta = self.angles[o]
         poses = np.tile(np.eye(4), (len(s), 1, 1))
         poses[:, :3, 0] = c
         poses[:, :3, 1] = closing
         poses[:, :3, 2] = approach
         poses[:, :3, 3] = (frames.samples[s] + (bite - 0.5 * hand.finger_depth)[:, None] * approach
                            + self.offsets[j][:, None] * closing)
-        lo, hi = y_lo[s, o, k], y_hi[s, o, k]
         widths = np.minimum(2.0 * np.maximum(np.abs(lo), np.abs(hi)) + 2.0 * self.width_margin,
                             hand.max_aperture)
         widths = np.maximum(widths, hand.min_aperture)
         info = dict(sample_index=rows[frames.sample_indices[s]], orientation_index=o.astype(np.int64),
                     angle=theta, placement_index=j.astype(np.int64), bite=bite,
-                    n_closing_points=counts[s, o, k], points_extent=hi - lo,
+                    n_closing_points=counts, points_extent=hi - lo,
                     sample_normal_C=n)
         return Grasps(poses, widths, np.full(len(s), UNIFORM_SCORE), "C", info)
+
+    def _hand_axes(self, frames: LocalFrames, s: np.ndarray, o: np.ndarray):
+        """(approach, closing), (N, 3) each, of the hands of samples s at orientations o."""
+        theta = self.angles[o]
+        n, b = frames.normals[s], frames.binormals[s]
+        ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        return -n * ct + b * st, n * st + b * ct
+
+    def _deepen(self, grid: PointGrid, frames: LocalFrames, s: np.ndarray, o: np.ndarray,
+                j: np.ndarray, n_steps: int, palm_depth: float) -> np.ndarray:
+        """GPD's deepenHand by :func:`stack.geometry.push.push_offsets`: (N,) forward offsets
+        (multiples of deepen_step, at most ``n_steps`` of them) of the hands (sample s,
+        orientation o, placement j) from their free pose at init_bite.
+
+        Paired mode, no back-off; the boxes are the search's (the palm ``palm_depth`` long, all
+        grown by _EPS); a hand that touches nothing ends at the deepest step, as GPD's loop
+        does. Each hand stops at the last free step before its first colliding one.
+        """
+        approach, closing = self._hand_axes(frames, s, o)
+        rotations = np.stack([frames.curvature_axes[s], closing, approach], axis=2)
+        start = (frames.samples[s] + (self.init_bite - 0.5 * self.hand.finger_depth) * approach
+                 + self.offsets[j][:, None] * closing)
+        offsets, status = push_offsets(
+            None, start, rotations, dataclasses.replace(self.hand, palm_depth=palm_depth),
+            step=self.deepen_step, max_back=0.0, max_forward=n_steps * self.deepen_step, grid=grid,
+            paired=True, no_contact="farthest", inflate=_EPS)
+        # NO_FREE_OFFSET would mean the push sees a collision at init_bite where the search
+        # kernel saw none: only a point on a box face within round-off of both tests can do
+        # that; such a hand keeps its init_bite (offset 0), as when its first step collides.
+        return offsets
 
 
 #: scorer(points_C, candidates) -> (N,) scores, higher is better (the GC network, later).
