@@ -4,8 +4,9 @@ Realistic batches are what the data pipeline labels: for each of 15 household ob
 (``make_object_set("household", 15, 0)``, randomly scaled by ``stack.groundtruth.render.random_scale``),
 one 640 x 480 view from the 0.5 m sphere, and on its cloud ``--points`` (100) sampled points x
 ``--orientations`` (196) hand orientations, approach in the half dome away from the camera,
-each hand backed off 5 cm and pushed along its approach to contact with the cloud
-(``stack.groundtruth.labels.pushed_grasps_from_view``). They are labelled against the scaled mesh with
+each hand pushed along its approach to contact with the cloud by the shared push
+(``stack.groundtruth.labels.pushed_grasps_from_view``, ``stack.geometry.push``: forward from a
+free centred hand, backed off at most 5 cm from a colliding one). They are labelled against the scaled mesh with
 ``stack.groundtruth.labels.label_grasps`` (surface samples cached per mesh; the one-off sampling cost is
 reported apart). The mix of outcomes is reported (positives, collisions, empty closing
 regions, non-antipodal), and so is the agreement with ``label_grasps_reference`` on a random

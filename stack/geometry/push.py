@@ -3,8 +3,9 @@
 QD's hypotheses (:mod:`stack.detection.hypotheses`; the paper: "the closing region of the hand
 is centered on the sampled point and the hand is pushed forward until some part of it contacts
 the point cloud"), the training data (:mod:`stack.generate_data`, :mod:`stack.train`), the
-selection hierarchy's push forward (:func:`stack.selection.hierarchy.push_forward`) all push
-with :func:`push_offsets`.
+selection hierarchy's push forward (:func:`stack.selection.hierarchy.push_forward`), GPD's
+deepening of each hand (:mod:`stack.detection.gpd`) and the realistic label batches of
+:func:`stack.groundtruth.labels.pushed_grasps_from_view` all push with :func:`push_offsets`.
 
 Frames: the cloud, the centres and the rotations R_CG are in one frame (C for the detectors,
 F for the selection); grasp frame G as in :mod:`stack.geometry.hand` (+z_G approach, +y_G

@@ -28,9 +28,9 @@ household objects, 17 % positive, 37 % colliding; ``benchmarks/bench_labels.py``
 twice that on two free cores.
 
 :func:`label_grasps_reference` is a deliberately plain re-implementation (numpy, one grasp at a
-time, all samples) to check the fast path against. :func:`push_along_approach` and
-:func:`pushed_grasps_from_view` make realistic batches, hands pushed along their approach until
-they touch a cloud (the paper's hypotheses), for tests, benchmarks and data generation.
+time, all samples) to check the fast path against. :func:`pushed_grasps_from_view` makes
+realistic batches, hands pushed along their approach until they touch a cloud (the paper's
+hypotheses, with the push of :mod:`stack.geometry.push`), for tests and benchmarks.
 
 Frames: O the object's mesh frame, C the camera, G the grasp (+z_G approach, +y_G closing).
 Poses are 4x4 (``X_CO``: O in C). Metres throughout.
@@ -45,13 +45,13 @@ import weakref
 
 import numpy as np
 import trimesh
-from numba import njit, prange
 
 from stack.groundtruth.antipodal import (DEFAULT_CONTACT_DISTANCE, DEFAULT_FRICTION_COEFFICIENT,
                              DEFAULT_MIN_POINTS, DEFAULT_SURFACE_SPACING, AntipodalResult,
                              antipodal_check, sample_surface)
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_poses
+from stack.geometry.hand_collision import PointGrid, as_poses
+from stack.geometry.push import push_offsets
 
 #: Meshes whose samples are kept (least recently used dropped first).
 SAMPLE_CACHE_SIZE = 64
@@ -262,104 +262,6 @@ def label_grasps_reference(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: H
 # Realistic batches: hands pushed to contact.
 
 
-@njit(cache=True, parallel=True)
-def _push_kernel(pts, origin, cs, dims, cell_start, poses, a, fw, hh, fd, pd, od2, s_start,
-                 s_end, out_shift, out_start_hit):
-    """Shift along +z_G (from s_start, at most s_end) at which each hand first touches."""
-    n_grasps = poses.shape[0]
-    ny, nz = dims[1], dims[2]
-    zlo = -fd - pd
-    for n in prange(n_grasps):
-        R = poses[n, :3, :3]
-        t = poses[n, :3, 3]
-        # The hand's box swept from s_start to s_end along +z_G.
-        cz = 0.5 * (zlo + s_start + fd + s_end)
-        hz = 0.5 * (fd + s_end - zlo - s_start)
-        rg = _cell_ranges(R, t, 0.0, 0.0, cz, hh, od2, hz, origin, cs, dims)
-        best = s_end
-        start_hit = False
-        for ix in range(rg[0], rg[1] + 1):
-            if start_hit:
-                break
-            for iy in range(rg[2], rg[3] + 1):
-                if start_hit:
-                    break
-                base = (ix * ny + iy) * nz
-                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
-                    dx = pts[k, 0] - t[0]
-                    dy = pts[k, 1] - t[1]
-                    dz = pts[k, 2] - t[2]
-                    x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
-                    if abs(x) > hh:
-                        continue
-                    y = abs(R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz)
-                    if y > od2:
-                        continue
-                    # z of the point relative to the hand at its start pose.
-                    z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz - s_start
-                    if z < zlo:
-                        continue  # behind the palm: never touched
-                    if y >= a and y <= a + fw:
-                        # In a finger's lane: the fingertip (z_G = fd) reaches it.
-                        if z <= fd:
-                            start_hit = True
-                            break
-                        s = s_start + z - fd
-                    else:
-                        # Between the fingers: the palm's front (z_G = -fd) reaches it.
-                        if z <= -fd:
-                            start_hit = True
-                            break
-                        s = s_start + z + fd
-                    if s < best:
-                        best = s
-        out_shift[n] = best
-        out_start_hit[n] = start_hit
-
-
-def push_along_approach(points_F, poses_FG: np.ndarray, hand: HandGeometry, *,
-                    retract: float = 0.0, max_push: float = 0.05, clearance: float = 0.0005
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Moves each hand (fingers fully open) forward along +z_G until it touches the points.
-
-    The paper's hypotheses: the closing region is centred on a sampled point and the hand moves
-    forward along its approach until some part (a fingertip or the palm) touches the cloud.
-    Here the hand starts ``retract`` behind the given pose (along -z_G) and moves at most to
-    ``max_push`` ahead of it.
-
-    Args:
-      points_F: (M, 3) points in F (m), or a PointGrid of them.
-      poses_FG: (N, 4, 4) or (4, 4) poses X_FG.
-      hand: the hand geometry.
-      retract: start this far behind the pose (m, >= 0).
-      max_push: the farthest ahead of the pose a hand moves (m); one that touches nothing stops
-        there.
-      clearance: a hand that touches stops this much (m) before the touching point (never
-        behind its start).
-    Returns:
-      ``(pushed_FG, ok)``: (N, 4, 4) poses and (N,) bool, False where the hand already
-      collides at its start (those are returned at the start pose).
-    """
-    if not -retract <= max_push:
-        raise ValueError(f"push_along_approach: need max_push >= -retract, got {max_push}, {retract}")
-    grid = points_F if isinstance(points_F, PointGrid) else PointGrid.build(points_F)
-    poses = as_poses(poses_FG)
-    n = len(poses)
-    shift = np.full(n, float(max_push))
-    start_hit = np.zeros(n, np.bool_)
-    if n and len(grid):
-        _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
-                     0.5 * hand.max_aperture, hand.finger_width, 0.5 * hand.hand_height,
-                     0.5 * hand.finger_depth, hand.palm_depth, 0.5 * hand.outer_diameter,
-                     -float(retract), float(max_push), shift, start_hit)
-    touched = shift < max_push
-    shift = np.where(touched, np.maximum(shift - clearance, -retract), shift)
-    shift[start_hit] = -retract
-    pushed = poses.copy()
-    pushed[:, :3, 3] += shift[:, None] * poses[:, :3, 2]
-    return pushed, ~start_hit
-
-
 def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 3, 3) rotations uniform on SO(3) (from unit quaternions)."""
     q = rng.normal(size=(n, 4))
@@ -372,17 +274,19 @@ def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def pushed_grasps_from_view(points_C: np.ndarray, n_points: int, orientations_per_point: int,
-                            hand: HandGeometry, rng, *, retract: float = 0.05,
-                            max_push: float = 0.0225, clearance: float = 0.0005) -> np.ndarray:
+                            hand: HandGeometry, rng, *, max_back: float = 0.05,
+                            max_forward: float = 0.0225, step: float = 0.002) -> np.ndarray:
     """Realistic grasp hypotheses on a single-view cloud (camera frame C), as QD makes them.
 
     ``n_points`` cloud points are drawn uniformly; at each, ``orientations_per_point`` hand
     orientations whose approach z_G lies in the half dome that points away from the camera
     (``z_G . z_C > 0``, uniform on it) with a uniform rotation about the approach; the
-    closing region is centred on the point, the hand backed off by ``retract`` along -z_G and
-    pushed forward to contact with the cloud, at most ``max_push`` past the point
-    (:func:`push_along_approach`). Hands that collide even backed off are kept there (their label
-    is negative, like any hypothesis that collides).
+    closing region is centred on the point and the hand pushed to contact with the cloud by
+    the shared push (:func:`stack.geometry.push.push_offsets`, paired, on the lattice
+    ``k * step``): forward from a free centred hand, at most ``max_forward``, and to the
+    farthest offset when it touches nothing (``no_contact="farthest"``); backed off from a
+    colliding one, at most ``max_back``. Hands that collide even backed off stay centred
+    (their label is negative, like any hypothesis that collides).
 
     Returns:
       (n_points * orientations_per_point, 4, 4) poses X_CG.
@@ -399,11 +303,12 @@ def pushed_grasps_from_view(points_C: np.ndarray, n_points: int, orientations_pe
     poses = np.tile(np.eye(4), (n, 1, 1))
     poses[:, :3, :3] = R
     poses[:, :3, 3] = np.repeat(centres, orientations_per_point, axis=0)
-    pushed, _ = push_along_approach(points_C, poses, hand, retract=retract, max_push=max_push,
-                                clearance=clearance)
-    return pushed
+    offsets, _ = push_offsets(points_C, poses[:, :3, 3], R, hand, step=step, max_back=max_back,
+                              max_forward=max_forward, paired=True, no_contact="farthest")
+    poses[:, :3, 3] += offsets[:, None] * R[:, :, 2]
+    return poses
 
 
 __all__ = ["SurfaceSamples", "check_grasps", "clear_sample_cache", "label_grasps",
-           "label_grasps_reference", "push_along_approach", "pushed_grasps_from_view",
+           "label_grasps_reference", "pushed_grasps_from_view",
            "random_rotations", "surface_samples"]

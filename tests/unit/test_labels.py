@@ -17,8 +17,9 @@ from scipy.spatial.transform import Rotation
 
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
-from stack.groundtruth.labels import (check_grasps, label_grasps, label_grasps_reference, push_along_approach,
-                          pushed_grasps_from_view, surface_samples)
+from stack.geometry.push import push_to_contact
+from stack.groundtruth.labels import (check_grasps, label_grasps, label_grasps_reference,
+                                      pushed_grasps_from_view, surface_samples)
 from stack.groundtruth.render import render_view, view_poses
 
 HAND = default_hand()
@@ -160,34 +161,30 @@ def test_api_shapes_cache_and_object_models():
         label_grasps(bad, np.eye(4), np.eye(4), HAND)
 
 
-def test_push_along_approach_stops_at_contact():
-    # A 4 cm cube; a hand above its centre pointing down, closing along y. The fingers straddle
-    # the cube (|y_G| >= 4.25 cm > 2 cm), so the palm's front (z_G = -2.25 cm) meets the top
-    # face z = 2 cm: G (the closing region's centre) ends at z = 2 - 2.25 cm (+ clearance),
-    # the fingers around the cube.
+def test_hands_pushed_to_contact_on_a_cube_and_a_bar():
+    # The shared push (stack.geometry.push) on a mesh's surface samples, then the label. A
+    # hand centred on the top face of a 4 cm cube, pointing down, closing along y (or along
+    # the face's diagonal): the fingers (|y_G| >= 4.25 cm) straddle the cube (half-diagonal
+    # 2.83 cm), the centred hand is free and is pushed down until the palm's front (z_G =
+    # -2.25 cm) meets the top face at s = 2.25 cm: the last free lattice offset is 2.2 cm, G
+    # at z = 0.02 - 0.022, the cube between the open fingers: closing along y, a positive
+    # grasp (along the diagonal the fingers would close on edges, not antipodal).
     cube = trimesh.creation.box((0.04, 0.04, 0.04))
-    p = surface_samples(cube).points_O
-    start = make_pose(DOWN, [0, 1, 0], [0, 0, 0.1])
-    pushed, ok = push_along_approach(p, start, HAND, retract=0.0, max_push=0.2, clearance=0.0005)
-    assert ok[0]
-    np.testing.assert_allclose(pushed[0, 2, 3], 0.02 - 0.0225 + 0.0005, atol=1e-9)
-    np.testing.assert_allclose(pushed[0, :3, :3], start[:3, :3], atol=0, err_msg="pushing turned the hand")
-    assert label_grasps(cube, np.eye(4), pushed, HAND)[0], "the pushed hand holds the cube"
-    # Closing along the diagonal of the top face: the fingers (|y_G| >= 4.25 cm) still clear it
-    # (half-diagonal 2.83 cm); same stop.
-    diag = make_pose(DOWN, [1, 1, 0], [0, 0, 0.1])
-    np.testing.assert_allclose(push_along_approach(p, diag, HAND, max_push=0.2)[0][0, 2, 3], -0.002, atol=1e-9)
-    # max_push limits the travel: 5 cm from z = 0.1.
-    np.testing.assert_allclose(push_along_approach(p, start, HAND, max_push=0.05)[0][0, 2, 3], 0.05, atol=1e-9)
-    # A 12 cm bar along y: the fingertips (z_G = +2.25 cm) meet its top first.
+    top = [0.0, 0.0, 0.02]
+    R = np.stack([make_pose(DOWN, closing, top)[:3, :3] for closing in ([0, 1, 0], [1, 1, 0])])
+    poses, valid = push_to_contact(surface_samples(cube).points_O, [top], R, HAND, step=0.002)
+    assert valid.all()
+    np.testing.assert_allclose(poses[0, :, 2, 3], 0.02 - 0.022, atol=1e-12)
+    np.testing.assert_allclose(poses[0, :, :3, :3], R, atol=0, err_msg="pushing turned the hand")
+    assert label_grasps(cube, np.eye(4), poses[0, 0], HAND)[0], "the pushed hand holds the cube"
+    # A 12 cm bar along y: the centred fingertips (z_G = +2.25 cm) are inside it, so the hand
+    # backs off until they clear its top, to the lattice offset -2.4 cm; its closing region
+    # (z in [0.0215, 0.0665]) is then empty: not valid, and a negative label.
     bar = trimesh.creation.box((0.04, 0.12, 0.04))
-    pushed, ok = push_along_approach(surface_samples(bar).points_O, start, HAND, max_push=0.2,
-                                     clearance=0.0)
-    np.testing.assert_allclose(pushed[0, 2, 3], 0.02 + 0.0225, atol=1e-9)
-    # A hand that starts in collision is flagged and not moved.
-    inside = make_pose(DOWN, [0, 1, 0], [0, 0, 0.0])
-    pushed, ok = push_along_approach(surface_samples(bar).points_O, inside, HAND)
-    assert not ok[0] and np.allclose(pushed[0], inside)
+    poses, valid = push_to_contact(surface_samples(bar).points_O, [top], R[:1], HAND, step=0.002)
+    assert not valid.any()
+    np.testing.assert_allclose(poses[0, 0, 2, 3], 0.02 + 0.024, atol=1e-12)
+    assert not label_grasps(bar, np.eye(4), poses[0], HAND).any()
 
 
 # --------------------------------------------------------------------------------------------
