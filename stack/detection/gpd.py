@@ -553,7 +553,7 @@ class GPDCandidateGenerator:
       frame_radius: radius of the neighbourhood whose normals make a sample's frame (GPD's
         ``nn_radius``: 0.01 m).
       init_bite: how far past the sample the fingertips reach before the push (GPD: 0.01 m).
-      deepen_step: step of the push along the approach (GPD: 0.005 m).
+      deepen_step: step of the push along the approach (GPD: 0.005 m; at most the palm depth).
       max_bite: the deepest bite (default: the finger depth, GPD's ``hand_depth``).
       min_points: the fewest cloud points in the closing region of a kept candidate.
       width_margin: clearance per side added to the needed opening, metres.

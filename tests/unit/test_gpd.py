@@ -251,6 +251,13 @@ def test_candidates_equal_the_stored_reference(case):
         np.testing.assert_array_equal(v, want[f"info/{k}"], err_msg=f"info[{k!r}]")
 
 
+def test_deepen_step_at_most_the_palm_depth():
+    # The deepening is the shared push, which refuses a step that could jump through the palm.
+    with pytest.raises(ValueError, match="palm depth"):
+        GPDCandidateGenerator(HAND, deepen_step=HAND.palm_depth + 0.001)
+    GPDCandidateGenerator(HAND, deepen_step=HAND.palm_depth + 0.001, palm_clearance=0.01)
+
+
 def test_empty_and_bad_clouds():
     gen = GPDCandidateGenerator(HAND, n_samples=50)
     for empty in (np.zeros((0, 3)), np.full((100, 3), np.nan), np.ones((2, 3))):
