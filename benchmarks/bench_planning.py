@@ -38,6 +38,7 @@ def bench(detectors, seeds, repeats):
     from systems.clutter_scene import make_clutter
     from systems.grasp_detector import object_on_table
     from systems.scenario import load_scenario
+    from systems.scene import table_top
 
     logging.getLogger("drake").setLevel(logging.WARNING)
     rows = {d: [] for d in detectors}
@@ -45,7 +46,7 @@ def bench(detectors, seeds, repeats):
         scenario = load_scenario()
         objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed, stream=LOOP_STREAM)
         X_WO = make_clutter(scenario, objects, np.random.default_rng(seed))
-        keep = [i for i, X in enumerate(X_WO) if object_on_table(X, scenario.table.center_xy, scenario.table.size_xy)]
+        keep = [i for i, X in enumerate(X_WO) if object_on_table(X, table_top(scenario).center_xy, table_top(scenario).size_xy)]
         objects, X_WO = [objects[i] for i in keep], [X_WO[i] for i in keep]
         for name in detectors:
             scenario.detector.name = name

@@ -46,8 +46,8 @@ def build_round(scenario, objects, X_WO, detector, *, recorder=None, round_index
     det = builder.AddNamedSystem("detector", GraspDetectorSystem(
         detector, object_meshes=[o.mesh for o in objects],
         object_body_indices=[int(b.index()) for b in station.object_bodies],
-        object_names=[o.name for o in objects], table_center_xy=scenario.table.center_xy,
-        table_size_xy=scenario.table.size_xy))
+        object_names=[o.name for o in objects], table_center_xy=station.table.center_xy,
+        table_size_xy=station.table.size_xy))
     hierarchy = (scenario.selection if scenario.planner.grasp_hierarchy and scenario.detector.name != "oracle"
                  else None)
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
@@ -91,6 +91,7 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
     from stack.objects.sets import LOOP_STREAM
     from systems.clutter_scene import make_clutter
     from systems.grasp_detector import object_on_table
+    from systems.scene import table_top
     from systems.task_planner import Mode
 
     t_wall = time.perf_counter()
@@ -105,7 +106,7 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
                                 time.perf_counter() - t_wall)
     elif X_WO is None or len(X_WO) != len(objects):
         raise ValueError("run_round: pass one pose X_WO per object with objects")
-    placed = [object_on_table(X, scenario.table.center_xy, scenario.table.size_xy) for X in X_WO]
+    placed = [object_on_table(X, table_top(scenario).center_xy, table_top(scenario).size_xy) for X in X_WO]
     objects_on_table = [o for o, p in zip(objects, placed) if p]
     X_on_table = [X for X, p in zip(X_WO, placed) if p]
     clutter_s = time.perf_counter() - t_wall
@@ -149,7 +150,7 @@ def run_round(scenario, round_index: int, seed: int, *, recorder=None, progress=
     plant_context = station.plant.GetMyContextFromRoot(context)
     still_on = [o.name for o, b in zip(station.objects, station.object_bodies)
                 if object_on_table(station.plant.EvalBodyPoseInWorld(plant_context, b).GetAsMatrix4(),
-                                   scenario.table.center_xy, scenario.table.size_xy)]
+                                   station.table.center_xy, station.table.size_xy)]
     removed_by_grasp = sorted({n for a in attempts if a["success"] for n in a.get("removed", [])})
     removed = [o.name for o in station.objects if o.name not in still_on]
     return {

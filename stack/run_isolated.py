@@ -83,6 +83,7 @@ def run(scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3, rrd: 
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
     from stack.run_clutter import resumed_rounds, run_sweep
+    from systems.scene import table_top
 
     models = make_object_set(scenario.objects.object_set, objects, seed, stream=LOOP_STREAM)
     configs = [(o, label, R) for o in models for label, R in configurations(o.mesh, max_lying=max_lying)]
@@ -94,7 +95,7 @@ def run(scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3, rrd: 
             raise ValueError(f"--resume: {results_path} holds other configurations than this run's")
     jobs = []
     for k, (obj, label, R) in enumerate(configs):
-        X_WO = place(obj.mesh, R, scenario.table.center_xy, np.random.default_rng([seed, 7, k]))
+        X_WO = place(obj.mesh, R, table_top(scenario).center_xy, np.random.default_rng([seed, 7, k]))
         jobs.append((k, seed, ([obj], [X_WO]), {"configuration": label, "object": obj.name}))
     return run_sweep(scenario, jobs, kept=kept, rrd=rrd, results_path=results_path, workers=workers,
                      ray_address=ray_address, quiet=quiet, desc="isolated configurations",

@@ -1,7 +1,8 @@
 """Collision checking of arm configurations against the fixed environment.
 
-A planning model (the UR5, the gripper, the table, pedestal and floor; no objects, which
-the grasp selection checks against the cloud instead) behind Drake's
+A planning model (the UR5, the gripper and the scenario's fixed scene, the same model files
+as the station's: the table, pedestal and floor; no objects, which the grasp selection checks
+against the cloud instead) behind Drake's
 ``SceneGraphCollisionChecker``.
 """
 from __future__ import annotations
@@ -12,7 +13,7 @@ from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 import models
 from systems.scenario import Scenario
-from systems.station import GRIPPER_URL, UR5_URL, add_environment, filter_gripper_wrist_collisions
+from systems.scene import add_robot, add_scene, filter_gripper_wrist_collisions
 
 
 class ArmCollisionChecker:
@@ -25,12 +26,8 @@ class ArmCollisionChecker:
         plant = builder.plant()
         parser = builder.parser()
         models.add_to_package_map(parser.package_map())
-        (ur5,) = parser.AddModels(url=UR5_URL)
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", ur5))
-        (gripper,) = parser.AddModels(url=GRIPPER_URL)
-        plant.WeldFrames(plant.GetFrameByName("tool0", ur5),
-                         plant.GetFrameByName("robotiq_base", gripper))
-        add_environment(plant, scenario)
+        ur5, gripper = add_robot(plant, parser)
+        add_scene(plant, scenario, parser)
         plant.Finalize()
         filter_gripper_wrist_collisions(plant, builder.scene_graph(), ur5, gripper)
         self._n = plant.num_positions()

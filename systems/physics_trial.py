@@ -147,7 +147,7 @@ class _Trial:
 def _build_trial(obj, X_OG: np.ndarray, hand: HandGeometry, cfg: TrialConfig,
                  sdf_dir: str | Path | None) -> _Trial:
     from stack.objects import write_sdf
-    from systems.station import GRIPPER_URL, make_parser
+    from systems.scene import GRIPPER_URL, make_parser
 
     X_OG = np.asarray(X_OG, float)
     if X_OG.shape != (4, 4) or not np.all(np.isfinite(X_OG)):

@@ -6,7 +6,10 @@ error that names it. Named scenarios live in ``scenarios/*.yaml`` (a file may ho
 keyed by name); ``load_scenario`` picks one and applies overrides.
 
 World frame W: origin on the table top, z up; the UR5's base stands on a pedestal at the
-origin, beside the table, whose top spans ``table.center_xy +- table.size_xy / 2``.
+origin, beside the table. The table, the pedestal, the floor and the clutter box are model
+files (``models/scene/``) that the scenario names by URL (``scene.directives``,
+``clutter.box_model``); their sizes and poses are in those files only, and the table top's
+extent is read back from the loaded table model (:func:`systems.scene.table_top`).
 """
 # (no "from __future__ import annotations": yaml_load_typed reads the field types at run time)
 
@@ -36,19 +39,15 @@ def _default_plant_config() -> MultibodyPlantConfig:
 
 
 @dc.dataclass
-class TableConfig:
-    """The table the objects lie on. Its top is the plane z = 0 of W."""
+class SceneConfig:
+    """The fixed scene around the robot, as model files (see models/scene/README.md)."""
 
-    # Centre of the table top in W, metres.
-    center_xy: list[float] = dc.field(default_factory=lambda: [0.5, 0.0])
-    # Size of the table top, metres.
-    size_xy: list[float] = dc.field(default_factory=lambda: [0.6, 0.7])
-    # Thickness of the table slab (its legs are not modelled), metres.
-    thickness: float = 0.05
-    # Height of the table top above the floor, metres (the floor catches dropped objects).
-    height: float = 0.75
-    # Coulomb friction of the table top.
-    friction: float = 0.6
+    # Drake model directives (a .dmd.yaml, by package:// or file:// URL) that add and weld the
+    # table, the robot's pedestal and the floor. They must add a model instance named `table`
+    # whose one collision Box is the table top, with its top face in the plane z = 0 of W
+    # (systems.scene.table_top reads the top's extent from it), and refer only to the world
+    # and their own models. The table's size, friction and pose live in those files.
+    directives: str = "package://qd_models/scene/table_scene.dmd.yaml"
 
 
 @dc.dataclass
@@ -71,8 +70,9 @@ class ObjectsConfig:
 class ClutterConfig:
     """How the dense clutter is made: objects dropped into a box, the box turned over, lifted."""
 
-    # Inner size of the open box (x, y, depth), metres.
-    box_inner_size: list[float] = dc.field(default_factory=lambda: [0.30, 0.30, 0.16])
+    # The box rig's model (SDFormat, by package:// or file:// URL): the open box, its slide and
+    # hinge, their PD drives. Its inner size is read from its walls (systems.scene.box_inner_size).
+    box_model: str = "package://qd_models/scene/clutter_box.sdf"
     # Height of the box centre above the table while it is turned over, metres.
     box_center_height: float = 0.17
     # Objects are dropped from this height above the box's bottom, spaced by drop_spacing.
@@ -218,7 +218,7 @@ class Scenario:
     scene_graph_config: SceneGraphConfig = dc.field(default_factory=SceneGraphConfig)
     simulator_config: SimulatorConfig = dc.field(
         default_factory=lambda: SimulatorConfig(target_realtime_rate=0.0, publish_every_time_step=False))
-    table: TableConfig = dc.field(default_factory=TableConfig)
+    scene: SceneConfig = dc.field(default_factory=SceneConfig)
     objects: ObjectsConfig = dc.field(default_factory=ObjectsConfig)
     clutter: ClutterConfig = dc.field(default_factory=ClutterConfig)
     arm: ArmConfig = dc.field(default_factory=ArmConfig)
@@ -237,6 +237,32 @@ class Scenario:
 
 class ScenarioError(ValueError):
     """A scenario file or override that cannot be loaded; the message says what to fix."""
+
+
+# Scenario keys that became model files, and where their numbers are now.
+_MOVED_TO_MODELS = {
+    ("table",): "the table is a model file now: its size, thickness and friction are in "
+                "models/scene/table.sdf, its pose (and the pedestal's and the floor's, the old "
+                "table.height) in models/scene/table_scene.dmd.yaml; edit those, or write your "
+                "own and name the directives with scene.directives",
+    ("clutter", "box_inner_size"): "the clutter box is a model file now: its walls are in "
+                                   "models/scene/clutter_box.sdf; edit it, or write your own "
+                                   "and name it with clutter.box_model",
+}
+
+
+def _check_moved_keys(tree, where: str) -> None:
+    """Raises ScenarioError when a yaml mapping uses a key that moved into a model file."""
+    for path, advice in _MOVED_TO_MODELS.items():
+        node = tree
+        for key in path:
+            if not isinstance(node, dict) or key not in node:
+                break
+            node = node[key]
+        else:
+            base = ".".join(path)
+            keys = ", ".join(f"{base}.{k}" for k in node) if isinstance(node, dict) and node else base
+            raise ScenarioError(f"{where}: scenario key {keys}: {advice}")
 
 
 def load_scenario(*, filename: str | Path | None = None, scenario_name: str | None = None,
@@ -258,11 +284,17 @@ def load_scenario(*, filename: str | Path | None = None, scenario_name: str | No
     import yaml  # only to list the names; the typed load is Drake's
 
     with open(filename) as f:
-        names = list((yaml.safe_load(f) or {}).keys())
+        tree = yaml.safe_load(f) or {}
+    names = list(tree.keys())
     if scenario_name is None:
         scenario_name = "default" if "default" in names or len(names) != 1 else names[0]
     if scenario_name not in names:
         raise ScenarioError(f"scenario {scenario_name!r} is not in {filename}; it has {names}")
+    _check_moved_keys(tree[scenario_name], f"{filename} [{scenario_name}]")
+    try:
+        _check_moved_keys(yaml.safe_load(scenario_text), f"scenario override {scenario_text!r}")
+    except yaml.YAMLError:
+        pass  # Drake's typed load below reports it
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(filename), child_name=scenario_name,
                                    defaults=Scenario())
@@ -314,3 +346,24 @@ def validate_scenario(s: Scenario) -> None:
 
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
+    _validate_scene(s)
+
+
+def _validate_scene(s: Scenario) -> None:
+    """The scene's model files exist, and the directives give a table top in the plane z = 0."""
+    from systems.scene import resolve_url, table_top
+
+    for field, url in (("scene.directives", s.scene.directives), ("clutter.box_model", s.clutter.box_model)):
+        try:
+            path = resolve_url(url)
+        except RuntimeError as e:
+            raise ScenarioError(f"scenario field {field}: {e}") from None
+        if not path.is_file():
+            raise ScenarioError(f"scenario field {field}: {url} is {path}, which is not a file")
+    try:
+        top = table_top(s)
+    except (RuntimeError, ValueError) as e:
+        raise ScenarioError(f"scenario field scene.directives ({s.scene.directives}): {e}") from None
+    if top.z != 0.0:
+        raise ScenarioError(f"scenario field scene.directives: the table top must be the plane z = 0 "
+                            f"of W (W's origin is on it); {s.scene.directives} puts it at z = {top.z}")

@@ -106,8 +106,8 @@ class TaskPlanner(LeafSystem):
         super().__init__()
         self._cfg = scenario.planner
         self._arm = scenario.arm
-        self._table = (np.asarray(scenario.table.center_xy, float),
-                       np.asarray(scenario.table.size_xy, float))
+        self._table = (np.asarray(station.table.center_xy, float),
+                       np.asarray(station.table.size_xy, float))
         self._hand = station.hand
         self._checker = checker
         self._round = round_index

@@ -62,13 +62,33 @@ def test_isolated_run_writes_results(tmp_path):
         assert len(x["attempts"]) <= 2                     # the isolated scenario's limit
 
 
+def _long_table_scene(tmp_path) -> str:
+    """The shipped scene directives with a table top 1.4 m long in y instead of 0.7 m (its own
+    copy of models/scene/table.sdf, the size changed), as a file:// URL."""
+    from models import MODELS_DIR
+
+    scene = MODELS_DIR / "scene"
+    table = (scene / "table.sdf").read_text()
+    assert table.count("<size>0.6 0.7 0.05</size>") == 2             # collision and visual
+    (tmp_path / "long_table.sdf").write_text(table.replace("<size>0.6 0.7 0.05</size>",
+                                                           "<size>0.6 1.4 0.05</size>"))
+    directives = (scene / "table_scene.dmd.yaml").read_text()
+    assert directives.count("package://qd_models/scene/table.sdf") == 1
+    (tmp_path / "scene.dmd.yaml").write_text(directives.replace(
+        "package://qd_models/scene/table.sdf", (tmp_path / "long_table.sdf").as_uri()))
+    return (tmp_path / "scene.dmd.yaml").as_uri()
+
+
 @pytest.mark.slow
-def test_a_round_whose_objects_are_out_of_sight_ends_with_no_grasp():
+def test_a_round_whose_objects_are_out_of_sight_ends_with_no_grasp(tmp_path):
     """The camera sees only the table (the object lies outside its view): each look finds no
     grasp and says why; after max_empty_observations looks the round ends, no attempt made."""
     from systems.scenario import load_scenario
+    from systems.scene import table_top
 
-    scenario = load_scenario(scenario_text="{table: {size_xy: [0.6, 1.4]}, planner: {max_empty_observations: 2}}")
+    scenario = load_scenario(scenario_text=f"{{scene: {{directives: '{_long_table_scene(tmp_path)}'}}, "
+                                           "planner: {max_empty_observations: 2}}")
+    assert table_top(scenario).size_xy == (0.6, 1.4)
     obj = make_object_set("household", 1, 0)[0]
     _, R = run_isolated.configurations(obj.mesh)[0]
     X = run_isolated.place(obj.mesh, R, [0.5, 0.6], np.random.default_rng(0), max_offset=0.0)

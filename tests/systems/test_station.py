@@ -86,10 +86,24 @@ def test_camera_sees_the_table_from_the_viewpoint(scenario):
     np.testing.assert_allclose(X_WC[:3, 3], scenario.planner.view_position, atol=1e-6)
     np.testing.assert_allclose(X_WC[:3, 2], [0, 0, -1], atol=1e-6)
     cloud = s.GetOutputPort("camera.point_cloud_W").Eval(ctx).xyzs().T
-    cx, cy = scenario.table.center_xy
-    on_table = np.abs(cloud[:, 2]) < 1e-3
+    cx, cy = station.table.center_xy
+    on_table = np.abs(cloud[:, 2] - station.table.z) < 1e-3
     assert on_table.mean() > 0.5, "most of the view should be the table top"
     p = cloud[on_table]
     np.testing.assert_allclose(np.median(p[:, :2], axis=0), [cx, cy], atol=0.05)
     depth = np.asarray(s.GetOutputPort("camera.depth_image").Eval(ctx).data)
     assert depth.shape[:2] == (scenario.camera.height, scenario.camera.width)
+
+
+def test_station_table_is_the_loaded_table_models_top(scenario):
+    """Station.table is read from the station's own plant, the same as table_top(scenario);
+    objects without poses start stacked above its centre."""
+    from stack.objects import make_object_set
+    from systems.scene import table_top
+
+    station = MakeStation(scenario, make_object_set("household", 2, 0))
+    assert station.table == table_top(scenario)
+    context = station.diagram.CreateDefaultContext()
+    for i, X in enumerate(station.object_poses(context)):
+        np.testing.assert_array_equal(X[:2, 3], station.table.center_xy)
+        assert X[2, 3] > station.table.z

@@ -15,7 +15,8 @@ from stack.objects import make_object_set
 from systems.grasp_detector import Detection, GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
 from systems.scenario import DEFAULT_SCENARIO_FILE, load_scenario
-from systems.station import GripperCommandToDesiredState
+from systems.drivers import GripperCommandToDesiredState
+from systems.scene import table_top
 
 HAND = default_hand()
 Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])
@@ -84,8 +85,8 @@ def test_detector_system_runs_the_oracle_on_objects_over_the_table():
     box = trimesh.creation.box([0.04, 0.05, 0.06])
     system = GraspDetectorSystem(make_detector(scenario.detector, HAND), object_meshes=[box, box],
                                  object_body_indices=[0, 1], object_names=["on", "off"],
-                                 table_center_xy=scenario.table.center_xy,
-                                 table_size_xy=scenario.table.size_xy)
+                                 table_center_xy=table_top(scenario).center_xy,
+                                 table_size_xy=table_top(scenario).size_xy)
     context = system.CreateDefaultContext()
     cloud = PointCloud(3, Fields(BaseField.kXYZs))
     cloud.mutable_xyzs()[:] = np.array([[0.5, 0, 0], [0.5, 0.01, 0], [0.5, 0.02, 0]]).T
