@@ -10,6 +10,7 @@ from pydrake.systems.sensors import ImageDepth32F
 
 from stack.detection.interface import Detection, GraspDetector, GroundTruthObject, detect_in_world
 from stack.pick.judge import object_on_table
+from systems.scene import TableTop
 
 
 class GraspDetectorSystem(LeafSystem):
@@ -39,18 +40,18 @@ class GraspDetectorSystem(LeafSystem):
     Args:
       detector: the detector.
       object_meshes, object_body_indices, object_names: the ground truth (the oracle).
-      table_center_xy, table_size_xy, table_z: the table top.
+      table: the table top (:class:`systems.scene.TableTop`); None: the plane z = 0, and the
+        oracle is given every object.
       period: the task planner's period, s (the ticks at which ``cycle_events`` are read).
     """
 
     def __init__(self, detector: GraspDetector, *, object_meshes=(), object_body_indices=(),
-                 object_names=(), table_center_xy=(0.5, 0.0), table_size_xy=(0.6, 0.7),
-                 table_z: float = 0.0, period: float = 0.02):
+                 object_names=(), table: TableTop | None = None, period: float = 0.02):
         super().__init__()
         self._detector = detector
         self._gt = list(zip(object_meshes, object_body_indices, object_names))
-        self._table = (np.asarray(table_center_xy, float), np.asarray(table_size_xy, float))
-        self._table_z = table_z
+        self._table = table
+        self._table_z = 0.0 if table is None else table.z
         self._cloud = self.DeclareAbstractInputPort("point_cloud_W", Value(PointCloud(0)))
         self._X_WC = self.DeclareAbstractInputPort("X_WC", Value(RigidTransform()))
         self._depth = self.DeclareAbstractInputPort("depth_image", Value(ImageDepth32F(1, 1)))
@@ -76,7 +77,7 @@ class GraspDetectorSystem(LeafSystem):
             ground_truth = []
             for mesh, body_index, name in self._gt:
                 X_WO = poses[int(body_index)].GetAsMatrix4()
-                if object_on_table(X_WO, *self._table):
+                if self._table is None or object_on_table(X_WO, self._table.center_xy, self._table.size_xy):
                     ground_truth.append(GroundTruthObject(mesh, X_WO, name))
         depth = np.array(self._depth.Eval(context).data[..., 0]) if self._depth.HasValue(context) else None
         rng_state = None if self._rng_index is None else context.get_abstract_state(self._rng_index).get_value()

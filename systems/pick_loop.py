@@ -35,6 +35,7 @@ from systems.pick_ik import PickIK
 from systems.referee import Referee
 from systems.rerun_logger import RerunLogger
 from systems.scenario import Scenario, scenario_from_text, scenario_sha256, scenario_to_text
+from systems.scene import table_top
 from systems.station import MakeStation
 from systems.task_planner import TaskPlanner
 from systems.trajectory_timer import TrajectoryTimer
@@ -84,13 +85,11 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     hand = station.hand
     P = scenario.planner
     checker = checker if checker is not None else ArmCollisionChecker(scenario)
-    center, size = scenario.table.center_xy, scenario.table.size_xy
     hierarchy = scenario.selection if P.grasp_hierarchy and not detector.reads_ground_truth else None
     det = builder.AddNamedSystem("detector", GraspDetectorSystem(
         detector, object_meshes=[o.mesh for o in station.objects],
         object_body_indices=[int(b.index()) for b in station.object_bodies],
-        object_names=[o.name for o in station.objects], table_center_xy=center, table_size_xy=size,
-        period=P.period))
+        object_names=[o.name for o in station.objects], table=station.table, period=P.period))
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         hand, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok, hierarchy=hierarchy,
         weights=scenario.selection.ranking))
@@ -122,7 +121,7 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     loop = PickLoop(det, sel, ik, timer, planner)
     if referee:
         loop.referee = builder.AddNamedSystem("referee", Referee(
-            station, table_center_xy=center, table_size_xy=size, lift_height=P.lift_height,
+            station, table=station.table, lift_height=P.lift_height,
             held_distance=P.held_distance, period=P.period))
         connect(station_system.GetOutputPort("body_poses"), loop.referee.GetInputPort("body_poses"))
         connect(planner.GetOutputPort("cycle_events"), loop.referee.GetInputPort("cycle_events"))
@@ -160,7 +159,8 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     caller's (the isolated-object protocol places one object)."""
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
-    table = (scenario.table.center_xy, scenario.table.size_xy)
+    top = table_top(scenario)
+    table = (top.center_xy, top.size_xy)
     # The loop's own instance stream: never the training data's instances (same seed or not).
     if objects is None:
         objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed, stream=LOOP_STREAM)
@@ -322,7 +322,7 @@ def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max
             raise ValueError(f"--resume: {results_path} holds other configurations than this run's")
     jobs = []
     for k, (obj, label, R) in enumerate(configs):
-        X_WO = place(obj.mesh, R, scenario.table.center_xy, np.random.default_rng([seed, 7, k]))
+        X_WO = place(obj.mesh, R, table_top(scenario).center_xy, np.random.default_rng([seed, 7, k]))
         jobs.append((k, seed, ([obj], [X_WO]), {"configuration": label, "object": obj.name}))
     return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path, workers=workers,
                      ray_address=ray_address, quiet=quiet, desc="isolated configurations",

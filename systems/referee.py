@@ -13,6 +13,7 @@ from pydrake.systems.framework import LeafSystem
 
 from stack.pick import judge
 from stack.pick.cycle import Verdict
+from systems.scene import TableTop
 
 
 @dataclasses.dataclass
@@ -50,14 +51,14 @@ class Referee(LeafSystem):
 
     Args:
       station: the :class:`systems.station.Station` (object bodies, gripper body, grasp frame).
-      table_center_xy, table_size_xy: the table top's footprint in W, m.
+      table: the table top (:class:`systems.scene.TableTop`): objects over its footprint are on it.
       lift_height: the planner's lift, m (an object held after the lift rose by half of it).
       held_distance: how much farther from G than at the close a held object may be, m.
       period: the task planner's period, s.
     """
 
-    def __init__(self, station, *, table_center_xy, table_size_xy, lift_height: float,
-                 held_distance: float, period: float = 0.02):
+    def __init__(self, station, *, table: TableTop, lift_height: float, held_distance: float,
+                 period: float = 0.02):
         super().__init__()
         plant = station.plant
         self._gripper_base = int(plant.GetBodyByName("robotiq_base", station.gripper).index())
@@ -65,7 +66,7 @@ class Referee(LeafSystem):
         self._objects = [(int(b.index()), o.name, o.category)
                          for b, o in zip(station.object_bodies, station.objects)]
         self._category = {name: c for _, name, c in self._objects}
-        self._table = (np.asarray(table_center_xy, float), np.asarray(table_size_xy, float))
+        self._table = (np.asarray(table.center_xy, float), np.asarray(table.size_xy, float))
         self._lift_rise = 0.5 * float(lift_height)
         self._held_distance = float(held_distance)
         self._poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
