@@ -38,7 +38,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from stack.objects import write_sdf
 from stack.geometry.hand import HandGeometry, default_hand
+from systems.scene import GRIPPER_URL, make_parser
 
 # Outcomes of a trial.
 HELD = "held"
@@ -146,9 +148,6 @@ class _Trial:
 
 def _build_trial(obj, X_OG: np.ndarray, hand: HandGeometry, cfg: TrialConfig,
                  sdf_dir: str | Path | None) -> _Trial:
-    from stack.objects import write_sdf
-    from systems.scene import GRIPPER_URL, make_parser
-
     X_OG = np.asarray(X_OG, float)
     if X_OG.shape != (4, 4) or not np.all(np.isfinite(X_OG)):
         raise ValueError(f"run_trial: X_OG must be a finite 4x4 pose, got shape {X_OG.shape}")

@@ -17,11 +17,13 @@ import dataclasses as dc
 import hashlib
 from pathlib import Path
 
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import SceneGraphConfig
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
+from models import MODELS_DIR
 from stack.detection.interface import DETECTORS
 from stack.selection.hierarchy import HierarchyConfig
 from systems.scene import resolve_url, table_top
@@ -120,10 +122,6 @@ class GripperConfig:
 
 
 def _wrist_camera_defaults() -> dict:
-    import yaml
-
-    from models import MODELS_DIR
-
     with open(MODELS_DIR / "robotiq_2f85" / "wrist_camera.yaml") as f:
         return yaml.safe_load(f)
 
@@ -287,8 +285,6 @@ def load_scenario(*, filename: str | Path | None = None, scenario_name: str | No
     filename = Path(filename) if filename is not None else DEFAULT_SCENARIO_FILE
     if not filename.is_file():
         raise ScenarioError(f"scenario file not found: {filename}")
-    import yaml  # only to list the names; the typed load is Drake's
-
     with open(filename) as f:
         tree = yaml.safe_load(f) or {}
     names = list(tree.keys())

@@ -29,6 +29,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 import models
+from stack.objects import write_sdf
 
 if TYPE_CHECKING:  # only for the annotations: systems.scenario checks a scenario's scene with this module
     from systems.scenario import Scenario
@@ -96,8 +97,6 @@ def add_objects(plant: MultibodyPlant, objects, scenario: Scenario, sdf_dir: Pat
     bodies = []
     if not objects:
         return bodies
-    from stack.objects import write_sdf
-
     parser = make_parser(plant)
     o = scenario.objects
     for obj in objects:

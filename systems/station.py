@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import (
+    ColorRenderCamera,
     ClippingRange,
     DepthRange,
     DepthRenderCamera,
@@ -107,8 +108,6 @@ class Station:
 def _add_overview_camera(builder, scene_graph, table: TableTop) -> None:
     """A fixed colour camera looking at the table from the front corner, for pictures of a run
     (exported as ``overview.color_image``)."""
-    from pydrake.geometry import ColorRenderCamera
-
     cx, cy = table.center_xy
     eye = np.array([cx + 0.75, cy - 0.65, table.z + 0.65])
     target = np.array([cx - 0.05, cy, table.z])

@@ -237,10 +237,11 @@ def format_report(table: list[dict], markdown: bool = False) -> str:
 
 
 def plot_report(table: list[dict], path: str | Path) -> None:
-    import matplotlib
+    import matplotlib  # slow to import: only the plot needs it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the backend is chosen
+
     labels = [f"{t['protocol']}\n{t['detector']}" for t in table]
     x = np.arange(len(table))
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(4 + 2.2 * len(table), 4.2))

@@ -41,11 +41,16 @@ import contextlib
 import json
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
 from typing import Callable, Iterable
+
+from tqdm import tqdm
+
 from stack.io.files import atomic_write, to_json
 
 BACKENDS = ("serial", "process", "ray")
@@ -136,8 +141,6 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
 
     Returns counts: ``{"backend", "submitted", "skipped", "ok", "failed", "wall_s"}``.
     """
-    from tqdm import tqdm
-
     backend = choose_backend(workers, ray_address, backend)
     all_tasks = [(str(k), tuple(a)) for k, a in tasks]
     keys = [k for k, _ in all_tasks]
@@ -155,9 +158,6 @@ def run_tasks(fn: Callable, tasks: Iterable[tuple[str, tuple]], store, *, worker
         store.add(rec)
         counts["ok" if rec["ok"] else "failed"] += 1
         bar.update(1)
-
-    import signal
-    import threading
 
     # SIGTERM (a scheduler's or `kill`'s stop) ends the job as Ctrl-C does: the workers are
     # stopped, what finished is kept. Without this the parent dies and leaves its workers behind.
@@ -298,7 +298,7 @@ def _pool_pass_inner(fn, batch, workers, record, task_timeout):
 
 def _run_ray(fn, todo, record, workers, ray_address, max_retries, task_timeout):
     try:
-        import ray
+        import ray  # optional and slow to import: only the Ray backend needs it
     except ImportError:
         raise RuntimeError("the ray backend needs Ray: pip install ray") from None
     started_here = False

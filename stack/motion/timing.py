@@ -17,6 +17,10 @@ import dataclasses
 import logging
 
 import numpy as np
+import toppra
+import toppra.algorithm
+import toppra.constraint
+import toppra.interpolator
 
 #: Consecutive waypoints closer than this (rad, max-norm) are merged.
 DUPLICATE_TOLERANCE = 1e-9
@@ -203,11 +207,6 @@ def time_path(waypoints, v_max, a_max, *, gridpoints=None,
 
 
 def _toppra(Q, v_lim, a_lim, gridpoints, sample_dt) -> JointTrajectory:
-    import toppra
-    import toppra.algorithm
-    import toppra.constraint
-    import toppra.interpolator
-
     chord = np.linalg.norm(np.diff(Q, axis=0), axis=1)
     ss = np.concatenate([[0.0], np.cumsum(chord)])
     path = toppra.SplineInterpolator(ss, Q)        # 2 points: a straight line

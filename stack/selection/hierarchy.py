@@ -44,7 +44,7 @@ from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, hand_corners_G
 from stack.geometry.push import VALID, push_offsets
-from stack.selection.ranking import RankingWeights
+from stack.selection.ranking import RankingWeights, select_grasp
 
 GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")
 
@@ -263,8 +263,6 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
       ``(plans, reason)``: reason "" when a plan was found, else "no_grasp" (nothing
       collision-free in any group) or "unreachable".
     """
-    from stack.selection.ranking import select_grasp
-
     groups = refined.groups(score_threshold)
     if not any(len(v) for v in groups.values()):
         return [], "no_grasp"

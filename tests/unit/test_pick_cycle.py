@@ -1,0 +1,196 @@
+"""stack.pick.cycle: the pick cycle stepped on hand-made senses, without a simulator."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from stack.detection.interface import Detection
+from stack.geometry.grasp import Grasps, make_pose
+from stack.motion import moves
+from stack.motion.timing import time_path
+from stack.pick.cycle import CycleConfig, CycleMemory, Mode, Verdict, step
+from stack.selection.ranking import GraspPlan
+from stack.selection.selector import Selection
+
+PERIOD = 0.02
+CFG = CycleConfig(max_attempts=4, round_index=3)
+Q0 = np.zeros(6)
+Q_VIEW = np.full(6, 0.2)
+
+
+def _move(what, q0, q1, error=""):
+    if error:
+        return moves.TimedMove(what, None, error)
+    return moves.TimedMove(what, time_path(np.array([q0, q1]), 3.0, 8.0))
+
+
+def _pick(carry_error="", n_grasps=1) -> moves.TimedPick:
+    grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.05])[None].repeat(n_grasps, 0),
+                    [0.04] * n_grasps, [0.9] * n_grasps)
+    detection = Detection(grasps_W=grasps, points_W=np.zeros((5, 3)), X_WC=np.eye(4), visible_objects=[],
+                          detect_s=0.01)
+    if n_grasps == 0:
+        selection = Selection([], "no_grasp", detection, 0.002, detail="the detector returned no grasp")
+        return moves.TimedPick(moves.PickChoice(selection, None, "no_grasp"), {})
+    plan = GraspPlan(X_WG=grasps.poses[0], width=0.04, score=0.9, index=0, q_pregrasp=np.full(6, 0.3),
+                     q_grasp=np.full(6, 0.35), rank_key=1.0, group="cluster_centers")
+    selection = Selection([plan], "", detection, 0.002)
+    q_lift = np.full(6, 0.32)
+    timed = {"to_pregrasp": _move("to_pregrasp", Q_VIEW, plan.q_pregrasp),
+             "approach": _move("approach", plan.q_pregrasp, plan.q_grasp),
+             "lift": _move("lift", plan.q_grasp, q_lift),
+             "carry": _move("carry", q_lift, np.full(6, -0.5), carry_error),
+             "back_to_view": _move("back_to_view", q_lift, Q_VIEW),
+             "return_to_view": _move("return_to_view", np.full(6, -0.5), Q_VIEW)}
+    paths = moves.PickPaths(plan, *[moves.JointPath(k, np.zeros((2, 6))) for k in moves.PickPaths.MOVES])
+    return moves.TimedPick(moves.PickChoice(selection, paths), timed)
+
+
+@dataclasses.dataclass
+class FakeSenses:
+    """Senses a test sets: the gripper opening, a verdict (None: no referee), the next look."""
+
+    width: float = 0.0
+    verdict_now: Verdict | None = dataclasses.field(default_factory=Verdict)
+    next_look: moves.TimedPick = dataclasses.field(default_factory=_pick)
+    looks: int = 0
+
+    def arm_q(self):
+        return Q0
+
+    def gripper_width(self):
+        return self.width
+
+    def verdict(self):
+        return self.verdict_now
+
+    def view_move(self):
+        return _move("view", Q0, Q_VIEW)
+
+    def look(self):
+        self.looks += 1
+        return self.next_look
+
+
+def run(senses, memory=None, *, until, t0=0.0, max_ticks=5000):
+    """Steps every PERIOD until ``until(memory, events)``; returns (memory, time, every event)."""
+    m = memory or CycleMemory(q_hold=Q0.copy())
+    t, seen = t0, []
+    for _ in range(max_ticks):
+        m, events = step(m, t, senses, CFG)
+        seen += events
+        if until(m, events):
+            return m, t, seen
+        t = round(t + PERIOD, 10)
+    raise AssertionError(f"never reached; mode {m.mode}, events {[e.kind for e in seen]}")
+
+
+def ended(m, events):
+    return any(e.kind == "attempt_ended" for e in events)
+
+
+def test_a_successful_pick_runs_every_mode_in_order_and_reports_each_step():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True, delivered=True))
+    modes = []
+
+    def until(m, events):
+        if not modes or modes[-1] != m.mode:
+            modes.append(m.mode)
+        return ended(m, events)
+
+    m, t, seen = run(senses, until=until)
+    assert modes == [Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.PREGRASP, Mode.APPROACH, Mode.CLOSE,
+                     Mode.LIFT, Mode.CARRY, Mode.RELEASE, Mode.MOVE_TO_VIEW]
+    kinds = [e.kind for e in seen]
+    assert kinds == ["look", "attempt_started", "pregrasp_reached", "closed", "lift_done", "carry_done",
+                     "released", "attempt_ended"]
+    a = m.attempts[0]
+    assert a["success"] and a["failure_reason"] == "" and a["round"] == 3 and a["attempt"] == 0
+    assert a["group"] == "cluster_centers" and a["candidates"] == 1 and a["t_end"] == t
+    assert seen[1].data["label"] is None and np.allclose(seen[1].data["X_WG"], a["X_WG"])
+    assert m.gripper_width == CFG.max_aperture and m.consecutive_failures == 0
+    # the memory it was given is untouched
+    m2, _ = step(m, t + PERIOD, senses, CFG)
+    assert len(m.attempts) == 1 and m2 is not m
+
+
+def test_the_gripper_is_preshaped_closed_and_opened():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True, delivered=True))
+    widths = {}
+
+    def until(m, events):
+        widths.setdefault(m.mode, m.gripper_width)
+        return ended(m, events)
+
+    run(senses, until=until)
+    assert widths[Mode.PREGRASP] == pytest.approx(0.04)      # open only as wide as the grasp needs
+    assert widths[Mode.CLOSE] == 0.0 and widths[Mode.RELEASE] == CFG.max_aperture
+
+
+def test_an_empty_hand_after_the_lift_is_a_miss_and_the_arm_looks_again():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=False))
+    m, t, seen = run(senses, until=ended)
+    assert m.attempts[0]["failure_reason"] == "missed" and not m.attempts[0]["success"]
+    assert m.mode == Mode.MOVE_TO_VIEW and m.traj is senses.next_look.moves["back_to_view"].trajectory
+    assert "carry_done" not in [e.kind for e in seen] and m.consecutive_failures == 1
+
+
+def test_without_a_referee_the_gripper_opening_decides():
+    held = FakeSenses(width=0.03, verdict_now=None)
+    m, _, _ = run(held, until=ended)
+    assert m.attempts[0]["success"] and m.attempts[0]["width_after_close"] == 0.03
+    empty = FakeSenses(width=0.0, verdict_now=None)
+    m, _, _ = run(empty, until=ended)
+    assert m.attempts[0]["failure_reason"] == "missed"
+
+
+def test_failures_in_a_row_end_the_round():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=False))
+    m, _, seen = run(senses, until=lambda m, e: m.mode == Mode.DONE)
+    assert len(m.attempts) == CFG.max_consecutive_failures == 3
+    assert m.done_reason == "3_failures_in_a_row" and seen[-1].kind == "round_ended"
+
+
+def test_a_clear_table_ends_the_round_before_the_camera_looks():
+    senses = FakeSenses(verdict_now=Verdict(table_clear=True))
+    m, _, seen = run(senses, until=lambda m, e: m.mode == Mode.DONE)
+    assert m.done_reason == "cleared" and senses.looks == 0 and m.attempts == []
+
+
+def test_looks_without_a_grasp_are_recorded_and_end_the_round():
+    senses = FakeSenses(next_look=_pick(n_grasps=0))
+    m, _, seen = run(senses, until=lambda m, e: m.mode == Mode.DONE)
+    assert m.done_reason == "no_grasp" and m.attempts == []
+    assert senses.looks == CFG.max_empty_observations == len(m.empty_observations)
+    assert m.empty_observations[0]["detail"] == "the detector returned no grasp"
+    assert m.last_look is not None and not m.last_look.executed
+    assert m.last_look.reason == "no_grasp: the detector returned no grasp"
+
+
+def test_a_carry_that_cannot_be_made_ends_the_attempt_as_a_motion_error():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True), next_look=_pick(carry_error="the carry move would hit"))
+    m, _, seen = run(senses, until=ended)
+    a = m.attempts[0]
+    assert a["failure_reason"] == "motion_error" and a["motion_error"] == "the carry move would hit"
+    assert m.mode == Mode.MOVE_TO_VIEW and m.gripper_width == CFG.max_aperture
+    assert seen[-1].data["sensed"] == "motion_error"
+
+
+def test_an_unreachable_viewpoint_ends_the_round_at_once():
+    class NoView(FakeSenses):
+        def view_move(self):
+            return _move("view", Q0, Q_VIEW, error="no IK solution for the viewpoint")
+
+    m, _ = step(CycleMemory(q_hold=Q0.copy()), 0.0, NoView(), CFG)
+    assert m.mode == Mode.DONE and m.done_reason == "motion_error: no IK solution for the viewpoint"
+
+
+def test_the_desired_arm_state_follows_the_trajectory_then_holds_its_end():
+    senses = FakeSenses()
+    m, _ = step(CycleMemory(q_hold=Q0.copy()), 0.0, senses, CFG)
+    q, v = m.desired_q(0.0)
+    np.testing.assert_allclose(q, Q0)
+    q, v = m.desired_q(m.traj.duration + 1.0)
+    np.testing.assert_allclose(q, Q_VIEW) and np.testing.assert_allclose(v, 0.0)
