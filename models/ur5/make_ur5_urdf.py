@@ -1,6 +1,6 @@
 """Writes ``ur5.urdf`` (UR5 CB3) from its DH parameters; run ``python make_ur5_urdf.py``.
 
-Every number lives here; ``ur5.urdf`` beside this file is this script's output and is
+Every number comes from ``ur5_parameters.yaml``; ``ur5.urdf`` beside this file is this script's output and is
 committed so that nothing needs to run before the model can be loaded. README.md says where
 the numbers come from.
 
@@ -15,19 +15,19 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-# ---- UR5 (CB3) standard DH parameters (Universal Robots' published table) -----------------
-D = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823]
-A = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0]
-ALPHA = [math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0]
+import yaml
 
-JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-          "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
-LINKS = ["base_link", "shoulder_link", "upper_arm_link", "forearm_link",
-         "wrist_1_link", "wrist_2_link", "wrist_3_link"]
-MASSES = [4.0, 3.7, 8.393, 2.275, 1.219, 1.219, 0.1879]   # kg (UR's data sheet / ur_description)
-Q_LIMIT = 2.0 * math.pi        # rad, +-; the real arm's range
-V_MAX = 3.15                   # rad/s, every joint (data sheet: 180 deg/s)
-EFFORT = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]   # N m
+# ---- The arm's numbers: ur5_parameters.yaml (stack/motion/ur5.py reads the same file) -----
+_P = yaml.safe_load((Path(__file__).resolve().parent / "ur5_parameters.yaml").read_text())
+D = [float(x) for x in _P["dh_d"]]
+A = [float(x) for x in _P["dh_a"]]
+ALPHA = [k * math.pi / 2 for k in _P["dh_alpha_half_pi"]]
+JOINTS = list(_P["joints"])
+LINKS = list(_P["links"])
+MASSES = [float(x) for x in _P["masses"]]   # kg
+Q_LIMIT = float(_P["position_limit_turns"]) * 2.0 * math.pi   # rad, +-
+V_MAX = float(_P["velocity_limit"])                            # rad/s, every joint
+EFFORT = [float(x) for x in _P["effort_limits"]]               # N m
 
 GREY = "0.75 0.75 0.77 1"
 BLUE = "0.30 0.50 0.75 1"

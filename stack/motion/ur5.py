@@ -15,27 +15,29 @@ Each is checked by forward kinematics, so a returned solution is exact to ~1e-9.
 from __future__ import annotations
 
 import numpy as np
+import yaml
 
-# Standard DH table, Universal Robots' published values for the UR5 (CB3).
-D1, D4, D5, D6 = 0.089159, 0.10915, 0.09465, 0.0823     # m
-A2, A3 = -0.425, -0.39225                               # m
-DH_D = np.array([D1, 0.0, 0.0, D4, D5, D6])
-DH_A = np.array([0.0, A2, A3, 0.0, 0.0, 0.0])
-DH_ALPHA = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0])
+from models import MODELS_DIR
 
-JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-               "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+# The arm's numbers live beside its model (models/ur5/ur5_parameters.yaml; the URDF is made
+# from the same file).
+_P = yaml.safe_load((MODELS_DIR / "ur5" / "ur5_parameters.yaml").read_text())
+DH_D = np.array(_P["dh_d"], float)            # m
+DH_A = np.array(_P["dh_a"], float)            # m
+DH_ALPHA = np.array(_P["dh_alpha_half_pi"], float) * (np.pi / 2)
+D1, D4, D5, D6 = DH_D[[0, 3, 4, 5]]
+A2, A3 = DH_A[[1, 2]]
+
+JOINT_NAMES = tuple(_P["joints"])
 #: Position limits, rad (the UR5's +-360 deg on every joint; same as the URDF).
-Q_LOWER = np.full(6, -2.0 * np.pi)
-Q_UPPER = np.full(6, 2.0 * np.pi)
-#: Velocity limits, rad/s (data sheet: 180 deg/s on every joint; 3.15 as in ur_description).
-V_MAX = np.full(6, 3.15)
-#: Acceleration limits, rad/s^2. UR publishes none; 4 rad/s^2 is a gentle default for a
-#: simulated arm (the teach pendant's default joint acceleration is 80 deg/s^2 = 1.4 rad/s^2
-#: and the controller allows far more).
-A_MAX = np.full(6, 4.0)
+Q_LOWER = np.full(6, -2.0 * np.pi * _P["position_limit_turns"])
+Q_UPPER = np.full(6, 2.0 * np.pi * _P["position_limit_turns"])
+#: Velocity limits, rad/s.
+V_MAX = np.full(6, float(_P["velocity_limit"]))
+#: Acceleration limits, rad/s^2 (UR publishes none: see the parameter file).
+A_MAX = np.full(6, float(_P["acceleration_limit"]))
 #: Joint torque limits, N m (data sheet: 150 for base, shoulder, elbow; 28 for the wrists).
-TORQUE_MAX = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
+TORQUE_MAX = np.array(_P["effort_limits"], float)
 
 #: Solutions whose FK misses the target by more than this (m, and rad-ish on the rotation
 #: matrix entries) are dropped as unreachable.
