@@ -10,7 +10,7 @@ classified, 150 kept) on the shipped weights. Reported, over ``--repeats`` runs 
   downsampling and the sample draw and the point grid; height maps; crops; ROT; push;
   normals; GC images; GC), fp32 and with bf16 autocast (AMX) for both networks;
 - each network's achieved GFLOP/s in its stage (2 x multiply-adds x images / seconds) against
-  the CPU's fp32 peak (about 330 GFLOP/s on these 2 cores, DESIGN.md);
+  the CPU's fp32 peak (about 330 GFLOP/s on these 2 cores, docs/DESIGN.md);
 - the network stage alone for other sizes (GPD's 20/50/500 widths; the paper's 60 x 60
   input), so the choice of sizes can be checked;
 - QD:ROT and QD:GC on the same cloud, and the process's peak memory.

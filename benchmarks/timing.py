@@ -1,4 +1,4 @@
-"""Timing helper shared by the benchmark scripts (run as ``python benchmarks/NAME.py``)."""
+"""Timing helper shared by the benchmark scripts (run as ``python benchmarks/<name>.py``)."""
 import time
 
 import numpy as np

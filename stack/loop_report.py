@@ -1,7 +1,7 @@
 """One table and one picture from several loop runs' results JSONs (run_clutter, run_isolated).
 
     python -m stack.loop_report out/clutter_qd.json out/clutter_gpd.json out/clutter_qd-rot.json \\
-        [--plot docs/loop_clutter.png] [--markdown]
+        [--plot docs/loop.png] [--markdown]
 
 Prints, one row per run: protocol, detector, rounds, objects, attempts, successes, grasp success
 rate, objects removed (of which knocked off), object removal rate, planning time per attempt

@@ -1,6 +1,6 @@
 """Physics grasp trials in MultibodyPlant: does a grasp hold the object through a shake?
 
-The protocol (DESIGN.md "Physics grasp trials", after the paper's PyBullet section): a floating
+The protocol (docs/DESIGN.md "Physics grasp trials", after the paper's PyBullet section): a floating
 Robotiq 2F-85 (our SDF, its coupler and force-limited finger drive) in a top-down pose; the
 object placed at the inverse of the grasp pose, so that the grasp frame G of the hand is the
 grasp's; gravity off for the object (its weight cancelled by an applied force) while the

@@ -33,7 +33,7 @@ DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "clutter.yaml"
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
-    # SAP with hydroelastic contact: point contact lets boxes rock and fingers sink (DESIGN.md),
+    # SAP with hydroelastic contact: point contact lets boxes rock and fingers sink (docs/DESIGN.md),
     # and the PD-controlled actuators of the arm and gripper need SAP.
     return MultibodyPlantConfig(
         time_step=0.004,

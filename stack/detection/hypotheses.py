@@ -1,6 +1,6 @@
 """The QD hypothesis set: 196 hand orientations in the camera frame (the push is stack.geometry.push).
 
-The paper (ten Pas, Keil, Platt; DESIGN.md) scores ``m = 196`` orientations per sampled
+The paper (ten Pas, Keil, Platt; docs/DESIGN.md) scores ``m = 196`` orientations per sampled
 point: "49 approach axes x 4 rotations about each axis", covering "roughly a half dome of
 orientations pointed in the direction of the camera", "expressed in the reference frame of the
 camera". Each output is the probability that a grasp exists "when the closing region of the

@@ -1,6 +1,6 @@
 """Batches of grasps: poses of the grasp frame G, opening widths and scores.
 
-The grasp frame is defined in :mod:`stack.geometry.hand` (and DESIGN.md): +z_G approach, +y_G closing.
+The grasp frame is defined in :mod:`stack.geometry.hand` (and docs/DESIGN.md): +z_G approach, +y_G closing.
 A grasp and its twin rotated by pi about z_G are the same grasp for a symmetric hand.
 """
 from __future__ import annotations

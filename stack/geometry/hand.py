@@ -3,7 +3,7 @@
 One definition, read from ``models/robotiq_2f85/hand_geometry.yaml`` (next to the gripper
 model that it describes; ``tests/systems/test_gripper_model.py`` checks that the two agree).
 
-Grasp frame G (see DESIGN.md): origin at the centre of the closing region (midway between the
+Grasp frame G (see docs/DESIGN.md): origin at the centre of the closing region (midway between the
 finger pads, halfway along the finger depth); +z_G is the approach direction (palm towards the
 object); +y_G is the closing axis (finger travel); x_G = y_G x z_G.
 

@@ -1,6 +1,6 @@
 """Point-set tests against the hand's boxes: collision, closing-region membership.
 
-Frames and boxes are those of :mod:`stack.geometry.hand` (and DESIGN.md). In the grasp frame G
+Frames and boxes are those of :mod:`stack.geometry.hand` (and docs/DESIGN.md). In the grasp frame G
 (+z_G approach, +y_G closing, origin at the centre of the closing region), with hand height
 ``h``, finger width ``f``, finger depth ``d``, palm depth ``p``, outer diameter ``D`` and the
 inner (pad) faces of the fingers at ``|y| = a`` (``a = max_aperture / 2`` fully open):

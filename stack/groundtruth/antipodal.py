@@ -1,6 +1,6 @@
 """Ground-truth antipodal labels for parallel-jaw grasps on points with surface normals.
 
-The label (DESIGN.md, "Ground truth") is the paper's: a grasp is positive iff the hand is
+The label (docs/DESIGN.md, "Ground truth") is the paper's: a grasp is positive iff the hand is
 collision-free and the grasp is antipodal under soft contacts. Here, for a grasp pose X_FG
 (frames and boxes of :mod:`stack.geometry.hand` / :mod:`stack.geometry.hand_collision`; +z_G approach, +y_G
 closing, left finger on the -y side):

@@ -1,6 +1,6 @@
 """Ground-truth grasp labels on object meshes: the public labelling function of the data pipeline.
 
-The label (DESIGN.md, "Ground truth"; the paper's Sec. "Ground Truth Grasps"): a grasp is
+The label (docs/DESIGN.md, "Ground truth"; the paper's Sec. "Ground Truth Grasps"): a grasp is
 positive iff
 
   1. the hand, fingers fully open, is collision-free with the object: no surface sample lies

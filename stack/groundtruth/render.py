@@ -1,6 +1,6 @@
 """Single-view depth rendering of one object mesh, for training and evaluation data.
 
-The data protocol (DESIGN.md, "Data"; the paper's Sec. "Generating Data for Training"): an
+The data protocol (docs/DESIGN.md, "Data"; the paper's Sec. "Generating Data for Training"): an
 object, scaled at random, sits at the origin of its frame O; cameras are placed on a sphere of
 radius 0.5 m around it, each looking at the origin, and each view gives a single-view partial
 cloud with surface normals.

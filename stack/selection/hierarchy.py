@@ -1,6 +1,6 @@
 """The paper's grasp selection for the robot: refine, cluster, check, then choose by groups.
 
-The paper (Section "Robot experiments", DESIGN.md "Robot pipeline"), step by step:
+The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by step:
 
 1. **Centre** (:func:`center_on_points`): "translate each detected grasp pose in the hand
    closing direction such that the visible points are centered in the grasp". The pose moves

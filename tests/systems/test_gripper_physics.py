@@ -1,7 +1,7 @@
 """Physics of the 2F-85 model: a closed grasp holds a 0.5 kg object under gravity.
 
 The gripper is welded in the world pointing down (approach = -z_W). The object starts centred
-in the closing region with its weight cancelled by an applied force (the DESIGN.md trial:
+in the closing region with its weight cancelled by an applied force (the docs/DESIGN.md trial:
 "gravity off, close, gravity on"), the fingers close on a position command, then the force is
 removed and the object must stay put. SAP + hydroelastic contact (compliant pads against a
 rigid-hydroelastic object), as the station runs it.
@@ -29,7 +29,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from models import MODELS_DIR, add_to_package_map
 
 SDF_PATH = MODELS_DIR / "robotiq_2f85" / "robotiq_2f85.sdf"
-OBJECT_MASS = 0.5          # kg (DESIGN.md physics trials)
+OBJECT_MASS = 0.5          # kg (docs/DESIGN.md physics trials)
 TIME_STEP = 0.002          # s
 T_CLOSE = 1.0              # s, fingers close with the object's weight cancelled
 T_END = 2.0                # s, then 1 s with gravity on the object

@@ -1,6 +1,6 @@
 """GPD-style candidates (stack.detection.gpd): frames on known surfaces, candidates on a rendered scene.
 
-Collision and closing-region checks use a plain-numpy reference of the hand's boxes (DESIGN.md
+Collision and closing-region checks use a plain-numpy reference of the hand's boxes (docs/DESIGN.md
 / stack.geometry.hand), written out here independently of the numba kernels.
 """
 

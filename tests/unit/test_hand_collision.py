@@ -1,6 +1,6 @@
 """Hand-box tests against point sets (stack.geometry.hand_collision): known points, brute-force agreement.
 
-The reference below re-derives every box from the hand's dimensions (DESIGN.md / stack.geometry.hand)
+The reference below re-derives every box from the hand's dimensions (docs/DESIGN.md / stack.geometry.hand)
 and tests each point against each grasp with plain numpy, independently of the grid kernels.
 """
 
