@@ -19,6 +19,7 @@ from stack.io.recording import Recorder
 from stack.motion import ur5 as kin
 from stack.pick.cycle import CycleMemory, Mode
 from stack.pick.judge import merge_attempt
+from systems.referee import RefereeMemory
 
 
 def shape_to_trimesh(shape) -> trimesh.Trimesh | None:
@@ -113,7 +114,7 @@ class RerunLogger(LeafSystem):
         self._intrinsics = (K.fx, K.fy, K.cx, K.cy, K.width, K.height)
         self._poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
         self._status = self.DeclareAbstractInputPort("cycle_status", Value(CycleMemory()))
-        self._judgements = self.DeclareAbstractInputPort("judgements", Value(None))
+        self._judgements = self.DeclareAbstractInputPort("judgements", Value(RefereeMemory()))
         if period > 0:
             self.DeclarePeriodicPublishEvent(period, 0.0, self._publish_poses)
         self.DeclarePeriodicPublishEvent(self._cycle_period, 0.0, self._publish_cycle)

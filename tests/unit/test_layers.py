@@ -172,3 +172,19 @@ def test_imports_inside_functions_say_why(name):
     assert not silent, (f"{name}: imports inside functions without a comment saying why "
                         f"(move them to the top of the module, or say why they are heavy or "
                         f"optional): {silent}")
+
+
+def test_no_two_modules_or_classes_share_a_name():
+    """One name, one thing: a module's file name and a top-level class name each appear once."""
+    by_file: dict[str, list[str]] = {}
+    by_class: dict[str, list[str]] = {}
+    for name, path in MODULES.items():
+        if path.name != "__init__.py":
+            by_file.setdefault(path.stem, []).append(name)
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.ClassDef):
+                by_class.setdefault(node.name, []).append(name)
+    same_file = {k: v for k, v in by_file.items() if len(v) > 1}
+    same_class = {k: v for k, v in by_class.items() if len(v) > 1}
+    assert not same_file, f"modules with the same name: {same_file}"
+    assert not same_class, f"classes with the same name in different modules: {same_class}"
