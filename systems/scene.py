@@ -171,7 +171,7 @@ def read_table_top(plant: MultibodyPlant, scene_graph: SceneGraph, plant_context
                     z=float(p[2] + 0.5 * box.height()))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _table_top_of(directives: str) -> TableTop:
     plant = MultibodyPlant(0.0)
     scene_graph = SceneGraph()

@@ -41,8 +41,8 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import (
-    ColorRenderCamera,
     ClippingRange,
+    ColorRenderCamera,
     DepthRange,
     DepthRenderCamera,
     MakeRenderEngineVtk,

@@ -13,7 +13,7 @@ from stack.selection.selector import Selection
 class _PortSenses:
     """The cycle's senses, read from the planner's input ports in one context (lazily)."""
 
-    def __init__(self, planner: "TaskPlanner", context):
+    def __init__(self, planner: TaskPlanner, context):
         self._p, self._c = planner, context
 
     def arm_q(self):

@@ -6,6 +6,7 @@ from stack.detection.networks import WeightsError
 from stack.detection.oracle import OracleDetector
 from stack.detection.qd import QDParams, make_qd_detector
 
+
 def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
     """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``).
 

@@ -110,7 +110,7 @@ class Detection:
     rng_state: dict | None = None
 
     @classmethod
-    def empty(cls) -> "Detection":
+    def empty(cls) -> Detection:
         return cls(Grasps.empty("W"), np.zeros((0, 3)), np.eye(4), [], 0.0)
 
     def __deepcopy__(self, memo):  # immutable and heavy: shared, not copied

@@ -45,13 +45,22 @@ import numpy as np
 import trimesh
 from numba import njit, prange
 
-from stack.groundtruth.antipodal import (DEFAULT_CONTACT_DISTANCE, antipodal_check, sample_surface,
-                             transform_points)
 from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import (PointGrid, closing_region_any, closing_region_points,
-                                  hand_collides, hand_corners_G)
+from stack.geometry.hand_collision import (
+    PointGrid,
+    closing_region_any,
+    closing_region_points,
+    hand_collides,
+    hand_corners_G,
+)
+from stack.groundtruth.antipodal import (
+    DEFAULT_CONTACT_DISTANCE,
+    antipodal_check,
+    sample_surface,
+    transform_points,
+)
 
 _DOWN_W = np.array([0.0, 0.0, -1.0])
 

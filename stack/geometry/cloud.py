@@ -22,7 +22,7 @@ class Intrinsics:
     cy: float
 
     @classmethod
-    def from_fov(cls, width: int, height: int, fov_x_deg: float) -> "Intrinsics":
+    def from_fov(cls, width: int, height: int, fov_x_deg: float) -> Intrinsics:
         """Square pixels, principal point at the image centre, horizontal field of view."""
         fx = 0.5 * width / np.tan(0.5 * np.deg2rad(fov_x_deg))
         return cls(width, height, fx, fx, 0.5 * (width - 1), 0.5 * (height - 1))

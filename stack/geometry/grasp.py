@@ -38,7 +38,7 @@ class Grasps:
                 raise ValueError(f"Grasps.info[{k!r}] has length {len(v)}, expected {n}")
 
     @classmethod
-    def empty(cls, frame: str = "W") -> "Grasps":
+    def empty(cls, frame: str = "W") -> Grasps:
         """No grasps."""
         return cls(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0), frame)
 
@@ -60,23 +60,23 @@ class Grasps:
         """(N, 3) closing axes (y_G)."""
         return self.poses[:, :3, 1]
 
-    def subset(self, index) -> "Grasps":
+    def subset(self, index) -> Grasps:
         """The grasps at ``index`` (an index array or a boolean mask)."""
         index = np.asarray(index)
         return Grasps(self.poses[index], self.widths[index], self.scores[index], self.frame,
                       {k: np.asarray(v)[index] for k, v in self.info.items()})
 
-    def sorted_by_score(self) -> "Grasps":
+    def sorted_by_score(self) -> Grasps:
         """The same grasps, best score first (stable)."""
         return self.subset(np.argsort(-self.scores, kind="stable"))
 
-    def transformed(self, X_NF: np.ndarray, new_frame: str) -> "Grasps":
+    def transformed(self, X_NF: np.ndarray, new_frame: str) -> Grasps:
         """The grasps expressed in frame N, given X_NF (4x4)."""
         return Grasps(np.einsum("ij,njk->nik", np.asarray(X_NF, float), self.poses),
                       self.widths.copy(), self.scores.copy(), new_frame, dict(self.info))
 
     @staticmethod
-    def concatenate(batches: list["Grasps"]) -> "Grasps":
+    def concatenate(batches: list[Grasps]) -> Grasps:
         """Joins batches that share a frame and info keys."""
         batches = [b for b in batches if len(b)]
         if not batches:

@@ -72,7 +72,7 @@ class HandGeometry:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "HandGeometry":
+    def from_dict(cls, d: dict) -> HandGeometry:
         """Builds from a dict; an unknown or missing key is a ValueError naming it."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
@@ -87,7 +87,7 @@ class HandGeometry:
         return hand
 
     @classmethod
-    def load(cls, path: str | Path = DEFAULT_HAND_FILE) -> "HandGeometry":
+    def load(cls, path: str | Path = DEFAULT_HAND_FILE) -> HandGeometry:
         """Reads a hand geometry yaml file (default: the 2F-85's)."""
         path = Path(path)
         if not path.is_file():

@@ -127,7 +127,7 @@ class PointGrid:
     cell_start: np.ndarray
 
     @classmethod
-    def build(cls, points_F: np.ndarray, cell_size: float = DEFAULT_CELL_SIZE) -> "PointGrid":
+    def build(cls, points_F: np.ndarray, cell_size: float = DEFAULT_CELL_SIZE) -> PointGrid:
         """Buckets (M, 3) points; the cell grows if the extent would need > 4 M cells."""
         p = np.ascontiguousarray(np.asarray(points_F, dtype=float).reshape(-1, 3))
         if len(p) == 0:

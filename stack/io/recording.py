@@ -39,8 +39,8 @@ Entity paths (all 3D data is expressed in the world frame W, z up, metres):
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import rerun as rr
@@ -201,7 +201,7 @@ class Recorder:
 
     # ---------------------------------------------------------------- life cycle
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -26,13 +26,19 @@ Joint angles in radians; poses of tool0 in the arm's base frame B (= W here).
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from stack.motion import ur5 as kin
-from stack.motion.ik import (MotionError, cartesian_line, look_down_camera_pose, look_down_tool_pose, solve_ik,
-                             timed)
+from stack.motion.ik import (
+    MotionError,
+    cartesian_line,
+    look_down_camera_pose,
+    look_down_tool_pose,
+    solve_ik,
+    timed,
+)
 
 PathCheck = Callable[[np.ndarray], bool]
 

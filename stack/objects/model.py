@@ -56,7 +56,7 @@ class ObjectModel:
         """Volume of ``mesh``, m^3."""
         return float(self.mesh.volume)
 
-    def with_mass(self, mass: float) -> "ObjectModel":
+    def with_mass(self, mass: float) -> ObjectModel:
         """A copy with another mass (e.g. the uniform 0.5 kg of the physics grasp trials).
 
         The inertia is scaled by the same factor, so it stays that of a uniform solid.
@@ -65,7 +65,7 @@ class ObjectModel:
             raise ValueError(f"mass must be positive, got {mass}")
         return dataclasses.replace(self, mass=float(mass), inertia=self.inertia * (mass / self.mass))
 
-    def with_name(self, name: str) -> "ObjectModel":
+    def with_name(self, name: str) -> ObjectModel:
         """A copy with another name (sanitised like every name: letters, digits, ``_`` and ``-``)."""
         return dataclasses.replace(self, name=sanitize_name(name))
 

@@ -11,7 +11,7 @@ CoACD's instead. The ranges are listed in ``stack/objects/__init__.py``.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import manifold3d
 import numpy as np

@@ -1,10 +1,9 @@
 """Named, seeded sets of objects for experiments, and sets made from a folder of user meshes."""
 from __future__ import annotations
 
-import sys
-
 import dataclasses
 import logging
+import sys
 from pathlib import Path
 
 import numpy as np

@@ -10,13 +10,13 @@ environment (``config_ok``).
 # (no "from __future__ import annotations": the scenario loads RankingWeights with
 # yaml_load_typed, which reads the field types at run time)
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
-from stack.motion import ur5 as kin
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
+from stack.motion import ur5 as kin
 
 TWO_PI = 2.0 * np.pi
 R_Z_PI = np.diag([-1.0, -1.0, 1.0, 1.0])  # turn by pi about z_G

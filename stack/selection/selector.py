@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -41,7 +41,7 @@ class Selection:
     detail: str = ""
 
     @classmethod
-    def empty(cls) -> "Selection":
+    def empty(cls) -> Selection:
         return cls([], "no_grasp", None, 0.0)
 
     def __deepcopy__(self, memo):  # immutable and heavy: shared, not copied

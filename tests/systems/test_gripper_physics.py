@@ -14,13 +14,16 @@ import time
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import (AddRigidHydroelasticProperties, Box, Cylinder, ProximityProperties,
-                              Role)
+from pydrake.geometry import AddRigidHydroelasticProperties, Box, Cylinder, ProximityProperties, Role
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction,
-                                     ExternallyAppliedSpatialForce, MultibodyPlantConfig)
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlantConfig,
+)
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder

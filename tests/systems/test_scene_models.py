@@ -13,8 +13,16 @@ from pydrake.systems.framework import DiagramBuilder
 import models
 from models import MODELS_DIR
 from systems.scenario import Scenario, ScenarioError, load_scenario
-from systems.scene import (BOX_BODY, TABLE_MODEL, add_clutter_box, add_scene, box_inner_size,
-                           make_parser, read_table_top, table_top)
+from systems.scene import (
+    BOX_BODY,
+    TABLE_MODEL,
+    add_clutter_box,
+    add_scene,
+    box_inner_size,
+    make_parser,
+    read_table_top,
+    table_top,
+)
 
 MODEL_FILES = sorted(p for pattern in ("**/*.sdf", "**/*.urdf", "**/*.dmd.yaml")
                      for p in MODELS_DIR.glob(pattern))

@@ -13,10 +13,10 @@ from stack.detection.interface import Detection
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import default_hand
 from stack.objects import make_object_set
+from systems.drivers import GripperCommandToDesiredState
 from systems.grasp_detector import GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
 from systems.scenario import DEFAULT_SCENARIO_FILE, load_scenario
-from systems.drivers import GripperCommandToDesiredState
 from systems.scene import table_top
 
 HAND = default_hand()
