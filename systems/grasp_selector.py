@@ -31,11 +31,13 @@ class GraspSelector(LeafSystem):
     the table, and chosen group by group; without, all are ranked at once.
     """
 
-    def __init__(self, hand, *, X_WB=np.eye(4), table_z=0.0, pregrasp_distance=0.1,
-                 config_ok=None, weights: RankingWeights = RankingWeights(),
+    def __init__(self, hand, *, X_WB=None, table_z=0.0, pregrasp_distance=0.1,
+                 config_ok=None, weights: RankingWeights | None = None,
                  hierarchy: HierarchyConfig | None = None):
         super().__init__()
-        self._kwargs = dict(hand=hand, hierarchy=hierarchy, weights=weights, X_WB=np.asarray(X_WB, float),
+        X_WB = np.eye(4) if X_WB is None else np.asarray(X_WB, float)
+        weights = RankingWeights() if weights is None else weights
+        self._kwargs = dict(hand=hand, hierarchy=hierarchy, weights=weights, X_WB=X_WB,
                             table_z=table_z, pregrasp_distance=pregrasp_distance, config_ok=config_ok)
         self._detection = self.DeclareAbstractInputPort("detection", Value(Detection.empty()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)

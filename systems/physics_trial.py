@@ -216,26 +216,29 @@ def _build_trial(obj, X_OG: np.ndarray, hand: HandGeometry, cfg: TrialConfig,
 
 
 def initial_contacts(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
-                     config: TrialConfig = TrialConfig()) -> list[tuple[str, float]]:
+                     config: TrialConfig | None = None) -> list[tuple[str, float]]:
     """Where the open hand of a trial of ``X_OG`` starts inside the object, without simulating:
     ``(hand geometry, depth in metres)`` for each penetrating pair, deepest first (empty when
     the hand is free). The geometry names are the gripper SDF's collision names, e.g.
-    ``"body_collision"`` (the chassis), ``"palm_collision"``, ``"left_pad_collision"``."""
+    ``"body_collision"`` (the chassis), ``"palm_collision"``, ``"left_pad_collision"``.
+    ``config`` None: the default :class:`TrialConfig`."""
+    config = TrialConfig() if config is None else config
     trial = _build_trial(obj, X_OG, hand or default_hand(), config, None)
     return _penetrations(trial)
 
 
 def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
-              config: TrialConfig = TrialConfig(), sdf_dir: str | Path | None = None) -> TrialResult:
+              config: TrialConfig | None = None, sdf_dir: str | Path | None = None) -> TrialResult:
     """One physics trial of the grasp ``X_OG`` (4x4, the grasp frame in the object's frame O)
-    on ``obj`` (a :class:`stack.objects.ObjectModel`; its mass is set to ``object_mass``).
+    on ``obj`` (a :class:`stack.objects.ObjectModel`; its mass is set to ``object_mass``);
+    ``config`` None: the default :class:`TrialConfig`.
 
     Never raises for a bad simulation: a contact solve that fails, or a state that is no longer
     finite, is the outcome "diverged" with the error in ``message``.
     """
     wall0 = time.perf_counter()
     hand = hand or default_hand()
-    cfg = config
+    cfg = TrialConfig() if config is None else config
     trial = _build_trial(obj, X_OG, hand, cfg, sdf_dir)
     simulator, plant, body, mount = trial.simulator, trial.plant, trial.body, trial.mount
     X_Wc, X_WG = trial.X_Wc, trial.X_WG
@@ -278,7 +281,8 @@ def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
             p = p_GO()
             if not np.all(np.isfinite(p)):
                 raise RuntimeError("the state is no longer finite")
-            if np.linalg.norm(p) - np.linalg.norm(p_close) > 0.25:  # fallen away: no need to simulate the rest
+            # fallen away: no need to simulate the rest
+            if np.linalg.norm(p) - np.linalg.norm(p_close) > 0.25:
                 break
     except RuntimeError as e:
         return TrialResult(DIVERGED, False, float("nan"), 0.0, context.get_time(),
@@ -341,9 +345,11 @@ class RobustLabel:
 
 
 def robust_label(obj, X_OG: np.ndarray, rng: np.random.Generator, *, count: int = 4,
-                 hand: HandGeometry | None = None, config: TrialConfig = TrialConfig()) -> RobustLabel:
+                 hand: HandGeometry | None = None, config: TrialConfig | None = None) -> RobustLabel:
     """The grasp's robust physics label: a trial on ``X_OG`` and on ``count`` perturbations of
-    it (:func:`perturbations`); positive when more than half of them hold the object."""
+    it (:func:`perturbations`); positive when more than half of them hold the object.
+    ``config`` None: the default :class:`TrialConfig` (made once, shared by the trials)."""
+    config = TrialConfig() if config is None else config
     poses = [np.asarray(X_OG, float)] + perturbations(X_OG, rng, count)
     with tempfile.TemporaryDirectory(prefix="qd_trial_") as d:
         trials = [run_trial(obj, X, hand=hand, config=config, sdf_dir=d) for X in poses]

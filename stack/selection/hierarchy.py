@@ -229,9 +229,11 @@ class Refined:
                 "score_above": np.flatnonzero(above), "score_below": np.flatnonzero(below)}
 
 
-def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig = HierarchyConfig(),
+def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig | None = None,
            *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0)) -> Refined:
-    """Steps 1-4 of the module docstring on one detection."""
+    """Steps 1-4 of the module docstring on one detection (``config`` None: the default
+    :class:`HierarchyConfig`)."""
+    config = HierarchyConfig() if config is None else config
     pts = np.asarray(points_F, float).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     grid = PointGrid.build(pts)
@@ -271,7 +273,8 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
         if len(idx) == 0:
             continue
         source = refined.centers if name == "cluster_centers" else refined.grasps
-        plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z, **select_kwargs)
+        plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z,
+                                **select_kwargs)
         if plans:
             for p in plans:
                 p.index = int(idx[p.index])

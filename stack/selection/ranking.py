@@ -98,14 +98,15 @@ def ranking_keys(grasps_W: Grasps, hand: HandGeometry, table_z: float,
 
 
 def plan_reachable(grasps_W: Grasps, *, hand: HandGeometry, q_seed: np.ndarray,
-                   X_WB: np.ndarray = np.eye(4), pregrasp_distance: float = 0.1,
+                   X_WB: np.ndarray | None = None, pregrasp_distance: float = 0.1,
                    config_ok: Callable[[np.ndarray], bool] | None = None,
                    keys: np.ndarray | None = None) -> list[GraspPlan]:
     """IK for every grasp (and its pi-twin) and its pre-grasp; the reachable ones, best key
-    first. ``X_WB`` is the UR5 base pose in W."""
+    first. ``X_WB`` is the UR5 base pose in W (None: the identity)."""
     n = len(grasps_W)
     if n == 0:
         return []
+    X_WB = np.eye(4) if X_WB is None else X_WB
     keys = np.zeros(n) if keys is None else np.asarray(keys, float)
     X_BW = np.linalg.inv(X_WB)
     X_G_tool0 = np.linalg.inv(hand.X_tool0_G())
@@ -139,19 +140,22 @@ def plan_reachable(grasps_W: Grasps, *, hand: HandGeometry, q_seed: np.ndarray,
 
 
 def select_grasp(grasps_W: Grasps, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
-                 X_WB: np.ndarray = np.eye(4), pregrasp_distance: float = 0.1,
+                 X_WB: np.ndarray | None = None, pregrasp_distance: float = 0.1,
                  config_ok: Callable[[np.ndarray], bool] | None = None,
-                 weights: RankingWeights = RankingWeights(),
+                 weights: RankingWeights | None = None,
                  chunk: int = 32) -> tuple[list[GraspPlan], str]:
     """Reachable grasp plans, best first, or an empty list with the reason ("no_grasp" or
     "unreachable").
 
     Grasps are checked in ranking order in chunks of ``chunk``; the first chunk holding any
     reachable grasp gives the answer, so IK and collision checks run only as far as needed.
-    Indices in the plans refer to ``grasps_W``.
+    Indices in the plans refer to ``grasps_W``. ``X_WB`` None: the identity; ``weights`` None:
+    the default :class:`RankingWeights`.
     """
     if len(grasps_W) == 0:
         return [], "no_grasp"
+    X_WB = np.eye(4) if X_WB is None else X_WB
+    weights = RankingWeights() if weights is None else weights
     keys = ranking_keys(grasps_W, hand, table_z, weights)
     order = np.argsort(-keys, kind="stable")
     for start in range(0, len(order), chunk):

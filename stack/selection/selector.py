@@ -49,12 +49,18 @@ class Selection:
 
 
 def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: HierarchyConfig | None,
-           weights: RankingWeights = RankingWeights(), X_WB: np.ndarray = np.eye(4), table_z: float = 0.0,
-           pregrasp_distance: float = 0.1, config_ok: Callable[[np.ndarray], bool] | None = None) -> Selection:
-    """The reachable plans of ``detection`` (a :class:`stack.detection.interface.Detection`)."""
+           weights: RankingWeights | None = None, X_WB: np.ndarray | None = None, table_z: float = 0.0,
+           pregrasp_distance: float = 0.1,
+           config_ok: Callable[[np.ndarray], bool] | None = None) -> Selection:
+    """The reachable plans of ``detection`` (a :class:`stack.detection.interface.Detection`).
+
+    ``weights`` None: the default :class:`RankingWeights`; ``X_WB`` None: the identity."""
     t0 = time.perf_counter()
+    weights = RankingWeights() if weights is None else weights
+    X_WB = np.eye(4) if X_WB is None else X_WB
     refined = None
-    kwargs = {"X_WB": X_WB, "pregrasp_distance": pregrasp_distance, "config_ok": config_ok, "weights": weights}
+    kwargs = {"X_WB": X_WB, "pregrasp_distance": pregrasp_distance, "config_ok": config_ok,
+              "weights": weights}
     if detection.error:
         plans, reason = [], "detector_error"
     elif hierarchy is not None and len(detection.grasps_W):
