@@ -18,7 +18,8 @@ from stack.evaluation.loop import format_report, load_runs, plot_report, report_
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", nargs="+", help="results JSONs of run_clutter / run_isolated")
     parser.add_argument("--plot", help="write a PNG of the rates and the failure breakdown")
     parser.add_argument("--markdown", action="store_true", help="print the table as markdown")

@@ -27,17 +27,22 @@ from systems.scenario import ScenarioError, load_scenario, validate_scenario
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
     parser.add_argument("--scenario-name", help="which scenario of the file (default: 'default')")
-    parser.add_argument("--scenario-text", default="{}", help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
-    parser.add_argument("--detector", help="grasp detector: qd (the scenario default, shipped weights), qd-rot, qd-gc, gpd or oracle")
+    parser.add_argument("--scenario-text", default="{}",
+                        help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
+    parser.add_argument("--detector", help="grasp detector: qd (the scenario default, shipped weights), "
+                                           "qd-rot, qd-gc, gpd or oracle")
     parser.add_argument("--rounds", type=int, default=1, help="number of rounds (seeds seed, seed+1, ...)")
     parser.add_argument("--objects", type=int, help="objects per round (default: the scenario's, 10)")
     parser.add_argument("--object-set", help="a named object set or a directory of meshes")
-    parser.add_argument("--seed", type=int, help="seed of the first round (default: the scenario's random_seed)")
+    parser.add_argument("--seed", type=int,
+                        help="seed of the first round (default: the scenario's random_seed)")
     parser.add_argument("--rrd", default="out/clutter.rrd", help="rerun recording to write ('' for none)")
-    parser.add_argument("--results", default="out/clutter_results.json", help="results JSON to write ('' for none)")
+    parser.add_argument("--results", default="out/clutter_results.json",
+                        help="results JSON to write ('' for none)")
     parser.add_argument("--resume", action="store_true",
                         help="keep the rounds already in --results (a killed run) and run the rest")
     add_executor_args(parser, "rounds")

@@ -30,17 +30,23 @@ from systems.scenario import ScenarioError, load_scenario, validate_scenario
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
-    parser.add_argument("--scenario-name", default="isolated", help="which scenario of the file (default: 'isolated')")
-    parser.add_argument("--scenario-text", default="{}", help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
+    parser.add_argument("--scenario-name", default="isolated",
+                        help="which scenario of the file (default: 'isolated')")
+    parser.add_argument("--scenario-text", default="{}",
+                        help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
     parser.add_argument("--detector", help="grasp detector: qd (default), qd-rot, qd-gc, gpd or oracle")
     parser.add_argument("--objects", type=int, default=15, help="how many objects of the set (default 15)")
-    parser.add_argument("--max-lying", type=int, default=3, help="lying configurations per object, at most (default 3)")
+    parser.add_argument("--max-lying", type=int, default=3,
+                        help="lying configurations per object, at most (default 3)")
     parser.add_argument("--object-set", help="a named object set or a directory of meshes")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the object draw and placements (default 0)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the object draw and placements (default 0)")
     parser.add_argument("--rrd", default="out/isolated.rrd", help="rerun recording to write ('' for none)")
-    parser.add_argument("--results", default="out/isolated_results.json", help="results JSON to write ('' for none)")
+    parser.add_argument("--results", default="out/isolated_results.json",
+                        help="results JSON to write ('' for none)")
     parser.add_argument("--resume", action="store_true",
                         help="keep the configurations already in --results (a killed run) and run the rest")
     add_executor_args(parser, "configurations")

@@ -80,7 +80,8 @@ class GraspDetectorSystem(LeafSystem):
                 if self._table is None or object_on_table(X_WO, self._table.center_xy, self._table.size_xy):
                     ground_truth.append(GroundTruthObject(mesh, X_WO, name))
         depth = np.array(self._depth.Eval(context).data[..., 0]) if self._depth.HasValue(context) else None
-        rng_state = None if self._rng_index is None else context.get_abstract_state(self._rng_index).get_value()
+        rng_state = (None if self._rng_index is None
+                     else context.get_abstract_state(self._rng_index).get_value())
         output.set_value(detect_in_world(self._detector, points_W, X_WC, table_z=self._table_z,
                                          ground_truth=ground_truth, depth=depth, rng_state=rng_state))
 

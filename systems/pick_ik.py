@@ -74,5 +74,7 @@ class PickIK(LeafSystem):
 
     def _calc_pick(self, context, output):
         selection = self._selection.Eval(context)
-        paths, reason = moves.first_executable_pick(self._state.Eval(context)[:6], selection.plans, **self._kwargs)
-        output.set_value(moves.PickChoice(selection, paths, "" if paths is not None else reason or selection.reason))
+        paths, reason = moves.first_executable_pick(self._state.Eval(context)[:6], selection.plans,
+                                                    **self._kwargs)
+        output.set_value(moves.PickChoice(selection, paths,
+                                          "" if paths is not None else reason or selection.reason))

@@ -163,7 +163,8 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     table = (top.center_xy, top.size_xy)
     # The loop's own instance stream: never the training data's instances (same seed or not).
     if objects is None:
-        objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed, stream=LOOP_STREAM)
+        objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed,
+                                  stream=LOOP_STREAM)
         try:
             X_WO = make_clutter(scenario, objects, rng)
         except Exception as e:  # a failed dump is a round with nothing placed, and says why
@@ -211,10 +212,12 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     judged = loop.referee.GetOutputPort("judgements").Eval(loop.referee.GetMyContextFromRoot(context)).judged
     if recorder is not None:
         diagram.ForcedPublish(context)
-    attempts = [merge_attempt(a, judged[k] if k < len(judged) else None) for k, a in enumerate(memory.attempts)]
+    attempts = [merge_attempt(a, judged[k] if k < len(judged) else None)
+                for k, a in enumerate(memory.attempts)]
     plant_context = station.plant.GetMyContextFromRoot(context)
     still_on = [o.name for o, b in zip(station.objects, station.object_bodies)
-                if object_on_table(station.plant.EvalBodyPoseInWorld(plant_context, b).GetAsMatrix4(), *table)]
+                if object_on_table(station.plant.EvalBodyPoseInWorld(plant_context, b).GetAsMatrix4(),
+                                   *table)]
     removed_by_grasp = sorted({n for a in attempts if a["success"] for n in a.get("removed", [])})
     removed = [o.name for o in station.objects if o.name not in still_on]
     return {
@@ -258,8 +261,8 @@ def round_task(scenario, round_index: int, seed: int, recording=None, placement=
     objects, X_WO = placement if placement is not None else (None, None)
     if isinstance(recording, SharedRecording):
         try:
-            r = run_round(scenario, round_index, seed, recorder=recording.recorder, time_offset=recording.offset,
-                          objects=objects, X_WO=X_WO)
+            r = run_round(scenario, round_index, seed, recorder=recording.recorder,
+                          time_offset=recording.offset, objects=objects, X_WO=X_WO)
         except BaseException:  # the next round must not be drawn over this one's partial recording
             recording.offset += scenario.max_sim_time + 1.0
             raise
@@ -297,10 +300,12 @@ def clutter_rounds(scenario: Scenario, *, rounds: int = 1, seed: int | None = No
         kept, rrd = resumed_rounds(results_path, [seed0 + r for r in range(rounds)], rrd,
                                    protocol=scenario.protocol, **run)
         if kept and not quiet:
-            print(f"resuming after {len(kept)} finished round(s); recording the rest to {rrd}", file=sys.stderr)
+            print(f"resuming after {len(kept)} finished round(s); recording the rest to {rrd}",
+                  file=sys.stderr)
     jobs = [(r, seed0 + r, None, None) for r in range(rounds)]
-    return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path, workers=workers,
-                     ray_address=ray_address, quiet=quiet, desc="clutter rounds", to_worker=scenario_to_text,
+    return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path,
+                     workers=workers, ray_address=ray_address, quiet=quiet, desc="clutter rounds",
+                     to_worker=scenario_to_text,
                      summarize_fn=lambda rs, wall: summarize(rs, wall, protocol=scenario.protocol, **run))
 
 
@@ -324,6 +329,7 @@ def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max
     for k, (obj, label, R) in enumerate(configs):
         X_WO = place(obj.mesh, R, table_top(scenario).center_xy, np.random.default_rng([seed, 7, k]))
         jobs.append((k, seed, ([obj], [X_WO]), {"configuration": label, "object": obj.name}))
-    return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path, workers=workers,
-                     ray_address=ray_address, quiet=quiet, desc="isolated configurations",
-                     to_worker=scenario_to_text, summarize_fn=lambda rounds, wall: summarize_isolated(rounds, wall, **run))
+    return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path,
+                     workers=workers, ray_address=ray_address, quiet=quiet, desc="isolated configurations",
+                     to_worker=scenario_to_text,
+                     summarize_fn=lambda rounds, wall: summarize_isolated(rounds, wall, **run))

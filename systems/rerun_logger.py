@@ -190,7 +190,8 @@ class RerunLogger(LeafSystem):
         self._rec.log_observation({
             "round": self._round, "t": look.t, "candidates": len(detection.grasps_W),
             "points": len(detection.points_W), "clusters": n_clusters,
-            "collision_free": None if refined is None else int(np.sum(refined.free) + np.sum(refined.free_centers)),
+            "collision_free": (None if refined is None
+                               else int(np.sum(refined.free) + np.sum(refined.free_centers))),
             "executed": plan is not None, "group": None if plan is None else plan.group,
             "reason": look.reason if plan is None else "", "detect_s": detection.detect_s,
             "select_s": selection.select_s, "error": detection.error})

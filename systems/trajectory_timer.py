@@ -42,7 +42,8 @@ class TrajectoryTimer(LeafSystem):
             "view_trajectory", lambda: Value(moves.TimedMove("view", None)), self._calc_view,
             prerequisites_of_calc={self.input_port_ticket(self._view.get_index())})
         self.DeclareAbstractOutputPort(
-            "pick_trajectories", lambda: Value(moves.TimedPick(moves.PickChoice(Selection.empty(), None), {})),
+            "pick_trajectories",
+            lambda: Value(moves.TimedPick(moves.PickChoice(Selection.empty(), None), {})),
             self._calc_pick, prerequisites_of_calc={self.input_port_ticket(self._pick.get_index())})
 
     def _calc_view(self, context, output):

@@ -90,13 +90,14 @@ def mass_properties(shapes, mass):
 
 def link_xml(name, mass) -> str:
     shapes = SHAPES[name]
-    com, I = mass_properties(shapes, mass)
+    com, inertia = mass_properties(shapes, mass)
     out = [f'  <link name="{name}">',
            "    <inertial>",
            f'      <origin xyz="{_f(com)}" rpy="0 0 0"/>',
            f'      <mass value="{mass}"/>',
-           f'      <inertia ixx="{I[0][0]:.6g}" ixy="{I[0][1]:.6g}" ixz="{I[0][2]:.6g}" '
-           f'iyy="{I[1][1]:.6g}" iyz="{I[1][2]:.6g}" izz="{I[2][2]:.6g}"/>',
+           f'      <inertia ixx="{inertia[0][0]:.6g}" ixy="{inertia[0][1]:.6g}" '
+           f'ixz="{inertia[0][2]:.6g}" iyy="{inertia[1][1]:.6g}" '
+           f'iyz="{inertia[1][2]:.6g}" izz="{inertia[2][2]:.6g}"/>',
            "    </inertial>"]
     for k, (r, axis, c, h, colour) in enumerate(shapes):
         geo = f'<cylinder radius="{r}" length="{h}"/>'

@@ -22,7 +22,8 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
     if config.name in ("qd", "qd-rot", "qd-gc", "gpd"):
         params = QDParams(network_min_height=getattr(config, "network_min_height", None))
         try:
-            return make_qd_detector(config.name, hand=hand, weights_dir=getattr(config, "weights", "") or None,
+            return make_qd_detector(config.name, hand=hand,
+                                    weights_dir=getattr(config, "weights", "") or None,
                                     seed=seed, params=params)
         except WeightsError as e:
             raise DetectorError(str(e)) from None

@@ -24,7 +24,8 @@ def end_reason_class(reason: str) -> str:
     """The class of a round's end reason: "cleared", "no_grasp", "unreachable",
     "N_failures_in_a_row", "max_attempts", "motion_error", "detector_error",
     "simulation_failed", "time_limit" or "clutter_failed" (the text after ":" is the detail)."""
-    for prefix, name in (("simulation failed", "simulation_failed"), ("stopped at the round's time limit", "time_limit"),
+    for prefix, name in (("simulation failed", "simulation_failed"),
+                         ("stopped at the round's time limit", "time_limit"),
                          ("clutter failed", "clutter_failed")):
         if reason.startswith(prefix):
             return name
@@ -102,11 +103,13 @@ def format_table(results: dict) -> str:
                  f"object removal rate {pct(results['object_removal_rate'])} % "
                  f"({results['removed']}/{results['objects']}; {results['removed_by_grasp']} by grasps)")
     if results["failures"]:
-        lines.append("failed attempts: " + ", ".join(f"{k} {v}" for k, v in sorted(results["failures"].items())))
+        lines.append("failed attempts: " + ", ".join(
+            f"{k} {v}" for k, v in sorted(results["failures"].items())))
     if results.get("empty_observations"):
         lines.append("observations without an executable grasp: " + ", ".join(
             f"{k} {v}" for k, v in sorted(results["empty_observations"].items())))
-    lines.append("rounds ended: " + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
+    lines.append("rounds ended: "
+                 + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
                  + f"; objects knocked off the table {results['knocked_off']}")
     if results["planning_s"]["median"] is not None:
         lines.append(f"planning per attempt (detect + select + IK + timing): median "
@@ -114,7 +117,8 @@ def format_table(results: dict) -> str:
     if results["per_category"]:
         lines.append(f"{'category':>10} {'attempts':>8} {'successes':>9} {'GSR %':>6}")
         for name, c in sorted(results["per_category"].items()):
-            lines.append(f"{name:>10} {c['attempts']:>8} {c['successes']:>9} {pct(c['grasp_success_rate']):>6}")
+            lines.append(f"{name:>10} {c['attempts']:>8} {c['successes']:>9} "
+                         f"{pct(c['grasp_success_rate']):>6}")
     lines.append(f"wall time {results['wall_s']:.0f} s")
     return "\n".join(lines)
 
@@ -202,8 +206,9 @@ def report_rows(results: list[dict]) -> list[dict]:
         table.append({
             "protocol": r["protocol"], "detector": r["detector"], "rounds": len(r["rounds"]),
             "objects": r["objects"], "attempts": r["attempts"], "successes": r["successes"],
-            "gsr": r["grasp_success_rate"], "removed": r["removed"], "knocked_off_objects": r.get("knocked_off", 0),
-            "removal": r["object_removal_rate"], "plan_median": plan.get("median"), "plan_max": plan.get("max"),
+            "gsr": r["grasp_success_rate"], "removed": r["removed"],
+            "knocked_off_objects": r.get("knocked_off", 0), "removal": r["object_removal_rate"],
+            "plan_median": plan.get("median"), "plan_max": plan.get("max"),
             **{f: fails.get(f, 0) for f in ATTEMPT_FAILURES}, **{e: empty.get(e, 0) for e in EMPTY_LOOKS},
             "other_failures": {k: v for k, v in fails.items() if k not in ATTEMPT_FAILURES},
         })
@@ -223,7 +228,8 @@ def format_report(table: list[dict], markdown: bool = False) -> str:
             "removed (knocked off)", "removal", "planning s (median / worst)"] + list(ATTEMPT_FAILURES) + \
            ["other failures"] + [f"looks: {e}" for e in EMPTY_LOOKS]
     body = [[t["protocol"], t["detector"], str(t["rounds"]), str(t["objects"]), str(t["attempts"]),
-             str(t["successes"]), _pct(t["gsr"]), f"{t['removed']} ({t['knocked_off_objects']})", _pct(t["removal"]),
+             str(t["successes"]), _pct(t["gsr"]), f"{t['removed']} ({t['knocked_off_objects']})",
+             _pct(t["removal"]),
              f"{_s(t['plan_median'])} / {_s(t['plan_max'])}"] + [str(t[f]) for f in ATTEMPT_FAILURES] +
             [", ".join(f"{k} {v}" for k, v in sorted(t["other_failures"].items())) or "0"] +
             [str(t[e]) for e in EMPTY_LOOKS] for t in table]

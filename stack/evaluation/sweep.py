@@ -65,14 +65,22 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
             if results_path:
                 write_json(results(), results_path)
 
-    shared = SharedRecording(Recorder(rrd), sum(r["sim_time_s"] + 1.0 for r in kept)) if rrd and in_process else None
+    shared = (SharedRecording(Recorder(rrd), sum(r["sim_time_s"] + 1.0 for r in kept))
+              if rrd and in_process else None)
     if in_process:
-        sent, recording = scenario, (lambda k: shared)
+        sent = scenario
     else:
         sent = scenario if to_worker is None else to_worker(scenario)
-        recording = (lambda k: round_recording(rrd, k) if rrd else None)
+
+    def recording(k):
+        """Round ``k``'s recording: the shared one in process, else the round's own (or none)."""
+        if in_process:
+            return shared
+        return round_recording(rrd, k) if rrd else None
+
     try:
-        tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra)) for k, seed, placement, extra in jobs]
+        tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra))
+                 for k, seed, placement, extra in jobs]
         run_tasks(task_fn, tasks, Sink(), workers=workers, ray_address=ray_address, progress=not quiet,
                   desc=desc, unit="round")
     finally:

@@ -19,7 +19,8 @@ def add_executor_args(parser: argparse.ArgumentParser, what: str, *, default_wor
                              + ("" if default_workers != 1 else ": one after another, here") + ")")
     if ray:
         parser.add_argument("--ray-address", default=None,
-                            help=f"run the {what} on this Ray cluster ('auto' or HOST:PORT of a running head)")
+                            help=f"run the {what} on this Ray cluster "
+                                 "('auto' or HOST:PORT of a running head)")
 
 
 def check_executor_args(args: argparse.Namespace) -> None:

@@ -116,7 +116,7 @@ def _call(fn, args):
     t0 = time.perf_counter()
     try:
         return {"ok": True, "result": fn(*args), "wall_s": time.perf_counter() - t0, "pid": os.getpid()}
-    except Exception as e:  # noqa: BLE001: a task's failure is data, not the job's end
+    except Exception as e:  # a task's failure is data, not the job's end
         return {"ok": False, "reason": f"{type(e).__name__}: {e}", "wall_s": time.perf_counter() - t0,
                 "pid": os.getpid(), "traceback": traceback.format_exc(limit=5)}
 
@@ -264,7 +264,7 @@ def _pool_pass_inner(fn, batch, workers, record, task_timeout):
                 except cf.process.BrokenProcessPool:
                     in_flight.append((k, a))
                     continue
-                except Exception as e:  # noqa: BLE001: e.g. its arguments or result would not pickle
+                except Exception as e:  # e.g. its arguments or result would not pickle
                     rec = {"ok": False, "reason": f"{type(e).__name__}: {e}"}
                 record(k, rec, 1)
             if in_flight:  # the pool is broken: whatever else was running went with it
@@ -274,7 +274,7 @@ def _pool_pass_inner(fn, batch, workers, record, task_timeout):
                 break
             if task_timeout is not None:
                 now = time.monotonic()
-                for f, (k, a) in list(futures.items()):
+                for f, (k, _a) in list(futures.items()):
                     if now - started[f] > task_timeout:
                         futures.pop(f)
                         record(k, {"ok": False, "reason": f"timed out after {task_timeout:.0f} s"}, 1)

@@ -419,5 +419,5 @@ def hand_corners_G(hand: HandGeometry) -> np.ndarray:
     return np.concatenate([fingers, palm])
 
 
-__all__ = ["HandMasks", "PointGrid", "as_grid", "closing_region_any", "closing_region_points", "finger_inner_half_width",
-           "hand_collides", "hand_corners_G", "points_in_hand"]
+__all__ = ["HandMasks", "PointGrid", "as_grid", "closing_region_any", "closing_region_points",
+           "finger_inner_half_width", "hand_collides", "hand_corners_G", "points_in_hand"]

@@ -452,7 +452,8 @@ class Recorder:
             self._rec.log(path, rr.LineStrips3D(np.zeros((0, 2, 3), np.float32)))
             self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: "null"}))
             return
-        self._rec.log(PLAN_ENTITY, rr.AnyValues(**{PLAN_JSON_FIELD: json.dumps(dict(plan), default=json_default)}))
+        self._rec.log(PLAN_ENTITY,
+                      rr.AnyValues(**{PLAN_JSON_FIELD: json.dumps(dict(plan), default=json_default)}))
         if tool0_paths_W:
             colors = np.array([[255, 160, 0, 255], [255, 0, 255, 255], [0, 200, 120, 255]], np.uint8)
             self._rec.log(path, rr.LineStrips3D([np.asarray(p, np.float32) for p in tool0_paths_W],

@@ -6,8 +6,8 @@ joint-space chord length for K > 2), timed by TOPP-RA (``toppra``) to be as fast
 limits allow, then sampled densely. The trajectory *is* the cubic Hermite interpolation of
 those samples (positions and velocities), so ``JointTrajectory.value`` and the Drake
 ``PiecewisePolynomial`` from ``systems.trajectory_timer.to_piecewise_polynomial`` are the same
-function; the limits are checked on that function exactly (its acceleration is linear on each sample interval) and the
-timing is redone with tightened limits if sampling pushed it over.
+function; the limits are checked on that function exactly (its acceleration is linear on each
+sample interval) and the timing is redone with tightened limits if sampling pushed it over.
 
 Units: rad, rad/s, rad/s^2, seconds. Joint order as in ``stack.motion.ur5.JOINT_NAMES``.
 """

@@ -67,8 +67,9 @@ thinned by farthest-point sampling; round shapes are then scaled to the mesh's v
 from their construction (bands of a revolved profile, angular sectors of a shell, segments of a
 tube): exact up to chords, a few milliseconds to make. ``decomposition="coacd"`` uses CoACD
 instead (0.3-3 s per object when not cached, and its 8 pieces fill ~1.55x the volume of a
-bowl or mug, against 1.2-1.4x for the construction's); user meshes that are not convex always use CoACD. CoACD results are cached in
-``$QD_CACHE_DIR/convex/`` (default ``~/.cache/qd-stack/convex/``).
+bowl or mug, against 1.2-1.4x for the construction's); user meshes that are not convex always
+use CoACD. CoACD results are cached in ``$QD_CACHE_DIR/convex/`` (default
+``~/.cache/qd-stack/convex/``).
 
 Determinism: the same category and generator state give the same mesh, byte for byte
 (``mesh_digest``); ``make_object_set`` draws object i from its own generator, so a set's first

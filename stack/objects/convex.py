@@ -79,7 +79,8 @@ def scaled_to_volume(piece: trimesh.Trimesh, volume: float) -> trimesh.Trimesh:
     inscribed polytope, so that the polytope errs both ways instead of only inwards."""
     center = np.asarray(piece.center_mass)
     scale = (volume / piece.volume) ** (1.0 / 3.0)
-    return trimesh.Trimesh(vertices=center + scale * (piece.vertices - center), faces=piece.faces, process=False)
+    return trimesh.Trimesh(vertices=center + scale * (piece.vertices - center), faces=piece.faces,
+                           process=False)
 
 
 def farthest_point_indices(points: np.ndarray, count: int) -> np.ndarray:

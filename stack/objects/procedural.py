@@ -50,7 +50,8 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 def _finish(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """Merges duplicate vertices and orients faces outwards; raises if not watertight."""
-    mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=mesh.faces, process=True)
+    mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64), faces=mesh.faces,
+                           process=True)
     mesh.update_faces(mesh.nondegenerate_faces())
     mesh.remove_unreferenced_vertices()
     if not mesh.is_winding_consistent:
@@ -67,7 +68,8 @@ def _revolve(profile: list[tuple[float, float]], sections: int) -> trimesh.Trime
     return _finish(trimesh.creation.revolve(np.asarray(profile, dtype=np.float64), sections=sections))
 
 
-def _rings(profile: list[tuple[float, float]], sections: int, first: int = 0, last: int | None = None) -> np.ndarray:
+def _rings(profile: list[tuple[float, float]], sections: int, first: int = 0,
+           last: int | None = None) -> np.ndarray:
     """Points of the profile revolved to the angles 2 pi j / sections, j = first..last.
 
     The angles are those of ``trimesh.creation.revolve``, so the points are vertices of the
@@ -81,7 +83,8 @@ def _rings(profile: list[tuple[float, float]], sections: int, first: int = 0, la
     return np.stack([x, y, np.broadcast_to(z, x.shape)], axis=-1).reshape(-1, 3)
 
 
-def _tube(centers, normals, binormals, radii, n_around: int, start_tip=None, end_tip=None) -> tuple[trimesh.Trimesh, np.ndarray]:
+def _tube(centers, normals, binormals, radii, n_around: int, start_tip=None,
+          end_tip=None) -> tuple[trimesh.Trimesh, np.ndarray]:
     """A closed tube of circular rings around a centre line.
 
     Ring i is ``centers[i] + radii[i] * (cos(phi) normals[i] + sin(phi) binormals[i])``. An end
@@ -95,7 +98,8 @@ def _tube(centers, normals, binormals, radii, n_around: int, start_tip=None, end
     phi = 2.0 * np.pi * np.arange(n_around) / n_around
     rings = (
         centers[:, None, :]
-        + radii[:, None, None] * (np.cos(phi)[None, :, None] * normals[:, None, :] + np.sin(phi)[None, :, None] * binormals[:, None, :])
+        + radii[:, None, None] * (np.cos(phi)[None, :, None] * normals[:, None, :]
+                                  + np.sin(phi)[None, :, None] * binormals[:, None, :])
     )
     n_rings = len(centers)
     vertices = [rings.reshape(-1, 3)]
@@ -128,7 +132,8 @@ def _to_manifold(mesh: trimesh.Trimesh) -> manifold3d.Manifold:
 
 def _from_manifold(solid: manifold3d.Manifold) -> trimesh.Trimesh:
     out = solid.to_mesh()
-    return _finish(trimesh.Trimesh(vertices=np.asarray(out.vert_properties[:, :3], dtype=np.float64), faces=np.asarray(out.tri_verts), process=False))
+    return _finish(trimesh.Trimesh(vertices=np.asarray(out.vert_properties[:, :3], dtype=np.float64),
+                                   faces=np.asarray(out.tri_verts), process=False))
 
 
 def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
@@ -140,11 +145,13 @@ def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
 
 def _box_between(lo, hi) -> trimesh.Trimesh:
     lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
-    return trimesh.creation.box(extents=hi - lo, transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
+    return trimesh.creation.box(extents=hi - lo,
+                                transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
 
 
 def _convex(mesh: trimesh.Trimesh, dimensions: dict[str, float], round_pieces: bool = False) -> _Shape:
-    return _Shape(mesh=mesh, piece_points=[np.asarray(mesh.vertices)], dimensions=dimensions, round_pieces=round_pieces)
+    return _Shape(mesh=mesh, piece_points=[np.asarray(mesh.vertices)], dimensions=dimensions,
+                  round_pieces=round_pieces)
 
 
 def _piece_sections(n_rings: int, sections: int) -> int:
@@ -190,7 +197,8 @@ def _box(rng):
 
 def _cylinder(rng):
     d, h = _u(rng, 0.03, 0.075), _u(rng, 0.03, 0.18)
-    return _convex(_finish(trimesh.creation.cylinder(radius=d / 2, height=h, sections=32)), dict(diameter=d, height=h))
+    return _convex(_finish(trimesh.creation.cylinder(radius=d / 2, height=h, sections=32)),
+                   dict(diameter=d, height=h))
 
 
 def _can(rng):
@@ -214,7 +222,8 @@ def _bottle(rng):
     shoulder = [(rn + (rb - rn) * np.cos(p), z_body + shoulder_h * np.sin(p)) for p in phi]
     neck = [(rn, z_neck), (rn, z_cap)]
     cap = [(rc, z_cap), (rc, height - 0.0015), (rc - 0.0015, height)]
-    dims = dict(diameter=d, height=height, neck_diameter=neck_d, neck_length=neck_h, cap_height=cap_h, shoulder_height=shoulder_h)
+    dims = dict(diameter=d, height=height, neck_diameter=neck_d, neck_length=neck_h, cap_height=cap_h,
+                shoulder_height=shoulder_h)
     return _stacked_revolve([body, shoulder, neck, cap], 32, dims)
 
 
@@ -226,7 +235,8 @@ def _jar(rng):
     body = [(rb - c, 0.0), (rb, c), (rb, z_body), (rn, z_body + shoulder_h)]
     neck = [(rn, z_body + shoulder_h), (rn, height - lid_h)]
     lid = [(rl, height - lid_h), (rl, height - 0.002), (rl - 0.002, height)]
-    return _stacked_revolve([body, neck, lid], 32, dict(diameter=d, height=height, lid_height=lid_h, lid_diameter=2 * rl))
+    return _stacked_revolve([body, neck, lid], 32,
+                            dict(diameter=d, height=height, lid_height=lid_h, lid_diameter=2 * rl))
 
 
 def _bowl(rng):
@@ -258,14 +268,16 @@ def _mug(rng):
     theta = np.linspace(-np.pi / 2, np.pi / 2, 17)
     radial = np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], axis=1)
     centers = np.array([x_c, 0.0, z_c]) + arc * radial
-    handle, rings = _tube(centers, radial, np.tile([0.0, 1.0, 0.0], (len(theta), 1)), np.full(len(theta), tube), 12)
+    handle, rings = _tube(centers, radial, np.tile([0.0, 1.0, 0.0], (len(theta), 1)),
+                          np.full(len(theta), tube), 12)
     mesh = _union([body, handle])
     pieces = [_rings([(r, 0.0), (r, tb)], _piece_sections(2, sections))]
     step = sections // n_wall
     wall = [(r, tb), (r, height), (r - t, height), (r - t, tb)]
     pieces += [_rings(wall, sections, k * step, (k + 1) * step) for k in range(n_wall)]
     pieces.append(rings.reshape(-1, 3))
-    dims = dict(diameter=d, height=height, wall_thickness=t, floor_thickness=tb, handle_radius=arc, handle_tube_radius=tube)
+    dims = dict(diameter=d, height=height, wall_thickness=t, floor_thickness=tb, handle_radius=arc,
+                handle_tube_radius=tube)
     return _Shape(mesh=mesh, piece_points=pieces, dimensions=dims)
 
 
@@ -291,7 +303,8 @@ def _ellipsoid(rng):
 
 def _cone(rng):
     d, h = _u(rng, 0.04, 0.075), _u(rng, 0.05, 0.14)
-    return _convex(_finish(trimesh.creation.cone(radius=d / 2, height=h, sections=32)), dict(diameter=d, height=h))
+    return _convex(_finish(trimesh.creation.cone(radius=d / 2, height=h, sections=32)),
+                   dict(diameter=d, height=h))
 
 
 def _torus(rng):
@@ -320,7 +333,8 @@ def _book(rng):
         _box_between((0, 0, 0), (width, length, cover)),  # back cover
         _box_between((0, 0, thickness - cover), (width, length, thickness)),  # front cover
         _box_between((0, 0, 0), (cover, length, thickness)),  # spine
-        _box_between((cover, inset, cover - 1e-4), (width - inset, length - inset, thickness - cover + 1e-4)),  # pages
+        # pages
+        _box_between((cover, inset, cover - 1e-4), (width - inset, length - inset, thickness - cover + 1e-4)),
     ]
     return _convex(_union(parts), dict(thickness=thickness, width=width, length=length))
 
@@ -342,10 +356,12 @@ def _capsule(rng):
     cap = [np.array([[1.0, 0.0, 0.0]])]
     for latitude, count in ((0.0, 16), (np.pi / 6, 10), (np.pi / 3, 5)):
         a = 2 * np.pi * np.arange(count) / count
-        cap.append(np.stack([np.full(count, np.sin(latitude)), np.cos(latitude) * np.cos(a), np.cos(latitude) * np.sin(a)], axis=1))
+        cap.append(np.stack([np.full(count, np.sin(latitude)), np.cos(latitude) * np.cos(a),
+                             np.cos(latitude) * np.sin(a)], axis=1))
     cap = r * np.vstack(cap)
     points = np.vstack([cap + [half, 0.0, 0.0], cap * [-1.0, 1.0, 1.0] - [half, 0.0, 0.0]])
-    return _Shape(mesh=_finish(mesh), piece_points=[points], dimensions=dict(diameter=d, length=length), round_pieces=True)
+    return _Shape(mesh=_finish(mesh), piece_points=[points], dimensions=dict(diameter=d, length=length),
+                  round_pieces=True)
 
 
 def _banana(rng):

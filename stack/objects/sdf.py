@@ -67,15 +67,18 @@ def object_sdf_string(
         raise ValueError(f"friction must be >= 0, got {friction}")
     if hydroelastic == "compliant" and not hydroelastic_modulus > 0.0:
         raise ValueError(f"hydroelastic_modulus must be positive (Pa), got {hydroelastic_modulus}")
-    I = obj.inertia
+    inertia = obj.inertia
     rgba = " ".join(f"{c:.3f}" for c in (color or category_color(obj.category)))
-    proximity = [f"<drake:mu_dynamic>{_num(friction)}</drake:mu_dynamic>", f"<drake:mu_static>{_num(friction)}</drake:mu_static>"]
+    proximity = [f"<drake:mu_dynamic>{_num(friction)}</drake:mu_dynamic>",
+                 f"<drake:mu_static>{_num(friction)}</drake:mu_static>"]
     if hydroelastic == "rigid":
         proximity.append("<drake:rigid_hydroelastic/>")
     elif hydroelastic == "compliant":
-        proximity += ["<drake:compliant_hydroelastic/>", f"<drake:hydroelastic_modulus>{_num(hydroelastic_modulus)}</drake:hydroelastic_modulus>"]
+        proximity += ["<drake:compliant_hydroelastic/>",
+                      f"<drake:hydroelastic_modulus>{_num(hydroelastic_modulus)}</drake:hydroelastic_modulus>"]
     if hunt_crossley_dissipation is not None:
-        proximity.append(f"<drake:hunt_crossley_dissipation>{_num(hunt_crossley_dissipation)}</drake:hunt_crossley_dissipation>")
+        proximity.append(f"<drake:hunt_crossley_dissipation>{_num(hunt_crossley_dissipation)}"
+                         "</drake:hunt_crossley_dissipation>")
     proximity_xml = "\n          ".join(proximity)
     collisions = "".join(
         f"""
@@ -102,12 +105,12 @@ def object_sdf_string(
         <pose>0 0 0 0 0 0</pose>
         <mass>{_num(obj.mass)}</mass>
         <inertia>
-          <ixx>{_num(I[0, 0])}</ixx>
-          <ixy>{_num(I[0, 1])}</ixy>
-          <ixz>{_num(I[0, 2])}</ixz>
-          <iyy>{_num(I[1, 1])}</iyy>
-          <iyz>{_num(I[1, 2])}</iyz>
-          <izz>{_num(I[2, 2])}</izz>
+          <ixx>{_num(inertia[0, 0])}</ixx>
+          <ixy>{_num(inertia[0, 1])}</ixy>
+          <ixz>{_num(inertia[0, 2])}</ixz>
+          <iyy>{_num(inertia[1, 1])}</iyy>
+          <iyz>{_num(inertia[1, 2])}</iyz>
+          <izz>{_num(inertia[2, 2])}</izz>
         </inertia>
       </inertial>
       <visual name="visual">

@@ -120,14 +120,16 @@ def _read(path: Path) -> trimesh.Trimesh:
         # process=False keeps NaN vertices (to report them) and every face as written.
         loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for a malformed file
-        raise MeshError(path, f"could not be read as a mesh ({type(e).__name__}: {e}); check the file or re-export it") from e
+        raise MeshError(path, f"could not be read as a mesh ({type(e).__name__}: {e}); "
+                              "check the file or re-export it") from e
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
     if len(vertices) == 0 or len(faces) == 0:
         raise MeshError(path, "empty: no triangles (a point cloud or an empty file?); export a triangle mesh")
     if not np.isfinite(vertices).all():
         bad = int((~np.isfinite(vertices)).any(axis=1).sum())
-        raise MeshError(path, f"{bad} vertices have non-finite (NaN/inf) coordinates; fix or re-export the mesh")
+        raise MeshError(path, f"{bad} vertices have non-finite (NaN/inf) coordinates; "
+                              "fix or re-export the mesh")
     # A fresh mesh without UVs/normals, so that vertices split at texture seams merge by position.
     return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
 
@@ -147,15 +149,18 @@ def _repaired(path: Path, mesh: trimesh.Trimesh) -> trimesh.Trimesh:
         raise MeshError(
             path,
             f"not watertight after repair ({len(edges)} open edges): it is an open surface, not a solid; "
-            "close its holes in a mesh editor (e.g. Blender's 3D-Print toolbox, MeshLab 'Close Holes') and re-export",
+            "close its holes in a mesh editor (e.g. Blender's 3D-Print toolbox, MeshLab 'Close Holes') "
+            "and re-export",
         )
     extents = mesh.extents
     if extents.max() <= 0.0 or extents.min() < 1e-6 * extents.max():
         raise MeshError(path, f"degenerate: flat or a line (extents {extents}); a solid object is needed")
     if not mesh.volume > 0.0:
-        raise MeshError(path, f"non-positive volume ({mesh.volume:.3g}): self-intersecting or inside out; repair it in a mesh editor")
+        raise MeshError(path, f"non-positive volume ({mesh.volume:.3g}): self-intersecting or inside out; "
+                              "repair it in a mesh editor")
     if mesh.volume < 1e-6 * float(np.prod(extents)):
-        raise MeshError(path, "degenerate: its volume is almost zero for its size (a collapsed solid); check the file")
+        raise MeshError(path, "degenerate: its volume is almost zero for its size (a collapsed solid); "
+                              "check the file")
     return mesh
 
 
@@ -166,15 +171,16 @@ def _sized(path: Path, mesh: trimesh.Trimesh, target_max_extent: float | None) -
     width = horizontal_min_width(mesh)
     hint = ""
     if largest > 10.0:
-        hint = (f"; its largest extent is {largest:.4g} m, so the file is probably in millimetres: scale it by 0.001 "
-                "or pass target_max_extent (metres)")
+        hint = (f"; its largest extent is {largest:.4g} m, so the file is probably in millimetres: "
+                "scale it by 0.001 or pass target_max_extent (metres)")
     elif largest > EXTENT_RANGE[1]:
-        hint = (f"; its largest extent is {largest:.4g} m, so the file may be in centimetres: scale it by 0.01 "
-                "or pass target_max_extent (metres)")
+        hint = (f"; its largest extent is {largest:.4g} m, so the file may be in centimetres: "
+                "scale it by 0.01 or pass target_max_extent (metres)")
     if width > GRIPPER_MAX_APERTURE:
         raise MeshError(
             path,
-            f"too big for the gripper: smallest width {width * 1000:.0f} mm > {GRIPPER_MAX_APERTURE * 1000:.0f} mm{hint}"
+            f"too big for the gripper: smallest width {width * 1000:.0f} mm > "
+            f"{GRIPPER_MAX_APERTURE * 1000:.0f} mm{hint}"
             + ("" if hint else "; scale it down or pass target_max_extent (metres)"),
         )
     if largest > EXTENT_RANGE[1]:
@@ -219,7 +225,8 @@ def load_mesh_dir(
     for path in files:
         category = path.parent.name.lower() if path.parent != directory else category_from_stem(path.stem)
         try:
-            obj = load_mesh_file(path, target_max_extent=target_max_extent, category=category, density=density)
+            obj = load_mesh_file(path, target_max_extent=target_max_extent, category=category,
+                                 density=density)
         except MeshError as e:
             rejected.append((str(path), e.reason))
             continue

@@ -67,7 +67,8 @@ def _run_grasp(shape, half_width: float) -> GraspOutcome:
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("robotiq_base", gripper), X_WB)
 
     obj_instance = plant.AddModelInstance("object")
-    obj = plant.AddRigidBody("object", obj_instance, SpatialInertia.SolidBoxWithMass(OBJECT_MASS, 0.05, 0.05, 0.05)
+    obj = plant.AddRigidBody("object", obj_instance,
+                             SpatialInertia.SolidBoxWithMass(OBJECT_MASS, 0.05, 0.05, 0.05)
                              if isinstance(shape, Box) else
                              SpatialInertia.SolidCylinderWithMass(OBJECT_MASS, shape.radius(),
                                                                   shape.length(), [0, 0, 1]))

@@ -80,10 +80,12 @@ def test_same_seed_same_bytes_other_seed_other_mesh():
         b = make_object(category, np.random.default_rng(5))
         c = make_object(category, np.random.default_rng(6))
         assert mesh_digest(a.mesh) == mesh_digest(b.mesh), f"{category}: same seed, different mesh"
-        assert [mesh_digest(p) for p in a.convex_pieces] == [mesh_digest(p) for p in b.convex_pieces], category
+        assert ([mesh_digest(p) for p in a.convex_pieces]
+                == [mesh_digest(p) for p in b.convex_pieces]), category
         assert a.mass == b.mass and np.array_equal(a.inertia, b.inertia), category
         assert mesh_digest(a.mesh) != mesh_digest(c.mesh), f"{category}: seeds 5 and 6 gave the same mesh"
-    assert mesh_digest(make_object("mug", 5).mesh) == mesh_digest(make_object("mug", np.random.default_rng(5)).mesh)
+    assert (mesh_digest(make_object("mug", 5).mesh)
+            == mesh_digest(make_object("mug", np.random.default_rng(5)).mesh))
 
 
 @pytest.mark.parametrize("category", CATEGORIES)
@@ -93,11 +95,13 @@ def test_mass_and_inertia_are_those_of_the_uniform_solid(category):
     expected_mass = np.clip(volume * DEFAULT_DENSITY, *MASS_RANGE)
     np.testing.assert_allclose(obj.mass, expected_mass, rtol=1e-12)
     np.testing.assert_allclose(obj.inertia, obj.inertia.T, atol=1e-15)
-    np.testing.assert_allclose(obj.inertia, obj.mesh.moment_inertia * obj.mass / volume, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(obj.inertia, obj.mesh.moment_inertia * obj.mass / volume,
+                               rtol=1e-9, atol=1e-15)
     principal = np.linalg.eigvalsh(obj.inertia)
     assert principal.min() > 0.0, f"{category}: inertia not positive definite: {principal}"
     a, b, c = principal
-    assert a + b >= c * (1 - 1e-9), f"{category}: principal moments {principal} violate the triangle inequality"
+    assert a + b >= c * (1 - 1e-9), (f"{category}: principal moments {principal} "
+                                     "violate the triangle inequality")
     heavier = obj.with_mass(0.5)
     np.testing.assert_allclose(heavier.inertia, obj.inertia * 0.5 / obj.mass, rtol=1e-12)
 
@@ -112,7 +116,8 @@ def test_convex_pieces_are_small_convex_and_cover_the_object(category):
         assert expected_count[0] <= len(pieces) <= expected_count[1], f"{what}: {len(pieces)} pieces"
         for piece in pieces:
             assert piece.is_convex and piece.is_watertight and piece.volume > 0.0, what
-            assert len(piece.vertices) <= MAX_PIECE_VERTICES, f"{what}: piece with {len(piece.vertices)} vertices"
+            assert len(piece.vertices) <= MAX_PIECE_VERTICES, (
+                f"{what}: piece with {len(piece.vertices)} vertices")
         ratio = sum(p.volume for p in pieces) / obj.mesh.volume
         assert 0.9 <= ratio <= 1.5, f"{what}: pieces hold {ratio:.2f} x the object's volume"
         surface, _ = trimesh.sample.sample_surface_even(obj.mesh, 1500, seed=0)
@@ -146,7 +151,8 @@ def test_unknown_category_and_decomposition_are_errors():
 def test_named_sets_are_seeded_unique_and_independent_of_count():
     assert object_set_names() == ["household", "bbbcm"]
     household = make_object_set("household", len(CATEGORIES), seed=0)
-    assert sorted(o.category for o in household) == sorted(CATEGORIES), "a full household set repeats a category"
+    assert sorted(o.category for o in household) == sorted(CATEGORIES), (
+        "a full household set repeats a category")
     names = [o.name for o in household]
     assert len(set(names)) == len(names) and names[3] == f"obj03_{household[3].category}"
     first = make_object_set("household", 3, seed=0)
@@ -195,7 +201,8 @@ def test_write_sdf_loads_in_drake_with_the_right_mass(tmp_path, hydroelastic):
         spatial = body.default_spatial_inertia()
         np.testing.assert_allclose(body.default_mass(), obj.mass, rtol=1e-12, err_msg=obj.name)
         np.testing.assert_allclose(spatial.get_com(), 0.0, atol=1e-15)
-        np.testing.assert_allclose(spatial.CalcRotationalInertia().CopyToFullMatrix3(), obj.inertia, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(spatial.CalcRotationalInertia().CopyToFullMatrix3(), obj.inertia,
+                                   rtol=1e-9, atol=1e-15)
         inspector = scene_graph.model_inspector()
         frame = plant.GetBodyFrameIdOrThrow(body.index())
         collisions = inspector.GetGeometries(frame, Role.kProximity)
@@ -218,7 +225,8 @@ def test_sdf_options_are_checked():
     with pytest.raises(ValueError, match="collision URIs"):
         object_sdf_string(obj, visual_uri="a.obj", collision_uris=[])
     text = object_sdf_string(obj, visual_uri="/abs/a.obj", collision_uris=["b.obj"], hydroelastic="rigid")
-    assert "<drake:declare_convex/>" in text and "<drake:rigid_hydroelastic/>" in text and "/abs/a.obj" in text
+    assert ("<drake:declare_convex/>" in text and "<drake:rigid_hydroelastic/>" in text
+            and "/abs/a.obj" in text)
 
 
 # --------------------------------------------------------------------------------------------
@@ -235,7 +243,8 @@ def _nan_box(path):
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
     vertices = box.vertices.copy()
     vertices[0, 0] = np.nan
-    lines = [f"v {x} {y} {z}" for x, y, z in vertices] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in box.faces]
+    lines = ([f"v {x} {y} {z}" for x, y, z in vertices]
+             + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in box.faces])
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -246,7 +255,8 @@ def test_a_good_box_is_accepted(tmp_path):
     assert obj.category == "crate" and obj.name == "Crate_02" and obj.source == str(path)
     assert obj.mesh.is_watertight and len(obj.convex_pieces) == 1
     np.testing.assert_allclose(obj.mesh.center_mass, 0.0, atol=1e-9)
-    np.testing.assert_allclose(obj.mass, np.clip(0.05 * 0.06 * 0.10 * DEFAULT_DENSITY, *MASS_RANGE), rtol=1e-6)
+    np.testing.assert_allclose(obj.mass, np.clip(0.05 * 0.06 * 0.10 * DEFAULT_DENSITY, *MASS_RANGE),
+                               rtol=1e-6)
     np.testing.assert_allclose(sorted(obj.mesh.extents), [0.05, 0.06, 0.10], rtol=1e-6)
 
 
@@ -262,7 +272,8 @@ def test_small_holes_are_repaired(tmp_path):
     "make, reason",
     [
         (_open_cup, "not watertight after repair"),
-        (lambda p: trimesh.creation.box(extents=(0.2, 0.2, 0.05)).export(p), "too big for the gripper: smallest width 200 mm > 85 mm"),
+        (lambda p: trimesh.creation.box(extents=(0.2, 0.2, 0.05)).export(p),
+         "too big for the gripper: smallest width 200 mm > 85 mm"),
         (lambda p: trimesh.creation.box(extents=(50, 60, 100)).export(p), "probably in millimetres"),
         (lambda p: trimesh.creation.box(extents=(0.002, 0.003, 0.004)).export(p), "too small"),
         (_nan_box, "NaN"),
@@ -286,8 +297,10 @@ def test_target_max_extent_rescales_instead_of_rejecting(tmp_path):
 
 def test_a_concave_user_mesh_gets_cached_coacd_pieces(tmp_path):
     ell = trimesh.boolean.union(
-        [trimesh.creation.box(extents=(0.08, 0.03, 0.03), transform=trimesh.transformations.translation_matrix((0.04, 0.015, 0.015))),
-         trimesh.creation.box(extents=(0.03, 0.08, 0.03), transform=trimesh.transformations.translation_matrix((0.015, 0.04, 0.015)))],
+        [trimesh.creation.box(extents=(0.08, 0.03, 0.03),
+                              transform=trimesh.transformations.translation_matrix((0.04, 0.015, 0.015))),
+         trimesh.creation.box(extents=(0.03, 0.08, 0.03),
+                              transform=trimesh.transformations.translation_matrix((0.015, 0.04, 0.015)))],
         engine="manifold",
     )
     ell.export(tmp_path / "ell.stl")

@@ -53,10 +53,12 @@ def test_a_centred_grasp_holds_and_a_grasp_beside_the_object_drops(box):
 @pytest.mark.slow
 def test_a_hand_that_starts_inside_the_object_fails_without_simulating(box):
     # G 3.5 cm below the top: the palm (2.25 cm behind G) is inside the box
-    r = run_trial(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, box.mesh.extents[2] / 2 - 0.035]), config=SHORT)
+    r = run_trial(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, box.mesh.extents[2] / 2 - 0.035]),
+                  config=SHORT)
     assert r.outcome == IN_COLLISION and not r.success and r.penetration > 0 and r.sim_time == 0.0
     assert "inside the object" in r.message and r.colliding_part == "palm_collision"
-    contacts = initial_contacts(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, box.mesh.extents[2] / 2 - 0.035]))
+    contacts = initial_contacts(box, make_pose([0, 0, -1], [1, 0, 0],
+                                               [0, 0, box.mesh.extents[2] / 2 - 0.035]))
     assert contacts[0] == ("palm_collision", pytest.approx(r.penetration))
     assert initial_contacts(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, 0])) == []
 

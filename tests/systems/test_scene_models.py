@@ -97,7 +97,8 @@ def _scene_diagram(scenario, with_box=False):
 
 
 def _distance_to(query, gid, p):
-    (d,) = [r.distance for r in query.ComputeSignedDistanceToPoint(np.asarray(p, float), 1.0) if r.id_G == gid]
+    (d,) = [r.distance for r in query.ComputeSignedDistanceToPoint(np.asarray(p, float), 1.0)
+            if r.id_G == gid]
     return d
 
 
@@ -155,7 +156,8 @@ def _write_scene(tmp_path, size_xy, center_xy=None) -> str:
     dmd = (scene / "table_scene.dmd.yaml").read_text().replace("package://qd_models/scene/table.sdf",
                                                                table.as_uri())
     if center_xy is not None:
-        dmd = dmd.replace("translation: [0.5, 0.0, 0.0]", f"translation: [{center_xy[0]}, {center_xy[1]}, 0.0]")
+        dmd = dmd.replace("translation: [0.5, 0.0, 0.0]",
+                          f"translation: [{center_xy[0]}, {center_xy[1]}, 0.0]")
     path = tmp_path / "scene.dmd.yaml"
     path.write_text(dmd)
     return path.as_uri()
@@ -195,7 +197,8 @@ def test_old_table_and_box_keys_name_the_model_file_to_edit():
 def test_old_keys_in_a_scenario_file_are_named(tmp_path):
     f = tmp_path / "old.yaml"
     f.write_text("default:\n  table:\n    center_xy: [0.5, 0.0]\n")
-    with pytest.raises(ScenarioError, match=r"old\.yaml \[default\].*table\.center_xy.*table_scene\.dmd\.yaml"):
+    with pytest.raises(ScenarioError,
+                       match=r"old\.yaml \[default\].*table\.center_xy.*table_scene\.dmd\.yaml"):
         load_scenario(filename=f)
 
 

@@ -104,6 +104,6 @@ def test_station_table_is_the_loaded_table_models_top(scenario):
     station = MakeStation(scenario, make_object_set("household", 2, 0))
     assert station.table == table_top(scenario)
     context = station.diagram.CreateDefaultContext()
-    for i, X in enumerate(station.object_poses(context)):
+    for X in station.object_poses(context):
         np.testing.assert_array_equal(X[:2, 3], station.table.center_xy)
         assert X[2, 3] > station.table.z

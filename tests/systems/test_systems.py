@@ -152,7 +152,8 @@ def _checker_and_view():
 
     scenario = load_scenario()
     station = MakeStation(scenario)
-    q_view = moves.viewpoint_configuration(scenario.planner.view_position, station.X_tool0_C, scenario.arm.q_home)
+    q_view = moves.viewpoint_configuration(scenario.planner.view_position, station.X_tool0_C,
+                                           scenario.arm.q_home)
     return ArmCollisionChecker(scenario), q_view
 
 
@@ -172,7 +173,8 @@ def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
     back = np.eye(4)
     back[2, 3] = -0.1
     q_pre = motion.solve_ik(X_WG @ back @ np.linalg.inv(HAND.X_tool0_G()), q_grasp, "pre-grasp")
-    plan = GraspPlan(X_WG=X_WG, width=0.05, score=0.9, index=0, q_pregrasp=q_pre, q_grasp=q_grasp, rank_key=0.0)
+    plan = GraspPlan(X_WG=X_WG, width=0.05, score=0.9, index=0, q_pregrasp=q_pre, q_grasp=q_grasp,
+                     rank_key=0.0)
     assert checker.config_ok(q_grasp) and checker.config_ok(q_pre)
     q_drop = moves.drop_configuration([0.05, -0.55, 0.30], q_view)
     with pytest.raises(motion.MotionError, match="lift would put the arm in collision"):

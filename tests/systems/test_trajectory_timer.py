@@ -33,13 +33,15 @@ def test_timer_times_the_view_path_and_keeps_a_path_error():
     timer = TrajectoryTimer(speed_fraction=0.5, slow_speed_fraction=0.15)
     context = timer.CreateDefaultContext()
     q0, q1 = np.zeros(6), np.full(6, 0.3)
-    timer.GetInputPort("view_path").FixValue(context, AbstractValue.Make(moves.JointPath("view", np.array([q0, q1]))))
+    timer.GetInputPort("view_path").FixValue(
+        context, AbstractValue.Make(moves.JointPath("view", np.array([q0, q1]))))
     move = timer.GetOutputPort("view_trajectory").Eval(context)
     assert move.error == "" and move.trajectory.duration > 0
     np.testing.assert_allclose(move.trajectory.value(move.trajectory.duration), q1, atol=1e-12)
     slow = tr.time_path(np.array([q0, q1]), V_MAX * 0.5, A_MAX * 0.5)
     assert move.trajectory.duration == pytest.approx(slow.duration)
     timer.GetInputPort("view_path").FixValue(
-        context, AbstractValue.Make(moves.JointPath("view", None, error="the viewpoint move would hit the table")))
+        context,
+        AbstractValue.Make(moves.JointPath("view", None, error="the viewpoint move would hit the table")))
     move = timer.GetOutputPort("view_trajectory").Eval(context)
     assert move.trajectory is None and "would hit the table" in move.error

@@ -84,7 +84,8 @@ def imports(path: Path) -> list[tuple[str, int, bool]]:
                 for a in child.names:  # "from pkg import module" imports the module
                     full = f"{base}.{a.name}"
                     out.append((full if full in MODULES else base, child.lineno, in_function))
-            visit(child, in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
+            visit(child, in_function
+                  or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
 
     visit(tree, False)
     return out

@@ -170,7 +170,8 @@ def test_looks_without_a_grasp_are_recorded_and_end_the_round():
 
 
 def test_a_carry_that_cannot_be_made_ends_the_attempt_as_a_motion_error():
-    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True), next_look=_pick(carry_error="the carry move would hit"))
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True),
+                        next_look=_pick(carry_error="the carry move would hit"))
     m, _, seen = run(senses, until=ended)
     a = m.attempts[0]
     assert a["failure_reason"] == "motion_error" and a["motion_error"] == "the carry move would hit"

@@ -7,8 +7,9 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 ROOTS = ("stack", "systems", "models", "tests", "benchmarks", "docs", "scenarios", "data_manifests")
 # a repository path: one of the roots, then path segments, ending in a file name with a suffix
-PATH = re.compile(r"(?<![\w./-])((?:%s)/[\w./-]*\w\.(?:py|md|yaml|yml|json|sdf|urdf|xml|png|npz|txt|obj))"
-                  % "|".join(ROOTS))
+_ROOTS_RE = "|".join(ROOTS)
+PATH = re.compile(rf"(?<![\w./-])((?:{_ROOTS_RE})/[\w./-]*\w\."
+                  r"(?:py|md|yaml|yml|json|sdf|urdf|xml|png|npz|txt|obj))")
 SOURCES = sorted(p for pattern in ("*.md", "*.py", "*.yaml", ".ci/run") for p in REPO.glob(pattern)) + sorted(
     p for root in ROOTS[:-1] for suffix in ("*.py", "*.md", "*.yaml") for p in (REPO / root).rglob(suffix)
     if "__pycache__" not in p.parts and not p.name.endswith(".pt.md"))
