@@ -58,16 +58,44 @@ def max_precision(scores, labels, *, min_recall: float = 0.1) -> float:
     return float(p[ok].max()) if ok.any() else float("nan")
 
 
-def precision_dps(scores, labels, seconds: float) -> tuple[np.ndarray, np.ndarray]:
-    """(precision, DPS) over the distinct thresholds, DPS = candidates output / ``seconds``."""
-    _, p, _, n = precision_recall(scores, labels)
-    return p, n / max(float(seconds), 1e-12)
+def score_thresholds(scores) -> np.ndarray:
+    """Every distinct score and 0, highest first: the thresholds of a curve that ends with every
+    candidate output (the physics curves')."""
+    return np.unique(np.r_[np.asarray(scores, float).reshape(-1), 0.0])[::-1]
+
+
+def precision_dps(scores, labels, seconds: float, thresholds=None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(thresholds, precision, dps)``: at each threshold t, the candidates scoring >= t, their
+    precision and their count per second of ``seconds`` (the run's wall time: DPS).
+
+    ``thresholds`` default to the distinct scores, highest first (:func:`precision_recall`'s);
+    given (e.g. :func:`score_thresholds`), the precision at a threshold no candidate reaches is
+    NaN. DPS is NaN when ``seconds`` is not positive.
+    """
+    s = np.asarray(scores, float).reshape(-1)
+    y = np.asarray(labels, bool).reshape(-1)
+    if thresholds is None:
+        thresholds, precision, _, n = precision_recall(s, y)
+    else:
+        thresholds = np.asarray(thresholds, float)
+        n = np.zeros(len(thresholds), np.int64)
+        precision = np.full(len(thresholds), np.nan)
+        for i, t in enumerate(thresholds):
+            out = s >= t
+            n[i] = out.sum()
+            if n[i]:
+                precision[i] = float(y[out].mean())
+    dps = n / float(seconds) if seconds > 0 else np.full(len(n), np.nan)
+    return thresholds, precision, dps
 
 
 def dps_at_precision(scores, labels, seconds: float, precision: float = 0.9) -> float | None:
     """The most detections per second among thresholds with precision >= ``precision``
-    (None when no threshold reaches it)."""
-    p, dps = precision_dps(scores, labels, seconds)
+    (None when no threshold reaches it, or without a positive ``seconds``)."""
+    if not seconds > 0:
+        return None
+    _, p, dps = precision_dps(scores, labels, seconds)
     ok = p >= precision
     return float(dps[ok].max()) if ok.any() else None
 
@@ -80,4 +108,4 @@ def precision_at_recall(scores, labels, recall: float) -> float:
 
 
 __all__ = ["average_precision", "dps_at_precision", "max_precision", "precision_at_recall",
-           "precision_dps", "precision_recall"]
+           "precision_dps", "precision_recall", "score_thresholds"]

@@ -9,6 +9,7 @@ from stack.evaluation.metrics import (
     precision_at_recall,
     precision_dps,
     precision_recall,
+    score_thresholds,
 )
 
 
@@ -39,7 +40,9 @@ def test_hand_worked_values():
     assert average_precision(s, y) == pytest.approx(0.5 * 1 + 0.5 * 2 / 3)
     assert max_precision(s, y, min_recall=0.6) == pytest.approx(2 / 3)
     assert precision_at_recall(s, y, 0.5) == 1.0
-    _, dps = precision_dps(s, y, 2.0)
+    thr, p, dps = precision_dps(s, y, 2.0)
+    np.testing.assert_allclose(thr, s)
+    np.testing.assert_allclose(p, [1.0, 0.5, 2 / 3, 0.5])
     np.testing.assert_allclose(dps, [0.5, 1.0, 1.5, 2.0])
     assert dps_at_precision(s, y, 2.0, 0.9) == 0.5
     assert dps_at_precision(s, y, 2.0, 0.6) == 1.5
@@ -56,3 +59,25 @@ def test_perfect_and_random_rankings():
     rng = np.random.default_rng(1)
     aps = [average_precision(rng.random(200), y) for _ in range(50)]
     assert abs(np.mean(aps) - 0.25) < 0.04
+
+
+def test_precision_dps_at_given_thresholds():
+    """The physics curves' thresholds (every distinct score and 0): the same values as the
+    distinct-score curve where they meet, NaN precision where nothing is output, NaN DPS
+    without time."""
+    s = np.array([0.9, 0.8, 0.8, 0.6])
+    y = np.array([True, False, True, False])
+    thr = score_thresholds(s)
+    np.testing.assert_array_equal(thr, [0.9, 0.8, 0.6, 0.0])
+    t, p, dps = precision_dps(s, y, 4.0, thresholds=thr)
+    np.testing.assert_array_equal(t, thr)
+    np.testing.assert_allclose(p, [1.0, 2 / 3, 0.5, 0.5])
+    np.testing.assert_allclose(dps, [0.25, 0.75, 1.0, 1.0])
+    _, p_default, dps_default = precision_dps(s, y, 4.0)
+    np.testing.assert_array_equal(p_default, p[:3])
+    np.testing.assert_array_equal(dps_default, dps[:3])
+    _, p, dps = precision_dps(s, y, 0.0, thresholds=[0.95, 0.5])
+    assert np.isnan(p[0]) and p[1] == 0.5 and np.isnan(dps).all()
+    _, p, dps = precision_dps([], [], 1.0, thresholds=score_thresholds([]))
+    assert len(p) == 1 and np.isnan(p[0]) and dps[0] == 0.0
+    assert dps_at_precision(s, y, 0.0, 0.5) is None
