@@ -242,7 +242,7 @@ def train(args) -> dict:
     import torch
     from tqdm import tqdm
 
-    from stack.generate_data import orientation_checksum
+    from stack.data.format import orientation_checksum
     from stack.detection.hypotheses import orientation_set
     from stack.detection.networks import generate_config, make_network, metadata_path, save_weights
 

@@ -11,7 +11,7 @@ Usage::
     gc = ds.gc_samples("val")                  # dict of arrays over all the split's views
     gc["poses_CG"], gc["labels"]               # (G, 4, 4) float32 X_CG, (G,) bool
 
-The file format is documented in :mod:`stack.generate_data`. Orientation j of a label column
+The file format is documented in :mod:`stack.data.format`. Orientation j of a label column
 is ``stack.detection.hypotheses.orientation_set()[j]``; the manifest's ``config.orientation_set_sha256``
 says which set it was (:meth:`Dataset.check_orientation_set` compares it with the code's).
 """
@@ -23,15 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.data.format import CHUNK_KEYS, FORMAT, FORMAT_VERSION, MANIFEST_NAME, orientation_checksum
+from stack.geometry.hand import HandGeometry
 from stack.io.files import file_sha256
-from stack.generate_data import (
-    CHUNK_KEYS,
-    FORMAT,
-    FORMAT_VERSION,
-    MANIFEST_NAME,
-    file_sha256,
-    orientation_checksum,
-)
 
 SPLITS = ("train", "val", "test")
 
@@ -92,10 +86,8 @@ class Dataset:
         return bool(self.manifest["complete"])
 
     @property
-    def hand(self):
+    def hand(self) -> HandGeometry:
         """The HandGeometry the labels were made with."""
-        from stack.geometry.hand import HandGeometry
-
         return HandGeometry.from_dict(self.config["hand"])
 
     def check_orientation_set(self, rotations: np.ndarray) -> bool:
@@ -119,7 +111,7 @@ class Dataset:
                 if split is None or e["split"] == split]
 
     def load_chunk(self, entry: dict) -> dict[str, np.ndarray]:
-        """Every array of one chunk (keys: ``stack.generate_data.CHUNK_KEYS``)."""
+        """Every array of one chunk (keys: ``stack.data.format.CHUNK_KEYS``)."""
         path = self.directory / entry["file"]
         if self.verify and file_sha256(path) != entry["sha256"]:
             raise DatasetError(f"{path}: sha256 differs from the manifest (corrupt); rerun the "

@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from models import MODELS_DIR
+from stack.data.format import orientation_checksum
 from stack.detection.descriptors import (
     GCInput,
     RotInput,
@@ -252,7 +253,6 @@ class QDDetector(GraspDetector):
           stack.detection.networks.WeightsError: missing weights, or weights made for another hand,
             input geometry or orientation set.
         """
-        from stack.generate_data import orientation_checksum
         from stack.detection.networks import load_network
 
         folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS

@@ -25,7 +25,7 @@ counts as done: a later run skips it (delete its line from the store to run it a
 Where the results go: any *sink*, an object with ``key in sink`` (already done?) and
 ``sink.add(record)`` (called in the parent, in the order tasks finish, with the record
 ``{"key", "attempts", "ok", "result" | "reason", "wall_s", ...}``). :class:`ResultStore` is
-the JSON-lines sink; :mod:`stack.generate_data` has its own (a chunk file plus its manifest
+the JSON-lines sink; :mod:`stack.data.generate` has its own (a chunk file plus its manifest
 entry), so physics trials, dataset chunks and evaluation rounds share this one executor.
 An exception raised by ``add`` (a full disk) stops the job: the workers are killed, and what
 was recorded stays. So does Ctrl-C or SIGTERM (as KeyboardInterrupt) in the parent; the

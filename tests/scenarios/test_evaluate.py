@@ -33,7 +33,7 @@ def test_small_evaluation_writes_results_and_plots(tmp_path, capsys):
 
 
 def test_training_instances_and_bad_sets_are_refused(tmp_path, capsys):
-    from stack.generate_data import DataConfig, generate
+    from stack.data.generate import DataConfig, generate
 
     train = tmp_path / "train"
     generate(DataConfig(object_set="household", views=1, samples=10, objects=2, seed=9), train,

@@ -1,4 +1,5 @@
-"""The dataset command (stack.generate_data) and its reader (stack.data.dataset).
+"""The dataset command (stack.generate_data), its library (stack.data.generate, stack.data.format)
+and its reader (stack.data.dataset).
 
 Most tests run the real pipeline around a fast stand-in for the geometry (this module is also
 the stand-in backend: ``$QD_GENERATE_DATA_BACKEND=test_generate_data``), so that resume, kills,
@@ -21,6 +22,9 @@ import pytest
 import trimesh
 
 from stack import generate_data as gd
+from stack.data import format as data_format
+from stack.data import generate as gen
+from stack.io.files import file_sha256
 from stack.data.dataset import Dataset, DatasetError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -113,25 +117,25 @@ def label_grasps(mesh, X_CO, poses_CG, hand):
 
 @pytest.fixture
 def fake_backend(monkeypatch):
-    monkeypatch.setenv(gd.BACKEND_ENV, FAKE)
-    monkeypatch.setattr(gd, "_BACKEND", None)
+    monkeypatch.setenv(gen.BACKEND_ENV, FAKE)
+    monkeypatch.setattr(gen, "_BACKEND", None)
     yield
-    gd._BACKEND = None
+    gen._BACKEND = None
 
 
 SMALL = dict(object_set="household", views=2, samples=10, objects=3, seed=0, chunk_size=1,
              split=(0.34, 0.33, 0.33))
 
 
-def small_cfg(**kw) -> gd.DataConfig:
-    return gd.DataConfig(**{**SMALL, **kw})
+def small_cfg(**kw) -> gen.DataConfig:
+    return gen.DataConfig(**{**SMALL, **kw})
 
 
 def chunk_hashes(out: Path) -> dict[str, str]:
-    return {p.name: gd.file_sha256(p) for p in sorted((out / gd.CHUNK_DIR).glob("*.npz"))}
+    return {p.name: file_sha256(p) for p in sorted((out / data_format.CHUNK_DIR).glob("*.npz"))}
 
 
-def cli_args(cfg: gd.DataConfig, out: Path, workers=1) -> list[str]:
+def cli_args(cfg: gen.DataConfig, out: Path, workers=1) -> list[str]:
     return ["--object-set", cfg.object_set, "--views", str(cfg.views), "--samples", str(cfg.samples),
             "--objects", str(cfg.objects), "--seed", str(cfg.seed), "--chunk-size", str(cfg.chunk_size),
             "--split", ",".join(map(str, cfg.split)), "--out", str(out), "--workers", str(workers),
@@ -141,7 +145,7 @@ def cli_args(cfg: gd.DataConfig, out: Path, workers=1) -> list[str]:
 def subprocess_env(**extra) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parent), str(REPO), env.get("PYTHONPATH", "")])
-    env[gd.BACKEND_ENV] = FAKE
+    env[gen.BACKEND_ENV] = FAKE
     env.update({k: str(v) for k, v in extra.items()})
     return env
 
@@ -150,13 +154,13 @@ def subprocess_env(**extra) -> dict:
 def reference(tmp_path_factory):
     """An uninterrupted run of the small config with the stand-in backend (12 chunks)."""
     mp = pytest.MonkeyPatch()
-    mp.setenv(gd.BACKEND_ENV, FAKE)
-    mp.setattr(gd, "_BACKEND", None)
+    mp.setenv(gen.BACKEND_ENV, FAKE)
+    mp.setattr(gen, "_BACKEND", None)
     out = tmp_path_factory.mktemp("reference")
     cfg = small_cfg(objects=4, views=3)
-    manifest = gd.generate(cfg, out, progress=False)
+    manifest = gen.generate(cfg, out, progress=False)
     mp.undo()
-    gd._BACKEND = None
+    gen._BACKEND = None
     return cfg, out, manifest
 
 
@@ -165,7 +169,7 @@ def reference(tmp_path_factory):
 
 
 def test_small_run_files_manifest_and_counts(fake_backend, tmp_path):
-    m = gd.generate(small_cfg(), tmp_path, progress=False)
+    m = gen.generate(small_cfg(), tmp_path, progress=False)
     assert m["complete"] and m["chunks_done"] == m["chunks_expected"] == 6
     on_disk = json.loads((tmp_path / "manifest.json").read_text())
     assert on_disk["complete"] and on_disk["chunks"] == m["chunks"]
@@ -176,9 +180,9 @@ def test_small_run_files_manifest_and_counts(fake_backend, tmp_path):
     rot_pos = rot_valid = gc = gc_pos = nan = 0
     for cid, e in m["chunks"].items():
         path = tmp_path / e["file"]
-        assert gd.file_sha256(path) == e["sha256"] and path.stat().st_size == e["bytes"]
+        assert file_sha256(path) == e["sha256"] and path.stat().st_size == e["bytes"]
         with np.load(path) as z:
-            assert tuple(k.removesuffix(".npy") for k in z.files) == gd.CHUNK_KEYS
+            assert tuple(k.removesuffix(".npy") for k in z.files) == data_format.CHUNK_KEYS
             c = {k: z[k] for k in z.files}
         n = len(c["view_index"])
         assert list(c["view_index"]) == e["views"]
@@ -213,7 +217,7 @@ def test_out_of_frame_views_are_skipped_and_counted(fake_backend, tmp_path, monk
     import test_generate_data as me
 
     monkeypatch.setattr(me, "OUT_OF_FRAME_BELOW", 0.0)  # about half of the views
-    m = gd.generate(small_cfg(views=4), tmp_path, progress=False)
+    m = gen.generate(small_cfg(views=4), tmp_path, progress=False)
     t = m["totals"]
     assert m["complete"]
     assert t["views_skipped"] > 0, "the test wants at least one view out of the frame"
@@ -231,7 +235,7 @@ def test_degenerate_mesh_skips_its_views(fake_backend, tmp_path, monkeypatch):
     import test_generate_data as me
 
     monkeypatch.setattr(me, "DEGENERATE", True)
-    m = gd.generate(small_cfg(objects=1), tmp_path, progress=False)
+    m = gen.generate(small_cfg(objects=1), tmp_path, progress=False)
     assert m["complete"] and m["totals"]["views"] == 0
     assert m["totals"]["views_skipped_by_reason"] == {"bad_mesh": 2}
     assert list(Dataset(tmp_path).rot_views()) == [] and len(Dataset(tmp_path).gc_samples()["labels"]) == 0
@@ -239,21 +243,21 @@ def test_degenerate_mesh_skips_its_views(fake_backend, tmp_path, monkeypatch):
 
 def test_split_is_by_instance_and_deterministic():
     cats = [c for c in ["box", "mug", "can", "bowl"] for _ in range(20)]
-    s = gd.assign_splits(cats, (0.7, 0.15, 0.15), seed=3)
-    assert s == gd.assign_splits(cats, (0.7, 0.15, 0.15), seed=3)
+    s = gen.assign_splits(cats, (0.7, 0.15, 0.15), seed=3)
+    assert s == gen.assign_splits(cats, (0.7, 0.15, 0.15), seed=3)
     assert (s.count("train"), s.count("val"), s.count("test")) == (56, 12, 12)
     for c in set(cats):  # every category reaches every split
         assert {s[i] for i in range(len(cats)) if cats[i] == c} == {"train", "val", "test"}
-    assert gd.assign_splits(cats, (1.0, 0.0, 0.0), seed=3) == ["train"] * len(cats)
+    assert gen.assign_splits(cats, (1.0, 0.0, 0.0), seed=3) == ["train"] * len(cats)
 
 
 def test_same_arguments_give_identical_files(fake_backend, tmp_path, reference):
     cfg, ref_out, _ = reference
-    gd.generate(cfg, tmp_path, progress=False)
+    gen.generate(cfg, tmp_path, progress=False)
     assert chunk_hashes(tmp_path) == chunk_hashes(ref_out)
     # A rerun of a complete dataset makes nothing and changes nothing.
     before = chunk_hashes(tmp_path)
-    m = gd.generate(cfg, tmp_path, progress=False)
+    m = gen.generate(cfg, tmp_path, progress=False)
     assert m["complete"] and chunk_hashes(tmp_path) == before
 
 
@@ -265,13 +269,13 @@ def test_resume_after_task_failure(fake_backend, tmp_path, reference):
         calls["n"] += 1
         if calls["n"] > 5:
             raise RuntimeError("simulated crash")
-        return gd.make_chunk(spec)
+        return gen.make_chunk(spec)
 
-    with pytest.raises(gd.ChunkFailed, match="simulated crash"):
-        gd.generate(cfg, tmp_path, progress=False, task_fn=failing)
+    with pytest.raises(gen.ChunkFailed, match="simulated crash"):
+        gen.generate(cfg, tmp_path, progress=False, task_fn=failing)
     m = json.loads((tmp_path / "manifest.json").read_text())
     assert not m["complete"] and m["chunks_done"] == 5
-    m = gd.generate(cfg, tmp_path, progress=False)
+    m = gen.generate(cfg, tmp_path, progress=False)
     assert m["complete"] and m["chunks_done"] == m["chunks_expected"] == 12
     assert chunk_hashes(tmp_path) == chunk_hashes(ref_out)
     runs = [(r["chunks_kept"], r["chunks_made"], r["ended"]) for r in m["runs"]]
@@ -336,7 +340,7 @@ def test_sigterm_with_process_pool_then_resume(fake_backend, tmp_path, reference
 
 def test_corrupt_and_missing_chunks_are_redone(fake_backend, tmp_path, reference):
     cfg, ref_out, _ = reference
-    gd.generate(cfg, tmp_path, progress=False)
+    gen.generate(cfg, tmp_path, progress=False)
     chunks = sorted((tmp_path / "chunks").glob("*.npz"))
     data = chunks[0].read_bytes()
     chunks[0].write_bytes(data[: len(data) // 2])  # truncated
@@ -349,15 +353,15 @@ def test_corrupt_and_missing_chunks_are_redone(fake_backend, tmp_path, reference
     chunks[2].unlink()
     with pytest.raises(DatasetError, match="missing"):
         Dataset(tmp_path)
-    m = gd.generate(cfg, tmp_path, progress=False)
+    m = gen.generate(cfg, tmp_path, progress=False)
     assert m["complete"] and m["runs"][-1]["chunks_redone"] == 3 and m["runs"][-1]["chunks_made"] == 3
     assert chunk_hashes(tmp_path) == chunk_hashes(ref_out)
 
 
 def test_mismatched_arguments_are_refused(fake_backend, tmp_path, capsys):
-    gd.generate(small_cfg(), tmp_path, progress=False)
-    with pytest.raises(gd.ConfigMismatch) as e:
-        gd.generate(small_cfg(samples=12), tmp_path, progress=False)
+    gen.generate(small_cfg(), tmp_path, progress=False)
+    with pytest.raises(gen.ConfigMismatch) as e:
+        gen.generate(small_cfg(samples=12), tmp_path, progress=False)
     msg = str(e.value)
     assert "samples: 10 in the existing dataset, 12 now" in msg and "start over" in msg
     rc = gd.main(cli_args(small_cfg(seed=5), tmp_path))
@@ -390,7 +394,7 @@ def test_rejected_mesh_is_skipped_and_listed(fake_backend, tmp_path):
     args = gd.parse_args(["--object-set", str(meshes), "--views", "1", "--out", str(tmp_path / "x")])
     assert gd.config_from_args(args).objects == 2, "default --objects for a folder: its usable meshes"
     out = tmp_path / "out"
-    m = gd.generate(small_cfg(object_set=str(meshes), objects=2, views=1), out, progress=False)
+    m = gen.generate(small_cfg(object_set=str(meshes), objects=2, views=1), out, progress=False)
     assert m["complete"]
     assert [Path(r["path"]).name for r in m["rejected_meshes"]] == ["broken_1.obj"]
     assert sorted(o["category"] for o in m["objects"]) == ["ball", "box"]
@@ -451,7 +455,7 @@ def test_reader_errors(tmp_path, fake_backend):
         Dataset(tmp_path / "nothing")
     with pytest.raises(DatasetError, match="no manifest.json"):
         Dataset(tmp_path)
-    gd.generate(small_cfg(), tmp_path / "part", progress=False, max_chunks=2)
+    gen.generate(small_cfg(), tmp_path / "part", progress=False, max_chunks=2)
     with pytest.raises(DatasetError, match="incomplete .2 of 6 chunks"):
         Dataset(tmp_path / "part")
     ds = Dataset(tmp_path / "part", allow_incomplete=True)
@@ -463,9 +467,9 @@ def test_reader_errors(tmp_path, fake_backend):
 
 def test_npz_bytes_are_deterministic_and_loadable(tmp_path):
     arrays = [("a", np.arange(5, dtype=np.int32)), ("b", np.eye(3, dtype=np.float32))]
-    data = gd.npz_bytes(arrays)
+    data = data_format.npz_bytes(arrays)
     time.sleep(1.1)  # np.savez would stamp another time now
-    assert gd.npz_bytes(arrays) == data
+    assert data_format.npz_bytes(arrays) == data
     (tmp_path / "x.npz").write_bytes(data)
     with np.load(tmp_path / "x.npz") as z:
         np.testing.assert_array_equal(z["a"], arrays[0][1])
@@ -476,11 +480,11 @@ def test_npz_bytes_are_deterministic_and_loadable(tmp_path):
 # The real geometry (render, push to contact, labels) on a tiny set.
 
 def test_real_backend_small_run(tmp_path, monkeypatch):
-    monkeypatch.delenv(gd.BACKEND_ENV, raising=False)
-    monkeypatch.setattr(gd, "_BACKEND", None)
-    cfg = gd.DataConfig(object_set="household", views=2, samples=10, objects=2, seed=1, chunk_size=1,
+    monkeypatch.delenv(gen.BACKEND_ENV, raising=False)
+    monkeypatch.setattr(gen, "_BACKEND", None)
+    cfg = gen.DataConfig(object_set="household", views=2, samples=10, objects=2, seed=1, chunk_size=1,
                         split=(0.5, 0.5, 0.0))
-    m = gd.generate(cfg, tmp_path / "a", progress=False)
+    m = gen.generate(cfg, tmp_path / "a", progress=False)
     assert m["complete"] and "backend" not in m["config"]
     t = m["totals"]
     assert t["views"] + t["views_skipped"] == 4 and t["rot_labels"] == t["views"] * 10 * 196
@@ -494,7 +498,7 @@ def test_real_backend_small_run(tmp_path, monkeypatch):
     assert not (view["labels"] & ~view["valid"]).any()
     assert len(view["points_C"]) <= cfg.max_cloud_points
     # Determinism with the real kernels: a second run, one chunk at a time, same bytes.
-    gd.generate(cfg, tmp_path / "b", progress=False, max_chunks=1)
-    gd.generate(cfg, tmp_path / "b", progress=False)
+    gen.generate(cfg, tmp_path / "b", progress=False, max_chunks=1)
+    gen.generate(cfg, tmp_path / "b", progress=False)
     assert chunk_hashes(tmp_path / "a") == chunk_hashes(tmp_path / "b")
-    gd._BACKEND = None
+    gen._BACKEND = None

@@ -4,7 +4,7 @@ import json
 import pytest
 import torch
 
-from stack.generate_data import DataConfig, generate
+from stack.data.generate import DataConfig, generate
 from stack.train import main as train_main
 
 

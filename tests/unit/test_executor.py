@@ -101,12 +101,12 @@ def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path, monkeypatch)
         # run again: nothing left to do
         assert run_tasks(example_task, tasks, store, ray_address=f"127.0.0.1:{port}", progress=False)["submitted"] == 0
         # dataset generation through the same executor and head: the same bytes as in-process
-        from stack import generate_data as gd
+        from stack.data import generate as gen
 
-        cfg = gd.DataConfig(object_set="household", views=2, samples=6, objects=1, seed=0, chunk_size=1,
+        cfg = gen.DataConfig(object_set="household", views=2, samples=6, objects=1, seed=0, chunk_size=1,
                             split=(1.0, 0.0, 0.0))
-        m_ray = gd.generate(cfg, tmp_path / "ray", ray_address=f"127.0.0.1:{port}", progress=False)
-        m_here = gd.generate(cfg, tmp_path / "here", progress=False)
+        m_ray = gen.generate(cfg, tmp_path / "ray", ray_address=f"127.0.0.1:{port}", progress=False)
+        m_here = gen.generate(cfg, tmp_path / "here", progress=False)
         assert m_ray["complete"] and m_ray["chunks_done"] == 2
         assert m_ray["chunks"] == m_here["chunks"]  # names, stats and sha256 of every chunk
     finally:

@@ -34,7 +34,7 @@ def test_shapes_and_multiply_adds():
 
 
 def _meta(kind, hand=None):
-    from stack.generate_data import orientation_checksum
+    from stack.data.format import orientation_checksum
     from stack.detection.hypotheses import orientation_set
 
     return {"kind": kind, "hand": (hand or default_hand()).to_dict(),
@@ -43,7 +43,7 @@ def _meta(kind, hand=None):
 
 
 def test_round_trip_and_refusals(tmp_path):
-    from stack.generate_data import orientation_checksum
+    from stack.data.format import orientation_checksum
     from stack.detection.hypotheses import orientation_set
 
     torch.manual_seed(0)
@@ -89,12 +89,13 @@ def test_the_card_s_data_command_parses_back_to_the_dataset_s_config():
     import shlex
 
     from stack import generate_data as gd
+    from stack.data.generate import DataConfig
     from stack.detection.networks import generate_command, generate_config, provenance_card
 
     manifest = json.loads((Path(__file__).resolve().parents[2] / "data_manifests" / "household300.json").read_text())
     g = generate_config(manifest["config"])
     cmd = generate_command(g, "data/household300")
     args = gd.parse_args(shlex.split(cmd)[3:])
-    assert gd.config_from_args(args).to_dict() == {**gd.DataConfig(**{**g, "split": tuple(g["split"])}).to_dict()}
+    assert gd.config_from_args(args).to_dict() == {**DataConfig(**{**g, "split": tuple(g["split"])}).to_dict()}
     card = provenance_card("gc.pt", {"kind": "gc", "data": {"folder": "data/household300", "generate_config": g}})
     assert cmd in card

@@ -1,0 +1,119 @@
+"""The dataset format: a manifest and chunk files (written by :mod:`stack.data.generate`, read
+by :class:`stack.data.dataset.Dataset`).
+
+Output directory::
+
+    DIR/manifest.json            # format, config, objects, chunks, totals, complete
+    DIR/chunks/o0003_v000-019.npz # one chunk = one object x a group of ``chunk-size`` views
+
+Chunk files are ``.npz`` archives (``np.load`` reads them) written by :func:`npz_bytes`: stored
+(uncompressed) members with fixed timestamps and a fixed key order, so equal arrays give equal
+bytes. Keys, with n = views kept in the chunk, K = ``samples``, R = 196, P = kept points of all
+n views, G = GC poses of the chunk:
+
+=================  =================  =====================================================
+key                shape, dtype       meaning
+=================  =================  =====================================================
+object_index       (), int32          object i
+mesh_vertices_O    (Nv, 3) float64    the scaled mesh, object frame O (labels were made on it)
+mesh_faces         (Nf, 3) int32
+view_index         (n,) int32         view v of each kept view (skipped views are absent)
+X_OC               (n, 4, 4) float64  camera pose in O
+cloud_offsets      (n+1,) int64       view j's cloud is rows cloud_offsets[j]:cloud_offsets[j+1]
+points_C           (P, 3) float32     the kept cloud in the camera frame C, metres
+normals_C          (P, 3) float32     unit normals, oriented towards the camera
+sample_indices     (n, K) int32       sampled points, indices into the view's own cloud rows
+rot_labels         (n, K, R) bool     ground truth per sampled point and orientation
+rot_valid          (n, K, R) bool     push to contact found a pose (False -> label False)
+gc_poses_CG        (G, 4, 4) float32  balanced GC poses X_CG in the view's camera frame
+gc_labels          (G,) bool
+gc_view            (G,) int32         view v of each GC pose
+gc_sample          (G,) int32         row of sample_indices (which sampled point)
+gc_orientation     (G,) int32         orientation index (approach * 4 + rotation)
+=================  =================  =====================================================
+
+Skipped views are listed in the chunk's manifest entry (view, kind, reason) and counted in the
+totals by kind: ``out_of_frame`` (``render_view`` raised ``RenderError``: the object is out of
+the frame), ``too_few_points`` (fewer finite points than ``samples``), ``bad_mesh`` (the scaled
+mesh is degenerate: ``random_scale`` raised ``RenderError``; every view of that object). Meshes
+that ``make_object_set`` rejects when loading a folder never become objects; they are listed
+under ``rejected_meshes``.
+
+Manifest (``manifest.json``, rewritten atomically after every finished chunk): ``format``,
+``format_version``, ``config`` (every argument that shapes the data, the hand geometry dict, the
+orientation set's sha256, the keyword defaults of ``push_to_contact`` / ``label_grasps`` /
+``render_view``: push step, friction coefficient, contact distance...), ``code`` (git commit and
+a sha256 of the source files, :func:`code_version`; a change is warned about on resume, not
+refused), ``objects`` (index, name, category, split, source, mesh_sha256), ``rejected_meshes``
+(path, reason), ``chunks`` (per chunk: file, object, name, category, split, views,
+skipped_views, nan_points_dropped, counts of ROT labels / valid / positives and GC poses /
+positives, bytes, sha256), ``totals`` (sums, per split too), ``chunks_expected``,
+``chunks_done``, ``complete``, and ``runs``: one entry per invocation (start time, chunks kept
+from before, chunks redone because their file was missing or corrupt, chunks made, workers,
+code version, how it ended: complete / interrupted / failed).
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "qd-grasp-dataset"
+FORMAT_VERSION = 1
+MANIFEST_NAME = "manifest.json"
+CHUNK_DIR = "chunks"
+#: Chunk keys, in the order they are written (a fixed order keeps the bytes fixed).
+CHUNK_KEYS = (
+    "object_index", "mesh_vertices_O", "mesh_faces", "view_index", "X_OC", "cloud_offsets",
+    "points_C", "normals_C", "sample_indices", "rot_labels", "rot_valid", "gc_poses_CG",
+    "gc_labels", "gc_view", "gc_sample", "gc_orientation",
+)
+#: Source files (relative to ``stack/``) whose bytes make up the code fingerprint stored in the
+#: manifest: the format, the generator and the geometry it calls.
+_SOURCE_FILES = ("data/format.py", "data/generate.py", "detection/hypotheses.py", "geometry/push.py",
+                 "groundtruth/render.py", "groundtruth/labels.py", "geometry/hand.py",
+                 "geometry/hand_collision.py", "groundtruth/antipodal.py")
+
+
+def orientation_checksum(rotations: np.ndarray) -> str:
+    """sha256 of the orientation set as float64 bytes (shape included)."""
+    R = np.ascontiguousarray(rotations, dtype=np.float64)
+    return hashlib.sha256(repr(R.shape).encode() + R.tobytes()).hexdigest()
+
+
+def code_version() -> dict:
+    """Git commit of the repository (``unknown`` outside git) and a sha256 of the source files."""
+    here = Path(__file__).resolve().parent.parent   # stack/
+    h = hashlib.sha256()
+    for name in _SOURCE_FILES:
+        p = here / name
+        if p.is_file():
+            h.update(name.encode() + b"\0" + p.read_bytes())
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                                text=True, timeout=10, check=False).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    return {"git_commit": commit, "sources_sha256": h.hexdigest()}
+
+
+def npz_bytes(arrays: list[tuple[str, np.ndarray]]) -> bytes:
+    """An ``.npz`` archive of ``arrays`` (in this order) whose bytes depend only on the arrays.
+
+    ``np.savez`` stamps each member with the current time; here every member is stored
+    uncompressed with the zip epoch (1980-01-01) as its time and fixed attributes.
+    """
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, arr in arrays:
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_STORED
+            info.create_system = 3
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
