@@ -211,7 +211,7 @@ def physics_metrics(net, s: dict, top: int) -> dict:
     """GC's validation metrics (:func:`stack.train.evaluate_split`) on physics samples, and the
     re-ranking precision of the ``top`` best per view and detector, overall and per detector."""
     from stack.detection.networks import predict
-    from stack.train import evaluate_split
+    from stack.learning.trainer import evaluate_split
 
     if len(s["x"]) == 0:
         return {"samples": 0}
@@ -236,14 +236,14 @@ def _antipodal_cache(data_dir, split: str, extra_per_view: int, samples: int | N
     samples (the count the base's record gives: the very inputs it was trained on)."""
     from stack.data.dataset import Dataset, DatasetError
     from stack.detection.descriptors import GCInput
-    from stack.train import _cache_key
+    from stack.learning.trainer import cache_key
 
     try:
         ds = Dataset(data_dir)
     except DatasetError as e:
         raise FinetuneError(str(e)) from None
     extra = {"extra_per_view": extra_per_view} if extra_per_view else {}
-    path = ds.directory / "cache" / f"gc_{split}_{_cache_key(ds, 'gc', split, GCInput(), extra)}.npz"
+    path = ds.directory / "cache" / f"gc_{split}_{cache_key(ds, 'gc', split, GCInput(), extra)}.npz"
     if not path.is_file() and samples:
         for other in sorted((ds.directory / "cache").glob(f"gc_{split}_*.npz")):
             try:
@@ -266,7 +266,7 @@ def finetune(args) -> dict:
     from stack.geometry.hand import default_hand
     from stack.detection.networks import load_network, metadata_path, save_weights
     from stack.detection.descriptors import GCInput
-    from stack.train import evaluate_split
+    from stack.learning.trainer import evaluate_split
 
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)

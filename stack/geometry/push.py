@@ -2,7 +2,7 @@
 
 QD's hypotheses (:mod:`stack.detection.hypotheses`; the paper: "the closing region of the hand
 is centered on the sampled point and the hand is pushed forward until some part of it contacts
-the point cloud"), the training data (:mod:`stack.generate_data`, :mod:`stack.train`), the
+the point cloud"), the training data (:mod:`stack.data.generate`, :mod:`stack.learning.trainer`), the
 selection hierarchy's push forward (:func:`stack.selection.hierarchy.push_forward`), GPD's
 deepening of each hand (:mod:`stack.detection.gpd`) and the realistic label batches of
 :func:`stack.groundtruth.labels.pushed_grasps_from_view` all push with :func:`push_offsets`.
