@@ -1,23 +1,24 @@
-"""stack.physics_report: several physics_eval runs summed."""
+"""stack.physics_report (library: stack.evaluation.physics_summary): several physics_eval runs summed."""
 import json
 
 import pytest
 
 from stack import physics_report
+from stack.evaluation import physics_summary
 
 
 def _run(qd_n, qd_p, conf, pose=None, parts=None):
     return {"methods": {"qd": {"grasps_labelled": qd_n, "precision": qd_p, "antipodal_precision": 1.0,
                                "views": 2, "seconds_per_view": 0.5}},
-            "agreement": dict(zip(physics_report.CELLS, conf)),
-            "pose_agreement": dict(zip(physics_report.CELLS, pose)) if pose else None,
+            "agreement": dict(zip(physics_summary.CELLS, conf)),
+            "pose_agreement": dict(zip(physics_summary.CELLS, pose)) if pose else None,
             "trial_outcomes": {"held": 3}, "starts_in_collision_by_part": parts or {}}
 
 
 def test_runs_are_summed_not_averaged(tmp_path):
     a = _run(10, 0.5, (5, 5, 0, 0), pose=(20, 10, 5, 15), parts={"palm_collision": 2})
     b = _run(30, 0.9, (27, 1, 0, 2))       # an older run without pose-by-pose agreement
-    c = physics_report.combine([("a", a), ("b", b)])
+    c = physics_summary.combine([("a", a), ("b", b)])
     assert c["methods"]["qd"]["grasps_labelled"] == 40
     assert c["methods"]["qd"]["precision"] == pytest.approx((5 + 27) / 40)
     assert c["agreement"]["grasps"] == 40 and c["agreement"]["agreement_rate"] == pytest.approx(34 / 40)
@@ -37,7 +38,7 @@ def test_curves_pool_the_grasps_of_runs_that_list_them():
     a["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.9, "physics": True}, {"score": 0.5, "physics": False}])
     b = _run(1, 1.0, (1, 0, 0, 0))
     b["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.7, "physics": True}])
-    cv = physics_report.combine([("a", a), ("b", b)])["curves"]["qd"]
+    cv = physics_summary.combine([("a", a), ("b", b)])["curves"]["qd"]
     assert cv["grasps"] == 3 and cv["runs"] == 2
     assert cv["precision"][:3] == [1.0, 1.0, pytest.approx(2 / 3)]   # thresholds 0.9, 0.7, 0.5
     assert cv["dps"][:3] == [0.5, 1.0, 1.5]                             # grasps per second over 2 s
@@ -52,7 +53,7 @@ def test_a_file_that_is_not_a_physics_result_is_refused(tmp_path, capsys):
 def test_a_run_with_other_qd_params_is_its_own_method():
     a, b = _run(10, 0.5, (5, 5, 0, 0)), _run(10, 0.7, (7, 3, 0, 0))
     b["config"] = {"qd_params": {"standoff": 0.003, "n_samples": 500}}
-    c = physics_report.combine([("a", a), ("b", b)])
+    c = physics_summary.combine([("a", a), ("b", b)])
     assert set(c["methods"]) == {"qd", "qd (standoff=0.003)"}
     assert c["methods"]["qd (standoff=0.003)"]["precision"] == pytest.approx(0.7)
 
@@ -65,7 +66,7 @@ def test_compare_counts_equal_outcomes_of_the_grasps_both_runs_labelled(tmp_path
         store.add({"key": "g0", "ok": True, "result": {"label": True, "outcomes": ["held", second, "held"]}})
         store.add({"key": "g1", "ok": True, "result": {"label": False, "outcomes": ["dropped"] * 3}})
     a.add({"key": "only_a", "ok": True, "result": {"label": True, "outcomes": ["held"] * 3}})
-    c = physics_report.compare_stores(a.path, b.path)
+    c = physics_summary.compare_stores(a.path, b.path)
     assert (c["grasps"], c["same_labels"], c["trials"], c["same_trial_outcomes"]) == (2, 2, 6, 5)
     assert [d["key"] for d in c["differing"]] == ["g0"]
     assert physics_report.main(["--compare", str(a.path), str(b.path)]) == 0
@@ -75,14 +76,14 @@ def test_compare_counts_equal_outcomes_of_the_grasps_both_runs_labelled(tmp_path
 def test_a_run_with_other_weights_is_its_own_method():
     a, b = _run(10, 0.5, (5, 5, 0, 0)), _run(10, 1.0, (10, 0, 0, 0))
     b["config"] = {"weights": {"folder": "models/qd_physics", "gc.pt": "abc"}}
-    c = physics_report.combine([("a", a), ("b", b)])
+    c = physics_summary.combine([("a", a), ("b", b)])
     assert set(c["methods"]) == {"qd", "qd (weights=qd_physics)"}
 
 
 def test_precision_has_its_wilson_interval():
-    lo, hi = physics_report.wilson_interval(80, 100)
+    lo, hi = physics_summary.wilson_interval(80, 100)
     assert lo == pytest.approx(0.7112, abs=1e-4) and hi == pytest.approx(0.8666, abs=1e-4)
-    assert physics_report.wilson_interval(0, 0) is None
-    c = physics_report.combine([("a", _run(10, 0.5, (5, 5, 0, 0)))])
+    assert physics_summary.wilson_interval(0, 0) is None
+    c = physics_summary.combine([("a", _run(10, 0.5, (5, 5, 0, 0)))])
     lo, hi = c["methods"]["qd"]["precision_ci95"]
     assert lo < 0.5 < hi
