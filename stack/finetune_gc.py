@@ -88,9 +88,9 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
     from stack.geometry.hand_collision import PointGrid
     from stack.objects import make_object_set
     from stack.objects.sets import DATA_STREAM, LOOP_STREAM
-    from stack.physics_eval import label_seed, run_files
+    from stack.evaluation.physics import label_seed, run_files
     from stack.groundtruth.render import render_view
-    from systems.physics_trial import perturbations as perturb
+    from stack.evaluation.physics import perturbations as perturb
 
     results_path = Path(results_path)
     files = run_files(results_path)
@@ -181,7 +181,7 @@ def _shown(path) -> str:
 
 def _physics_source(results) -> dict:
     """A physics run's provenance: its results path, configuration and the command that made it."""
-    from stack.physics_eval import run_command, run_files
+    from stack.evaluation.physics import run_command, run_files
 
     results = Path(results)
     cfg = json.loads(run_files(results)["config"].read_text())

@@ -15,8 +15,10 @@ vertical oscillation, then ``shake_cycles_rot`` cycles of a rocking about x_W, a
 ``shake_frequency``; the default, 4 + 4 cycles at 1 Hz, is the paper's "approximately 8 s".
 
 One trial is :func:`run_trial`; a robust label (:func:`robust_label`) is the majority over the
-pose and ``perturbations`` perturbed copies of it (rotation up to 5 deg about a random axis,
-translation up to 3 mm), each a trial.
+pose and ``perturbations`` perturbed copies of it
+(:func:`stack.evaluation.physics.perturbations`: rotation up to 5 deg about a random axis,
+translation up to 3 mm), each a trial; :func:`robust_label_task` is one robust label as a task
+of the executor (what ``python -m stack.physics_eval`` runs).
 """
 from __future__ import annotations
 
@@ -26,7 +28,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
@@ -38,6 +39,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from stack.evaluation.physics import perturbations
 from stack.geometry.hand import HandGeometry, default_hand
 
 # Outcomes of a trial.
@@ -305,24 +307,6 @@ def _penetrations(trial: _Trial) -> list[tuple[str, float]]:
     return sorted(out, key=lambda c: -c[1])
 
 
-def perturbations(X_OG: np.ndarray, rng: np.random.Generator, count: int = 4, *,
-                  max_rotation_deg: float = 5.0, max_translation: float = 0.003) -> list[np.ndarray]:
-    """``count`` copies of the grasp, each turned by up to ``max_rotation_deg`` about a random
-    axis through G's origin and moved by up to ``max_translation`` in a random direction."""
-    out = []
-    for _ in range(count):
-        axis = rng.normal(size=3)
-        axis /= np.linalg.norm(axis)
-        angle = np.radians(rng.uniform(0.0, max_rotation_deg))
-        d = rng.normal(size=3)
-        d *= rng.uniform(0.0, max_translation) / np.linalg.norm(d)
-        X = np.array(X_OG, float)
-        X[:3, 3] = X[:3, 3] + X[:3, :3] @ d
-        X[:3, :3] = X[:3, :3] @ Rotation.from_rotvec(angle * axis).as_matrix()
-        out.append(X)
-    return out
-
-
 @dataclasses.dataclass
 class RobustLabel:
     """The majority of the trials on a pose and its perturbations."""
@@ -339,9 +323,25 @@ class RobustLabel:
 def robust_label(obj, X_OG: np.ndarray, rng: np.random.Generator, *, count: int = 4,
                  hand: HandGeometry | None = None, config: TrialConfig = TrialConfig()) -> RobustLabel:
     """The grasp's robust physics label: a trial on ``X_OG`` and on ``count`` perturbations of
-    it (:func:`perturbations`); positive when more than half of them hold the object."""
+    it (:func:`stack.evaluation.physics.perturbations`); positive when more than half of them
+    hold the object."""
     poses = [np.asarray(X_OG, float)] + perturbations(X_OG, rng, count)
     with tempfile.TemporaryDirectory(prefix="qd_trial_") as d:
         trials = [run_trial(obj, X, hand=hand, config=config, sdf_dir=d) for X in poses]
     n = sum(t.success for t in trials)
     return RobustLabel(2 * n > len(trials), n, trials)
+
+
+def robust_label_task(obj, X_OG, seed: int, config: dict, count: int) -> dict:
+    """One grasp's robust physics label (:func:`robust_label` on the pose and ``count``
+    perturbations drawn from ``default_rng(seed)``, trials of ``TrialConfig(**config)``) as a
+    task for the executor: a JSON-able result."""
+    lab = robust_label(obj, np.asarray(X_OG, float), np.random.default_rng(seed), count=count,
+                       config=TrialConfig(**config))
+    return {"label": bool(lab.label), "successes": lab.successes,
+            "outcomes": [t.outcome for t in lab.trials],
+            "trial_wall_s": [t.wall_s for t in lab.trials], "messages": [t.message for t in lab.trials if t.message],
+            "colliding_parts": [t.colliding_part for t in lab.trials],
+            # the end state, so other rules of "held" can be applied to the same trials
+            "drifts": [t.drift for t in lab.trials], "distance_gains": [t.distance_gain for t in lab.trials],
+            "held_rule": "distance_gain <= held_distance"}

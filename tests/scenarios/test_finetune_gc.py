@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from stack import finetune_gc, physics_eval
+from stack.evaluation import physics
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +125,7 @@ def test_run_command_qd_params_parse_back():
 
     cfg = {"object_set": "bbbcm", "objects": 2, "seed": 1,
            "qd_params": {"standoff": 0.003, "min_sample_height": None, "bf16": True, "n_keep": 150}}
-    argv = shlex.split(physics_eval.run_command(cfg, ["qd"], "r.json"))
+    argv = shlex.split(physics.run_command(cfg, ["qd"], "r.json"))
     text = argv[argv.index("--qd-params") + 1]
-    p = physics_eval.parse_qd_params(text)
+    p = physics.parse_qd_params(text)
     assert p.standoff == 0.003 and p.min_sample_height is None and p.bf16 is True

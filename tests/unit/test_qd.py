@@ -164,7 +164,7 @@ def test_standoff_moves_each_hand_back_along_its_approach_and_nothing_else():
 
 
 def test_physics_eval_qd_params_are_checked():
-    from stack.physics_eval import parse_qd_params
+    from stack.evaluation.physics import parse_qd_params
 
     assert parse_qd_params("{standoff: 0.004}").standoff == 0.004
     with pytest.raises(ValueError, match="standof"):
