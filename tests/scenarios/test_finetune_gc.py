@@ -1,4 +1,5 @@
-"""stack.finetune_gc: GC fine-tuned on physics trial outcomes of a physics_eval run."""
+"""stack.finetune_gc (library: stack.learning.finetune): GC fine-tuned on physics trial outcomes of a
+physics_eval run (library: stack.evaluation.physics)."""
 import json
 
 import numpy as np
@@ -6,6 +7,7 @@ import pytest
 
 from stack import finetune_gc, physics_eval
 from stack.evaluation import physics
+from stack.learning import finetune
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +44,7 @@ def test_rebuilt_images_give_the_detectors_scores(physics_run):
     from stack.detection.networks import load_network, predict
     from stack.detection.qd import DEFAULT_WEIGHTS
 
-    s = finetune_gc.physics_samples(physics_run, default_hand())
+    s = finetune.physics_samples(physics_run, default_hand())
     det = np.load(physics_run.with_name("train.detections.npz"))
     assert len(s["y"]) == 2 * len(det["key"])          # the pose and its one perturbation
     net, _ = load_network(DEFAULT_WEIGHTS / "gc.pt", "gc", input_config=GCInput())
@@ -82,9 +84,9 @@ def test_finetune_refuses_a_run_without_detections(tmp_path, capsys):
 def test_npz_memmap_reads_a_member_without_loading(tmp_path):
     a = np.arange(24, dtype=np.float16).reshape(2, 3, 4)
     np.savez(tmp_path / "c.npz", x=a, y=np.array([True, False]))
-    m = finetune_gc.npz_memmap(tmp_path / "c.npz", "x")
+    m = finetune.npz_memmap(tmp_path / "c.npz", "x")
     assert isinstance(m, np.memmap) and np.array_equal(m, a)
-    assert np.array_equal(finetune_gc.npz_memmap(tmp_path / "c.npz", "y"), [True, False])
+    assert np.array_equal(finetune.npz_memmap(tmp_path / "c.npz", "y"), [True, False])
 
 
 def test_physics_eval_refuses_a_weights_folder_without_weights(tmp_path, capsys):
@@ -99,7 +101,7 @@ def test_validation_objects_cover_every_category():
     cats = np.array(["bottle", "bowl", "box", "cylinder", "mug"])
     obj = np.repeat(np.arange(40), 3)
     s = {"object": obj, "category": cats[obj % 5], "source": np.zeros(len(obj), int)}
-    val = finetune_gc.validation_objects(s, 5)
+    val = finetune.validation_objects(s, 5)
     held = np.unique(obj[val])
     per_cat = np.unique(cats[held % 5], return_counts=True)
     assert list(per_cat[0]) == list(cats) and set(per_cat[1]) <= {1, 2}   # every category, 1 or 2 of its 8
@@ -112,7 +114,7 @@ def test_the_recorded_command_remakes_the_run(physics_run, capsys):
     results, it is accepted as the same configuration and every label comes from the store."""
     import shlex
 
-    src = finetune_gc._physics_source(physics_run)
+    src = finetune.physics_source(physics_run)
     assert "--instances train" in src["command"] and "--qd-params '{standoff: 0.003}'" in src["command"]
     argv = shlex.split(src["command"])[3:]
     capsys.readouterr()
