@@ -5,31 +5,7 @@ Usage::
     python -m stack.evaluate --object-set household --objects 45 --views 10 --seed 1 \\
         --results out/eval.json --plots out/eval_plots
 
-Protocol (the paper's "Antipodal Detection Experiments"):
-
-1. Test data. ``--object-set`` (a named set or a folder of meshes) gives ``--objects``
-   instances drawn with ``--seed``; each is scaled at random and seen from ``--views`` cameras
-   on a 0.5 m sphere, and ``--samples`` (100) points are drawn from each cloud. This is
-   :func:`stack.generate_data.generate` with every object in the test split, written to
-   ``--eval-data`` (default ``data/eval/<set>-o<objects>-v<views>-s<samples>-seed<seed>``), so
-   it is made once, in parallel (``--workers``), and resumes if stopped. The labels of all 196
-   hypotheses at every sampled point are part of it. Instances must be new: a named set with
-   the seed of the weights' training data makes the same instances, and every evaluated mesh
-   is compared (sha256) with the training dataset's when that dataset is on disk; an overlap
-   is an error.
-2. Each method runs on each view at the same sampled points, the methods interleaved view by
-   view (so load on the machine hits them alike), each call timed whole (both stages): ``qd``,
-   ``qd-rot``, ``qd-gc`` (:class:`stack.detection.qd.QDDetector`, every candidate kept: ``n_keep`` off)
-   and ``gpd`` (:class:`stack.detection.gpd.GPDCandidateGenerator` at those points, scored by GC). The
-   first view is run once untimed first (compilation).
-3. Labels: a QD-family candidate is a (point, orientation) hypothesis pushed exactly as in
-   the data, so its label is the stored one; a GPD candidate is labelled with
-   :func:`stack.groundtruth.labels.label_grasps` on the true mesh, the same rule.
-4. Metrics (:mod:`stack.evaluation.metrics`): precision/recall over each method's candidates, average
-   precision, precision/DPS (DPS = candidates output at a threshold / the method's total
-   seconds), the DPS at precision 0.9, per category the average precision and the maximum
-   precision at recall >= 0.1. Plots: ``pr.png``, ``pdps.png``, ``per_category.png``.
-
+The protocol (test data, methods, labels, metrics, plots): :mod:`stack.evaluation.benchmark`.
 Exit status: 0 done, 2 bad arguments, unusable weights or an object set that overlaps training.
 """
 from __future__ import annotations
@@ -37,414 +13,69 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
-from pathlib import Path
 
-import numpy as np
+from stack.evaluation.benchmark import (METHODS, BenchmarkConfig, BenchmarkError, format_benchmark, parse_methods,
+                                        plot_benchmark, run_benchmark)
+from stack.executor.options import add_executor_args
+from stack.io.files import atomic_write, to_json
 
-from stack.evaluation.metrics import (
-    average_precision,
-    dps_at_precision,
-    max_precision,
-    precision_at_recall,
-    precision_recall,
-)
-
-METHODS = ("qd", "qd-rot", "qd-gc", "gpd")
-COLORS = {"qd": "tab:blue", "qd-rot": "tab:green", "qd-gc": "tab:orange", "gpd": "tab:red"}
-LABELS = {"qd": "QD", "qd-rot": "QD:ROT", "qd-gc": "QD:GC", "gpd": "GPD"}
-
-
-class EvaluateError(ValueError):
-    """Arguments or inputs that make the evaluation meaningless; the message says why."""
+D = BenchmarkConfig   # the defaults of the flags
 
 
 def _methods_arg(text: str) -> list[str]:
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [n for n in names if n not in METHODS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
-    return names
-
-
-class _GPD:
-    """GPD's candidates at given sample points, scored by GC (timed as one call)."""
-
-    def __init__(self, hand, gc_scorer, seed: int):
-        from stack.detection.gpd import GPDCandidateGenerator
-
-        self.generator = GPDCandidateGenerator(hand, n_samples=10**6, seed=seed)
-        self.scorer = gc_scorer
-        self.last_timing: dict[str, float] = {}
-
-    def detect(self, points_C: np.ndarray, sample_rows: np.ndarray):
-        t0 = time.perf_counter()
-        mask = np.zeros(len(points_C), bool)
-        mask[sample_rows] = True
-        g = self.generator.generate(points_C, sample_mask=mask)
-        t1 = time.perf_counter()
-        scores = self.scorer(points_C, g) if len(g) else np.zeros(0)
-        self.last_timing = {"candidates": t1 - t0, **self.scorer.last_timing,
-                            "total": time.perf_counter() - t0}
-        return g, scores
-
-
-def check_new_instances(eval_ds, weights_meta: dict) -> dict:
-    """Compares the evaluated meshes with the training data's; EvaluateError on overlap."""
-    from stack.data.dataset import Dataset, DatasetError
-
-    folder = weights_meta.get("data", {}).get("folder")
-    out = {"training_data": folder, "checked": False, "overlap": 0}
-    if not folder:
-        return out
     try:
-        train_ds = Dataset(folder, allow_incomplete=True)
-    except DatasetError:
-        return out
-    used = {o["mesh_sha256"] for o in train_ds.objects("train")}
-    mine = {o["mesh_sha256"] for o in eval_ds.objects()}
-    out["checked"] = True
-    out["overlap"] = len(used & mine)
-    if out["overlap"]:
-        raise EvaluateError(f"{out['overlap']} evaluated object(s) are training instances of the weights "
-                            f"({folder}); evaluate on new instances (another --seed or object set)")
-    return out
+        return parse_methods(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def make_eval_data(args) -> Path:
-    """Generates (or resumes) the test views; returns the folder."""
-    from stack.generate_data import BadInput, DataConfig, config_from_args, generate
-
-    folder = Path(args.eval_data) if args.eval_data else Path("data/eval") / (
-        f"{Path(str(args.object_set)).name}-o{args.objects}-v{args.views}-s{args.samples}-seed{args.seed}")
-    ns = argparse.Namespace(object_set=args.object_set, views=args.views, samples=args.samples,
-                            objects=args.objects, seed=args.seed, chunk_size=args.views,
-                            split=(0.0, 0.0, 1.0), gc_per_view=0, max_cloud_points=8192, noise_std=0.0)
-    try:
-        cfg: DataConfig = config_from_args(ns)
-        generate(cfg, folder, workers=args.workers, progress=not args.quiet)
-    except BadInput as e:
-        raise EvaluateError(str(e)) from None
-    return folder
-
-
-def _curve(scores, labels, seconds: float, max_points: int = 200) -> list[dict]:
-    thr, p, r, n = precision_recall(scores, labels)
-    if len(thr) > max_points:
-        keep = np.unique(np.r_[np.linspace(0, len(thr) - 1, max_points).round().astype(int)])
-        thr, p, r, n = thr[keep], p[keep], r[keep], n[keep]
-    return [{"threshold": float(t), "precision": float(a), "recall": float(b), "dps": float(c / seconds)}
-            for t, a, b, c in zip(thr, p, r, n)]
-
-
-def summarize(records: dict, categories_of: dict) -> dict:
-    """Metrics per method from ``records[method] = {"scores", "labels", "category", "seconds"}``."""
-    out = {}
-    for m, rec in records.items():
-        s, y = np.asarray(rec["scores"], float), np.asarray(rec["labels"], bool)
-        cat = np.asarray(rec["category"])
-        secs = float(rec["seconds"])
-        per_cat = {}
-        for c in sorted(set(categories_of.values())):
-            sel = cat == c
-            per_cat[c] = {"candidates": int(sel.sum()), "positives": int(y[sel].sum()),
-                          "average_precision": _num(average_precision(s[sel], y[sel])),
-                          "max_precision": _num(max_precision(s[sel], y[sel]))}
-        timing = {k: v / max(rec["views"], 1) for k, v in rec["timing"].items()}
-        out[m] = {
-            "average_precision": _num(average_precision(s, y)),
-            "dps": len(s) / secs if secs > 0 else None,
-            "dps_at_precision_0.9": dps_at_precision(s, y, secs, 0.9),
-            "candidates": len(s), "positives": int(y.sum()),
-            "positive_rate": _num(y.mean()) if len(y) else None,
-            "seconds": secs, "views": rec["views"],
-            "seconds_per_view": secs / max(rec["views"], 1),
-            "stage_seconds_per_view": timing,
-            "precision_at_recall": {f"{r:.1f}": _num(precision_at_recall(s, y, r)) for r in (0.1, 0.3, 0.5, 0.7, 0.9)},
-            "curve": _curve(s, y, secs),
-            "per_category": per_cat,
-        }
-    return out
-
-
-def _num(x):
-    x = float(x)
-    return None if not np.isfinite(x) else x
-
-
-def plot(results: dict, folder) -> list[str]:
-    """pr.png, pdps.png, per_category.png; returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    methods = results["methods"]
-    n_obj = len(results["objects"])
-    subtitle = f"{results['config']['object_set']}: {n_obj} new objects, {results['views']} views, " \
-               f"{results['config']['samples']} points per view"
-    paths = []
-    fig, ax = plt.subplots(figsize=(6, 5))
-    for m, r in methods.items():
-        c = r["curve"]
-        ap = r["average_precision"]
-        ax.plot([q["recall"] for q in c], [q["precision"] for q in c], color=COLORS[m],
-                label=f"{LABELS[m]} (AP {ap:.3f})" if ap is not None else f"{LABELS[m]} (no positives)")
-    ax.set(xlabel="recall", ylabel="precision", xlim=(0, 1), ylim=(0, 1.02),
-           title="Precision / recall (antipodal ground truth)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower left")
-    fig.text(0.5, 0.005, subtitle, ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    paths.append(str(folder / "pr.png"))
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 5))
-    for m, r in methods.items():
-        c = r["curve"]
-        d9 = r["dps_at_precision_0.9"]
-        ax.plot([q["dps"] for q in c], [q["precision"] for q in c], color=COLORS[m],
-                label=f"{LABELS[m]} (DPS at P>=0.9: {d9:.0f})" if d9 else f"{LABELS[m]} (P<0.9)")
-    ax.axhline(0.9, color="gray", lw=0.8, ls="--")
-    ax.set_xscale("log")
-    top = max((q["dps"] for r in methods.values() for q in r["curve"]), default=10.0)
-    ax.set_xlim(max(top * 1e-4, 1e-3), top * 1.5)
-    ax.set(xlabel="detections per second (both stages, 2 CPU cores)", ylabel="precision", ylim=(0, 1.02),
-           title="Precision / detections per second")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(loc="lower left")
-    fig.text(0.5, 0.005, subtitle, ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    paths.append(str(folder / "pdps.png"))
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-
-    cats = sorted({c for r in methods.values() for c in r["per_category"]})
-    fig, axes = plt.subplots(2, 1, figsize=(max(6, 0.7 * len(cats) + 2), 7), sharex=True)
-    width = 0.8 / max(len(methods), 1)
-    x = np.arange(len(cats))
-    for ax, key, name in ((axes[0], "max_precision", "max precision (recall >= 0.1)"),
-                          (axes[1], "average_precision", "average precision")):
-        for k, (m, r) in enumerate(methods.items()):
-            vals = [r["per_category"][c][key] or 0.0 for c in cats]
-            ax.bar(x + (k - (len(methods) - 1) / 2) * width, vals, width, color=COLORS[m], label=LABELS[m])
-        ax.set(ylabel=name, ylim=(0, 1.05))
-        ax.grid(alpha=0.3, axis="y")
-    axes[0].set_title("Per category: maximum precision and average precision")
-    axes[0].legend(loc="upper center", bbox_to_anchor=(0.5, 1.32), ncol=len(methods), frameon=False)
-    axes[1].set_xticks(x, cats, rotation=45, ha="right")
-    fig.text(0.5, 0.005, subtitle, ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    paths.append(str(folder / "per_category.png"))
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-    return paths
-
-
-def evaluate(args) -> dict:
-    """Runs the evaluation of the module docstring; returns the results dict."""
-    import torch
-    from tqdm import tqdm
-
-    from stack.data.dataset import Dataset
-    from stack.geometry.hand import default_hand
-    from stack.groundtruth.labels import label_grasps
-    from stack.detection.networks import WeightsError, metadata_path
-    from stack.detection.qd import DEFAULT_WEIGHTS, QDDetector, QDParams
-
-    torch.set_num_threads(args.threads)
-    hand = default_hand()
-    weights = Path(args.weights) if args.weights else DEFAULT_WEIGHTS
-    params = QDParams(n_samples=args.samples, n_keep=None, min_sample_height=None)
-    try:
-        dets = {m: QDDetector.load(weights, hand=hand, mode=m, params=params, seed=args.seed)
-                for m in args.methods if m != "gpd"}
-        gc_det = dets.get("qd") or dets.get("qd-gc") or QDDetector.load(weights, hand=hand, mode="qd-gc",
-                                                                        params=params)
-        gc_meta_path = metadata_path(weights / "gc.pt")
-        meta = json.loads(gc_meta_path.read_text()) if gc_meta_path.is_file() else {}
-    except WeightsError as e:
-        raise EvaluateError(str(e)) from None
-    if "gpd" in args.methods:
-        gpd = _GPD(hand, gc_det.gc, args.seed)
-
-    train_folder = meta.get("data", {}).get("folder")
-    if (str(args.object_set) == meta.get("data", {}).get("object_set") and train_folder
-            and args.eval_data is None and (Path(train_folder) / "manifest.json").is_file()):
-        # A named set with the training data's seed makes its very instances (before any
-        # view is rendered, so say it now; the mesh checksums below catch the rest).
-        tcfg = json.loads((Path(train_folder) / "manifest.json").read_text()).get("config", {})
-        if int(tcfg.get("seed", -1)) == args.seed and tcfg.get("object_set") == args.object_set:
-            raise EvaluateError(f"--seed {args.seed} makes the training instances of {train_folder}; "
-                                "choose another seed")
-    folder = make_eval_data(args)
-    ds = Dataset(folder)
-    from stack.detection.hypotheses import orientation_set
-
-    if not ds.check_orientation_set(orientation_set()):
-        raise EvaluateError(f"{folder} was labelled with another orientation set than the code's; "
-                            "delete it and rerun to remake it")
-    overlap = check_new_instances(ds, meta)
-    rot_meta_path = metadata_path(weights / "rot.pt")
-    if rot_meta_path.is_file():
-        rot_meta = json.loads(rot_meta_path.read_text())
-        if rot_meta.get("data", {}).get("folder") != meta.get("data", {}).get("folder"):
-            overlap = {"gc": overlap, "rot": check_new_instances(ds, rot_meta)}
-
-    import trimesh
-
-    views, meshes = [], {}
-    for entry in ds.chunks("test"):      # each chunk read once: its views and its mesh
-        c = ds.load_chunk(entry)
-        views.extend(ds._views_of_chunk(entry, c))
-        meshes[int(entry["object"])] = trimesh.Trimesh(c["mesh_vertices_O"], c["mesh_faces"], process=False)
-    if not views:
-        raise EvaluateError(f"{folder} holds no usable views")
-
-    records = {m: {"scores": [], "labels": [], "category": [], "seconds": 0.0, "views": 0, "timing": {}}
-               for m in args.methods}
-    mismatch = {m: 0 for m in args.methods}
-    cats = {}
-
-    def run(m, v, timed=True):
-        p = v["points_C"].astype(np.float64)
-        sample = v["sample_indices"]
-        if m == "gpd":
-            t = time.perf_counter()
-            g, scores = gpd.detect(p, sample)
-            dt = time.perf_counter() - t
-            timing = gpd.last_timing
-            labels = (label_grasps(meshes[v["object"]], np.linalg.inv(v["X_OC"]), g.poses, hand)
-                      if len(g) else np.zeros(0, bool))
-        else:
-            d = dets[m]
-            t = time.perf_counter()
-            g = d.detect_cloud(p, sample_indices=sample)
-            dt = time.perf_counter() - t
-            timing = d.last_timing
-            scores = g.scores
-            row_of = np.full(len(p), -1, np.int64)
-            row_of[sample] = np.arange(len(sample))
-            k = row_of[g.info["sample_index"]]
-            o = g.info["orientation_index"]
-            labels = v["labels"][k, o]
-            if timed:
-                mismatch[m] += int((~v["valid"][k, o]).sum())
-        if timed:
-            r = records[m]
-            r["scores"].append(np.asarray(scores, float))
-            r["labels"].append(np.asarray(labels, bool))
-            r["category"].append(np.full(len(scores), v["category"], object))
-            r["seconds"] += dt
-            r["views"] += 1
-            for key, val in timing.items():
-                r["timing"][key] = r["timing"].get(key, 0.0) + val
-
-    for m in args.methods:                      # compile and warm up, untimed
-        run(m, views[0], timed=False)
-    for v in tqdm(views, desc="evaluating", unit="view", disable=args.quiet):
-        cats[v["object"]] = v["category"]
-        for m in args.methods:
-            run(m, v)
-    for m in args.methods:
-        r = records[m]
-        for key in ("scores", "labels", "category"):
-            r[key] = np.concatenate(r[key]) if r[key] else np.zeros(0)
-    results = {
-        "config": {"object_set": str(args.object_set), "objects": args.objects, "views_per_object": args.views,
-                   "samples": args.samples, "seed": args.seed, "weights": str(weights),
-                   "eval_data": str(folder), "threads": args.threads, "methods": list(args.methods),
-                   "command": "python -m stack.evaluate " + " ".join(args.argv)},
-        "views": len(views),
-        "objects": [{"index": o["index"], "name": o["name"], "category": o["category"],
-                     "mesh_sha256": o["mesh_sha256"]} for o in ds.objects("test")],
-        "new_instances": overlap,
-        "label_mismatches": mismatch,
-        "methods": summarize(records, cats),
-    }
-    results["comparisons"] = comparisons(results["methods"])
-    return results
-
-
-def comparisons(methods: dict) -> dict:
-    """The checks the paper's claims invite, from the per-method metrics."""
-    out = {}
-    ap = {m: r["average_precision"] for m, r in methods.items()}
-    if "qd" in ap and "qd-gc" in ap and None not in (ap["qd"], ap["qd-gc"]):
-        out["ap_qd_minus_qd_gc"] = ap["qd"] - ap["qd-gc"]
-    if "qd" in methods and "gpd" in methods:
-        diffs = {}
-        for r in ("0.1", "0.3", "0.5", "0.7", "0.9"):
-            a, b = methods["qd"]["precision_at_recall"][r], methods["gpd"]["precision_at_recall"][r]
-            diffs[r] = None if a is None or b is None else a - b
-        out["precision_qd_minus_gpd_at_recall"] = diffs
-    d = {m: r["dps_at_precision_0.9"] for m, r in methods.items()}
-    if d.get("qd") and d.get("qd-gc"):
-        out["dps_ratio_qd_over_qd_gc_at_precision_0.9"] = d["qd"] / d["qd-gc"]
-    return out
-
-
-def format_table(results: dict) -> str:
-    rows = [(f"{'method':8s} {'AP':>6s} {'P@R.5':>6s} {'cand.':>8s} {'pos.%':>6s} {'s/view':>7s} "
-             f"{'DPS':>8s} {'DPS@P.9':>8s}")]
-    for m, r in results["methods"].items():
-        d9 = r["dps_at_precision_0.9"]
-        p5 = r["precision_at_recall"]["0.5"]
-        rows.append(f"{LABELS[m]:8s} {r['average_precision'] or float('nan'):6.3f} "
-                    f"{p5 if p5 is not None else float('nan'):6.3f} {r['candidates']:8d} "
-                    f"{100 * (r['positive_rate'] or 0):6.1f} {r['seconds_per_view']:7.3f} "
-                    f"{r['dps'] or 0:8.0f} {d9 if d9 else float('nan'):8.0f}")
-    return "\n".join(rows)
-
-
-def parse_args(argv=None) -> argparse.Namespace:
-    import os
-
+def parse_args(argv=None) -> tuple[BenchmarkConfig, argparse.Namespace]:
     p = argparse.ArgumentParser(prog="python -m stack.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--object-set", required=True, help="named set (household, bbbcm) or a folder of meshes")
-    p.add_argument("--objects", type=int, default=45, help="object instances (default 45)")
-    p.add_argument("--views", type=int, default=20, help="views per object (paper: 20)")
-    p.add_argument("--samples", type=int, default=100, help="points sampled per view (paper: 100)")
+    p.add_argument("--objects", type=int, default=D.objects, help=f"object instances (default {D.objects})")
+    p.add_argument("--views", type=int, default=D.views, help="views per object (paper: 20)")
+    p.add_argument("--samples", type=int, default=D.samples, help="points sampled per view (paper: 100)")
     p.add_argument("--methods", type=_methods_arg, default=list(METHODS),
                    help=f"comma-separated, from {','.join(METHODS)}")
-    p.add_argument("--seed", type=int, default=1, help="seed of the instances, views and samples "
-                   "(not the training data's: default 1)")
+    p.add_argument("--seed", type=int, default=D.seed, help="seed of the instances, views and samples "
+                   f"(not the training data's: default {D.seed})")
     p.add_argument("--weights", default=None, help="folder with rot.pt and gc.pt (default models/qd)")
     p.add_argument("--eval-data", default=None, help="where the test views go (default data/eval/...)")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes making the views")
-    p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1), help="torch threads")
+    add_executor_args(p, "chunks of test views", default_workers=D.workers, ray=False)
+    p.add_argument("--threads", type=int, default=D.threads, help="torch threads")
     p.add_argument("--results", default=None, help="results JSON to write")
     p.add_argument("--plots", default=None, help="folder for pr.png, pdps.png, per_category.png")
     p.add_argument("--quiet", action="store_true")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
-    args.argv = argv
-    if args.objects < 1 or args.views < 1 or args.samples < 1:
-        p.error("--objects, --views and --samples must be >= 1")
-    return args
+    cfg = BenchmarkConfig(object_set=args.object_set, objects=args.objects, views=args.views, samples=args.samples,
+                          methods=tuple(args.methods), seed=args.seed, weights=args.weights,
+                          eval_data=args.eval_data, workers=args.workers, threads=args.threads, quiet=args.quiet,
+                          command="python -m stack.evaluate " + " ".join(argv))
+    try:
+        cfg.validate()
+    except BenchmarkError as e:
+        p.error(str(e))
+    return cfg, args
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
+    cfg, args = parse_args(argv)
     try:
-        results = evaluate(args)
-    except EvaluateError as e:
+        results = run_benchmark(cfg)
+    except BenchmarkError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(format_table(results))
+    print(format_benchmark(results))
     c = results["comparisons"]
     if c:
         print(json.dumps(c, indent=1))
     if args.results:
-        Path(args.results).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.results).write_text(json.dumps(results, indent=1) + "\n")
+        atomic_write(args.results, to_json(results, indent=1) + "\n")
         print(f"wrote {args.results}")
     if args.plots:
-        for path in plot(results, args.plots):
+        for path in plot_benchmark(results, args.plots):
             print(f"wrote {path}")
     return 0
 
