@@ -31,9 +31,9 @@ Entity paths (all 3D data is expressed in the world frame W, z up, metres):
     IK solutions and the trajectories' durations (:meth:`log_plan`).
   - ``observations``: AnyValues ``observation_json``, one per look of the wrist camera (the
     candidates, the selection's outcome and reason, timings), read back by
-    :func:`stack.replay.read_observations` (:meth:`log_observation`).
+    :func:`stack.io.readback.read_observations` (:meth:`log_observation`).
   - ``log/attempts``: TextLog, one line per attempt; ``attempts``: AnyValues with the field
-    ``attempt_json``, the attempt dict as JSON, read back by :func:`stack.replay.read_attempts`.
+    ``attempt_json``, the attempt dict as JSON, read back by :func:`stack.io.readback.read_attempts`.
   - ``metrics/<key>``: Scalars (:meth:`log_metrics`); ``log/messages``: TextLog (:meth:`log_text`).
 """
 from __future__ import annotations
@@ -461,7 +461,7 @@ class Recorder:
 
     def log_observation(self, observation: Mapping) -> None:
         """Logs one look of the camera (a JSON-like dict) at ``observations``, for
-        :func:`stack.replay.read_observations`."""
+        :func:`stack.io.readback.read_observations`."""
         if not self._active():
             return
         self._rec.log(OBSERVATIONS_ENTITY, rr.AnyValues(
@@ -476,7 +476,7 @@ class Recorder:
         category, success, failure_reason, X_WG (4x4 as nested lists), timings (dict of
         seconds). It is written twice: a readable TextLog line at ``log/attempts`` and, for
         reading back, an AnyValues field ``attempt_json`` at ``attempts``.
-        :func:`stack.replay.read_attempts` returns dicts equal to what was logged for JSON
+        :func:`stack.io.readback.read_attempts` returns dicts equal to what was logged for JSON
         types (str, int, float, bool, None, lists, dicts with str keys); numpy arrays and
         scalars come back as lists and Python numbers, tuples as lists.
         """
