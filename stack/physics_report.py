@@ -1,7 +1,7 @@
 """Physics precision and label agreement over several ``physics_eval`` runs, summed.
 
-    python -m stack.physics_report docs/physics/bbbcm_*.json [--plot docs/physics/physics_all.png]
-        [--json docs/physics/physics_all.json]
+    python -m stack.physics_report docs/physics/bbbcm_*.json [--plot out/physics/physics_all.png]
+        [--json out/physics/physics_all.json]
 
 Each input is a results JSON of :mod:`stack.physics_eval` (its own objects, views and seed; runs
 on the same instances would count their grasps twice, so pass runs of different ``--seed``).

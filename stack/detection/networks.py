@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+
+from stack.detection.hypotheses import N_ORIENTATIONS
 from stack.io.files import atomic_write
 
 KINDS = ("rot", "gc")
@@ -100,8 +102,6 @@ def make_network(kind: str, image_size: int, outputs: int | None = None, **sizes
     if kind not in KINDS:
         raise ValueError(f"network kind must be one of {KINDS}, got {kind!r}")
     if outputs is None:
-        from stack.detection.hypotheses import N_ORIENTATIONS
-
         outputs = N_ORIENTATIONS if kind == "rot" else 1
     return QDNet(Architecture(IN_CHANNELS[kind], int(image_size), int(outputs), **sizes))
 

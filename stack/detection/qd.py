@@ -63,7 +63,9 @@ from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.geometry.hand_collision import PointGrid
+from stack.detection.gpd import GPDDetector
 from stack.detection.hypotheses import orientation_set
+from stack.detection.networks import load_network, predict
 from stack.geometry.push import push_pairs
 
 #: the shipped weights (``rot.pt``, ``gc.pt``; see models/qd/README.md).
@@ -194,8 +196,6 @@ class GCScorer:
 
     def score_poses(self, points_C, poses_CG: np.ndarray, *, grid: PointGrid | None = None):
         """(scores (N,), GraspImages) of poses X_CG in a finite cloud."""
-        from stack.detection.networks import predict
-
         t0 = time.perf_counter()
         grid = grid if grid is not None else PointGrid.build(points_C)
         p = np.asarray(points_C, float) if points_C is not None else None
@@ -253,8 +253,6 @@ class QDDetector(GraspDetector):
           stack.detection.networks.WeightsError: missing weights, or weights made for another hand,
             input geometry or orientation set.
         """
-        from stack.detection.networks import load_network
-
         folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
         hand = hand or default_hand()
         rot_net = gc_net = None
@@ -337,8 +335,6 @@ class QDDetector(GraspDetector):
 
         rot_scores = None
         if self.rot_net is not None:
-            from stack.detection.networks import predict
-
             t = time.perf_counter()
             maps = rot_height_maps(p_net, self.rot_input)
             timing["height_maps"] = time.perf_counter() - t
@@ -418,9 +414,6 @@ def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir
     if name in MODES:
         return QDDetector.load(weights_dir, hand=hand, mode=name, params=params, seed=seed)
     if name == "gpd":
-        from stack.detection.gpd import GPDDetector
-        from stack.detection.networks import load_network
-
         folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
         gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
         P = params or QDParams()

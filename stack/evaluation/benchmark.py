@@ -212,7 +212,7 @@ def plot_benchmark(results: dict, folder) -> list[str]:
     import matplotlib   # here: only runs with --plots pay for loading it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the backend is chosen
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -442,7 +442,7 @@ def plot_run(results: dict, plots_dir: str | Path) -> list[str]:
     import matplotlib   # here: only runs with --plots pay for loading it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the backend is chosen
 
     plots_dir = Path(plots_dir)
     plots_dir.mkdir(parents=True, exist_ok=True)

@@ -186,7 +186,7 @@ def plot_summary(c: dict, path: str | Path) -> str:
     import matplotlib   # here: only reports with --plot pay for loading it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the backend is chosen
 
     panels = [("grasps (robust label)", c["agreement"])] + (
         [("poses (single trial)", c["pose_agreement"])] if c["pose_agreement"] else [])

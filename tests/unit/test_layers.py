@@ -168,8 +168,17 @@ def test_no_import_cycles():
 def test_imports_inside_functions_say_why(name):
     path = MODULES[name]
     lines = path.read_text().splitlines()
-    silent = [(t, line) for t, line, inside in imports(path) if inside
-              and "#" not in lines[line - 1] and not lines[line - 2].lstrip().startswith("#")]
+
+    def said(line: int) -> bool:
+        # a comment on the import, or above the block of imports it belongs to
+        if "#" in lines[line - 1]:
+            return True
+        k = line - 2
+        while k >= 0 and lines[k].lstrip().startswith(("import ", "from ")):
+            k -= 1
+        return k >= 0 and lines[k].lstrip().startswith("#")
+
+    silent = [(t, line) for t, line, inside in imports(path) if inside and not said(line)]
     assert not silent, (f"{name}: imports inside functions without a comment saying why "
                         f"(move them to the top of the module, or say why they are heavy or "
                         f"optional): {silent}")
