@@ -3,9 +3,11 @@
 QD's hypotheses (:mod:`stack.detection.hypotheses`; the paper: "the closing region of the hand
 is centered on the sampled point and the hand is pushed forward until some part of it contacts
 the point cloud"), the training data (:mod:`stack.generate_data`, :mod:`stack.train`), the
-selection hierarchy's push forward (:func:`stack.selection.hierarchy.push_forward`), GPD's
-deepening of each hand (:mod:`stack.detection.gpd`) and the realistic label batches of
-:func:`stack.groundtruth.labels.pushed_grasps_from_view` all push with :func:`push_offsets`.
+selection hierarchy's push forward (:func:`stack.selection.hierarchy.push_forward`) and the
+realistic label batches of :func:`stack.groundtruth.labels.pushed_grasps_from_view` all push
+with :func:`push_offsets`; GPD's deepening of each hand (:mod:`stack.detection.gpd`) runs the
+same rule inside its own search kernel, made of the rule's point-by-point building blocks
+(below), on the points it already gathered per sample.
 
 Frames: the cloud, the centres and the rotations R_CG are in one frame (C for the detectors,
 F for the selection); grasp frame G as in :mod:`stack.geometry.hand` (+z_G approach, +y_G
@@ -54,6 +56,19 @@ The rule (:func:`push_to_contact`)
   points (numba, parallel over hands, the points bucketed in a
   :class:`stack.geometry.hand_collision.PointGrid`).
 
+Building blocks (numba, inlined into the kernels that use them)
+  The rule is written once, point by point and hand by hand, and every push kernel is made of
+  it: :func:`swept_box` and :func:`point_in_swept_box` (which points count),
+  :func:`add_collision_offsets` and :func:`add_closing_offsets` (one point's intervals, added
+  to difference arrays over the lattice), :func:`resolve_offset` (the pushed offset and
+  status from the collision counts), :func:`closing_region_empty` (the closing region at
+  that offset); :func:`push_boxes` gives a hand's boxes, grown by
+  ``inflate``. :func:`push_offsets`' kernel runs them over the grid cells each hand sweeps;
+  GPD's search kernel over the points near each sample that it gathered for its own tests,
+  with their coordinates in G of the hand's start pose. Only which points a kernel visits
+  differs (each visits at least every cloud point of the swept box) and the arithmetic of
+  the coordinates (a point exactly on a box face at a lattice offset may tie differently).
+
 Options of :func:`push_offsets` the other callers need
   - ``paired``: centre i goes with rotation i only (N hands), instead of every (centre,
     rotation) combination (:func:`push_pairs`).
@@ -94,28 +109,158 @@ STATUS_NAMES = {VALID: "valid", EMPTY_CLOSING_REGION: "empty closing region",
 #: Values of push_offsets' ``no_contact``.
 NO_CONTACT_MODES = ("invalid", "farthest")
 
+# --------------------------------------------------------------------------------------------
+# The rule, point by point and hand by hand: the building blocks of every push kernel.
+#
+# A push kernel visits the cloud points near a hand, takes each one's coordinates (x, |y|, z)
+# in G of the hand's start pose (offset 0), and for those in the swept box
+# (point_in_swept_box) adds the lattice offsets at which the point is in a finger or the palm
+# (add_collision_offsets) and, if it needs the closing region, those at which the point is in
+# it (add_closing_offsets), to difference arrays over the lattice -k_back..k_fwd (index
+# k + k_back, k_back + k_fwd + 2 entries, zeroed). resolve_offset then gives the pushed offset
+# and status from the collision array, closing_region_empty whether a VALID one is in fact
+# EMPTY_CLOSING_REGION. _push_kernel does this over the grid cells of each hand's swept box;
+# GPD's search kernel (stack.detection.gpd) over the points it gathered per sample. The boxes
+# (push_boxes) are the hand's, each grown by inflate.
+
+
+def push_boxes(hand: HandGeometry, inflate: float = 0.0) -> tuple[float, ...]:
+    """The boxes of ``hand`` in G as the push kernels take them, finger and palm boxes grown
+    by ``inflate`` on every side, the closing region not: ``(a_in, a_out, hh, tip, base, front,
+    pd, od2, a_cr, hh_cr, fd_cr)`` (see :func:`add_collision_offsets`,
+    :func:`add_closing_offsets`)."""
+    a, e = 0.5 * hand.max_aperture, float(inflate)
+    fd, hh = 0.5 * hand.finger_depth, 0.5 * hand.hand_height
+    return (a - e, a + hand.finger_width + e, hh + e, fd + e, fd + e, fd - e,
+            hand.palm_depth + 2.0 * e, 0.5 * hand.outer_diameter + e, a, hh, fd)
+
+
+@njit(inline="always")
+def swept_box(a_out, tip, front, pd, od2, step, k_back, k_fwd):
+    """``(y_max, z_lo, z_hi)``: the box in G (of the start pose) swept by the fingers and the
+    palm over the offsets -k_back..k_fwd, ``|y| <= y_max``, ``z_lo <= z <= z_hi`` (and
+    ``|x| <= hh``)."""
+    y_max = max(a_out, od2)
+    z_lo = -k_back * step - front - pd
+    z_hi = k_fwd * step + tip
+    return y_max, z_lo, z_hi
+
+
+@njit(inline="always")
+def point_in_swept_box(x, y, z, hh, y_max, z_lo, z_hi):
+    """Whether a point at (x, y = |y_G|, z) in G of the start pose is in the swept box (only
+    such points count)."""
+    return not (abs(x) > hh or y > y_max or z < z_lo or z > z_hi)
+
+
+@njit(inline="always")
+def _add_offsets(diff, lo, hi, inv_step, k_back, k_fwd):
+    """Adds the lattice offsets k with ``lo <= k step <= hi`` (clipped to -k_back..k_fwd) to
+    the difference array ``diff``."""
+    klo = int(np.ceil(lo * inv_step))
+    khi = int(np.floor(hi * inv_step))
+    klo = max(klo, -k_back)
+    khi = min(khi, k_fwd)
+    if klo <= khi:
+        diff[klo + k_back] += 1
+        diff[khi + k_back + 1] -= 1
+
+
+@njit(inline="always")
+def add_collision_offsets(coll, y, z, a_in, a_out, tip, base, front, pd, od2, inv_step,
+                          k_back, k_fwd):
+    """Adds to ``coll`` the offsets at which a point of the swept box at (y = |y_G|, z) in G of
+    the start pose is inside a finger or the palm: the hand at offset s sees it at z_G = z - s.
+
+    The boxes in G: fingers ``a_in <= |y| <= a_out``, ``-base <= z <= tip``; palm
+    ``|y| <= od2``, ``-front - pd <= z <= -front`` (``front <= base``, so a point in both lanes
+    collides over one interval of offsets); both ``|x| <= hh`` (point_in_swept_box)."""
+    in_finger = y >= a_in and y <= a_out
+    in_palm = y <= od2
+    lo = 1.0
+    hi = -1.0
+    if in_finger:
+        lo = z - tip
+        hi = z + front + pd if in_palm else z + base
+    elif in_palm:
+        lo = z + front
+        hi = z + front + pd
+    if lo <= hi:
+        _add_offsets(coll, lo, hi, inv_step, k_back, k_fwd)
+
+
+@njit(inline="always")
+def add_closing_offsets(occ, x, y, z, a_cr, hh_cr, fd_cr, inv_step, k_back, k_fwd):
+    """Adds to ``occ`` the offsets at which a point of the swept box at (x, y = |y_G|, z) in G
+    of the start pose is in the closing region ``|y| <= a_cr``, ``|x| <= hh_cr``,
+    ``|z| <= fd_cr``."""
+    if y <= a_cr and abs(x) <= hh_cr:  # between the pads: in it for |z - s| <= fd_cr
+        _add_offsets(occ, z - fd_cr, z + fd_cr, inv_step, k_back, k_fwd)
+
+
+@njit(inline="always")
+def resolve_offset(coll, k_back, k_fwd, farthest):
+    """The push from the collision difference array ``coll`` (summed in place into counts):
+    ``(j, status)``, the pushed offset's index j (offset ``j - k_back``; ``k_back``, offset 0,
+    when the push found none) and VALID, NO_CONTACT or NO_FREE_OFFSET (the closing region is
+    the caller's: VALID becomes EMPTY_CLOSING_REGION where :func:`closing_region_empty`).
+
+    Centred pose free: the last free offset before the first colliding one (``farthest``: the
+    farthest offset when none collides, else NO_CONTACT); in collision: the first free offset
+    backwards (none: NO_FREE_OFFSET)."""
+    n_lat = k_back + k_fwd + 1
+    for j in range(1, n_lat + 1):
+        coll[j] += coll[j - 1]
+    j0 = k_back
+    status = VALID
+    kstar = j0
+    if coll[j0] == 0:            # centred pose free: push forward
+        j = j0 + 1
+        while j < n_lat and coll[j] == 0:
+            j += 1
+        if j < n_lat:
+            kstar = j - 1
+        elif farthest:
+            kstar = n_lat - 1
+        else:
+            status = NO_CONTACT
+    else:                        # centred pose in collision: back off
+        j = j0 - 1
+        while j >= 0 and coll[j] > 0:
+            j -= 1
+        if j < 0:
+            status = NO_FREE_OFFSET
+        else:
+            kstar = j
+    return kstar, status
+
+
+@njit(inline="always")
+def closing_region_empty(occ, j):
+    """Whether the closing region holds no point at the offset of index j, from the closing
+    difference array ``occ`` (left as it is)."""
+    total = 0
+    for i in range(j + 1):
+        total += occ[i]
+    return total == 0
+
+
 @njit(cache=True, parallel=True)
 def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a_in, a_out, hh, tip, base,
                  front, pd, od2, a_cr, hh_cr, fd_cr, step, k_back, k_fwd, farthest, out_k,
                  out_status, paired):
     """Per hand (center i, rotation r; n = i * R + r, or i = r = n when ``paired``):
-    lattice offset k* and status.
-
-    The boxes in G: fingers ``a_in <= |y| <= a_out``, ``-base <= z <= tip``; palm
-    ``|y| <= od2``, ``-front - pd <= z <= -front`` (``front <= base``, so a point in both lanes
-    collides over one interval of offsets); both ``|x| <= hh``. Closing region ``|y| <= a_cr``,
-    ``|x| <= hh_cr``, ``|z| <= fd_cr``. ``farthest``: a free centred hand that touches nothing
-    ends at k_fwd instead of NO_CONTACT."""
+    lattice offset k* and status, by the building blocks above over the grid cells of the
+    hand's swept box. The boxes in G: :func:`add_collision_offsets`,
+    :func:`add_closing_offsets`. ``farthest``: a free centred hand that touches nothing ends
+    at k_fwd instead of NO_CONTACT."""
     n_c = centers.shape[0]
     n_r = rotations.shape[0]
     n_lat = k_back + k_fwd + 1
     ny, nz = dims[1], dims[2]
     inv_step = 1.0 / step
     inv_cs = 1.0 / cs
-    y_max = max(a_out, od2)
-    # The G-frame box swept by fingers and palm over every offset of the lattice.
-    z_lo = -k_back * step - front - pd
-    z_hi = k_fwd * step + tip
+    y_max, z_lo, z_hi = swept_box(a_out, tip, front, pd, od2, step, k_back, k_fwd)
     bz = 0.5 * (z_lo + z_hi)
     bhz = 0.5 * (z_hi - z_lo)
     # Paired: i = r = n; else i = n // R, r = n % R (integer arithmetic keeps numba's
@@ -180,11 +325,13 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a_in, a_
                 iz1 = min(rg[5], int(np.floor((zmax + cz - origin[2]) * inv_cs)))
                 if iz0 > iz1:
                     continue
-                base = (ix * ny + iy) * nz
-                for q in range(cell_start[base + iz0], cell_start[base + iz1 + 1]):
+                base_q = (ix * ny + iy) * nz
+                for q in range(cell_start[base_q + iz0], cell_start[base_q + iz1 + 1]):
                     dx = pts[q, 0] - t[0]
                     dy = pts[q, 1] - t[1]
                     dz = pts[q, 2] - t[2]
+                    # The coordinates in G one by one, each tested before the next is computed
+                    # (point_in_swept_box's tests, in its order).
                     x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
                     if abs(x) > hh:
                         continue
@@ -192,63 +339,14 @@ def _push_kernel(pts, origin, cs, dims, cell_start, centers, rotations, a_in, a_
                     if y > y_max:
                         continue
                     z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
-                    if z < z_lo or z > z_hi:
+                    if not point_in_swept_box(x, y, z, hh, y_max, z_lo, z_hi):
                         continue
-                    # Offsets s at which this point is inside a finger or the palm: the hand at
-                    # s sees it at z_G = z - s.
-                    in_finger = y >= a_in and y <= a_out
-                    in_palm = y <= od2
-                    lo = 1.0
-                    hi = -1.0
-                    if in_finger:
-                        lo = z - tip
-                        hi = z + front + pd if in_palm else z + base
-                    elif in_palm:
-                        lo = z + front
-                        hi = z + front + pd
-                    if lo <= hi:
-                        klo = int(np.ceil(lo * inv_step))
-                        khi = int(np.floor(hi * inv_step))
-                        klo = max(klo, -k_back)
-                        khi = min(khi, k_fwd)
-                        if klo <= khi:
-                            coll[klo + k_back] += 1
-                            coll[khi + k_back + 1] -= 1
-                    if y <= a_cr and abs(x) <= hh_cr:  # between the pads: in the closing
-                        # region for |z - s| <= fd_cr
-                        klo = int(np.ceil((z - fd_cr) * inv_step))
-                        khi = int(np.floor((z + fd_cr) * inv_step))
-                        klo = max(klo, -k_back)
-                        khi = min(khi, k_fwd)
-                        if klo <= khi:
-                            occ[klo + k_back] += 1
-                            occ[khi + k_back + 1] -= 1
-        for j in range(1, n_lat + 1):
-            coll[j] += coll[j - 1]
-            occ[j] += occ[j - 1]
-        j0 = k_back
-        status = 0
-        kstar = j0
-        if coll[j0] == 0:            # centred pose free: push forward
-            j = j0 + 1
-            while j < n_lat and coll[j] == 0:
-                j += 1
-            if j < n_lat:
-                kstar = j - 1
-            elif farthest:
-                kstar = n_lat - 1
-            else:
-                status = 2
-        else:                        # centred pose in collision: back off
-            j = j0 - 1
-            while j >= 0 and coll[j] > 0:
-                j -= 1
-            if j < 0:
-                status = 3
-            else:
-                kstar = j
-        if status == 0 and occ[kstar] == 0:
-            status = 1
+                    add_collision_offsets(coll, y, z, a_in, a_out, tip, base, front, pd, od2,
+                                          inv_step, k_back, k_fwd)
+                    add_closing_offsets(occ, x, y, z, a_cr, hh_cr, fd_cr, inv_step, k_back, k_fwd)
+        kstar, status = resolve_offset(coll, k_back, k_fwd, farthest)
+        if status == VALID and closing_region_empty(occ, kstar):
+            status = EMPTY_CLOSING_REGION
         out_k[n] = kstar - k_back
         out_status[n] = status
 
@@ -327,12 +425,9 @@ def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: H
             out_status[:] = NO_CONTACT
     else:
         # The boxes in G (module docstring of stack.geometry.hand), each grown by inflate.
-        a, e = 0.5 * hand.max_aperture, inflate
-        fd, hh = 0.5 * hand.finger_depth, 0.5 * hand.hand_height
         _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
-                     centers, rots, a - e, a + hand.finger_width + e, hh + e, fd + e, fd + e,
-                     fd - e, hand.palm_depth + 2.0 * e, 0.5 * hand.outer_diameter + e, a, hh, fd,
-                     step, k_back, k_fwd, farthest, out_k, out_status, bool(paired))
+                     centers, rots, *push_boxes(hand, inflate), step, k_back, k_fwd, farthest,
+                     out_k, out_status, bool(paired))
     return (out_k * step).reshape(shape), out_status.reshape(shape)
 
 

@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 import trimesh
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 from stack.detection.hypotheses import orientation_set
@@ -27,8 +28,15 @@ from stack.geometry.push import (
     NO_CONTACT,
     NO_FREE_OFFSET,
     VALID,
+    add_closing_offsets,
+    add_collision_offsets,
+    closing_region_empty,
+    point_in_swept_box,
+    push_boxes,
     push_offsets,
     push_to_contact,
+    resolve_offset,
+    swept_box,
 )
 
 HAND = default_hand()
@@ -362,3 +370,70 @@ def test_options_agree_with_step_search(seed, inflate, palm_extra, no_contact):
     plain_off, _ = push_offsets(cloud, centres, rotations, hand, no_contact=no_contact, **kw)
     if inflate:
         assert np.any(plain_off != offsets), "inflating the boxes changed nothing"
+
+
+# --------------------------------------------------------------------------------------------
+# The building blocks: the rule over any set of points that covers the swept box.
+
+
+@njit(cache=False)
+def _blocks_over_every_point(points, centres, rotations, boxes, step, k_back, k_fwd, farthest):
+    """push_offsets (paired) from the building blocks alone, over every cloud point in its
+    order (no grid, no culling): how a kernel other than push_offsets' (GPD's) pushes."""
+    a_in, a_out, hh, tip, base, front, pd, od2, a_cr, hh_cr, fd_cr = boxes
+    y_max, z_lo, z_hi = swept_box(a_out, tip, front, pd, od2, step, k_back, k_fwd)
+    inv_step = 1.0 / step
+    n = centres.shape[0]
+    out_k = np.zeros(n, np.int64)
+    out_status = np.zeros(n, np.int8)
+    for i in range(n):
+        R = rotations[i]
+        t = centres[i]
+        coll = np.zeros(k_back + k_fwd + 2, np.int32)
+        occ = np.zeros(k_back + k_fwd + 2, np.int32)
+        for q in range(points.shape[0]):
+            dx = points[q, 0] - t[0]
+            dy = points[q, 1] - t[1]
+            dz = points[q, 2] - t[2]
+            x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+            y = abs(R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz)
+            z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+            if point_in_swept_box(x, y, z, hh, y_max, z_lo, z_hi):
+                add_collision_offsets(coll, y, z, a_in, a_out, tip, base, front, pd, od2,
+                                      inv_step, k_back, k_fwd)
+                add_closing_offsets(occ, x, y, z, a_cr, hh_cr, fd_cr, inv_step, k_back, k_fwd)
+        kstar, status = resolve_offset(coll, k_back, k_fwd, farthest)
+        if status == VALID and closing_region_empty(occ, kstar):
+            status = EMPTY_CLOSING_REGION
+        out_k[i] = kstar - k_back
+        out_status[i] = status
+    return out_k, out_status
+
+
+@pytest.mark.parametrize("seed, inflate, palm_extra, no_contact, max_back, max_forward",
+                         [(6, 0.0, 0.0, "invalid", None, None), (7, 1e-9, 0.02, "farthest", 0.0, 0.035),
+                          (8, 0.003, 0.0, "farthest", 0.03, 0.04)])
+def test_building_blocks_over_every_point_give_push_offsets(seed, inflate, palm_extra, no_contact,
+                                                            max_back, max_forward):
+    # The rule is written once, in the building blocks; push_offsets runs them over the grid
+    # cells each hand sweeps. Run over every point instead (as GPD's kernel runs them over the
+    # points it gathered), they give the same offsets and status, bit for bit.
+    rng = np.random.default_rng(seed)
+    cloud = random_scene_C(rng)
+    hand = dataclasses.replace(HAND, palm_depth=HAND.palm_depth + palm_extra)
+    n = 400
+    centres = np.concatenate([cloud[rng.choice(len(cloud), n // 2)],
+                              cloud[rng.choice(len(cloud), n // 2)] + rng.normal(0, 0.02, (n // 2, 3))])
+    rotations = Rotation.random(n, random_state=seed).as_matrix()
+    offsets, status = push_offsets(cloud, centres, rotations, hand, max_back=max_back,
+                                   max_forward=max_forward, paired=True, no_contact=no_contact,
+                                   inflate=inflate)
+    reach = FD + STEP
+    k_back = int(np.floor((reach if max_back is None else max_back) / STEP + 1e-9))
+    k_fwd = int(np.floor((reach if max_forward is None else max_forward) / STEP + 1e-9))
+    k, s = _blocks_over_every_point(cloud, centres, rotations, push_boxes(hand, inflate), STEP,
+                                    k_back, k_fwd, no_contact == "farthest")
+    np.testing.assert_array_equal(s, status)
+    np.testing.assert_array_equal(k * STEP, offsets)
+    counts = np.bincount(status, minlength=4)
+    assert counts[VALID] >= 10 and counts[NO_FREE_OFFSET] >= 10, f"outcomes {counts}"
