@@ -45,9 +45,11 @@ The steps, exactly:
       ``max_bite`` (default: the finger depth, the sample reaching the palm) and stops at the
       last pose whose fingers and palm are still collision-free (GPD's ``deepenHand``): it
       goes as far onto the object as it can, never touching the cloud; a hand that touches
-      nothing ends at the deepest step. This is the shared lattice push,
-      :func:`stack.geometry.push.push_offsets` (paired, no back-off, ``no_contact="farthest"``,
-      the search's boxes);
+      nothing ends at the deepest step. This is the shared lattice push of
+      :mod:`stack.geometry.push` (no back-off, ``no_contact="farthest"``, the search's boxes,
+      all grown by 1e-9 m), run by the search kernel with the push's own point-by-point
+      building blocks on the points it already gathered for the sample: the same offsets as
+      :func:`stack.geometry.push.push_offsets` (paired) gives;
    d. kept if the closing region at that pose holds at least ``min_points`` points.
 
    The opening width is the symmetric opening that clears the closing-region points about
@@ -88,7 +90,8 @@ from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid
-from stack.geometry.push import push_offsets
+from stack.geometry.push import (add_collision_offsets, point_in_swept_box, push_boxes,
+                                 resolve_offset, swept_box)
 
 # Boxes grow by this much in the search (see the module docstring).
 _EPS = 1e-9
@@ -392,27 +395,51 @@ def _slab_points(pts, origin, cs, dims, cell_start, q, frame, slab, reach2, r3):
 
 @njit(cache=True, parallel=True)
 def _hand_search_kernel(pts, origin, cs, dims, cell_start, samples, frames, angles, offsets,
-                        hh, a, fw, fd, pd, od2, init_bite, reach, all_placements, eps):
-    """GPD's free placements at ``init_bite`` (module docstring, steps 3a-b) for every sample
-    and orientation.
+                        hh, a, fw, fd, pd, od2, init_bite, reach, all_placements, eps,
+                        boxes, step, n_steps):
+    """GPD's hand search (module docstring, steps 3a-d) for every sample and orientation.
 
-    Returns (sample, orientation, slot) -> the placement index of the hand to push, -1 for
-    none; slot 0 only (GPD's middle free placement), unless all_placements (every free one).
+    The points are gathered once per sample (:func:`_slab_points`) and rotated once per
+    orientation; the free placements at ``init_bite`` (3a-b), the push of each chosen one
+    (3c) and its closing region (3d) all read them. The push is the shared rule of
+    :mod:`stack.geometry.push` (its point-by-point building blocks, on the points' coordinates
+    in G of the hand at init_bite: ``x_G = w``, ``|y_G| = |y - yc|``, ``z_G = x - (init_bite -
+    fd / 2)``), with no back-off, at most ``n_steps`` steps of ``step``, the farthest step
+    when nothing is touched, and the boxes ``boxes`` (:func:`stack.geometry.push.push_boxes`
+    of the search's hand, grown by eps). ``reach`` (:meth:`GPDCandidateGenerator._search`)
+    covers the box the hand sweeps at every orientation and placement, so every cloud point
+    that counts for the push is among the gathered ones.
+
+    Returns, per (sample, orientation, slot) (slot 0 only, GPD's middle free placement,
+    unless all_placements: every free one): the placement index (-1: none), the bite, the
+    count of the cloud points in the closing region at the pushed pose (shrunk by eps, so each
+    point counted is surely in it) and their min/max lateral coordinate relative to the
+    closing-region centre (0 when none).
     """
     n_s = samples.shape[0]
     n_o = angles.shape[0]
     n_p = offsets.shape[0]
     n_slot = n_p if all_placements else 1
     place = np.full((n_s, n_o, n_slot), -1, np.int64)
+    bites = np.zeros((n_s, n_o, n_slot))
+    counts = np.zeros((n_s, n_o, n_slot), np.int64)
+    y_lo = np.zeros((n_s, n_o, n_slot))
+    y_hi = np.zeros((n_s, n_o, n_slot))
     slab = hh + eps
     reach2 = reach * reach
     r3 = math.sqrt(reach2 + slab * slab)
+    # The push's boxes (the closing region is 3d's own, shrunk by eps).
+    a_in, a_out, hh_g, tip, base, front, pd_g, od2_g, _, _, _ = boxes
+    y_max, z_lo, z_hi = swept_box(a_out, tip, front, pd_g, od2_g, step, 0, n_steps)
+    inv_step = 1.0 / step
+    z0 = init_bite - 0.5 * fd   # G's origin at init_bite, along the approach from the sample
     for s in prange(n_s):
         u, v, w, k_n = _slab_points(pts, origin, cs, dims, cell_start, samples[s], frames[s],
                                     slab, reach2, r3)
         x = np.empty(k_n)
         y = np.empty(k_n)
         free = np.zeros(n_p, np.bool_)
+        coll = np.zeros(n_steps + 2, np.int32)
         for o in range(n_o):
             ct = math.cos(angles[o])
             st = math.sin(angles[o])
@@ -437,95 +464,44 @@ def _hand_search_kernel(pts, origin, cs, dims, cell_start, samples, frames, angl
                 i_free += 1
                 if not all_placements and i_free != middle:
                     continue
-                place[s, o, slot] = j
-                slot += 1
-    return place
-
-
-@njit(cache=True, parallel=True)
-def _closing_region_kernel(pts, origin, cs, dims, cell_start, samples, frames, angles, offsets,
-                           hands, bites, hh, a, fd, reach, eps):
-    """The closing region of each pushed hand (module docstring, step 3d).
-
-    ``hands``: (N, 3) sample, orientation and placement index of each hand; ``bites``: (N,).
-    Returns (N,) the count of the cloud points in the closing region (shrunk by eps, so each
-    point counted is surely in it) and their min/max lateral coordinate relative to the
-    closing-region centre (0 when none). The points are those the search kernel sees, in its
-    coordinates (:func:`_slab_points`, then the rotation about the curvature axis), taken
-    from the cells of the closing region only.
-    """
-    n_h = hands.shape[0]
-    counts = np.zeros(n_h, np.int64)
-    y_lo = np.zeros(n_h)
-    y_hi = np.zeros(n_h)
-    ny, nz = dims[1], dims[2]
-    slab = hh + eps
-    reach2 = reach * reach
-    for h in prange(n_h):
-        s = hands[h, 0]
-        o = hands[h, 1]
-        yc = offsets[hands[h, 2]]
-        bite = bites[h]
-        q = samples[s]
-        F = frames[s]
-        ct = math.cos(angles[o])
-        st = math.sin(angles[o])
-        # The closing region's box in C (approach -n ct + b st, closing n st + b ct, height
-        # along the curvature axis), a little larger: its cells hold every point tested below.
-        xm = bite - 0.5 * fd
-        cell_lo = np.empty(3, np.int64)
-        cell_hi = np.empty(3, np.int64)
-        empty = False
-        for i in range(3):
-            ap = -F[i, 0] * ct + F[i, 1] * st
-            cl = F[i, 0] * st + F[i, 1] * ct
-            c_i = q[i] + xm * ap + yc * cl
-            h_i = abs(F[i, 2]) * hh + abs(cl) * a + abs(ap) * 0.5 * fd + 1e-6
-            lo = int(np.floor((c_i - h_i - origin[i]) / cs))
-            hi = int(np.floor((c_i + h_i - origin[i]) / cs))
-            lo = max(lo, 0)
-            hi = min(hi, dims[i] - 1)
-            if lo > hi:
-                empty = True
-            cell_lo[i] = lo
-            cell_hi[i] = hi
-        if empty:
-            continue
-        c = 0
-        lo_y = 1e300
-        hi_y = -1e300
-        z_lo = bite - fd + eps
-        z_hi = bite - eps
-        for ix in range(cell_lo[0], cell_hi[0] + 1):
-            for iy in range(cell_lo[1], cell_hi[1] + 1):
-                base = (ix * ny + iy) * nz
-                for k in range(cell_start[base + cell_lo[2]], cell_start[base + cell_hi[2] + 1]):
-                    # The search kernel's arithmetic, point by point (_slab_points).
-                    dx = pts[k, 0] - q[0]
-                    dy = pts[k, 1] - q[1]
-                    dz = pts[k, 2] - q[2]
-                    wk = F[0, 2] * dx + F[1, 2] * dy + F[2, 2] * dz
-                    if abs(wk) > slab:
+                yc = offsets[j]
+                # 3c: the push (GPD's deepenHand) from the pose at init_bite.
+                coll[:] = 0
+                for k in range(k_n):
+                    zg = x[k] - z0
+                    yg = abs(y[k] - yc)
+                    if point_in_swept_box(w[k], yg, zg, hh_g, y_max, z_lo, z_hi):
+                        add_collision_offsets(coll, yg, zg, a_in, a_out, tip, base, front, pd_g,
+                                              od2_g, inv_step, 0, n_steps)
+                # NO_FREE_OFFSET would mean a collision at init_bite where the free test saw
+                # none: only a point on a box face within round-off of both tests can do that;
+                # such a hand keeps its init_bite (offset 0), as when its first step collides.
+                kstar, _ = resolve_offset(coll, 0, n_steps, True)
+                bite = init_bite + kstar * step
+                # 3d: the closing region at the pushed pose.
+                c = 0
+                lo = 1e300
+                hi = -1e300
+                zc_lo = bite - fd + eps
+                zc_hi = bite - eps
+                for k in range(k_n):
+                    if x[k] < zc_lo or x[k] > zc_hi or abs(w[k]) > hh - eps:
                         continue
-                    uk = F[0, 0] * dx + F[1, 0] * dy + F[2, 0] * dz
-                    vk = F[0, 1] * dx + F[1, 1] * dy + F[2, 1] * dz
-                    if uk * uk + vk * vk > reach2:
-                        continue
-                    xk = -uk * ct + vk * st
-                    if xk < z_lo or xk > z_hi or abs(wk) > hh - eps:
-                        continue
-                    yg = (uk * st + vk * ct) - yc
+                    yg = y[k] - yc
                     if abs(yg) > a - eps:
                         continue
                     c += 1
-                    if yg < lo_y:
-                        lo_y = yg
-                    if yg > hi_y:
-                        hi_y = yg
-        counts[h] = c
-        y_lo[h] = lo_y if c > 0 else 0.0
-        y_hi[h] = hi_y if c > 0 else 0.0
-    return counts, y_lo, y_hi
+                    if yg < lo:
+                        lo = yg
+                    if yg > hi:
+                        hi = yg
+                place[s, o, slot] = j
+                bites[s, o, slot] = bite
+                counts[s, o, slot] = c
+                y_lo[s, o, slot] = lo if c > 0 else 0.0
+                y_hi[s, o, slot] = hi if c > 0 else 0.0
+                slot += 1
+    return place, bites, counts, y_lo, y_hi
 
 
 def orientation_angles(n_orientations: int) -> np.ndarray:
@@ -664,22 +640,18 @@ class GPDCandidateGenerator:
         reach = math.hypot(x_far, np.abs(self.offsets).max() + od2) + 1e-6
         R = np.ascontiguousarray(frames.rotations)
         samples = np.ascontiguousarray(frames.samples)
-        # 3a-b: the free placements at init_bite.
-        place = _hand_search_kernel(
+        # 3a-d: the free placements at init_bite, each pushed forward by the shared push
+        # rule, and their closing regions.
+        place, bites, counts, y_lo, y_hi = _hand_search_kernel(
             *_grid_args(grid), samples, R, self.angles, self.offsets, 0.5 * hand.hand_height, a,
             hand.finger_width, hand.finger_depth, pd, od2, self.init_bite, reach,
-            self.keep_all_placements, _EPS)
-        # 3c: each pushed forward by the shared lattice push, from its pose at init_bite.
+            self.keep_all_placements, _EPS,
+            push_boxes(dataclasses.replace(hand, palm_depth=pd), _EPS), self.deepen_step, n_steps)
         s, o, k = np.nonzero(place >= 0)
         if len(s) == 0:
             return self._empty()
         j = place[s, o, k]
-        bite = self.init_bite + self._deepen(grid, frames, s, o, j, n_steps, pd)
-        # 3d: the closing region at the pushed pose.
-        counts, y_lo, y_hi = _closing_region_kernel(
-            *_grid_args(grid), samples, R, self.angles, self.offsets,
-            np.ascontiguousarray(np.stack([s, o, j], axis=1)), bite, 0.5 * hand.hand_height, a,
-            hand.finger_depth, reach, _EPS)
+        bite, counts, y_lo, y_hi = bites[s, o, k], counts[s, o, k], y_lo[s, o, k], y_hi[s, o, k]
         keep = counts >= self.min_points
         if not keep.any():
             return self._empty()
@@ -708,29 +680,6 @@ class GPDCandidateGenerator:
         n, b = frames.normals[s], frames.binormals[s]
         ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
         return -n * ct + b * st, n * st + b * ct
-
-    def _deepen(self, grid: PointGrid, frames: LocalFrames, s: np.ndarray, o: np.ndarray,
-                j: np.ndarray, n_steps: int, palm_depth: float) -> np.ndarray:
-        """GPD's deepenHand by :func:`stack.geometry.push.push_offsets`: (N,) forward offsets
-        (multiples of deepen_step, at most ``n_steps`` of them) of the hands (sample s,
-        orientation o, placement j) from their free pose at init_bite.
-
-        Paired mode, no back-off; the boxes are the search's (the palm ``palm_depth`` long, all
-        grown by _EPS); a hand that touches nothing ends at the deepest step, as GPD's loop
-        does. Each hand stops at the last free step before its first colliding one.
-        """
-        approach, closing = self._hand_axes(frames, s, o)
-        rotations = np.stack([frames.curvature_axes[s], closing, approach], axis=2)
-        start = (frames.samples[s] + (self.init_bite - 0.5 * self.hand.finger_depth) * approach
-                 + self.offsets[j][:, None] * closing)
-        offsets, status = push_offsets(
-            None, start, rotations, dataclasses.replace(self.hand, palm_depth=palm_depth),
-            step=self.deepen_step, max_back=0.0, max_forward=n_steps * self.deepen_step, grid=grid,
-            paired=True, no_contact="farthest", inflate=_EPS)
-        # NO_FREE_OFFSET would mean the push sees a collision at init_bite where the search
-        # kernel saw none: only a point on a box face within round-off of both tests can do
-        # that; such a hand keeps its init_bite (offset 0), as when its first step collides.
-        return offsets
 
 
 #: scorer(points_C, candidates) -> (N,) scores, higher is better (the GC network, later).

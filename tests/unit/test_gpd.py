@@ -4,6 +4,7 @@ Collision and closing-region checks use a plain-numpy reference of the hand's bo
 / stack.geometry.hand), written out here independently of the numba kernels.
 """
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from stack.detection.interface import DetectorError, Observation
 from stack.detection.gpd import (UNIFORM_SCORE, GPDCandidateGenerator, GPDDetector, estimate_local_frames,
                        estimate_normals, orientation_angles, placement_offsets)
 from stack.geometry.hand import default_hand
+from stack.geometry.push import VALID, push_offsets
 
 HAND = default_hand()
 
@@ -249,6 +251,31 @@ def test_candidates_equal_the_stored_reference(case):
     for k, v in got.info.items():
         assert v.dtype == want[f"info/{k}"].dtype, k
         np.testing.assert_array_equal(v, want[f"info/{k}"], err_msg=f"info[{k!r}]")
+
+
+@pytest.mark.parametrize("case", reference_cases())
+def test_the_deepening_is_push_offsets(case):
+    # GPD pushes in its own search kernel, from the shared push's building blocks on the points
+    # it gathered per sample; push_offsets pushes the same hands (paired, from the pose at
+    # init_bite, no back-off, at most max_bite, the farthest step when nothing is touched, the
+    # search's boxes grown by 1e-9 m) to the same bites, bit for bit.
+    with np.load(REFERENCE) as z:
+        kwargs = json.loads(str(z[f"{case}/kwargs"]))
+        cloud = z[f"{kwargs.pop('cloud')}/cloud"].astype(np.float64)
+    gen = GPDCandidateGenerator(HAND, **kwargs)
+    got = gen.generate(cloud)
+    approach, closing = got.poses[:, :3, 2], got.poses[:, :3, 1]
+    start = (cloud[got.info["sample_index"]] + (gen.init_bite - HAND.finger_depth / 2) * approach
+             + gen.offsets[got.info["placement_index"]][:, None] * closing)
+    n_steps = int(np.floor((gen.max_bite - gen.init_bite) / gen.deepen_step + 1e-9))
+    offsets, status = push_offsets(
+        cloud, start, got.poses[:, :3, :3],
+        dataclasses.replace(HAND, palm_depth=HAND.palm_depth + gen.palm_clearance),
+        step=gen.deepen_step, max_back=0.0, max_forward=n_steps * gen.deepen_step, paired=True,
+        no_contact="farthest", inflate=1e-9)
+    assert np.all(status == VALID)
+    np.testing.assert_array_equal(gen.init_bite + offsets, got.info["bite"])
+    assert len(np.unique(got.info["bite"])) >= 3, "the push should end at several depths"
 
 
 def test_deepen_step_at_most_the_palm_depth():
