@@ -90,8 +90,13 @@ from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid
-from stack.geometry.push import (add_collision_offsets, point_in_swept_box, push_boxes,
-                                 resolve_offset, swept_box)
+from stack.geometry.push import (
+    add_collision_offsets,
+    point_in_swept_box,
+    push_boxes,
+    resolve_offset,
+    swept_box,
+)
 
 # Boxes grow by this much in the search (see the module docstring).
 _EPS = 1e-9
