@@ -33,7 +33,7 @@ GC input (:func:`gc_images`)
   ``z = -d/2``), columns along +y_G (``y = -a`` to ``a``), ``size x size`` cells. Channel 0
   holds the largest ``0.5 + x_G / h`` in a cell (in (0, 1], 1/255 at least when occupied,
   0 empty); channels 1-3 the mean of the cell's unit normals in G (empty: 0). Normals are
-  estimated from the cloud (:func:`stack.detection.gpd.estimate_normals`, radius
+  estimated from the cloud (:func:`stack.geometry.normals.estimate_normals`, radius
   :data:`NORMAL_RADIUS`) in training and at run time alike, so the network never sees the
   renderer's exact normals. Sizes (:class:`GCInput`): 32 x 32.
 
@@ -52,6 +52,7 @@ from numba import njit, prange
 
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_grid, as_poses
+from stack.geometry.normals import estimate_normals
 
 #: radius of the normal estimate behind GC's normal channels, metres.
 NORMAL_RADIUS = 0.01
@@ -342,8 +343,6 @@ def cloud_normals(points_C, radius: float = NORMAL_RADIUS, *, grid: PointGrid | 
                   mask: np.ndarray | None = None) -> np.ndarray:
     """(M, 3) normals of a cloud in C facing the camera (zero where too few neighbours), in the
     cloud's order; only rows where ``mask`` is True are estimated (the rest are zero)."""
-    from stack.detection.gpd import estimate_normals
-
     p = np.asarray(points_C, float).reshape(-1, 3)
     grid = grid if grid is not None else PointGrid.build(p)
     out = np.zeros((len(p), 3))

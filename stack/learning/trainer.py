@@ -69,7 +69,7 @@ def inputs_code_sha256() -> str:
     here = Path(__file__).resolve().parent.parent   # stack/
     h = hashlib.sha256()
     for name in ("detection/descriptors.py", "detection/hypotheses.py", "geometry/push.py",
-                 "geometry/hand_collision.py", "detection/gpd.py"):
+                 "geometry/hand_collision.py", "geometry/normals.py"):
         h.update(name.encode() + b"\0" + (here / name).read_bytes())
     return h.hexdigest()
 

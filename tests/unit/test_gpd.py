@@ -14,10 +14,17 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from stack.detection.gpd import (
+    UNIFORM_SCORE,
+    GPDCandidateGenerator,
+    GPDDetector,
+    estimate_local_frames,
+    orientation_angles,
+    placement_offsets,
+)
 from stack.detection.interface import DetectorError, Observation
-from stack.detection.gpd import (UNIFORM_SCORE, GPDCandidateGenerator, GPDDetector, estimate_local_frames,
-                       estimate_normals, orientation_angles, placement_offsets)
 from stack.geometry.hand import default_hand
+from stack.geometry.normals import estimate_normals
 from stack.geometry.push import VALID, push_offsets
 
 HAND = default_hand()
@@ -220,7 +227,8 @@ def test_deterministic_for_a_seed(scene):
     np.testing.assert_array_equal(again.poses, grasps.poses)
     np.testing.assert_array_equal(again.widths, grasps.widths)
     other = GPDCandidateGenerator(HAND, n_samples=150, seed=1).generate(points_C, sample_mask=height_W > 0.01)
-    assert not np.array_equal(np.unique(other.info["sample_index"]), np.unique(grasps.info["sample_index"])), \
+    other_samples, samples = np.unique(other.info["sample_index"]), np.unique(grasps.info["sample_index"])
+    assert not np.array_equal(other_samples, samples), \
         "another seed should draw other samples"
 
 
@@ -241,9 +249,11 @@ def test_candidates_equal_the_stored_reference(case):
     with np.load(REFERENCE) as z:
         kwargs = json.loads(str(z[f"{case}/kwargs"]))
         cloud = z[f"{kwargs.pop('cloud')}/cloud"].astype(np.float64)
-        want = {k[len(case) + 1:]: z[k] for k in z.files if k.startswith(case + "/") and k != f"{case}/kwargs"}
+        want = {k[len(case) + 1:]: z[k] for k in z.files
+                if k.startswith(case + "/") and k != f"{case}/kwargs"}
     got = GPDCandidateGenerator(HAND, **kwargs).generate(cloud)
-    assert len(got) == len(want["widths"]) and len(got) > 100, f"{len(got)} candidates, want {len(want['widths'])}"
+    assert len(got) == len(want["widths"]) and len(got) > 100, \
+        f"{len(got)} candidates, want {len(want['widths'])}"
     assert sorted(f"info/{k}" for k in got.info) == sorted(k for k in want if k.startswith("info/"))
     np.testing.assert_array_equal(got.poses, want["poses"])
     np.testing.assert_array_equal(got.widths, want["widths"])

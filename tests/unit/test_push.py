@@ -67,16 +67,16 @@ def cube_surface(centre, edge=0.04, spacing=0.002):
 
 def test_plane_head_on_fingertips_stop_at_plane():
     cloud = plane(0.5)
-    O = orientation_set()
+    rotations_CG = orientation_set()
     centres = np.array([[0.0, 0.0, 0.5], [0.031, -0.017, 0.5]])
-    offsets, status = push_offsets(cloud, centres, O[:4], HAND, step=STEP)
+    offsets, status = push_offsets(cloud, centres, rotations_CG[:4], HAND, step=STEP)
     # The centred hand's fingers reach d/2 = 0.0225 past the plane: back off to the first free
     # lattice offset, -0.024 (-0.022 still has the fingertips 0.5 mm inside). The fingertips
     # then stop 1.5 mm short of the plane, the closing-region centre d/2 + 1.5 mm = 0.024 in
     # front of it, and the closing region is empty: a face seen head-on is no grasp.
     np.testing.assert_allclose(offsets, -0.024, atol=1e-12, err_msg="back-off from a head-on plane")
     np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
-    poses, valid = push_to_contact(cloud, centres, O[:4], HAND, step=STEP)
+    poses, valid = push_to_contact(cloud, centres, rotations_CG[:4], HAND, step=STEP)
     assert not valid.any()
     tips_z = poses[..., 2, 3] + FD
     assert np.all((tips_z < 0.5) & (tips_z >= 0.5 - STEP)), f"fingertips at {tips_z}, plane at 0.5"
@@ -86,14 +86,15 @@ def test_plane_head_on_fingertips_stop_at_plane():
 
     # A centre 5 cm in front of the plane: free, pushed forward until the fingertips meet the
     # plane at s = 0.5 - 0.45 - 0.0225 = 0.0275; the last free lattice offset is 0.026.
-    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], O[:4], HAND, step=STEP, max_forward=0.03)
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], rotations_CG[:4], HAND, step=STEP,
+                                   max_forward=0.03)
     np.testing.assert_allclose(offsets, 0.026, atol=1e-12, err_msg="forward push onto a plane")
     np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
     # By default the push reaches only d/2 + step = 0.0245: no contact from 5 cm in front.
-    _, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], O[:4], HAND, step=STEP)
+    _, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], rotations_CG[:4], HAND, step=STEP)
     np.testing.assert_array_equal(status, NO_CONTACT)
     # No back-off allowed: the centred hand on the plane cannot be freed.
-    _, status = push_offsets(cloud, centres, O[:4], HAND, step=STEP, max_back=0.0)
+    _, status = push_offsets(cloud, centres, rotations_CG[:4], HAND, step=STEP, max_back=0.0)
     np.testing.assert_array_equal(status, NO_FREE_OFFSET)
 
 
@@ -103,24 +104,24 @@ def test_cube_top_face(rotation):
     # region centred on the top face's centre. The cube (|y| <= 0.02) fits between the open
     # pads (|y| = 0.0425) at every rotation about the straight-on approach, and the centred
     # hand is free (fingers span z_C 0.4375..0.4825, palm 0.41..0.4375).
-    O = orientation_set()[[rotation]]
+    rotations_CG = orientation_set()[[rotation]]
     cube = cube_surface([0.0, 0.0, 0.48])
     table = plane(0.5)
     table = table[np.any(np.abs(table[:, :2]) > 0.02 + 1e-9, axis=1)]
     centre = [[0.0, 0.0, 0.46]]
     # With the table: the fingertips (0.4825 + s) meet it first, at s = 0.0175, before the
     # palm (0.4375 + s) meets the top face at s = 0.0225. Last free lattice offset 0.016.
-    offsets, status = push_offsets(np.concatenate([cube, table]), centre, O, HAND, step=STEP)
+    offsets, status = push_offsets(np.concatenate([cube, table]), centre, rotations_CG, HAND, step=STEP)
     np.testing.assert_allclose(offsets, 0.016, atol=1e-12, err_msg="fingertip contact on the table")
     np.testing.assert_array_equal(status, VALID)
     # The cube alone: the palm meets the top face at s = 0.0225; last free offset 0.022.
-    offsets, status = push_offsets(cube, centre, O, HAND, step=STEP)
+    offsets, status = push_offsets(cube, centre, rotations_CG, HAND, step=STEP)
     np.testing.assert_allclose(offsets, 0.022, atol=1e-12, err_msg="palm contact on the top face")
     np.testing.assert_array_equal(status, VALID)
-    poses, valid = push_to_contact(cube, centre, O, HAND, step=STEP)
+    poses, valid = push_to_contact(cube, centre, rotations_CG, HAND, step=STEP)
     assert valid.all()
     np.testing.assert_allclose(poses[0, 0, :3, 3], [0.0, 0.0, 0.482], atol=1e-12)
-    np.testing.assert_allclose(poses[0, 0, :3, :3], O[0], atol=1e-12)
+    np.testing.assert_allclose(poses[0, 0, :3, :3], rotations_CG[0], atol=1e-12)
 
 
 def test_point_in_empty_space_is_invalid():
@@ -139,67 +140,67 @@ def test_point_in_empty_space_is_invalid():
 
 def test_farthest_instead_of_no_contact():
     cloud = plane(0.5)
-    O = orientation_set()[:4]
+    rotations_CG = orientation_set()[:4]
     # 5 cm in front of the plane nothing is touched within the default reach d/2 + step =
     # 0.0245: with no_contact="farthest" the hand ends at the last lattice offset, 0.024
     # (12 steps), its closing region empty; the hand on the plane still backs off as before.
-    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45], [0.0, 0.0, 0.5]], O, HAND, step=STEP,
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45], [0.0, 0.0, 0.5]], rotations_CG, HAND, step=STEP,
                                    no_contact="farthest")
     np.testing.assert_allclose(offsets, [[0.024] * 4, [-0.024] * 4], atol=1e-12)
     np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
     # A hand that does touch is unaffected: 0.026 as in the forward push above.
-    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], O, HAND, step=STEP, max_forward=0.03,
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.45]], rotations_CG, HAND, step=STEP, max_forward=0.03,
                                    no_contact="farthest")
     np.testing.assert_allclose(offsets, 0.026, atol=1e-12)
     # Its closing region holding a point at the farthest offset: VALID. A point 2.9 cm ahead
     # of the centre is in the closing region (|z_G| <= d/2) at s = 0.024 and touches nothing.
-    offsets, status = push_offsets(np.array([[0.0, 0.0, 0.479]]), [[0.0, 0.0, 0.45]], O, HAND,
+    offsets, status = push_offsets(np.array([[0.0, 0.0, 0.479]]), [[0.0, 0.0, 0.45]], rotations_CG, HAND,
                                    step=STEP, no_contact="farthest")
     np.testing.assert_allclose(offsets, 0.024, atol=1e-12)
     np.testing.assert_array_equal(status, VALID)
     # An empty cloud: every hand goes all the way, holding nothing.
-    offsets, status = push_offsets(np.zeros((0, 3)), [[0.0, 0.0, 0.45]], O, HAND, step=STEP,
+    offsets, status = push_offsets(np.zeros((0, 3)), [[0.0, 0.0, 0.45]], rotations_CG, HAND, step=STEP,
                                    no_contact="farthest")
     np.testing.assert_allclose(offsets, 0.024, atol=1e-12)
     np.testing.assert_array_equal(status, EMPTY_CLOSING_REGION)
     with pytest.raises(ValueError, match="no_contact"):
-        push_offsets(cloud, [[0.0, 0.0, 0.45]], O, HAND, no_contact="stop")
+        push_offsets(cloud, [[0.0, 0.0, 0.45]], rotations_CG, HAND, no_contact="stop")
 
 
 def test_inflate_and_a_longer_palm():
-    O = orientation_set()[:1]
+    rotations_CG = orientation_set()[:1]
     # A hand centred at z = 0.45, the plane at 0.45 + d/2 + 0.026 + 5e-10: at s = 0.026 (13
     # steps) the fingertips (z_G = d/2) stop 0.5 nm short of it, free; boxes grown by 1 nm touch
     # it there, and the push ends one step earlier.
     z = 0.45 + FD + 0.026 + 5e-10
-    offsets, _ = push_offsets(plane(z), [[0.0, 0.0, 0.45]], O, HAND, step=STEP, max_forward=0.03)
+    offsets, _ = push_offsets(plane(z), [[0.0, 0.0, 0.45]], rotations_CG, HAND, step=STEP, max_forward=0.03)
     np.testing.assert_allclose(offsets, 0.026, atol=1e-12)
-    offsets, _ = push_offsets(plane(z), [[0.0, 0.0, 0.45]], O, HAND, step=STEP, max_forward=0.03,
+    offsets, _ = push_offsets(plane(z), [[0.0, 0.0, 0.45]], rotations_CG, HAND, step=STEP, max_forward=0.03,
                               inflate=1e-9)
     np.testing.assert_allclose(offsets, 0.024, atol=1e-12, err_msg="an inflated fingertip touches first")
     # The palm: backing off from a head-on plane ends at s = -0.024 (above); a point on the
     # axis 1 cm behind that hand's palm (z_G = -d/2 - p - 0.01) does not change that.
     cloud = np.concatenate([plane(0.5), [[0.0, 0.0, 0.5 - FD - 0.024 - HAND.palm_depth - 0.01]]])
-    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.5]], O, HAND, step=STEP, max_back=0.05)
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.5]], rotations_CG, HAND, step=STEP, max_back=0.05)
     np.testing.assert_allclose(offsets, -0.024, atol=1e-12)   # as the head-on plane above
     long_palm = dataclasses.replace(HAND, palm_depth=HAND.palm_depth + 0.02)
-    _, status = push_offsets(cloud, [[0.0, 0.0, 0.5]], O, long_palm, step=STEP, max_back=0.05)
+    _, status = push_offsets(cloud, [[0.0, 0.0, 0.5]], rotations_CG, long_palm, step=STEP, max_back=0.05)
     # A palm 2 cm longer holds the point at s = -0.024, and every offset back to -0.05 has the
     # point in the palm or the fingers in the plane (the palm's front passes the point only at
     # s = -0.0615): no free offset.
     np.testing.assert_array_equal(status, NO_FREE_OFFSET)
     with pytest.raises(ValueError, match="inflate"):
-        push_offsets(plane(0.5), [[0.0, 0.0, 0.45]], O, HAND, inflate=-1e-9)
+        push_offsets(plane(0.5), [[0.0, 0.0, 0.45]], rotations_CG, HAND, inflate=-1e-9)
 
 
 def test_bad_arguments():
-    O = orientation_set()[:2]
+    rotations_CG = orientation_set()[:2]
     with pytest.raises(ValueError, match="palm depth"):
-        push_to_contact(plane(0.5), [[0, 0, 0.5]], O, HAND, step=0.05)
+        push_to_contact(plane(0.5), [[0, 0, 0.5]], rotations_CG, HAND, step=0.05)
     with pytest.raises(ValueError, match="proper rotation"):
-        push_to_contact(plane(0.5), [[0, 0, 0.5]], O * 1.1, HAND)
+        push_to_contact(plane(0.5), [[0, 0, 0.5]], rotations_CG * 1.1, HAND)
     with pytest.raises(ValueError, match="proper rotation"):
-        push_to_contact(plane(0.5), [[0, 0, 0.5]], O @ np.diag([1.0, 1, -1]), HAND)
+        push_to_contact(plane(0.5), [[0, 0, 0.5]], rotations_CG @ np.diag([1.0, 1, -1]), HAND)
 
 
 # --------------------------------------------------------------------------------------------
@@ -275,12 +276,15 @@ def test_agrees_with_step_search(seed, step, max_back, max_forward):
     reach = FD + step  # the documented default of both
     ref = np.array([[reference_push(cloud, c, R, HAND, step, max_back or reach, max_forward or reach)
                      for R in rotations] for c in centres])
-    np.testing.assert_array_equal(status, ref[..., 1].astype(int), err_msg="status differs from the step search")
-    np.testing.assert_allclose(offsets, ref[..., 0], atol=1e-12, err_msg="offset differs from the step search")
+    np.testing.assert_array_equal(status, ref[..., 1].astype(int),
+                                  err_msg="status differs from the step search")
+    np.testing.assert_allclose(offsets, ref[..., 0], atol=1e-12,
+                               err_msg="offset differs from the step search")
     if max_forward is None:  # by default a centre on the cloud always meets it (the palm, at d/2)
         assert not np.any(status[:6] == NO_CONTACT), "a cloud-point centre found no contact"
     counts = {s: int((status == s).sum()) for s in (VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET)}
-    assert min(counts.values()) >= 1 and counts[VALID] >= 50, f"the scene does not exercise every outcome: {counts}"
+    assert min(counts.values()) >= 1 and counts[VALID] >= 50, \
+        f"the scene does not exercise every outcome: {counts}"
 
     # The other kernels agree: each pushed hand is free, one step further it collides, and the
     # valid ones hold points; the same with a reused grid of another cell size.

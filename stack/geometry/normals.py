@@ -1,0 +1,137 @@
+"""Surface normals of a cloud, from the covariance of each point's neighbours.
+
+GPD's normal estimate (PCL ``NormalEstimationOMP`` with a radius, flipped towards the view
+point): for each query point, the covariance of the cloud points within ``radius``; its
+smallest-eigenvalue eigenvector, oriented so that ``n . (viewpoint - p) > 0``. Points with fewer
+than 3 neighbours get no normal. The neighbourhood sums run in numba over a
+:class:`stack.geometry.hand_collision.PointGrid`; GPD's local frames
+(:func:`stack.detection.gpd.estimate_local_frames`) reuse the same kernels. GC's images and
+the network inputs take their normals from here (:func:`stack.detection.descriptors.cloud_normals`).
+
+Units: metres; frames as the points'.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from stack.geometry.hand_collision import PointGrid
+
+# Neighbourhood kernels on a PointGrid (points in grid order).
+
+
+@njit(cache=True)
+def _cube_cells(q, r, origin, cs, dims):
+    """Cell index ranges (lo, hi per axis) covering the cube |p - q|_inf <= r, clipped; an
+    axis that misses the grid gets the empty range (0, -1)."""
+    out = np.empty(6, np.int64)
+    for i in range(3):
+        lo = int(np.floor((q[i] - r - origin[i]) / cs))
+        hi = int(np.floor((q[i] + r - origin[i]) / cs))
+        if lo < 0:
+            lo = 0
+        if hi > dims[i] - 1:
+            hi = dims[i] - 1
+        if lo > hi:
+            lo = 0
+            hi = -1
+        out[2 * i] = lo
+        out[2 * i + 1] = hi
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _moments_kernel(pts, origin, cs, dims, cell_start, queries, radius, values, use_values):
+    """Per query q, over the grid points p with |p - q| <= radius: the count, and the first
+    and second moments of v, where v = values[p] (use_values) or v = p - q."""
+    n_q = queries.shape[0]
+    ny, nz = dims[1], dims[2]
+    count = np.zeros(n_q, np.int64)
+    s1 = np.zeros((n_q, 3))
+    s2 = np.zeros((n_q, 3, 3))
+    r2 = radius * radius
+    for i in prange(n_q):
+        qx, qy, qz = queries[i, 0], queries[i, 1], queries[i, 2]
+        rg = _cube_cells(queries[i], radius, origin, cs, dims)
+        c = 0
+        ax = ay = az = 0.0
+        axx = axy = axz = ayy = ayz = azz = 0.0
+        for ix in range(rg[0], rg[1] + 1):
+            for iy in range(rg[2], rg[3] + 1):
+                base = (ix * ny + iy) * nz
+                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
+                    dx = pts[k, 0] - qx
+                    dy = pts[k, 1] - qy
+                    dz = pts[k, 2] - qz
+                    if dx * dx + dy * dy + dz * dz > r2:
+                        continue
+                    if use_values:
+                        dx = values[k, 0]
+                        dy = values[k, 1]
+                        dz = values[k, 2]
+                    c += 1
+                    ax += dx
+                    ay += dy
+                    az += dz
+                    axx += dx * dx
+                    axy += dx * dy
+                    axz += dx * dz
+                    ayy += dy * dy
+                    ayz += dy * dz
+                    azz += dz * dz
+        count[i] = c
+        s1[i, 0] = ax
+        s1[i, 1] = ay
+        s1[i, 2] = az
+        s2[i, 0, 0] = axx
+        s2[i, 0, 1] = s2[i, 1, 0] = axy
+        s2[i, 0, 2] = s2[i, 2, 0] = axz
+        s2[i, 1, 1] = ayy
+        s2[i, 1, 2] = s2[i, 2, 1] = ayz
+        s2[i, 2, 2] = azz
+    return count, s1, s2
+
+
+def _grid_of(points_or_grid) -> PointGrid:
+    return points_or_grid if isinstance(points_or_grid, PointGrid) else PointGrid.build(points_or_grid)
+
+
+def _grid_args(grid: PointGrid):
+    return grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start
+
+
+def estimate_normals(points_C, radius: float, *, query_points=None, viewpoint_C=(0.0, 0.0, 0.0),
+                     min_neighbours: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Surface normals from the covariance of the points within ``radius``.
+
+    Args:
+      points_C: (M, 3) finite points in C (metres), or a :class:`PointGrid` of them.
+      radius: neighbourhood radius, metres.
+      query_points: (Q, 3) where to estimate (default: every point of the cloud, in the order
+        given; a PointGrid's own point order if a grid was passed).
+      viewpoint_C: the camera position in C; each normal is flipped to face it,
+        ``n . (viewpoint - q) >= 0``.
+      min_neighbours: fewer cloud points within ``radius`` (the query point included when it
+        is a cloud point) give no normal.
+    Returns:
+      ``(normals, ok)``: (Q, 3) unit normals (zero where not ok) and (Q,) bool.
+    """
+    grid = _grid_of(points_C)
+    if query_points is not None:
+        queries = np.asarray(query_points, float)
+    else:
+        queries = grid.points if isinstance(points_C, PointGrid) else np.asarray(points_C, float)
+    queries = np.ascontiguousarray(queries.reshape(-1, 3))
+    if len(queries) == 0 or len(grid) == 0:
+        return np.zeros((len(queries), 3)), np.zeros(len(queries), bool)
+    count, s1, s2 = _moments_kernel(*_grid_args(grid), queries, float(radius), np.zeros((1, 3)), False)
+    ok = count >= max(int(min_neighbours), 3)
+    c = np.maximum(count, 1).astype(float)
+    mean = s1 / c[:, None]
+    cov = s2 / c[:, None, None] - mean[:, :, None] * mean[:, None, :]
+    _, vecs = np.linalg.eigh(cov)
+    normals = vecs[:, :, 0]
+    to_view = np.asarray(viewpoint_C, float).reshape(3) - queries
+    normals = np.where((np.einsum("ij,ij->i", normals, to_view) < 0)[:, None], -normals, normals)
+    normals[~ok] = 0.0
+    return normals, ok
