@@ -32,9 +32,8 @@ def stage_times(object_set: str, seed: int, n_views: int, samples: int) -> dict:
     """Median seconds per view of render / push / label on ``n_views`` views of object 0..."""
     from stack.detection import hypotheses
     from stack.geometry import push
-    from stack.groundtruth import labels
-    from stack.groundtruth import render
     from stack.geometry.hand import default_hand
+    from stack.groundtruth import labels, render
     from stack.objects import make_object_set
 
     hand = default_hand()

@@ -19,11 +19,10 @@ import json
 import time
 from pathlib import Path
 
-from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
-
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
+from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
 
 
 def rendered_cloud_C(rng: np.random.Generator, n_points: int) -> np.ndarray:
@@ -72,9 +71,9 @@ def main():
     parser.add_argument("--json", default="out/bench_hypotheses.json")
     args = parser.parse_args()
 
+    from stack.detection.hypotheses import orientation_set
     from stack.geometry.hand import default_hand
     from stack.geometry.hand_collision import PointGrid
-    from stack.detection.hypotheses import orientation_set
     from stack.geometry.push import STATUS_NAMES, push_offsets, push_to_contact
 
     hand = default_hand()

@@ -17,11 +17,10 @@ import argparse
 import json
 from pathlib import Path
 
-from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
-
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
+from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
 
 
 def main():
@@ -30,12 +29,12 @@ def main():
     parser.add_argument("--json", default="out/bench_kernels.json")
     args = parser.parse_args()
 
-    from stack.motion import timing as trajectory
-    from stack.motion import ur5 as kin
-    from stack.groundtruth.antipodal import antipodal_labels, sample_surface
+    from stack.detection.oracle import OracleGraspPlanner
     from stack.geometry.hand import default_hand
     from stack.geometry.hand_collision import closing_region_points, hand_collides
-    from stack.detection.oracle import OracleGraspPlanner
+    from stack.groundtruth.antipodal import antipodal_labels, sample_surface
+    from stack.motion import timing as trajectory
+    from stack.motion import ur5 as kin
 
     hand = default_hand()
     rng = np.random.default_rng(0)

@@ -53,10 +53,16 @@ def main():
     import numba
 
     from stack.geometry.hand import default_hand
-    from stack.groundtruth.labels import (check_grasps, clear_sample_cache, label_grasps,
-                              label_grasps_reference, pushed_grasps_from_view, surface_samples)
-    from stack.objects import make_object_set
+    from stack.groundtruth.labels import (
+        check_grasps,
+        clear_sample_cache,
+        label_grasps,
+        label_grasps_reference,
+        pushed_grasps_from_view,
+        surface_samples,
+    )
     from stack.groundtruth.render import random_scale, render_view, view_poses
+    from stack.objects import make_object_set
 
     hand = default_hand()
     objects = make_object_set("household", 15, 0)

@@ -14,8 +14,15 @@ import argparse
 import json
 import sys
 
-from stack.evaluation.benchmark import (METHODS, BenchmarkConfig, BenchmarkError, format_benchmark, parse_methods,
-                                        plot_benchmark, run_benchmark)
+from stack.evaluation.benchmark import (
+    METHODS,
+    BenchmarkConfig,
+    BenchmarkError,
+    format_benchmark,
+    parse_methods,
+    plot_benchmark,
+    run_benchmark,
+)
 from stack.executor.options import add_executor_args
 from stack.io.files import atomic_write, to_json
 

@@ -38,8 +38,16 @@ import logging
 import sys
 from pathlib import Path
 
-from stack.evaluation.physics import (PhysicsEvalConfig, PhysicsEvalError, check_detectors, format_results,
-                                      parse_detectors, parse_qd_params, plot_run, run_physics_eval)
+from stack.evaluation.physics import (
+    PhysicsEvalConfig,
+    PhysicsEvalError,
+    check_detectors,
+    format_results,
+    parse_detectors,
+    parse_qd_params,
+    plot_run,
+    run_physics_eval,
+)
 from stack.executor.options import add_executor_args
 from stack.objects.sets import check_object_set
 from systems.physics_trial import robust_label_task

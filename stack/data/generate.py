@@ -60,8 +60,16 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
-from stack.data.format import (CHUNK_DIR, CHUNK_KEYS, FORMAT, FORMAT_VERSION, MANIFEST_NAME, code_version,
-                               npz_bytes, orientation_checksum)
+from stack.data.format import (
+    CHUNK_DIR,
+    CHUNK_KEYS,
+    FORMAT,
+    FORMAT_VERSION,
+    MANIFEST_NAME,
+    code_version,
+    npz_bytes,
+    orientation_checksum,
+)
 from stack.executor.tasks import run_tasks
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.io.files import atomic_write, file_sha256

@@ -59,13 +59,13 @@ from stack.detection.descriptors import (
     rot_crops,
     rot_height_maps,
 )
+from stack.detection.gpd import GPDDetector
+from stack.detection.hypotheses import orientation_set
 from stack.detection.interface import DetectorError, GraspDetector, Observation
+from stack.detection.networks import load_network, predict
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.geometry.hand_collision import PointGrid
-from stack.detection.gpd import GPDDetector
-from stack.detection.hypotheses import orientation_set
-from stack.detection.networks import load_network, predict
 from stack.geometry.push import push_pairs
 
 #: the shipped weights (``rot.pt``, ``gc.pt``; see models/qd/README.md).

@@ -209,7 +209,7 @@ def _num(x):
 
 def plot_benchmark(results: dict, folder) -> list[str]:
     """pr.png, pdps.png, per_category.png; returns their paths."""
-    import matplotlib   # here: only runs with --plots pay for loading it
+    import matplotlib  # here: only runs with --plots pay for loading it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # after the backend is chosen

@@ -439,7 +439,7 @@ def format_results(results: dict) -> str:
 def plot_run(results: dict, plots_dir: str | Path) -> list[str]:
     """``physics_pdps.png`` (precision / DPS per detector) and ``physics_agreement.png`` (the
     antipodal / physics confusion matrix) in ``plots_dir``; returns their paths."""
-    import matplotlib   # here: only runs with --plots pay for loading it
+    import matplotlib  # here: only runs with --plots pay for loading it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # after the backend is chosen

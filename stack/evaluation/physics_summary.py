@@ -183,7 +183,7 @@ def format_summary(c: dict) -> str:
 def plot_summary(c: dict, path: str | Path) -> str:
     """One PNG of :func:`combine`'s totals: the confusion matrices (grasps, and poses where the
     runs have them) and the pooled precision / DPS curves; returns its path."""
-    import matplotlib   # here: only reports with --plot pay for loading it
+    import matplotlib  # here: only reports with --plot pay for loading it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # after the backend is chosen

@@ -46,12 +46,18 @@ import weakref
 import numpy as np
 import trimesh
 
-from stack.groundtruth.antipodal import (DEFAULT_CONTACT_DISTANCE, DEFAULT_FRICTION_COEFFICIENT,
-                             DEFAULT_MIN_POINTS, DEFAULT_SURFACE_SPACING, AntipodalResult,
-                             antipodal_check, sample_surface)
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid, as_poses
 from stack.geometry.push import push_offsets
+from stack.groundtruth.antipodal import (
+    DEFAULT_CONTACT_DISTANCE,
+    DEFAULT_FRICTION_COEFFICIENT,
+    DEFAULT_MIN_POINTS,
+    DEFAULT_SURFACE_SPACING,
+    AntipodalResult,
+    antipodal_check,
+    sample_surface,
+)
 
 #: Meshes whose samples are kept (least recently used dropped first).
 SAMPLE_CACHE_SIZE = 64
@@ -83,7 +89,7 @@ class SurfaceSamples:
 
 
 _cache_lock = threading.Lock()
-_cache: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+_cache: collections.OrderedDict[tuple, tuple] = collections.OrderedDict()
 
 
 def _as_mesh(mesh) -> trimesh.Trimesh:

@@ -19,8 +19,16 @@ from pathlib import Path
 
 from rerun.chunk import RrdReader
 
-from stack.io.recording import (ATTEMPT_JSON_FIELD, ATTEMPTS_ENTITY, METRICS_PREFIX, OBSERVATION_JSON_FIELD,
-                                OBSERVATIONS_ENTITY, PLAN_ENTITY, PLAN_JSON_FIELD, SIM_TIME)
+from stack.io.recording import (
+    ATTEMPT_JSON_FIELD,
+    ATTEMPTS_ENTITY,
+    METRICS_PREFIX,
+    OBSERVATION_JSON_FIELD,
+    OBSERVATIONS_ENTITY,
+    PLAN_ENTITY,
+    PLAN_JSON_FIELD,
+    SIM_TIME,
+)
 
 _ROW_ID = "rerun.controls.RowId"
 _SCALARS = "Scalars:scalars"

@@ -4,8 +4,8 @@ import shutil
 
 import pytest
 
-from stack.evaluate import main as evaluate_main
 from stack.detection.qd import DEFAULT_WEIGHTS
+from stack.evaluate import main as evaluate_main
 
 
 def test_small_evaluation_writes_results_and_plots(tmp_path, capsys):

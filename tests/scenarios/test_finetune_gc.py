@@ -39,10 +39,10 @@ def test_physics_eval_writes_its_grasps_and_views(physics_run):
 def test_rebuilt_images_give_the_detectors_scores(physics_run):
     """The re-rendered views and scored poses are what GC saw: the shipped GC scores the
     rebuilt images of the unperturbed poses exactly as the detectors did."""
-    from stack.geometry.hand import default_hand
     from stack.detection.descriptors import GCInput
     from stack.detection.networks import load_network, predict
     from stack.detection.qd import DEFAULT_WEIGHTS
+    from stack.geometry.hand import default_hand
 
     s = finetune.physics_samples(physics_run, default_hand())
     det = np.load(physics_run.with_name("train.detections.npz"))

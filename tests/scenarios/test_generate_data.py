@@ -24,8 +24,8 @@ import trimesh
 from stack import generate_data as gd
 from stack.data import format as data_format
 from stack.data import generate as gen
-from stack.io.files import file_sha256
 from stack.data.dataset import Dataset, DatasetError
+from stack.io.files import file_sha256
 
 REPO = Path(__file__).resolve().parents[2]
 FAKE = "test_generate_data"

@@ -11,8 +11,8 @@ import trimesh
 
 from stack import run_clutter
 from stack.evaluation.loop import end_reason_class
-from systems import pick_loop
 from stack.io.readback import read_attempts
+from systems import pick_loop
 
 RESULT_KEYS = {"attempts", "successes", "grasp_success_rate", "objects", "removed",
                "object_removal_rate", "rounds", "wall_s", "failures", "per_category"}

@@ -8,9 +8,10 @@ import trimesh
 
 from stack import run_isolated
 from stack.evaluation import isolated
-from systems import pick_loop
 from stack.objects import make_object_set
-from stack.objects.sets import DATA_STREAM, LOOP_STREAM, make_object_set as _mos
+from stack.objects.sets import DATA_STREAM, LOOP_STREAM
+from stack.objects.sets import make_object_set as _mos
+from systems import pick_loop
 
 
 def test_box_has_lying_and_upright_configurations():

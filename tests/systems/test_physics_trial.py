@@ -5,8 +5,16 @@ import pytest
 from stack.evaluation.physics import perturbations
 from stack.geometry.grasp import make_pose
 from stack.objects import make_object
-from systems.physics_trial import (DIVERGED, DROPPED, HELD, IN_COLLISION, TrialConfig, initial_contacts,
-                                   robust_label, run_trial)
+from systems.physics_trial import (
+    DIVERGED,
+    DROPPED,
+    HELD,
+    IN_COLLISION,
+    TrialConfig,
+    initial_contacts,
+    robust_label,
+    run_trial,
+)
 
 SHORT = TrialConfig(shake_cycles_z=1, shake_cycles_rot=1, shake_frequency=1.0)
 

@@ -2,7 +2,14 @@
 import numpy as np
 import pytest
 
-from stack.geometry.cloud import CloudError, Intrinsics, check_cloud, depth_to_points, transform_points, voxel_downsample
+from stack.geometry.cloud import (
+    CloudError,
+    Intrinsics,
+    check_cloud,
+    depth_to_points,
+    transform_points,
+    voxel_downsample,
+)
 
 
 def test_plane_back_projects_to_its_depth_and_field_of_view():

@@ -14,10 +14,10 @@ from stack.detection.descriptors import (
     rot_height_maps,
     rot_inputs,
 )
+from stack.detection.hypotheses import orientation_set
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import closing_region_points
-from stack.detection.hypotheses import orientation_set
 from stack.geometry.push import push_pairs, push_to_contact
 
 HAND = default_hand()

@@ -3,10 +3,17 @@ import numpy as np
 import pytest
 
 from stack.geometry.grasp import Grasps, make_pose
-from stack.selection.hierarchy import (HierarchyConfig, center_on_points, cluster_grasps, collision_free,
-                                   push_forward, refine, select_hierarchical)
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import hand_collides
+from stack.selection.hierarchy import (
+    HierarchyConfig,
+    center_on_points,
+    cluster_grasps,
+    collision_free,
+    push_forward,
+    refine,
+    select_hierarchical,
+)
 
 HAND = default_hand()
 Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])

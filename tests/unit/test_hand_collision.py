@@ -11,8 +11,14 @@ from scipy.spatial.transform import Rotation
 
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
-from stack.geometry.hand_collision import (PointGrid, closing_region_any, closing_region_points, hand_collides,
-                                  hand_corners_G, points_in_hand)
+from stack.geometry.hand_collision import (
+    PointGrid,
+    closing_region_any,
+    closing_region_points,
+    hand_collides,
+    hand_corners_G,
+    points_in_hand,
+)
 
 HAND = default_hand()
 DOWN = np.array([0.0, 0.0, -1.0])

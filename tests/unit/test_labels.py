@@ -8,8 +8,6 @@ contact distance 3 mm; surface samples every 1.5 mm.
 Every case is posed in a camera-like frame C (the object at some X_CO), so that the frame
 change inside ``label_grasps`` is exercised too.
 """
-import math
-
 import numpy as np
 import pytest
 import trimesh
@@ -18,8 +16,13 @@ from scipy.spatial.transform import Rotation
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.push import push_to_contact
-from stack.groundtruth.labels import (check_grasps, label_grasps, label_grasps_reference,
-                                      pushed_grasps_from_view, surface_samples)
+from stack.groundtruth.labels import (
+    check_grasps,
+    label_grasps,
+    label_grasps_reference,
+    pushed_grasps_from_view,
+    surface_samples,
+)
 from stack.groundtruth.render import render_view, view_poses
 
 HAND = default_hand()

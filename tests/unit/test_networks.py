@@ -7,7 +7,6 @@ import pytest
 import torch
 
 from stack.detection.descriptors import GCInput, RotInput
-from stack.geometry.hand import HandGeometry, default_hand
 from stack.detection.networks import (
     Architecture,
     WeightsError,
@@ -16,6 +15,7 @@ from stack.detection.networks import (
     predict,
     save_weights,
 )
+from stack.geometry.hand import HandGeometry, default_hand
 
 
 def test_shapes_and_multiply_adds():

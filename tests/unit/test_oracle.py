@@ -13,12 +13,17 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from stack.groundtruth.antipodal import (antipodal_check, antipodal_labels, antipodal_labels_from_mesh,
-                             sample_surface, transform_points)
+from stack.detection.oracle import OracleGraspPlanner
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import hand_collides, hand_corners_G
-from stack.detection.oracle import OracleGraspPlanner
+from stack.groundtruth.antipodal import (
+    antipodal_check,
+    antipodal_labels,
+    antipodal_labels_from_mesh,
+    sample_surface,
+    transform_points,
+)
 
 HAND = default_hand()
 DOWN = np.array([0.0, 0.0, -1.0])

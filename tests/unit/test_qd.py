@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from stack.detection.factory import make_detector
-from stack.detection.interface import DETECTORS, DetectorError, Observation
-from stack.geometry.hand import HandGeometry, default_hand
 from stack.detection.hypotheses import orientation_set
+from stack.detection.interface import DETECTORS, DetectorError, Observation
 from stack.detection.networks import WeightsError
 from stack.detection.qd import QDDetector, QDParams, make_qd_detector
+from stack.geometry.hand import HandGeometry, default_hand
 
 HAND = default_hand()
 R = orientation_set()

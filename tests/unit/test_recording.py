@@ -12,9 +12,15 @@ import pytest
 
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import HandGeometry
+from stack.io.readback import (
+    RecordingError,
+    attempts_table,
+    read_attempts,
+    read_metrics,
+    read_observations,
+    read_plans,
+)
 from stack.io.recording import Recorder, hand_outline_G, hand_outlines_W, score_colors
-from stack.io.readback import (RecordingError, attempts_table, read_attempts, read_metrics, read_observations,
-                               read_plans)
 
 REPO = Path(__file__).resolve().parents[2]
 RERUN_CLI = Path(sys.executable).parent / "rerun"

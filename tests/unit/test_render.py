@@ -10,8 +10,14 @@ import pytest
 import trimesh
 
 from stack.geometry.cloud import Intrinsics, depth_to_points
-from stack.groundtruth.render import (RenderError, default_intrinsics, look_at, random_scale, render_view,
-                          view_poses)
+from stack.groundtruth.render import (
+    RenderError,
+    default_intrinsics,
+    look_at,
+    random_scale,
+    render_view,
+    view_poses,
+)
 
 K = default_intrinsics()
 
@@ -182,6 +188,7 @@ def test_random_scale_keeps_objects_graspable():
 def test_casting_only_the_object_box_pixels_loses_nothing():
     # Reference: every pixel's ray cast, the same way, through open3d directly.
     import open3d as o3d
+
     from stack.groundtruth.render import pixel_rays_C
     from stack.objects import make_object
     mesh = make_object("mug", np.random.default_rng(2)).mesh

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from stack.motion import ik as motion
-from stack.motion import ur5 as kin
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import default_hand
-from stack.selection.ranking import nearest_branch_solutions, ranking_keys, RankingWeights, select_grasp
+from stack.motion import ik as motion
+from stack.motion import ur5 as kin
+from stack.selection.ranking import RankingWeights, nearest_branch_solutions, ranking_keys, select_grasp
 
 HAND = default_hand()
 Q_VIEW = np.array([3.11, -1.47, 1.06, -1.16, -1.66, -0.03])
