@@ -20,6 +20,7 @@ Usage: python benchmarks/bench_labels.py [--repeats 3] [--agreement 5000] [--jso
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import time
@@ -112,7 +113,7 @@ def main():
                      "labels_per_s_single": None}
         for o, c in zip(objects, checks)}
     for o, m, v, b in zip(objects, meshes, views, batches):
-        wall_1, _, _ = timed(lambda: label_grasps(m, v.X_CO, b, hand), 1)
+        wall_1, _, _ = timed(functools.partial(label_grasps, m, v.X_CO, b, hand), 1)
         results["per_category"][o.category]["labels_per_s_single"] = len(b) / wall_1
 
     # The reference, and agreement on a random subset.

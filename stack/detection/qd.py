@@ -187,10 +187,12 @@ class GCScorer:
     """GC as a scorer of any grasps in a cloud (``scorer(points_C, grasps) -> scores``).
 
     Estimates normals at the points in the grasps' closing regions, makes the GC images and
-    runs the network. ``last_timing`` holds the seconds of its stages.
+    runs the network. ``last_timing`` holds the seconds of its stages. ``config`` None: the
+    default :class:`GCInput`.
     """
 
-    def __init__(self, net, hand: HandGeometry, config: GCInput = GCInput(), *, bf16: bool = False):
+    def __init__(self, net, hand: HandGeometry, config: GCInput | None = None, *, bf16: bool = False):
+        config = GCInput() if config is None else config
         self.net, self.hand, self.config, self.bf16 = net, hand, config, bf16
         self.last_timing: dict[str, float] = {}
 
@@ -222,13 +224,14 @@ class QDDetector(GraspDetector):
         it was not given raises ValueError.
       mode: "qd", "qd-rot" or "qd-gc".
       params: :class:`QDParams`.
-      rot_input, gc_input: the inputs' geometry (as recorded with the weights).
+      rot_input, gc_input: the inputs' geometry (as recorded with the weights); None: the
+        default :class:`RotInput` / :class:`GCInput`.
       seed: seed of the sample draw.
     """
 
     def __init__(self, hand: HandGeometry, rot_net=None, gc_net=None, *, mode: str = "qd",
-                 params: QDParams | None = None, rot_input: RotInput = RotInput(),
-                 gc_input: GCInput = GCInput(), seed: int = 0):
+                 params: QDParams | None = None, rot_input: RotInput | None = None,
+                 gc_input: GCInput | None = None, seed: int = 0):
         if mode not in MODES:
             raise ValueError(f"QDDetector mode must be one of {MODES}, got {mode!r}")
         if mode in ("qd", "qd-rot") and rot_net is None:
@@ -238,6 +241,8 @@ class QDDetector(GraspDetector):
         self.hand, self.rot_net, self.mode, self.name = hand, rot_net, mode, mode
         self.params = params or QDParams()
         self.params.validate()
+        rot_input = RotInput() if rot_input is None else rot_input
+        gc_input = GCInput() if gc_input is None else gc_input
         self.rot_input, self.gc_input, self.seed = rot_input, gc_input, int(seed)
         self.gc = GCScorer(gc_net, hand, gc_input, bf16=self.params.bf16) if gc_net is not None else None
         self.rotations = orientation_set()

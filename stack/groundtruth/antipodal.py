@@ -73,8 +73,10 @@ def _column_z_range(ux, uy, uz, uc, h, x0, x1, y0, y1, zlo, zhi):
     """Clips [zlo, zhi] to the z values (F) at which the column x in [x0, x1], y in [y0, y1]
     can meet the slab |u . p - uc| <= h (u = (ux, uy, uz) a unit axis of G in F); conservative
     (each slab on its own); returns lo > hi when the column misses the slab."""
-    a0 = ux * x0; a1 = ux * x1
-    b0 = uy * y0; b1 = uy * y1
+    a0 = ux * x0
+    a1 = ux * x1
+    b0 = uy * y0
+    b1 = uy * y1
     wlo = min(a0, a1) + min(b0, b1) - uc
     whi = max(a0, a1) + max(b0, b1) - uc
     if abs(uz) < 1e-12:
@@ -104,12 +106,22 @@ def _antipodal_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, fw, hh, 
     n_grasps = poses.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
     zlo_hand = -fd - pd
-    ox = origin[0]; oy = origin[1]; oz = origin[2]
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
     for n in prange(n_grasps):
-        r00 = poses[n, 0, 0]; r01 = poses[n, 0, 1]; r02 = poses[n, 0, 2]
-        r10 = poses[n, 1, 0]; r11 = poses[n, 1, 1]; r12 = poses[n, 1, 2]
-        r20 = poses[n, 2, 0]; r21 = poses[n, 2, 1]; r22 = poses[n, 2, 2]
-        tx = poses[n, 0, 3]; ty = poses[n, 1, 3]; tz = poses[n, 2, 3]
+        r00 = poses[n, 0, 0]
+        r01 = poses[n, 0, 1]
+        r02 = poses[n, 0, 2]
+        r10 = poses[n, 1, 0]
+        r11 = poses[n, 1, 1]
+        r12 = poses[n, 1, 2]
+        r20 = poses[n, 2, 0]
+        r21 = poses[n, 2, 1]
+        r22 = poses[n, 2, 2]
+        tx = poses[n, 0, 3]
+        ty = poses[n, 1, 3]
+        tz = poses[n, 2, 3]
         # The box to visit, in G: centre (0, 0, cz), half extents (hx, hy, hzz), padded by
         # _PAD so that rounding cannot drop a sample that lies on the hand's faces.
         if check_collision:
@@ -122,7 +134,9 @@ def _antipodal_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, fw, hh, 
             hx = hh + _PAD
             hy = a + _PAD
             hzz = fd + _PAD
-        c0 = tx + r02 * cz; c1 = ty + r12 * cz; c2 = tz + r22 * cz
+        c0 = tx + r02 * cz
+        c1 = ty + r12 * cz
+        c2 = tz + r22 * cz
         ex = abs(r00) * hx + abs(r01) * hy + abs(r02) * hzz
         ey = abs(r10) * hx + abs(r11) * hy + abs(r12) * hzz
         ez = abs(r20) * hx + abs(r21) * hy + abs(r22) * hzz
@@ -133,11 +147,14 @@ def _antipodal_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, fw, hh, 
         ix1 = min(int(math.floor((c0 + ex - ox) / cs)), nx - 1)
         iy0 = max(int(math.floor((c1 - ey - oy) / cs)), 0)
         iy1 = min(int(math.floor((c1 + ey - oy) / cs)), ny - 1)
-        zmin_box = c2 - ez; zmax_box = c2 + ez
+        zmin_box = c2 - ez
+        zmax_box = c2 + ez
         hit = False
         count = 0
-        y_min = np.inf; y_max = -np.inf
-        g_min = np.inf; g_max = -np.inf
+        y_min = np.inf
+        y_max = -np.inf
+        g_min = np.inf
+        g_max = -np.inf
         a_fw = a + fw
         for ix in range(ix0, ix1 + 1):
             if hit:
@@ -162,7 +179,9 @@ def _antipodal_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, fw, hh, 
                     continue
                 base = (ix * ny + iy) * nz
                 for k in range(cell_start[base + iz0], cell_start[base + iz1 + 1]):
-                    px = pts[k, 0] - tx; py = pts[k, 1] - ty; pz = pts[k, 2] - tz
+                    px = pts[k, 0] - tx
+                    py = pts[k, 1] - ty
+                    pz = pts[k, 2] - tz
                     x = r00 * px + r10 * py + r20 * pz
                     if abs(x) > hh:
                         continue

@@ -29,6 +29,7 @@ The same seed gives the same weights (bit for bit on the same machine and thread
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -85,10 +86,12 @@ def cache_key(ds: Dataset, kind: str, split: str, input_cfg, extra: dict | None 
     return h.hexdigest()[:16]
 
 
-def rot_arrays(ds: Dataset, split: str, cfg: RotInput = RotInput(), *, progress: bool = False
+def rot_arrays(ds: Dataset, split: str, cfg: RotInput | None = None, *, progress: bool = False
                ) -> dict[str, np.ndarray]:
     """ROT inputs of a split: ``x`` (N, 3, S, S) float16, ``y`` (N, 196) bool labels,
-    ``valid`` (N, 196) bool, ``object`` (N,) int32 (one row per sampled point)."""
+    ``valid`` (N, 196) bool, ``object`` (N,) int32 (one row per sampled point). ``cfg`` None:
+    the default :class:`RotInput`."""
+    cfg = RotInput() if cfg is None else cfg
     xs, ys, vs, objs = [], [], [], []
     for entry in tqdm(ds.chunks(split), desc=f"ROT inputs ({split})", disable=not progress, unit="chunk"):
         for v in ds._views_of_chunk(entry):
@@ -105,7 +108,7 @@ def rot_arrays(ds: Dataset, split: str, cfg: RotInput = RotInput(), *, progress:
             "object": np.concatenate(objs)}
 
 
-def gc_arrays(ds: Dataset, split: str, cfg: GCInput = GCInput(), *, extra_per_view: int = 0,
+def gc_arrays(ds: Dataset, split: str, cfg: GCInput | None = None, *, extra_per_view: int = 0,
               seed: int = 0, progress: bool = False) -> dict[str, np.ndarray]:
     """GC inputs of a split: ``x`` (N, 4, S, S) float16, ``y`` (N,) bool, ``object`` (N,).
 
@@ -113,7 +116,9 @@ def gc_arrays(ds: Dataset, split: str, cfg: GCInput = GCInput(), *, extra_per_vi
     hypotheses drawn uniformly from the view's valid (point, orientation) pairs (their labels
     are the stored ROT labels, their poses pushed again exactly as the data pipeline did), so
     GC also learns the natural mix of positives it meets when it classifies every hypothesis.
+    ``cfg`` None: the default :class:`GCInput`.
     """
+    cfg = GCInput() if cfg is None else cfg
 
     hand = ds.hand
     rotations = orientation_set()
@@ -366,9 +371,10 @@ def train(cfg: TrainConfig) -> dict:
             print(f"{cfg.kind} epoch {epoch + 1}: train loss {rec['train_loss']:.4f}, val "
                   + ", ".join(f"{k} {v:.4f}" for k, v in metrics.items() if isinstance(v, float))
                   + f" ({rec['seconds']:.0f} s)", flush=True)
-        atomic_write(ckpt_path, lambda f: torch.save({
-            "format": CHECKPOINT_FORMAT, "config": config, "model": net.state_dict(), "optimizer": opt.state_dict(),
-            "scheduler": sched.state_dict(), "epoch": epoch + 1, "history": history}, f))
+        checkpoint = {"format": CHECKPOINT_FORMAT, "config": config, "model": net.state_dict(),
+                      "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch + 1,
+                      "history": history}
+        atomic_write(ckpt_path, functools.partial(torch.save, checkpoint))
 
     objects = {s: len(ds.objects(s)) for s in ("train", "val", "test")}
     meta = {

@@ -178,7 +178,7 @@ def test_small_run_files_manifest_and_counts(fake_backend, tmp_path):
     assert t["views"] + t["views_skipped"] == 3 * 2
     assert t["rot_labels"] == t["views"] * 10 * 196
     rot_pos = rot_valid = gc = gc_pos = nan = 0
-    for cid, e in m["chunks"].items():
+    for e in m["chunks"].values():
         path = tmp_path / e["file"]
         assert file_sha256(path) == e["sha256"] and path.stat().st_size == e["bytes"]
         with np.load(path) as z:

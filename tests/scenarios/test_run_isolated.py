@@ -36,7 +36,7 @@ def test_sphere_has_only_its_upright_configuration():
 def test_place_rests_on_the_table_near_its_centre():
     box = trimesh.creation.box([0.04, 0.06, 0.10])
     rng = np.random.default_rng(0)
-    for label, R in isolated.configurations(box):
+    for _label, R in isolated.configurations(box):
         X = isolated.place(box, R, [0.5, 0.0], rng)
         v = box.vertices @ X[:3, :3].T + X[:3, 3]
         assert v[:, 2].min() == pytest.approx(0.001, abs=1e-9)

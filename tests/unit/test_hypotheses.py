@@ -50,43 +50,43 @@ def test_approach_directions_half_dome():
 
 
 def test_orientation_set_proper_and_distinct():
-    O = orientation_set()
-    assert O.shape == (196, 3, 3)
-    np.testing.assert_allclose(np.einsum("nji,njk->nik", O, O), np.broadcast_to(np.eye(3), O.shape),
+    R = orientation_set()
+    assert R.shape == (196, 3, 3)
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape),
                                atol=1e-12, err_msg="not orthonormal")
-    np.testing.assert_allclose(np.linalg.det(O), 1.0, atol=1e-12, err_msg="not proper rotations")
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12, err_msg="not proper rotations")
     # Distinct even as grasps (a rotation and its twin are the same grasp): nearest other
     # orientation at least 18 deg away (the closest pairs are neighbours on ring 3).
-    d = np.minimum(rotation_angles_deg(O, O), rotation_angles_deg(O, O @ TWIN))
+    d = np.minimum(rotation_angles_deg(R, R), rotation_angles_deg(R, R @ TWIN))
     np.fill_diagonal(d, np.inf)
     assert d.min() > 18.0, f"two orientations only {d.min():.2f} deg apart"
 
 
 def test_orientation_ordering():
-    O, A = orientation_set(), approach_directions()
+    R, A = orientation_set(), approach_directions()
     for a in range(49):
         for r in range(4):
             i = orientation_index(a, r)
             assert i == 4 * a + r
-            np.testing.assert_allclose(O[i][:, 2], A[a], atol=1e-12, err_msg=f"output {i}: approach")
-            np.testing.assert_allclose(O[i], O[4 * a] @ rot_z(r * np.pi / 4), atol=1e-12,
+            np.testing.assert_allclose(R[i][:, 2], A[a], atol=1e-12, err_msg=f"output {i}: approach")
+            np.testing.assert_allclose(R[i], R[4 * a] @ rot_z(r * np.pi / 4), atol=1e-12,
                                        err_msg=f"output {i}: not rotation {r} * 45 deg about approach {a}")
     # Hand-known entries: straight on, rotation 0 is the camera frame (closing axis +y_C);
     # approach 1 (theta = pi/7, azimuth 0) tilts about y_C; approach 11 is ring 2's third
     # direction, azimuth 45 deg.
-    np.testing.assert_allclose(O[0], np.eye(3), atol=1e-12)
-    np.testing.assert_allclose(O[2], rot_z(np.pi / 2), atol=1e-12)
-    np.testing.assert_allclose(O[4], rot_y(np.pi / 7), atol=1e-12)
-    np.testing.assert_allclose(O[7], rot_y(np.pi / 7) @ rot_z(3 * np.pi / 4), atol=1e-12)
+    np.testing.assert_allclose(R[0], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R[2], rot_z(np.pi / 2), atol=1e-12)
+    np.testing.assert_allclose(R[4], rot_y(np.pi / 7), atol=1e-12)
+    np.testing.assert_allclose(R[7], rot_y(np.pi / 7) @ rot_z(3 * np.pi / 4), atol=1e-12)
     ph = np.pi / 4
-    np.testing.assert_allclose(O[44], rot_z(ph) @ rot_y(2 * np.pi / 7) @ rot_z(-ph), atol=1e-12)
+    np.testing.assert_allclose(R[44], rot_z(ph) @ rot_y(2 * np.pi / 7) @ rot_z(-ph), atol=1e-12)
     # The reference closing axis stays close to +y_C in the image for every approach tilt.
-    y_img = O[0::4, :2, 1] / np.linalg.norm(O[0::4, :2, 1], axis=1, keepdims=True)
+    y_img = R[0::4, :2, 1] / np.linalg.norm(R[0::4, :2, 1], axis=1, keepdims=True)
     assert np.all(y_img[:, 1] > 0.5), "rotation 0's closing axis is far from +y_C in the image"
 
 
 def test_orientation_set_symmetric_coverage():
-    O, A = orientation_set(), approach_directions()
+    R, A = orientation_set(), approach_directions()
     np.testing.assert_allclose(A.mean(axis=0)[:2], 0.0, atol=1e-12, err_msg="coverage leans to one side")
 
     def index_of(v, S):
@@ -100,8 +100,8 @@ def test_orientation_set_symmetric_coverage():
         assert not missing, f"{name}: approaches {missing} map outside the set"
     # A quarter turn of the camera about z_C maps each orientation onto one in the set (or its
     # twin), so rotating height maps by 90 deg permutes the outputs.
-    rotated = np.einsum("ij,njk->nik", rot_z(np.pi / 2), O)
-    d = np.minimum(rotation_angles_deg(rotated, O), rotation_angles_deg(rotated, O @ TWIN))
+    rotated = np.einsum("ij,njk->nik", rot_z(np.pi / 2), R)
+    d = np.minimum(rotation_angles_deg(rotated, R), rotation_angles_deg(rotated, R @ TWIN))
     perm = d.argmin(axis=1)
     assert d.min(axis=1).max() < 1e-5, "a quarter turn maps an orientation outside the set"
     assert len(set(perm)) == 196, "the quarter turn is not a permutation of the outputs"

@@ -202,7 +202,7 @@ def test_fast_agrees_with_reference_on_pushed_grasps(capsys):
     meshes += [make_object(c, np.random.default_rng(i)).mesh
                for i, c in enumerate(["mug", "bowl", "banana", "torus", "bottle", "cone"])]
     total = agree = positives = collisions = 0
-    for i, mesh in enumerate(meshes):
+    for mesh in meshes:
         X_OC = view_poses(1, rng=rng)[0]
         view = render_view(mesh, X_OC)
         poses_CG = pushed_grasps_from_view(view.points_C, 30, 20, HAND, rng)

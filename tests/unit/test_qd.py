@@ -53,14 +53,18 @@ def test_ablations_agree_with_qd(detectors):
     gc = detectors["qd-gc"].detect_cloud(p, sample_indices=sample)
     rot = detectors["qd-rot"].detect_cloud(p, sample_indices=sample)
     assert len(qd) <= 300 and len(gc) > len(qd)
-    key = lambda g: {(s, o): sc for s, o, sc in zip(g.info["sample_index"], g.info["orientation_index"], g.scores)}
+
+    def key(g):
+        return {(s, o): sc for s, o, sc in zip(g.info["sample_index"], g.info["orientation_index"],
+                                                 g.scores)}
+
     kg, kq, kr = key(gc), key(qd), key(rot)
     # QD's hypotheses are a subset of QD:GC's (every hypothesis the push places), same GC score
     assert set(kq) <= set(kg) and set(kr) == set(kg)
     assert max(abs(kq[k] - kg[k]) for k in kq) < 1e-5
     np.testing.assert_allclose(rot.scores, rot.info["rot_score"])
     # QD kept each point's top-20 ROT orientations only
-    for s, o, rs in zip(qd.info["sample_index"], qd.info["orientation_index"], qd.info["rot_score"]):
+    for s, _o, rs in zip(qd.info["sample_index"], qd.info["orientation_index"], qd.info["rot_score"]):
         mine = sorted((v for (ss, _), v in kr.items() if ss == s), reverse=True)
         assert rs >= mine[min(19, len(mine) - 1)] - 1e-6 or len(mine) < 20
 
