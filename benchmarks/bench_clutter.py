@@ -44,7 +44,8 @@ def bench_station_hold(scenario, seconds: float) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--objects", type=int, default=10)
     parser.add_argument("--hold", type=float, default=5.0, help="simulated seconds of the hold run")
@@ -86,7 +87,8 @@ def main():
           f"{rr['successes']} successes, {rr['removed']} removed ({rr['end_reason']})")
     print(f"  wall {rr['wall_s']:.1f} s = clutter {rr['clutter_wall_s']:.1f} s + simulation "
           f"{rr['sim_wall_s']:.1f} s for {rr['sim_time_s']:.1f} s simulated "
-          f"(real-time factor {rr['real_time_factor']:.2f}, {rr['rtf_ratio_round_to_hold']:.2f} x the station alone)")
+          f"(real-time factor {rr['real_time_factor']:.2f}, "
+          f"{rr['rtf_ratio_round_to_hold']:.2f} x the station alone)")
     if plan_s:
         print(f"  planning per attempt (detect + select + IK + timing): median "
               f"{1e3 * rr['planning_s_median']:.0f} ms, worst {1e3 * rr['planning_s_max']:.0f} ms")

@@ -65,14 +65,16 @@ def stage_times(object_set: str, seed: int, n_views: int, samples: int) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--objects", type=int, default=10)
     parser.add_argument("--views", type=int, default=4)
     parser.add_argument("--samples", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--object-set", default="household")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--stage-views", type=int, default=6, help="views timed stage by stage (first is warm-up)")
+    parser.add_argument("--stage-views", type=int, default=6,
+                        help="views timed stage by stage (first is warm-up)")
     parser.add_argument("--json", default="out/bench_generate_data.json")
     parser.add_argument("--keep", default=None, help="write the dataset here instead of a temporary folder")
     args = parser.parse_args()
@@ -94,12 +96,14 @@ def main():
     paper_labels = paper_views * PAPER["samples"] * PAPER["orientations"]
     scale = paper_views / views * (PAPER["samples"] / args.samples)
     results = {
-        "run": {"objects": args.objects, "views": args.views, "samples": args.samples, "workers": args.workers,
-                "object_set": args.object_set, "seed": args.seed, "cpus": os.cpu_count(),
+        "run": {"objects": args.objects, "views": args.views, "samples": args.samples,
+                "workers": args.workers, "object_set": args.object_set, "seed": args.seed,
+                "cpus": os.cpu_count(),
                 "load_average_1min_at_end": os.getloadavg()[0]},
         "wall_s": round(wall, 2),
         "views_done": totals["views"], "views_skipped": totals["views_skipped"],
-        "rot_labels": totals["rot_labels"], "rot_positive_fraction": totals["rot_positives"] / max(1, totals["rot_labels"]),
+        "rot_labels": totals["rot_labels"],
+        "rot_positive_fraction": totals["rot_positives"] / max(1, totals["rot_labels"]),
         "rot_valid_fraction": totals["rot_valid"] / max(1, totals["rot_labels"]),
         "gc_poses": totals["gc_poses"],
         "labels_per_s": round(totals["rot_labels"] / wall),

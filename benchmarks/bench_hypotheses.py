@@ -64,7 +64,8 @@ def rendered_cloud_C(rng: np.random.Generator, n_points: int) -> np.ndarray:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--points", type=int, default=30000)
     parser.add_argument("--samples", type=int, default=100)

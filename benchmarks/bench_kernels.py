@@ -24,7 +24,8 @@ from timing import median_time  # benchmarks/timing.py (the script's folder is o
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--json", default="out/bench_kernels.json")
     args = parser.parse_args()
@@ -50,7 +51,8 @@ def main():
     poses = np.tile(np.eye(4), (300, 1, 1))
     poses[:, :3, :3] = Rotation.random(300, random_state=1).as_matrix()
     poses[:, :3, 3] = rng.uniform([-0.12, -0.12, 0.03], [0.12, 0.12, 0.15], (300, 3))
-    results["hand_collides_300x100k_ms"] = 1e3 * median_time(lambda: hand_collides(cloud, poses, hand), args.repeats)
+    results["hand_collides_300x100k_ms"] = 1e3 * median_time(
+        lambda: hand_collides(cloud, poses, hand), args.repeats)
     results["closing_region_points_300x100k_ms"] = 1e3 * median_time(
         lambda: closing_region_points(cloud, poses, hand), args.repeats)
 
@@ -69,7 +71,8 @@ def main():
         X_WO[:3, 3] = [0.4 + (i % 5) * 0.11, (i // 5) * 0.12 - 0.06, -mesh.bounds[0, 2]]
         objects.append((mesh, X_WO, f"box{i}"))
     planner = OracleGraspPlanner(hand)
-    results["oracle_10_objects_ms"] = 1e3 * median_time(lambda: planner.plan(objects, 0.0), max(3, args.repeats // 2))
+    results["oracle_10_objects_ms"] = 1e3 * median_time(lambda: planner.plan(objects, 0.0),
+                                                        max(3, args.repeats // 2))
 
     waypoints = rng.uniform(-2, 2, (6, 6))
     results["toppra_6_waypoints_ms"] = 1e3 * median_time(

@@ -6,11 +6,11 @@ one 640 x 480 view from the 0.5 m sphere, and on its cloud ``--points`` (100) sa
 ``--orientations`` (196) hand orientations, approach in the half dome away from the camera,
 each hand pushed along its approach to contact with the cloud by the shared push
 (``stack.groundtruth.labels.pushed_grasps_from_view``, ``stack.geometry.push``: forward from a
-free centred hand, backed off at most 5 cm from a colliding one). They are labelled against the scaled mesh with
-``stack.groundtruth.labels.label_grasps`` (surface samples cached per mesh; the one-off sampling cost is
-reported apart). The mix of outcomes is reported (positives, collisions, empty closing
-regions, non-antipodal), and so is the agreement with ``label_grasps_reference`` on a random
-subset.
+free centred hand, backed off at most 5 cm from a colliding one). They are labelled against
+the scaled mesh with ``stack.groundtruth.labels.label_grasps`` (surface samples cached per mesh;
+the one-off sampling cost is reported apart). The mix of outcomes is reported (positives,
+collisions, empty closing regions, non-antipodal), and so is the agreement with
+``label_grasps_reference`` on a random subset.
 
 The machine is shared: besides wall-clock rates, rates per CPU-second (``time.process_time``,
 all threads) are given; with N free cores the wall rate approaches N times that.
@@ -42,7 +42,8 @@ def timed(fn, repeats: int):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=100)
     parser.add_argument("--orientations", type=int, default=196)
@@ -133,7 +134,8 @@ def main():
         results["reference_labels_per_s"] = total / ref_time
     results["load_average_1min_end"] = os.getloadavg()[0]
 
-    print(f"views (640x480): {results['views_per_s']:.1f}/s wall, {results['views_per_cpu_s']:.1f} per CPU-s; "
+    print(f"views (640x480): {results['views_per_s']:.1f}/s wall, "
+          f"{results['views_per_cpu_s']:.1f} per CPU-s; "
           f"{results['points_per_view_mean']:.0f} points per view")
     print(f"surface samples: {results['samples_per_mesh_mean']:.0f} per mesh, "
           f"{results['sampling_ms_per_mesh']:.1f} ms per mesh (once, cached)")

@@ -39,7 +39,8 @@ def cfg_duration(config) -> float:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=8)
     parser.add_argument("--objects", type=int, default=4)
     parser.add_argument("--shake-cycles", type=int, default=4)
@@ -79,8 +80,9 @@ def main(argv=None):
                      "simulated_trial_median_s": float(np.median(full)), "simulated_trials": len(full),
                      "trials_per_s": args.trials / serial, "sim_s_per_trial": cfg_duration(config),
                      "outcomes": outcomes}
-    print(f"one simulated trial ({cfg_duration(config):.1f} s simulated, {len(full)} of {args.trials}; the rest "
-          f"start in collision): median {np.median(full):.2f} s, worst {np.max(walls):.2f} s wall; serial "
+    print(f"one simulated trial ({cfg_duration(config):.1f} s simulated, {len(full)} of {args.trials}; "
+          f"the rest start in collision): median {np.median(full):.2f} s, "
+          f"worst {np.max(walls):.2f} s wall; serial "
           f"{args.trials / serial:.3f} trials/s; outcomes {outcomes}", flush=True)
     for backend, workers in (("ray", 1), ("ray", 2), ("process", 2)):
         with tempfile.TemporaryDirectory() as d:
@@ -89,8 +91,8 @@ def main(argv=None):
             ok = sum(r["ok"] for r in store.records())
         rate = args.trials / c["wall_s"]
         out[f"{backend}_{workers}"] = {"wall_s": c["wall_s"], "trials_per_s": rate, "ok": ok}
-        print(f"{backend} with {workers} worker(s): {rate:.3f} trials/s ({c['wall_s']:.1f} s for {args.trials}, "
-              f"start-up included; {ok} ok)", flush=True)
+        print(f"{backend} with {workers} worker(s): {rate:.3f} trials/s "
+              f"({c['wall_s']:.1f} s for {args.trials}, start-up included; {ok} ok)", flush=True)
     s = out["serial"]["trials_per_s"]
     print("ratios to serial: " + ", ".join(f"{k} {v['trials_per_s'] / s:.2f}x" for k, v in out.items()
                                            if isinstance(v, dict) and k != "serial"))

@@ -44,9 +44,11 @@ def bench(detectors, seeds, repeats):
     rows = {d: [] for d in detectors}
     for seed in seeds:
         scenario = load_scenario()
-        objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed, stream=LOOP_STREAM)
+        objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed,
+                                  stream=LOOP_STREAM)
         X_WO = make_clutter(scenario, objects, np.random.default_rng(seed))
-        keep = [i for i, X in enumerate(X_WO) if object_on_table(X, table_top(scenario).center_xy, table_top(scenario).size_xy)]
+        keep = [i for i, X in enumerate(X_WO)
+                if object_on_table(X, table_top(scenario).center_xy, table_top(scenario).size_xy)]
         objects, X_WO = [objects[i] for i in keep], [X_WO[i] for i in keep]
         for name in detectors:
             scenario.detector.name = name
@@ -62,10 +64,12 @@ def bench(detectors, seeds, repeats):
                 st.GetOutputPort("camera.point_cloud_W").Eval(st_context)
                 render_s = time.perf_counter() - t0
                 t0 = time.perf_counter()
-                selection = loop.selector.GetOutputPort("selection").Eval(loop.selector.GetMyContextFromRoot(context))
+                selection = loop.selector.GetOutputPort("selection").Eval(
+                    loop.selector.GetMyContextFromRoot(context))
                 t1 = time.perf_counter()
                 # IK and timing of the first executable plan (the selection is cached: not run again)
-                pick = loop.timer.GetOutputPort("pick_trajectories").Eval(loop.timer.GetMyContextFromRoot(context))
+                pick = loop.timer.GetOutputPort("pick_trajectories").Eval(
+                    loop.timer.GetMyContextFromRoot(context))
                 reason = pick.choice.reason
                 traj_s = time.perf_counter() - t1
                 if rep == 0:
@@ -95,7 +99,8 @@ def summary(rows):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--detectors", nargs="+", default=["qd", "gpd"])
@@ -106,17 +111,20 @@ def main(argv=None):
     s = summary(rows)
     print(f"planning per attempt (detection + selection + IK + trajectories), {args.seeds} clutter scenes "
           f"x {args.repeats} repeats, threads: torch {__import__('torch').get_num_threads()}")
-    print(f"{'detector':>8} {'median s':>9} {'worst s':>8} {'detect':>7} {'select':>7} {'traj':>6} {'render':>7} {'no plan':>7}")
+    print(f"{'detector':>8} {'median s':>9} {'worst s':>8} {'detect':>7} {'select':>7} {'traj':>6} "
+          f"{'render':>7} {'no plan':>7}")
     for name, v in s.items():
-        print(f"{name:>8} {v['planning_median_s']:>9.3f} {v['planning_max_s']:>8.3f} {v['detect_s_median_s']:>7.3f} "
-              f"{v['select_s_median_s']:>7.3f} {v['trajectories_s_median_s']:>6.3f} {v['render_s_median_s']:>7.3f} "
+        print(f"{name:>8} {v['planning_median_s']:>9.3f} {v['planning_max_s']:>8.3f} "
+              f"{v['detect_s_median_s']:>7.3f} {v['select_s_median_s']:>7.3f} "
+              f"{v['trajectories_s_median_s']:>6.3f} {v['render_s_median_s']:>7.3f} "
               f"{v['no_plan']:>7}")
     if len(s) > 1:
         names = list(s)
         base = s[names[0]]["planning_median_s"]
         print("median ratio to " + names[0] + ": " + ", ".join(
             f"{n} {s[n]['planning_median_s'] / base:.2f}x" for n in names[1:]))
-    print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:.2f} GB, wall {time.perf_counter() - t0:.0f} s")
+    print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:.2f} GB, "
+          f"wall {time.perf_counter() - t0:.0f} s")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps({"summary": s, "rows": rows, "cpus": os.cpu_count()}, indent=1))

@@ -60,7 +60,8 @@ def network_only(arch_kwargs, n, repeats, bf16=False):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument("--json", default="out/bench_qd.json")
     args = parser.parse_args()
@@ -93,14 +94,16 @@ def main():
     alt = {}
     for name, kw in {
         "ours 3x32x32 16/32/256": dict(in_channels=3, image_size=32, outputs=196),
-        "GPD widths 3x32x32 20/50/500": dict(in_channels=3, image_size=32, outputs=196, conv1=20, conv2=50, hidden=500),
+        "GPD widths 3x32x32 20/50/500": dict(in_channels=3, image_size=32, outputs=196, conv1=20, conv2=50,
+                                             hidden=500),
         "paper input 3x60x60 16/32/256": dict(in_channels=3, image_size=60, outputs=196),
-        "paper input + GPD widths 3x60x60 20/50/500": dict(in_channels=3, image_size=60, outputs=196, conv1=20,
-                                                          conv2=50, hidden=500),
+        "paper input + GPD widths 3x60x60 20/50/500": dict(in_channels=3, image_size=60, outputs=196,
+                                                          conv1=20, conv2=50, hidden=500),
     }.items():
         t, gf = network_only(kw, 500, args.repeats)
         tb, gfb = network_only(kw, 500, args.repeats, bf16=True)
-        alt[name] = {"rot_500_ms_fp32": 1e3 * t, "gflops_fp32": gf, "rot_500_ms_bf16": 1e3 * tb, "gflops_bf16": gfb}
+        alt[name] = {"rot_500_ms_fp32": 1e3 * t, "gflops_fp32": gf, "rot_500_ms_bf16": 1e3 * tb,
+                     "gflops_bf16": gfb}
     res["network_sizes"] = alt
     res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(res, indent=1))

@@ -56,9 +56,10 @@ def parse_args(argv=None) -> tuple[BenchmarkConfig, argparse.Namespace]:
     p.add_argument("--quiet", action="store_true")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
-    cfg = BenchmarkConfig(object_set=args.object_set, objects=args.objects, views=args.views, samples=args.samples,
-                          methods=tuple(args.methods), seed=args.seed, weights=args.weights,
-                          eval_data=args.eval_data, workers=args.workers, threads=args.threads, quiet=args.quiet,
+    cfg = BenchmarkConfig(object_set=args.object_set, objects=args.objects, views=args.views,
+                          samples=args.samples, methods=tuple(args.methods), seed=args.seed,
+                          weights=args.weights, eval_data=args.eval_data, workers=args.workers,
+                          threads=args.threads, quiet=args.quiet,
                           command="python -m stack.evaluate " + " ".join(argv))
     try:
         cfg.validate()

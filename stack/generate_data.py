@@ -55,7 +55,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-size", type=int, default=20, help="views per chunk file (default 20)")
     p.add_argument("--split", type=_split_arg, default=(0.7, 0.15, 0.15), help="train,val,test fractions")
-    p.add_argument("--gc-per-view", type=int, default=100, help="most balanced GC poses per view (default 100)")
+    p.add_argument("--gc-per-view", type=int, default=100,
+                   help="most balanced GC poses per view (default 100)")
     p.add_argument("--max-cloud-points", type=int, default=8192, help="cap on each view's stored cloud")
     p.add_argument("--noise-std", type=float, default=0.0, help="depth noise, metres (default 0)")
     p.add_argument("--max-chunks", type=int, default=None, help=argparse.SUPPRESS)
@@ -90,7 +91,8 @@ def main(argv=None) -> int:
               "to resume.", file=sys.stderr)
         return 1
     except ChunkFailed as e:
-        print(f"generate_data: error: {e}\nThe chunks made so far are kept; rerun to resume.", file=sys.stderr)
+        print(f"generate_data: error: {e}\nThe chunks made so far are kept; rerun to resume.",
+              file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"generate_data: interrupted; the finished chunks are kept in {args.out}. "

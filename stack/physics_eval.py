@@ -54,9 +54,12 @@ from systems.physics_trial import robust_label_task
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--object-set", default="bbbcm", help="a named set (default bbbcm) or a folder of meshes")
-    parser.add_argument("--detector", default="qd,gpd", help="comma-separated: qd, qd-rot, qd-gc, gpd (default qd,gpd)")
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--object-set", default="bbbcm",
+                        help="a named set (default bbbcm) or a folder of meshes")
+    parser.add_argument("--detector", default="qd,gpd",
+                        help="comma-separated: qd, qd-rot, qd-gc, gpd (default qd,gpd)")
     parser.add_argument("--objects", type=int, default=10)
     parser.add_argument("--instances", choices=("test", "train"), default="test",
                         help="test: the robot experiments' held-out instances (default); train: the training "
@@ -64,7 +67,8 @@ def main(argv=None) -> int:
     parser.add_argument("--views", type=int, default=2)
     parser.add_argument("--grasps", type=int, default=10, help="best grasps labelled per view and detector")
     parser.add_argument("--perturbations", type=int, default=4)
-    parser.add_argument("--shake-cycles", type=int, default=4, help="cycles of each shake (4 + 4 at 1 Hz: 8 s)")
+    parser.add_argument("--shake-cycles", type=int, default=4,
+                        help="cycles of each shake (4 + 4 at 1 Hz: 8 s)")
     parser.add_argument("--seed", type=int, default=1)
     add_executor_args(parser, "trials")
     parser.add_argument("--results", default="out/physics_eval/results.json")
@@ -72,7 +76,8 @@ def main(argv=None) -> int:
     parser.add_argument("--qd-params", default="{}",
                         help="yaml of QDParams fields for the detectors, e.g. '{standoff: 0.003}'")
     parser.add_argument("--weights", default=None,
-                        help="folder with rot.pt and gc.pt for the detectors (default: the shipped models/qd)")
+                        help="folder with rot.pt and gc.pt for the detectors "
+                             "(default: the shipped models/qd)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)

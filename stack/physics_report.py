@@ -27,7 +27,8 @@ from stack.io.files import atomic_write, to_json
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", nargs="*", help="physics_eval results JSONs")
     parser.add_argument("--plot", help="PNG of the confusion matrices")
     parser.add_argument("--json", help="write the totals here")

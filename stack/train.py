@@ -25,19 +25,22 @@ def parse_args(argv=None) -> TrainConfig:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("kind", choices=("rot", "gc"), help="which network")
     p.add_argument("--data", required=True, help="a dataset folder written by stack.generate_data")
-    p.add_argument("--out", required=True, help="weights file to write (.pt; its .pt.json and a .ckpt go beside it)")
+    p.add_argument("--out", required=True,
+                   help="weights file to write (.pt; its .pt.json and a .ckpt go beside it)")
     p.add_argument("--epochs", type=int, default=D.epochs)
     p.add_argument("--seed", type=int, default=D.seed)
     p.add_argument("--batch", type=int, default=D.batch)
     p.add_argument("--lr", type=float, default=D.lr)
     p.add_argument("--momentum", type=float, default=D.momentum)
     p.add_argument("--lr-decay", type=float, default=D.lr_decay, help="learning-rate factor per epoch")
-    p.add_argument("--max-train", type=int, default=D.max_train, help="train on at most this many samples (0: all)")
+    p.add_argument("--max-train", type=int, default=D.max_train,
+                   help="train on at most this many samples (0: all)")
     p.add_argument("--gc-extra-per-view", type=int, default=D.gc_extra_per_view,
                    help="GC: hypotheses per view added to the stored balanced poses, drawn uniformly "
                         "from the valid ones (0: the stored poses only)")
     p.add_argument("--threads", type=int, default=D.threads, help="torch threads")
-    p.add_argument("--cache", default=D.cache, help="folder of cached inputs (default DATA/cache; '' for none)")
+    p.add_argument("--cache", default=D.cache,
+                   help="folder of cached inputs (default DATA/cache; '' for none)")
     p.add_argument("--quiet", action="store_true")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = vars(p.parse_args(argv))

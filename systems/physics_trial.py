@@ -350,7 +350,8 @@ def robust_label_task(obj, X_OG, seed: int, config: dict, count: int) -> dict:
                        config=TrialConfig(**config))
     return {"label": bool(lab.label), "successes": lab.successes,
             "outcomes": [t.outcome for t in lab.trials],
-            "trial_wall_s": [t.wall_s for t in lab.trials], "messages": [t.message for t in lab.trials if t.message],
+            "trial_wall_s": [t.wall_s for t in lab.trials],
+            "messages": [t.message for t in lab.trials if t.message],
             "colliding_parts": [t.colliding_part for t in lab.trials],
             # the end state, so other rules of "held" can be applied to the same trials
             "drifts": [t.drift for t in lab.trials], "distance_gains": [t.distance_gain for t in lab.trials],

@@ -120,7 +120,8 @@ class Dataset:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in CHUNK_KEYS}
         except (OSError, KeyError, ValueError) as e:
-            raise DatasetError(f"{path} cannot be read ({e}); rerun the generate_data command to remake it") from None
+            raise DatasetError(f"{path} cannot be read ({e}); "
+                               "rerun the generate_data command to remake it") from None
         return arrays
 
     def rot_views(self, split: str | None = None) -> Iterator[dict]:
@@ -163,7 +164,8 @@ class Dataset:
             parts["sample"].append(c["gc_sample"])
             parts["orientation"].append(c["gc_orientation"])
         empty = {"poses_CG": np.zeros((0, 4, 4), np.float32), "labels": np.zeros(0, bool)}
-        return {k: (np.concatenate(v) if v else empty.get(k, np.zeros(0, np.int32))) for k, v in parts.items()}
+        return {k: (np.concatenate(v) if v else empty.get(k, np.zeros(0, np.int32)))
+                for k, v in parts.items()}
 
     def view_cloud(self, object_index: int, view_index: int) -> dict:
         """The rot_views dict of one (object, view); KeyError if that view was not kept."""

@@ -130,9 +130,11 @@ class DataConfig:
         if self.gc_per_view < 0:
             raise BadInput(f"--gc-per-view must be >= 0, got {self.gc_per_view}")
         if self.max_cloud_points < self.samples:
-            raise BadInput(f"--max-cloud-points ({self.max_cloud_points}) must be >= --samples ({self.samples})")
+            raise BadInput(f"--max-cloud-points ({self.max_cloud_points}) must be >= "
+                           f"--samples ({self.samples})")
         if len(self.split) != 3 or min(self.split) < 0 or abs(sum(self.split) - 1.0) > 1e-6:
-            raise BadInput(f"--split needs three fractions >= 0 summing to 1 (train,val,test), got {self.split}")
+            raise BadInput(f"--split needs three fractions >= 0 summing to 1 (train,val,test), "
+                           f"got {self.split}")
         if not self.noise_std >= 0 or not self.radius > 0:
             raise BadInput(f"need --noise-std >= 0 and radius > 0, got {self.noise_std}, {self.radius}")
 
@@ -178,7 +180,8 @@ class Backend:
         for fn in (self.push_to_contact, self.label_grasps, self.render_view):
             params = {}
             for name, p in inspect.signature(fn).parameters.items():
-                if p.default is not inspect.Parameter.empty and isinstance(p.default, (int, float, str, bool)):
+                if (p.default is not inspect.Parameter.empty
+                        and isinstance(p.default, (int, float, str, bool))):
                     params[name] = p.default
             out[fn.__name__] = params
         return out
@@ -251,7 +254,8 @@ def assign_splits(categories: list[str], fractions, seed: int) -> list[str]:
 
 def view_rngs(seed: int, object_index: int, view_index: int) -> list[np.random.Generator]:
     """The four generators of one view: render noise, cloud cap, point sample, GC subset."""
-    return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, 12, object_index, view_index]).spawn(4)]
+    return [np.random.default_rng(s)
+            for s in np.random.SeedSequence([seed, 12, object_index, view_index]).spawn(4)]
 
 
 def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
@@ -274,7 +278,8 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
         bad_mesh = None
     except B.RenderError as e:  # empty, non-finite or degenerate: every view of it is skipped
         bad_mesh = str(e)
-    X_OC_all = np.asarray(B.view_poses(cfg.views, radius=cfg.radius, rng=np.random.default_rng([cfg.seed, 11, i])))
+    X_OC_all = np.asarray(B.view_poses(cfg.views, radius=cfg.radius,
+                                       rng=np.random.default_rng([cfg.seed, 11, i])))
     rotations = np.asarray(B.orientation_set())
     R = len(rotations)
     K = cfg.samples
@@ -320,8 +325,9 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
         pos = np.flatnonzero(labels.ravel())
         neg = np.flatnonzero((valid & ~labels).ravel())
         k = min(len(pos), len(neg), cfg.gc_per_view // 2)
-        gc_flat = np.sort(np.concatenate([rng_gc.choice(pos, k, replace=False),
-                                          rng_gc.choice(neg, k, replace=False)])) if k else np.zeros(0, np.int64)
+        gc_flat = (np.sort(np.concatenate([rng_gc.choice(pos, k, replace=False),
+                                           rng_gc.choice(neg, k, replace=False)]))
+                   if k else np.zeros(0, np.int64))
         kept.append(dict(
             view=int(v), X_OC=X_OC, points=points, normals=normals, sample=sample, labels=labels,
             valid=valid, gc_poses=poses.reshape(K * R, 4, 4)[gc_flat].astype(np.float32),
@@ -393,7 +399,8 @@ def _totals(chunks: dict) -> dict:
         return t
 
     out = summed(chunks.values())
-    out["by_split"] = {s: summed([e for e in chunks.values() if e["split"] == s]) for s in ("train", "val", "test")}
+    out["by_split"] = {s: summed([e for e in chunks.values() if e["split"] == s])
+                       for s in ("train", "val", "test")}
     return out
 
 
@@ -475,7 +482,8 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
                                  "choose another --out")
         lines = _diff(old.get("config", {}), config)
         if not lines and old.get("objects") != object_entries:
-            lines.append("  objects: the object set gives other objects (names, categories, meshes or splits)")
+            lines.append("  objects: the object set gives other objects "
+                         "(names, categories, meshes or splits)")
         if lines:
             raise ConfigMismatch(
                 f"{out_dir} holds a dataset made with other arguments:\n" + "\n".join(lines) +
@@ -561,7 +569,8 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
         nonlocal labels_made
         labels_made += stats["rot_labels"]
         bar.update(1)
-        bar.set_postfix(labels=labels_made, labels_per_s=f"{labels_made / max(time.perf_counter() - t0, 1e-9):.0f}")
+        bar.set_postfix(labels=labels_made,
+                        labels_per_s=f"{labels_made / max(time.perf_counter() - t0, 1e-9):.0f}")
 
     class ChunkSink:
         """The executor's sink: a finished chunk is written and entered in the manifest at once;
@@ -588,12 +597,14 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
                   ray_address=ray_address, progress=False, task_timeout=task_timeout)
         if sink.failed:
             first = sink.failed[0]
-            raise ChunkFailed(f"{len(sink.failed)} chunk(s) failed ({', '.join(r['key'] for r in sink.failed[:5])}"
+            raise ChunkFailed(f"{len(sink.failed)} chunk(s) failed "
+                              f"({', '.join(r['key'] for r in sink.failed[:5])}"
                               f"{', ...' if len(sink.failed) > 5 else ''}); the first, {first['key']}: "
                               f"{first['reason']}\n{first.get('traceback', '')}")
     except BaseException as e:
         # Say in the manifest how this run ended, if the disk still takes it.
-        this_run["ended"] = "interrupted" if isinstance(e, KeyboardInterrupt) else f"failed: {type(e).__name__}"
+        this_run["ended"] = ("interrupted" if isinstance(e, KeyboardInterrupt)
+                             else f"failed: {type(e).__name__}")
         try:
             save_manifest()
         except OSError:

@@ -158,12 +158,14 @@ def provenance_card(name: str, meta: dict) -> str:
     validation metrics reached. The JSON beside the weights holds the whole record."""
     t, d, m = meta.get("training", {}), meta.get("data", {}), meta.get("metrics", {}).get("val", {})
     lines = [f"# {name}: the {meta.get('kind', '?').upper()} network's weights", "",
-             "Written by `stack.detection.networks.save_weights` with the weights; the full record (architecture,",
+             ("Written by `stack.detection.networks.save_weights` with the weights; the full record "
+              "(architecture,"),
              f"input geometry, hand, orientation set, per-epoch history) is `{name}.json` beside them.", "",
              "## How to rebuild", "", "```bash", f"./venv-run {t.get('command', '?')}", "```", "",
-             f"Seed {t.get('seed')}, {t.get('threads')} thread(s), torch {t.get('torch')}; {t.get('optimizer')} "
-             f"lr {t.get('lr')} x {t.get('lr_decay')} per epoch, momentum {t.get('momentum')}, batch "
-             f"{t.get('batch')}, {t.get('epochs')} epochs.", "", "## Data", "",
+             f"Seed {t.get('seed')}, {t.get('threads')} thread(s), torch {t.get('torch')}; "
+             f"{t.get('optimizer')} lr {t.get('lr')} x {t.get('lr_decay')} per epoch, "
+             f"momentum {t.get('momentum')}, batch {t.get('batch')}, {t.get('epochs')} epochs.", "",
+             "## Data", "",
              f"`{d.get('folder')}` (object set {d.get('object_set')}, objects per split {d.get('objects')}, "
              f"manifest sha256 `{d.get('manifest_sha256')}`): {d.get('train_samples')} training and "
              f"{d.get('val_samples')} validation samples."]
@@ -172,10 +174,12 @@ def provenance_card(name: str, meta: dict) -> str:
                   f"./venv-run {generate_command(d['generate_config'], d.get('folder', 'DATA'))}", "```"]
     if t.get("finetuned_from"):
         f = t["finetuned_from"]
-        lines += ["", f"Fine-tuned from `{f.get('path')}` (made by `{(f.get('training') or {}).get('command')}`), "
-                  f"on {d.get('physics_train_samples')} physics trial outcomes ({d.get('physics_val_samples')} "
-                  f"held out) mixed with {t.get('mix')} samples of the data above per outcome, from the "
-                  "physics runs (add `--workers N` to run their trials in parallel; the labels are the same):", ""]
+        lines += ["", f"Fine-tuned from `{f.get('path')}` "
+                  f"(made by `{(f.get('training') or {}).get('command')}`), "
+                  f"on {d.get('physics_train_samples')} physics trial outcomes "
+                  f"({d.get('physics_val_samples')} held out) mixed with {t.get('mix')} samples of the "
+                  "data above per outcome, from the physics runs (add `--workers N` to run their trials "
+                  "in parallel; the labels are the same):", ""]
         for r in d.get("physics", []):
             lines += ["```bash", f"./venv-run {r.get('command') or r.get('results')}", "```"]
     lines += ["", "## Validation metrics reached", ""]

@@ -353,7 +353,8 @@ class QDDetector(GraspDetector):
         # The hypotheses to push: (point, orientation) pairs.
         if self.mode == "qd":
             k = min(P.top_k, R)
-            top = np.argpartition(-rot_scores, k - 1, axis=1)[:, :k] if k < R else np.tile(np.arange(R), (n, 1))
+            top = (np.argpartition(-rot_scores, k - 1, axis=1)[:, :k] if k < R
+                   else np.tile(np.arange(R), (n, 1)))
             pi = np.repeat(np.arange(n), k)
             oi = top.reshape(-1)
             if len(pi) > P.n_classify:
@@ -401,7 +402,8 @@ class QDDetector(GraspDetector):
             order = order[:P.n_keep]
         info = {"sample_index": rows_all[local[pi[order]]].astype(np.int64),
                 "orientation_index": oi[order].astype(np.int64),
-                "rot_score": rot_scores[pi[order], oi[order]] if rot_scores is not None else np.full(len(order), np.nan)}
+                "rot_score": (rot_scores[pi[order], oi[order]] if rot_scores is not None
+                              else np.full(len(order), np.nan))}
         self.last_reason = ""
         self.last_timing = {**timing, "total": time.perf_counter() - t0}
         poses = poses[order]

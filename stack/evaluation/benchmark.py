@@ -195,7 +195,8 @@ def method_metrics(records: dict, categories_of: dict) -> dict:
             "seconds": secs, "views": rec["views"],
             "seconds_per_view": secs / max(rec["views"], 1),
             "stage_seconds_per_view": timing,
-            "precision_at_recall": {f"{r:.1f}": _num(precision_at_recall(s, y, r)) for r in (0.1, 0.3, 0.5, 0.7, 0.9)},
+            "precision_at_recall": {f"{r:.1f}": _num(precision_at_recall(s, y, r))
+                                    for r in (0.1, 0.3, 0.5, 0.7, 0.9)},
             "curve": _curve(s, y, secs),
             "per_category": per_cat,
         }

@@ -139,7 +139,8 @@ def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progr
     detectors = {m: make_qd_detector(m, hand=hand, seed=seed, params=params, weights_dir=weights_dir)
                  for m in methods}
     out = []
-    for i, obj in enumerate(tqdm(objects, desc="detect", unit="object", disable=not progress, file=sys.stderr)):
+    for i, obj in enumerate(tqdm(objects, desc="detect", unit="object", disable=not progress,
+                                 file=sys.stderr)):
         for v, X_OC in enumerate(view_poses(views, rng=np.random.default_rng([seed, 21, i]))):
             try:
                 view = render_view(obj.mesh, X_OC)
@@ -191,7 +192,8 @@ def pose_agreement(detections, store, objects, seed: int, count: int, hand) -> d
     ``count`` perturbed copies (regenerated from the label's seed, as the trials had
     them) are each labelled by :func:`stack.groundtruth.labels.label_grasps` and compared with that pose's
     trial outcome. Also split by method, and the trial outcomes of antipodal positives."""
-    conf = {"antipodal+_physics+": 0, "antipodal+_physics-": 0, "antipodal-_physics+": 0, "antipodal-_physics-": 0}
+    conf = {"antipodal+_physics+": 0, "antipodal+_physics-": 0, "antipodal-_physics+": 0,
+            "antipodal-_physics-": 0}
     by_method: dict[str, dict] = {}
     outcomes_of_positive: dict[str, int] = {}
     for d in detections:
@@ -201,8 +203,8 @@ def pose_agreement(detections, store, objects, seed: int, count: int, hand) -> d
             if rec is None or not rec.get("ok"):
                 continue
             outcomes = rec["result"]["outcomes"]
-            poses = [d.poses_OG[g]] + perturbations(d.poses_OG[g], np.random.default_rng(task_seed(seed, d, g)),
-                                                    count)
+            poses = [d.poses_OG[g]] + perturbations(d.poses_OG[g],
+                                                    np.random.default_rng(task_seed(seed, d, g)), count)
             if len(poses) != len(outcomes):
                 continue  # a record of another --perturbations (refused by run_physics_eval; kept safe here)
             anti = label_grasps(mesh, np.eye(4), np.stack(poses), hand)
@@ -223,7 +225,8 @@ def pose_agreement(detections, store, objects, seed: int, count: int, hand) -> d
             "trial_outcomes_of_antipodal_positives": outcomes_of_positive}
 
 
-def summarize_physics(detections, store, methods, *, objects=None, seed=None, perturbations=None, hand=None) -> dict:
+def summarize_physics(detections, store, methods, *, objects=None, seed=None, perturbations=None,
+                      hand=None) -> dict:
     """The results of this run's grasps (records of other runs in the same store are ignored).
     With ``objects``, ``seed``, ``perturbations`` and ``hand``, also the pose-by-pose agreement
     (:func:`pose_agreement`)."""
@@ -260,8 +263,8 @@ def summarize_physics(detections, store, methods, *, objects=None, seed=None, pe
             "dps": float(len(labels_a) / seconds) if seconds > 0 else None,
             "curve": {"threshold": th.tolist(), "precision": prec.tolist(), "dps": dps.tolist()},
             "per_category_precision": per_cat,
-            "precision_drift_rule": (float(np.mean(drift_rule)) if drift_rule and len(drift_rule) == len(labels)
-                                     else None),
+            "precision_drift_rule": (float(np.mean(drift_rule))
+                                     if drift_rule and len(drift_rule) == len(labels) else None),
             "seconds": seconds,
             # every labelled grasp (for curves over several runs: stack.evaluation.physics_summary)
             "grasps": [{"score": float(sc), "physics": bool(lab), "antipodal": bool(an), "category": c}
@@ -333,7 +336,8 @@ def run_command(config: dict, detectors, results: str) -> str:
     changed = {k: v for k, v in (config.get("qd_params") or {}).items() if defaults.get(k) != v}
     if changed:
         # JSON values are YAML (null, true, numbers), so parse_qd_params reads them back
-        parts.append("--qd-params '{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in sorted(changed.items())) + "}'")
+        parts.append("--qd-params '{"
+                     + ", ".join(f"{k}: {json.dumps(v)}" for k, v in sorted(changed.items())) + "}'")
     if config.get("weights"):
         parts.append(f"--weights {config['weights']['folder']}")
     return "python -m stack.physics_eval " + " ".join(parts) + f" --results {results}"
@@ -423,13 +427,15 @@ def format_results(results: dict) -> str:
         p = "n/a" if v["precision"] is None else f"{v['precision']:.3f}"
         a = "n/a" if v["antipodal_precision"] is None else f"{v['antipodal_precision']:.3f}"
         spv = "n/a" if v["seconds_per_view"] is None else f"{v['seconds_per_view']:.3f}"
-        dr = "" if v["precision_drift_rule"] is None else f"; {v['precision_drift_rule']:.3f} by the 3 cm drift rule"
+        dr = ("" if v["precision_drift_rule"] is None
+              else f"; {v['precision_drift_rule']:.3f} by the 3 cm drift rule")
         lines.append(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, "
                      f"{spv} s per view{dr}")
     ag = results["agreement"]
     lines.append(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
     pa = results["pose_agreement"]
-    lines.append(f"  pose by pose ({pa['poses']} poses: each grasp and its perturbations): {pa['agreement_rate']}, "
+    lines.append(f"  pose by pose ({pa['poses']} poses: each grasp and its perturbations): "
+                 f"{pa['agreement_rate']}, "
                  f"antipodal+ trials ended {pa['trial_outcomes_of_antipodal_positives']}")
     lines.append(f"  trial wall time median {results['trial_wall_s']['median']} s; "
                  f"outcomes {results['trial_outcomes']}")
@@ -449,7 +455,8 @@ def plot_run(results: dict, plots_dir: str | Path) -> list[str]:
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for m, v in results["methods"].items():
         c = v["curve"]
-        ax.plot(c["dps"], c["precision"], label=f"{m} (precision {v['precision']:.2f})" if v["precision"] is not None else m)
+        ax.plot(c["dps"], c["precision"],
+                label=f"{m} (precision {v['precision']:.2f})" if v["precision"] is not None else m)
     ax.set_xscale("log")
     ax.set_xlabel("grasps detected per second (score above threshold)")
     ax.set_ylabel("physics precision")

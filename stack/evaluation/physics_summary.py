@@ -66,7 +66,8 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
     """The totals of several physics_eval results (``[(name, results)]``); a detector run with
     other ``--qd-params`` counts as its own method (:func:`method_name`)."""
     methods: dict[str, dict] = {}
-    graded: dict[str, list] = {}   # per method: (score, physics label) of every grasp, where the runs list them
+    # per method: (score, physics label) of every grasp, where the runs list them
+    graded: dict[str, list] = {}
     grasp_conf, pose_conf, outcomes, parts = {}, {}, {}, {}
     pose_runs = 0
     rows = []
@@ -90,10 +91,12 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
                 g["seconds"] += v["seconds"]
                 g["runs"] += 1
             if v.get("precision_drift_rule") is not None:
-                t["drift_rule_positive"] = t.get("drift_rule_positive", 0) + round(v["precision_drift_rule"] * n)
+                t["drift_rule_positive"] = (t.get("drift_rule_positive", 0)
+                                            + round(v["precision_drift_rule"] * n))
                 t["drift_rule_grasps"] = t.get("drift_rule_grasps", 0) + n
             rows.append({"run": name, "method": m, "grasps": n, "precision": v["precision"],
-                         "antipodal_precision": v["antipodal_precision"], "seconds_per_view": v["seconds_per_view"]})
+                         "antipodal_precision": v["antipodal_precision"],
+                         "seconds_per_view": v["seconds_per_view"]})
         _add(grasp_conf, {k: r["agreement"].get(k, 0) for k in CELLS})
         if r.get("pose_agreement"):
             _add(pose_conf, {k: r["pose_agreement"].get(k, 0) for k in CELLS})
@@ -111,9 +114,10 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
     curves = {}
     for m, g in graded.items():
         sc = [p[0] for p in g["pairs"]]
-        th, prec, dps = precision_dps(sc, [p[1] for p in g["pairs"]], g["seconds"], thresholds=score_thresholds(sc))
-        curves[m] = {"runs": g["runs"], "grasps": len(sc), "threshold": th.tolist(), "precision": prec.tolist(),
-                     "dps": dps.tolist()}
+        th, prec, dps = precision_dps(sc, [p[1] for p in g["pairs"]], g["seconds"],
+                                      thresholds=score_thresholds(sc))
+        curves[m] = {"runs": g["runs"], "grasps": len(sc), "threshold": th.tolist(),
+                     "precision": prec.tolist(), "dps": dps.tolist()}
     return {"runs": [name for name, _ in runs], "rows": rows, "methods": methods, "curves": curves,
             "agreement": {**grasp_conf, "grasps": sum(grasp_conf.get(k, 0) for k in CELLS),
                           "agreement_rate": _rate(grasp_conf)},
@@ -155,8 +159,9 @@ def format_summary(c: dict) -> str:
 
     lines = [f"{'run':>20} {'method':>36} {'grasps':>6} {'physics':>8} {'antipodal':>9} {'s/view':>7}"]
     for row in c["rows"]:
-        lines.append(f"{row['run'][-20:]:>20} {row['method']:>36} {row['grasps']:>6} {f(row['precision']):>8} "
-                     f"{f(row['antipodal_precision']):>9} {f(row['seconds_per_view']):>7}")
+        lines.append(f"{row['run'][-20:]:>20} {row['method']:>36} {row['grasps']:>6} "
+                     f"{f(row['precision']):>8} {f(row['antipodal_precision']):>9} "
+                     f"{f(row['seconds_per_view']):>7}")
     for m, t in c["methods"].items():
         dr = ("" if t["precision_drift_rule"] is None else
               f"   (3 cm drift rule: {f(t['precision_drift_rule'])} over {t['drift_rule_grasps']})")
@@ -205,15 +210,19 @@ def plot_summary(c: dict, path: str | Path) -> str:
         ax.legend(fontsize=8)
         ax.set_title("precision / DPS")
     for ax, (title, ag) in zip(axes[0], panels):
-        mat = np.array([[ag.get(CELLS[0], 0), ag.get(CELLS[1], 0)], [ag.get(CELLS[2], 0), ag.get(CELLS[3], 0)]])
+        mat = np.array([[ag.get(CELLS[0], 0), ag.get(CELLS[1], 0)],
+                        [ag.get(CELLS[2], 0), ag.get(CELLS[3], 0)]])
         ax.imshow(mat, cmap="Blues")
         for (r, col), n in np.ndenumerate(mat):
-            ax.text(col, r, str(n), ha="center", va="center", color="black" if n < mat.max() * 0.6 else "white")
+            ax.text(col, r, str(n), ha="center", va="center",
+                    color="black" if n < mat.max() * 0.6 else "white")
         ax.set_xticks([0, 1], ["physics +", "physics -"])
         ax.set_yticks([0, 1], ["antipodal +", "antipodal -"])
         rate = ag["agreement_rate"]
-        ax.set_title(f"{title}\nagreement {100 * rate:.1f} % of {int(mat.sum())}" if rate is not None else title)
-    prec = ", ".join(f"{m} {t['precision']:.3f}" for m, t in c["methods"].items() if t["precision"] is not None)
+        ax.set_title(f"{title}\nagreement {100 * rate:.1f} % of {int(mat.sum())}"
+                     if rate is not None else title)
+    prec = ", ".join(f"{m} {t['precision']:.3f}" for m, t in c["methods"].items()
+                     if t["precision"] is not None)
     fig.suptitle(f"physics precision: {prec}", fontsize=10)
     fig.tight_layout()
     path = Path(path)

@@ -358,5 +358,6 @@ def random_scale(mesh: trimesh.Trimesh, rng,
     return scaled
 
 
-__all__ = ["DEFAULT_MAX_MIN_EXTENT", "DEFAULT_RADIUS", "DEFAULT_SCALE_RANGE", "RenderError", "View", "default_intrinsics",
-           "invert_pose", "look_at", "pixel_rays_C", "random_scale", "render_view", "view_poses"]
+__all__ = ["DEFAULT_MAX_MIN_EXTENT", "DEFAULT_RADIUS", "DEFAULT_SCALE_RANGE", "RenderError", "View",
+           "default_intrinsics", "invert_pose", "look_at", "pixel_rays_C", "random_scale", "render_view",
+           "view_poses"]

@@ -109,7 +109,8 @@ def read_metrics(rrd_path: str | Path, timeline: str = SIM_TIME
 
     Returns key (the path under ``metrics/``) -> [(t, value), ...] in logging order, where t
     is the ``timeline`` value of the row: seconds for ``sim_time``, an int for the ``attempt``
-    sequence, nanoseconds since the epoch for ``log_time``, None where the row was logged without that timeline.
+    sequence, nanoseconds since the epoch for ``log_time``, None where the row was logged without
+    that timeline.
     """
     out: dict[str, list[tuple[int | bytes, float | int | None, float]]] = {}
     for chunk in _chunks(rrd_path, f"/{METRICS_PREFIX}/**"):

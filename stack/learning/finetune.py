@@ -76,7 +76,8 @@ def npz_memmap(path, name: str) -> np.ndarray:
         n_name, n_extra = struct.unpack("<HH", head[26:30])
         f.seek(info.header_offset + 30 + n_name + n_extra)
         version = np.lib.format.read_magic(f)
-        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                else np.lib.format.read_array_header_2_0)
         shape, fortran, dtype = read(f)
         offset = f.tell()
     return np.memmap(path, dtype=dtype, mode="r", shape=shape, offset=offset, order="F" if fortran else "C")
@@ -241,8 +242,9 @@ def _antipodal_cache(data_dir, split: str, extra_per_view: int, samples: int | N
             except (KeyError, OSError, ValueError, zipfile.BadZipFile):
                 continue
     if not path.is_file():
-        raise FinetuneError(f"no GC input cache of the {split} split in {ds.directory / 'cache'}; make it with "
-                            f"python -m stack.train gc --data {data_dir} --gc-extra-per-view {extra_per_view} "
+        raise FinetuneError(f"no GC input cache of the {split} split in {ds.directory / 'cache'}; "
+                            f"make it with python -m stack.train gc --data {data_dir} "
+                            f"--gc-extra-per-view {extra_per_view} "
                             "(its first step), or pass --mix 0 --antipodal-val 0")
     return npz_memmap(path, "x"), npz_memmap(path, "y"), path
 
@@ -285,7 +287,8 @@ class FinetuneConfig:
 
     def validate(self) -> None:
         """Raises FinetuneError when a number is out of range."""
-        if self.epochs < 1 or self.batch < 1 or not self.lr > 0 or self.mix < 0 or self.val_every < 2 or self.top < 1:
+        if (self.epochs < 1 or self.batch < 1 or not self.lr > 0 or self.mix < 0 or self.val_every < 2
+                or self.top < 1):
             raise FinetuneError("--epochs, --batch, --top >= 1, --lr > 0, --mix >= 0, --val-every >= 2")
 
 
@@ -376,7 +379,8 @@ def finetune(cfg: FinetuneConfig) -> dict:
         if progress:
             pv = rec["physics_val"]
             av = rec.get("antipodal_val", {})
-            print(f"epoch {epoch + 1}: loss {rec['train_loss']:.4f}; physics val AP {pv['average_precision']:.3f}, "
+            print(f"epoch {epoch + 1}: loss {rec['train_loss']:.4f}; "
+                  f"physics val AP {pv['average_precision']:.3f}, "
                   f"top{cfg.top} {pv[f'top{cfg.top}_precision']:.3f}; antipodal val AP "
                   f"{av.get('average_precision', float('nan')):.3f}", flush=True)
     out = Path(cfg.out)
@@ -394,7 +398,8 @@ def finetune(cfg: FinetuneConfig) -> dict:
                     "physics_train_samples": int(n_p), "physics_val_samples": int(len(val_p["y"]))}
     meta["history"] = history
     meta["metrics"] = {"val": {**{f"physics_{k}": v for k, v in history[-1]["physics_val"].items()},
-                               **{f"antipodal_{k}": v for k, v in history[-1].get("antipodal_val", {}).items()}},
+                               **{f"antipodal_{k}": v
+                                  for k, v in history[-1].get("antipodal_val", {}).items()}},
                        "base": base_report}
     save_weights(out, net, meta)
     rot = base_path.with_name("rot.pt")

@@ -325,7 +325,8 @@ def train(cfg: TrainConfig) -> dict:
     if ckpt_path.is_file():
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         if ck.get("format") != CHECKPOINT_FORMAT:
-            raise TrainError(f"{ckpt_path} is not a checkpoint of this trainer; delete it or choose another --out")
+            raise TrainError(f"{ckpt_path} is not a checkpoint of this trainer; "
+                             "delete it or choose another --out")
         diff = [f"{k}: checkpoint {ck['config'].get(k)!r}, now {v!r}" for k, v in config.items()
                 if ck["config"].get(k) != v]
         if diff:

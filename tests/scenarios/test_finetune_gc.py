@@ -16,10 +16,10 @@ def physics_run(tmp_path_factory):
     grasp, no shake), with QD's standoff so its scored poses differ from the labelled ones."""
     d = tmp_path_factory.mktemp("physics")
     results = d / "train.json"
-    rc = physics_eval.main(["--object-set", "bbbcm", "--instances", "train", "--objects", "2", "--views", "1",
-                            "--grasps", "3", "--perturbations", "1", "--shake-cycles", "0", "--detector", "qd,gpd",
-                            "--qd-params", "{standoff: 0.003}", "--seed", "4", "--results", str(results),
-                            "--quiet"])
+    rc = physics_eval.main(["--object-set", "bbbcm", "--instances", "train", "--objects", "2",
+                            "--views", "1", "--grasps", "3", "--perturbations", "1", "--shake-cycles", "0",
+                            "--detector", "qd,gpd", "--qd-params", "{standoff: 0.003}", "--seed", "4",
+                            "--results", str(results), "--quiet"])
     assert rc == 0
     return results
 
@@ -32,7 +32,8 @@ def test_physics_eval_writes_its_grasps_and_views(physics_run):
     assert len(det["key"]) == results["labels"] == 12
     qd = det["method"] == "qd"
     # QD's labelled pose is its scored pose moved back 3 mm along the approach; GPD's is the same
-    back = np.einsum("ni,ni->n", det["scored_OG"][:, :3, 3] - det["pose_OG"][:, :3, 3], det["pose_OG"][:, :3, 2])
+    back = np.einsum("ni,ni->n", det["scored_OG"][:, :3, 3] - det["pose_OG"][:, :3, 3],
+                     det["pose_OG"][:, :3, 2])
     assert np.allclose(back[qd], 0.003) and np.allclose(back[~qd], 0.0)
 
 
@@ -50,8 +51,10 @@ def test_rebuilt_images_give_the_detectors_scores(physics_run):
     net, _ = load_network(DEFAULT_WEIGHTS / "gc.pt", "gc", input_config=GCInput())
     base = ~s["perturbed"]
     scores = predict(net, s["x"][base].astype(np.float32))[:, 0]
-    want = {(m, int(o), int(r)): sc for m, o, r, sc in zip(det["method"], det["object"], det["rank"], det["score"])}
-    got = [want[(m, int(o), int(r))] for m, o, r in zip(s["method"][base], s["object"][base], s["rank"][base])]
+    want = {(m, int(o), int(r)): sc
+            for m, o, r, sc in zip(det["method"], det["object"], det["rank"], det["score"])}
+    got = [want[(m, int(o), int(r))]
+           for m, o, r in zip(s["method"][base], s["object"][base], s["rank"][base])]
     # float16 storage of the images: a small tolerance
     assert np.allclose(scores, got, atol=2e-3)
     records = [json.loads(x) for x in physics_run.with_name("train.trials.jsonl").read_text().splitlines()]
@@ -90,8 +93,8 @@ def test_npz_memmap_reads_a_member_without_loading(tmp_path):
 
 
 def test_physics_eval_refuses_a_weights_folder_without_weights(tmp_path, capsys):
-    rc = physics_eval.main(["--detector", "qd", "--weights", str(tmp_path), "--results", str(tmp_path / "r.json"),
-                            "--quiet"])
+    rc = physics_eval.main(["--detector", "qd", "--weights", str(tmp_path),
+                            "--results", str(tmp_path / "r.json"), "--quiet"])
     assert rc == 2
     assert f"no weights at {tmp_path / 'rot.pt'}" in capsys.readouterr().err
 

@@ -31,7 +31,8 @@ REPO = Path(__file__).resolve().parents[2]
 FAKE = "test_generate_data"
 
 # ------------------------------------------------------------------------------------------
-# The stand-in backend (same API as stack.detection.hypotheses / stack.groundtruth.render / stack.groundtruth.labels).
+# The stand-in backend (same API as stack.detection.hypotheses / stack.groundtruth.render /
+# stack.groundtruth.labels).
 
 
 class RenderError(ValueError):
@@ -144,7 +145,8 @@ def cli_args(cfg: gen.DataConfig, out: Path, workers=1) -> list[str]:
 
 def subprocess_env(**extra) -> dict:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parent), str(REPO), env.get("PYTHONPATH", "")])
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parent), str(REPO),
+                                         env.get("PYTHONPATH", "")])
     env[gen.BACKEND_ENV] = FAKE
     env.update({k: str(v) for k, v in extra.items()})
     return env
@@ -204,7 +206,8 @@ def test_small_run_files_manifest_and_counts(fake_backend, tmp_path):
         gc += len(c["gc_labels"])
         gc_pos += int(c["gc_labels"].sum())
         nan += e["nan_points_dropped"]
-    assert (rot_pos, rot_valid, gc, gc_pos) == (t["rot_positives"], t["rot_valid"], t["gc_poses"], t["gc_positives"])
+    assert (rot_pos, rot_valid, gc, gc_pos) == (t["rot_positives"], t["rot_valid"], t["gc_poses"],
+                                                t["gc_positives"])
     assert t["nan_points_dropped"] == nan == NAN_ROWS * t["views"], "NaN points not counted as dropped"
     # The split is by instance: every object in exactly one split, all chunks of an object in its split.
     splits = {o["index"]: o["split"] for o in m["objects"]}
@@ -225,7 +228,8 @@ def test_out_of_frame_views_are_skipped_and_counted(fake_backend, tmp_path, monk
     assert t["views_skipped_by_reason"] == {"out_of_frame": t["views_skipped"]}
     for e in m["chunks"].values():
         for s in e["skipped_views"]:
-            assert s["kind"] == "out_of_frame" and "camera below" in s["reason"] and s["view"] not in e["views"]
+            assert (s["kind"] == "out_of_frame" and "camera below" in s["reason"]
+                    and s["view"] not in e["views"])
     # A chunk whose only view was skipped is a complete, empty chunk that the reader handles.
     ds = Dataset(tmp_path)
     assert sum(1 for _ in ds.rot_views()) == t["views"]
@@ -314,7 +318,8 @@ def test_killed_subprocess_resumes_byte_identical(fake_backend, tmp_path, refere
 
 def test_sigterm_with_process_pool_then_resume(fake_backend, tmp_path, reference):
     cfg, ref_out, _ = reference
-    proc = subprocess.Popen([sys.executable, "-m", "stack.generate_data", *cli_args(cfg, tmp_path, workers=2)],
+    proc = subprocess.Popen([sys.executable, "-m", "stack.generate_data",
+                             *cli_args(cfg, tmp_path, workers=2)],
                             cwd=REPO, env=subprocess_env(FAKE_VIEW_DELAY_S=0.3), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline, done = time.time() + 60, 0
@@ -400,7 +405,8 @@ def test_rejected_mesh_is_skipped_and_listed(fake_backend, tmp_path):
     assert sorted(o["category"] for o in m["objects"]) == ["ball", "box"]
 
 
-def test_write_failure_is_reported_cleaned_and_resumable(fake_backend, tmp_path, reference, capsys, monkeypatch):
+def test_write_failure_is_reported_cleaned_and_resumable(fake_backend, tmp_path, reference, capsys,
+                                                         monkeypatch):
     cfg, ref_out, _ = reference
     real_fsync, calls = os.fsync, {"n": 0}
 

@@ -30,12 +30,14 @@ def test_runs_are_summed_not_averaged(tmp_path):
     out = tmp_path / "all.json"
     assert physics_report.main([str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--json", str(out),
                                 "--plot", str(tmp_path / "all.png")]) == 0
-    assert json.loads(out.read_text())["agreement"]["grasps"] == 40 and (tmp_path / "all.png").stat().st_size > 0
+    assert (json.loads(out.read_text())["agreement"]["grasps"] == 40
+            and (tmp_path / "all.png").stat().st_size > 0)
 
 
 def test_curves_pool_the_grasps_of_runs_that_list_them():
     a = _run(2, 0.5, (1, 1, 0, 0))
-    a["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.9, "physics": True}, {"score": 0.5, "physics": False}])
+    a["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.9, "physics": True},
+                                                   {"score": 0.5, "physics": False}])
     b = _run(1, 1.0, (1, 0, 0, 0))
     b["methods"]["qd"].update(seconds=1.0, grasps=[{"score": 0.7, "physics": True}])
     cv = physics_summary.combine([("a", a), ("b", b)])["curves"]["qd"]

@@ -23,8 +23,8 @@ ATTEMPT_KEYS = {"object", "category", "X_WG", "success", "failure_reason"}
 def smoke_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("smoke")
     rrd, results = out / "smoke.rrd", out / "smoke.json"
-    rc = run_clutter.main(["--scenario-name", "smoke", "--detector", "oracle", "--objects", "2", "--rrd", str(rrd),
-                           "--results", str(results), "--quiet"])
+    rc = run_clutter.main(["--scenario-name", "smoke", "--detector", "oracle", "--objects", "2",
+                           "--rrd", str(rrd), "--results", str(results), "--quiet"])
     assert rc == 0
     return rrd, json.loads(results.read_text())
 
@@ -135,15 +135,17 @@ def test_a_killed_run_resumes_without_repeating_rounds(tmp_path):
     assert rrd.is_file() and (tmp_path / "r.from-1.rrd").is_file()  # the first recording is kept
     # a results file of another run is refused, naming what differs
     assert run_clutter.main(base + ["--rounds", "3", "--resume", "--detector", "qd"]) == 2
-    assert run_clutter.main(base + ["--rounds", "3", "--resume", "--scenario-text", "{planner: {lift_height: 0.25}}"]) == 2
+    assert run_clutter.main(base + ["--rounds", "3", "--resume",
+                                    "--scenario-text", "{planner: {lift_height: 0.25}}"]) == 2
 
 
 @pytest.mark.slow
 def test_rounds_on_a_process_pool_match_the_rounds_run_here(tmp_path):
     base = ["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1", "--rounds", "2", "--quiet"]
-    assert run_clutter.main(base + ["--results", str(tmp_path / "here.json"), "--rrd", str(tmp_path / "here.rrd")]) == 0
-    assert run_clutter.main(base + ["--results", str(tmp_path / "pool.json"), "--rrd", str(tmp_path / "pool.rrd"),
-                                    "--workers", "2"]) == 0
+    assert run_clutter.main(base + ["--results", str(tmp_path / "here.json"),
+                                    "--rrd", str(tmp_path / "here.rrd")]) == 0
+    assert run_clutter.main(base + ["--results", str(tmp_path / "pool.json"),
+                                    "--rrd", str(tmp_path / "pool.rrd"), "--workers", "2"]) == 0
     here, pool = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("here", "pool"))
     assert pool["executor"]["backend"] == "process" and here["executor"]["backend"] == "serial"
 

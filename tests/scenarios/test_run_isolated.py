@@ -54,7 +54,8 @@ def test_the_loop_never_draws_the_training_instances():
 @pytest.mark.slow
 def test_isolated_run_writes_results(tmp_path):
     out = tmp_path / "iso.json"
-    rc = run_isolated.main(["--objects", "1", "--max-lying", "1", "--rrd", "", "--results", str(out), "--quiet"])
+    rc = run_isolated.main(["--objects", "1", "--max-lying", "1", "--rrd", "", "--results", str(out),
+                            "--quiet"])
     assert rc == 0
     r = json.loads(out.read_text())
     assert r["protocol"] == "isolated" and r["configurations"] == len(r["rounds"]) >= 1

@@ -54,7 +54,8 @@ def test_refusals(tiny_data, tmp_path, capsys):
     assert train_main(base + ["--out", str(tmp_path / "w.pt"), "--epochs", "2"]) == 0
     assert train_main(base + ["--out", str(tmp_path / "w.pt"), "--epochs", "1"]) == 2
     assert "already trained 2 epochs" in capsys.readouterr().err
-    assert train_main(["gc", "--data", str(tmp_path / "nope"), "--out", str(tmp_path / "x.pt"), "--quiet"]) == 2
+    assert train_main(["gc", "--data", str(tmp_path / "nope"), "--out", str(tmp_path / "x.pt"),
+                       "--quiet"]) == 2
     assert "does not exist" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         train_main(["rot", "--data", str(tiny_data), "--out", "x.pt", "--epochs", "0"])

@@ -156,7 +156,8 @@ def test_normals_face_the_camera_and_mask_matches_closing_regions():
     from stack.geometry.hand_collision import PointGrid
 
     grid = PointGrid.build(p)
-    poses = np.array([make_pose(np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), p[i]) for i in range(0, 400, 40)])
+    poses = np.array([make_pose(np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), p[i])
+                      for i in range(0, 400, 40)])
     mask = closing_region_mask(grid, poses, HAND)
     _, idx = closing_region_points(p, poses, HAND)
     ref = np.zeros(len(p), bool)

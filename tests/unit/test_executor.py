@@ -99,7 +99,8 @@ def test_a_small_job_through_a_local_ray_head_on_loopback(tmp_path, monkeypatch)
         assert [store.get(f"t{i}")["result"]["square"] for i in range(6)] == [float(i * i) for i in range(6)]
         assert "task 1.0 was asked to fail" in store.get("bad")["reason"]
         # run again: nothing left to do
-        assert run_tasks(example_task, tasks, store, ray_address=f"127.0.0.1:{port}", progress=False)["submitted"] == 0
+        assert run_tasks(example_task, tasks, store, ray_address=f"127.0.0.1:{port}",
+                         progress=False)["submitted"] == 0
         # dataset generation through the same executor and head: the same bytes as in-process
         from stack.data import generate as gen
 
@@ -143,14 +144,16 @@ def test_sigterm_stops_the_pool_workers_too(tmp_path):
 
     code = ("import sys; from stack.executor.tasks import ResultStore, run_tasks, example_task\n"
             f"store = ResultStore({str(tmp_path / 'r.jsonl')!r})\n"
-            "run_tasks(example_task, [('quick', (1.0,)), ('a', (2.0, 'sleep')), ('b', (3.0, 'sleep'))], store,\n"
+            "run_tasks(example_task, [('quick', (1.0,)), ('a', (2.0, 'sleep')), "
+            "('b', (3.0, 'sleep'))], store,\n"
             "          workers=2, progress=False)\n")
     proc = subprocess.Popen([sys.executable, "-c", code])
     deadline = time.time() + 60
     workers = []
     while time.time() < deadline and not (len(workers) >= 2 and (tmp_path / "r.jsonl").exists()):
         time.sleep(0.2)
-        workers = [p for p in _children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="ignore")]
+        workers = [p for p in _children(proc.pid)
+                   if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="ignore")]
     assert len(workers) >= 2, "the pool did not start"
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) != 0

@@ -53,7 +53,8 @@ def test_round_trip_and_refusals(tmp_path):
     assert json.loads((tmp_path / "rot.pt.json").read_text())["architecture"]["conv1"] == 16
     assert "# rot.pt: the ROT network's weights" in (tmp_path / "rot.pt.md").read_text()
     sha = orientation_checksum(orientation_set())
-    loaded, _ = load_network(path, "rot", hand=default_hand(), input_config=RotInput(), orientation_sha256=sha)
+    loaded, _ = load_network(path, "rot", hand=default_hand(), input_config=RotInput(),
+                             orientation_sha256=sha)
     x = np.random.default_rng(0).random((4, 3, 32, 32)).astype(np.float32)
     np.testing.assert_array_equal(predict(net, x), predict(loaded, x))
 
@@ -92,10 +93,13 @@ def test_the_card_s_data_command_parses_back_to_the_dataset_s_config():
     from stack.data.generate import DataConfig
     from stack.detection.networks import generate_command, generate_config, provenance_card
 
-    manifest = json.loads((Path(__file__).resolve().parents[2] / "data_manifests" / "household300.json").read_text())
+    manifest = json.loads((Path(__file__).resolve().parents[2] / "data_manifests"
+                           / "household300.json").read_text())
     g = generate_config(manifest["config"])
     cmd = generate_command(g, "data/household300")
     args = gd.parse_args(shlex.split(cmd)[3:])
-    assert gd.config_from_args(args).to_dict() == {**DataConfig(**{**g, "split": tuple(g["split"])}).to_dict()}
-    card = provenance_card("gc.pt", {"kind": "gc", "data": {"folder": "data/household300", "generate_config": g}})
+    assert gd.config_from_args(args).to_dict() == {
+        **DataConfig(**{**g, "split": tuple(g["split"])}).to_dict()}
+    card = provenance_card("gc.pt", {"kind": "gc",
+                                     "data": {"folder": "data/household300", "generate_config": g}})
     assert cmd in card

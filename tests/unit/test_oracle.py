@@ -156,7 +156,8 @@ def reference_antipodal(points, normals, X_WG, mu, contact_distance=0.003, min_p
     h, a, d, f = HAND.hand_height / 2, HAND.max_aperture / 2, HAND.finger_depth / 2, HAND.finger_width
     in_x = np.abs(p[:, 0]) <= h
     finger = in_x & (np.abs(p[:, 2]) <= d) & (np.abs(p[:, 1]) >= a) & (np.abs(p[:, 1]) <= a + f)
-    palm = in_x & (np.abs(p[:, 1]) <= HAND.outer_diameter / 2) & (p[:, 2] <= -d) & (p[:, 2] >= -d - HAND.palm_depth)
+    palm = (in_x & (np.abs(p[:, 1]) <= HAND.outer_diameter / 2) & (p[:, 2] <= -d)
+            & (p[:, 2] >= -d - HAND.palm_depth))
     if np.any(finger | palm):
         return False
     closing = in_x & (np.abs(p[:, 2]) <= d) & (np.abs(p[:, 1]) <= a)

@@ -155,8 +155,8 @@ def test_noise_is_seeded_and_moves_points_along_their_rays():
     dz = a.points_C[:, 2] - clean.points_C[:, 2]
     assert abs(dz.std() - 0.002) < 0.0002 and abs(dz.mean()) < 0.0002, (dz.mean(), dz.std())
     # Along the ray: x/z and y/z are those of the pixel.
-    np.testing.assert_allclose(a.points_C[:, :2] / a.points_C[:, 2:], clean.points_C[:, :2] / clean.points_C[:, 2:],
-                               atol=1e-9)
+    np.testing.assert_allclose(a.points_C[:, :2] / a.points_C[:, 2:],
+                               clean.points_C[:, :2] / clean.points_C[:, 2:], atol=1e-9)
     with pytest.raises(ValueError, match="rng"):
         render_view(box, X, noise_std=0.001)
 
