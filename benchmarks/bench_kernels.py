@@ -17,25 +17,25 @@ import argparse
 import json
 from pathlib import Path
 
-from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
-
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
+from timing import median_time  # benchmarks/timing.py (the script's folder is on sys.path)
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--json", default="out/bench_kernels.json")
     args = parser.parse_args()
 
-    from stack.motion import timing as trajectory
-    from stack.motion import ur5 as kin
-    from stack.groundtruth.antipodal import antipodal_labels, sample_surface
+    from stack.detection.oracle import OracleGraspPlanner
     from stack.geometry.hand import default_hand
     from stack.geometry.hand_collision import closing_region_points, hand_collides
-    from stack.detection.oracle import OracleGraspPlanner
+    from stack.groundtruth.antipodal import antipodal_labels, sample_surface
+    from stack.motion import timing as trajectory
+    from stack.motion import ur5 as kin
 
     hand = default_hand()
     rng = np.random.default_rng(0)
@@ -51,7 +51,8 @@ def main():
     poses = np.tile(np.eye(4), (300, 1, 1))
     poses[:, :3, :3] = Rotation.random(300, random_state=1).as_matrix()
     poses[:, :3, 3] = rng.uniform([-0.12, -0.12, 0.03], [0.12, 0.12, 0.15], (300, 3))
-    results["hand_collides_300x100k_ms"] = 1e3 * median_time(lambda: hand_collides(cloud, poses, hand), args.repeats)
+    results["hand_collides_300x100k_ms"] = 1e3 * median_time(
+        lambda: hand_collides(cloud, poses, hand), args.repeats)
     results["closing_region_points_300x100k_ms"] = 1e3 * median_time(
         lambda: closing_region_points(cloud, poses, hand), args.repeats)
 
@@ -70,7 +71,8 @@ def main():
         X_WO[:3, 3] = [0.4 + (i % 5) * 0.11, (i // 5) * 0.12 - 0.06, -mesh.bounds[0, 2]]
         objects.append((mesh, X_WO, f"box{i}"))
     planner = OracleGraspPlanner(hand)
-    results["oracle_10_objects_ms"] = 1e3 * median_time(lambda: planner.plan(objects, 0.0), max(3, args.repeats // 2))
+    results["oracle_10_objects_ms"] = 1e3 * median_time(lambda: planner.plan(objects, 0.0),
+                                                        max(3, args.repeats // 2))
 
     waypoints = rng.uniform(-2, 2, (6, 6))
     results["toppra_6_waypoints_ms"] = 1e3 * median_time(

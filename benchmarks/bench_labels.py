@@ -6,11 +6,11 @@ one 640 x 480 view from the 0.5 m sphere, and on its cloud ``--points`` (100) sa
 ``--orientations`` (196) hand orientations, approach in the half dome away from the camera,
 each hand pushed along its approach to contact with the cloud by the shared push
 (``stack.groundtruth.labels.pushed_grasps_from_view``, ``stack.geometry.push``: forward from a
-free centred hand, backed off at most 5 cm from a colliding one). They are labelled against the scaled mesh with
-``stack.groundtruth.labels.label_grasps`` (surface samples cached per mesh; the one-off sampling cost is
-reported apart). The mix of outcomes is reported (positives, collisions, empty closing
-regions, non-antipodal), and so is the agreement with ``label_grasps_reference`` on a random
-subset.
+free centred hand, backed off at most 5 cm from a colliding one). They are labelled against
+the scaled mesh with ``stack.groundtruth.labels.label_grasps`` (surface samples cached per mesh;
+the one-off sampling cost is reported apart). The mix of outcomes is reported (positives,
+collisions, empty closing regions, non-antipodal), and so is the agreement with
+``label_grasps_reference`` on a random subset.
 
 The machine is shared: besides wall-clock rates, rates per CPU-second (``time.process_time``,
 all threads) are given; with N free cores the wall rate approaches N times that.
@@ -20,6 +20,7 @@ Usage: python benchmarks/bench_labels.py [--repeats 3] [--agreement 5000] [--jso
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import time
@@ -41,7 +42,8 @@ def timed(fn, repeats: int):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=100)
     parser.add_argument("--orientations", type=int, default=196)
@@ -53,10 +55,16 @@ def main():
     import numba
 
     from stack.geometry.hand import default_hand
-    from stack.groundtruth.labels import (check_grasps, clear_sample_cache, label_grasps,
-                              label_grasps_reference, pushed_grasps_from_view, surface_samples)
-    from stack.objects import make_object_set
+    from stack.groundtruth.labels import (
+        check_grasps,
+        clear_sample_cache,
+        label_grasps,
+        label_grasps_reference,
+        pushed_grasps_from_view,
+        surface_samples,
+    )
     from stack.groundtruth.render import random_scale, render_view, view_poses
+    from stack.objects import make_object_set
 
     hand = default_hand()
     objects = make_object_set("household", 15, 0)
@@ -106,7 +114,7 @@ def main():
                      "labels_per_s_single": None}
         for o, c in zip(objects, checks)}
     for o, m, v, b in zip(objects, meshes, views, batches):
-        wall_1, _, _ = timed(lambda: label_grasps(m, v.X_CO, b, hand), 1)
+        wall_1, _, _ = timed(functools.partial(label_grasps, m, v.X_CO, b, hand), 1)
         results["per_category"][o.category]["labels_per_s_single"] = len(b) / wall_1
 
     # The reference, and agreement on a random subset.
@@ -126,7 +134,8 @@ def main():
         results["reference_labels_per_s"] = total / ref_time
     results["load_average_1min_end"] = os.getloadavg()[0]
 
-    print(f"views (640x480): {results['views_per_s']:.1f}/s wall, {results['views_per_cpu_s']:.1f} per CPU-s; "
+    print(f"views (640x480): {results['views_per_s']:.1f}/s wall, "
+          f"{results['views_per_cpu_s']:.1f} per CPU-s; "
           f"{results['points_per_view_mean']:.0f} points per view")
     print(f"surface samples: {results['samples_per_mesh_mean']:.0f} per mesh, "
           f"{results['sampling_ms_per_mesh']:.1f} ms per mesh (once, cached)")

@@ -19,8 +19,16 @@ from pathlib import Path
 
 from rerun.chunk import RrdReader
 
-from stack.io.recording import (ATTEMPT_JSON_FIELD, ATTEMPTS_ENTITY, METRICS_PREFIX, OBSERVATION_JSON_FIELD,
-                                OBSERVATIONS_ENTITY, PLAN_ENTITY, PLAN_JSON_FIELD, SIM_TIME)
+from stack.io.recording import (
+    ATTEMPT_JSON_FIELD,
+    ATTEMPTS_ENTITY,
+    METRICS_PREFIX,
+    OBSERVATION_JSON_FIELD,
+    OBSERVATIONS_ENTITY,
+    PLAN_ENTITY,
+    PLAN_JSON_FIELD,
+    SIM_TIME,
+)
 
 _ROW_ID = "rerun.controls.RowId"
 _SCALARS = "Scalars:scalars"
@@ -101,7 +109,8 @@ def read_metrics(rrd_path: str | Path, timeline: str = SIM_TIME
 
     Returns key (the path under ``metrics/``) -> [(t, value), ...] in logging order, where t
     is the ``timeline`` value of the row: seconds for ``sim_time``, an int for the ``attempt``
-    sequence, nanoseconds since the epoch for ``log_time``, None where the row was logged without that timeline.
+    sequence, nanoseconds since the epoch for ``log_time``, None where the row was logged without
+    that timeline.
     """
     out: dict[str, list[tuple[int | bytes, float | int | None, float]]] = {}
     for chunk in _chunks(rrd_path, f"/{METRICS_PREFIX}/**"):

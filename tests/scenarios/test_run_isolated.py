@@ -8,9 +8,10 @@ import trimesh
 
 from stack import run_isolated
 from stack.evaluation import isolated
-from systems import pick_loop
 from stack.objects import make_object_set
-from stack.objects.sets import DATA_STREAM, LOOP_STREAM, make_object_set as _mos
+from stack.objects.sets import DATA_STREAM, LOOP_STREAM
+from stack.objects.sets import make_object_set as _mos
+from systems import pick_loop
 
 
 def test_box_has_lying_and_upright_configurations():
@@ -35,7 +36,7 @@ def test_sphere_has_only_its_upright_configuration():
 def test_place_rests_on_the_table_near_its_centre():
     box = trimesh.creation.box([0.04, 0.06, 0.10])
     rng = np.random.default_rng(0)
-    for label, R in isolated.configurations(box):
+    for _label, R in isolated.configurations(box):
         X = isolated.place(box, R, [0.5, 0.0], rng)
         v = box.vertices @ X[:3, :3].T + X[:3, 3]
         assert v[:, 2].min() == pytest.approx(0.001, abs=1e-9)
@@ -53,7 +54,8 @@ def test_the_loop_never_draws_the_training_instances():
 @pytest.mark.slow
 def test_isolated_run_writes_results(tmp_path):
     out = tmp_path / "iso.json"
-    rc = run_isolated.main(["--objects", "1", "--max-lying", "1", "--rrd", "", "--results", str(out), "--quiet"])
+    rc = run_isolated.main(["--objects", "1", "--max-lying", "1", "--rrd", "", "--results", str(out),
+                            "--quiet"])
     assert rc == 0
     r = json.loads(out.read_text())
     assert r["protocol"] == "isolated" and r["configurations"] == len(r["rounds"]) >= 1

@@ -13,12 +13,17 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from stack.groundtruth.antipodal import (antipodal_check, antipodal_labels, antipodal_labels_from_mesh,
-                             sample_surface, transform_points)
+from stack.detection.oracle import OracleGraspPlanner
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import hand_collides, hand_corners_G
-from stack.detection.oracle import OracleGraspPlanner
+from stack.groundtruth.antipodal import (
+    antipodal_check,
+    antipodal_labels,
+    antipodal_labels_from_mesh,
+    sample_surface,
+    transform_points,
+)
 
 HAND = default_hand()
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -151,7 +156,8 @@ def reference_antipodal(points, normals, X_WG, mu, contact_distance=0.003, min_p
     h, a, d, f = HAND.hand_height / 2, HAND.max_aperture / 2, HAND.finger_depth / 2, HAND.finger_width
     in_x = np.abs(p[:, 0]) <= h
     finger = in_x & (np.abs(p[:, 2]) <= d) & (np.abs(p[:, 1]) >= a) & (np.abs(p[:, 1]) <= a + f)
-    palm = in_x & (np.abs(p[:, 1]) <= HAND.outer_diameter / 2) & (p[:, 2] <= -d) & (p[:, 2] >= -d - HAND.palm_depth)
+    palm = (in_x & (np.abs(p[:, 1]) <= HAND.outer_diameter / 2) & (p[:, 2] <= -d)
+            & (p[:, 2] >= -d - HAND.palm_depth))
     if np.any(finger | palm):
         return False
     closing = in_x & (np.abs(p[:, 2]) <= d) & (np.abs(p[:, 1]) <= a)
