@@ -23,21 +23,15 @@ from stack.evaluation.loop import format_table, print_outputs, report_failed_rou
 from stack.executor.options import add_executor_args
 from stack.objects.sets import check_object_set
 from systems.pick_loop import clutter_rounds
-from systems.scenario import ScenarioError, load_scenario, validate_scenario
+from systems.scenario import ScenarioError, add_scenario_args, scenario_from_args
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
-    parser.add_argument("--scenario-name", help="which scenario of the file (default: 'default')")
-    parser.add_argument("--scenario-text", default="{}",
-                        help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
-    parser.add_argument("--detector", help="grasp detector: qd (the scenario default, shipped weights), "
-                                           "qd-rot, qd-gc, gpd or oracle")
+    add_scenario_args(parser)
     parser.add_argument("--rounds", type=int, default=1, help="number of rounds (seeds seed, seed+1, ...)")
     parser.add_argument("--objects", type=int, help="objects per round (default: the scenario's, 10)")
-    parser.add_argument("--object-set", help="a named object set or a directory of meshes")
     parser.add_argument("--seed", type=int,
                         help="seed of the first round (default: the scenario's random_seed)")
     parser.add_argument("--rrd", default="out/clutter.rrd", help="rerun recording to write ('' for none)")
@@ -50,15 +44,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)  # Drake's INFO lines are set-up noise
     try:
-        scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name,
-                                 scenario_text=args.scenario_text)
-        if args.detector:
-            scenario.detector.name = args.detector
-        if args.objects is not None:
-            scenario.objects.count = args.objects
-        if args.object_set:
-            scenario.objects.object_set = args.object_set
-        validate_scenario(scenario)
+        scenario = scenario_from_args(args, **{"objects.count": args.objects})
         if args.rounds < 1 or args.workers < 1:
             raise ScenarioError(f"--rounds and --workers must be >= 1, got {args.rounds} and {args.workers}")
         check_object_set(scenario.objects.object_set)
@@ -67,8 +53,8 @@ def main(argv=None) -> int:
         return 2
     try:
         results = clutter_rounds(scenario, rounds=args.rounds, seed=args.seed, rrd=args.rrd or None,
-                      results_path=args.results or None, quiet=args.quiet, resume=args.resume,
-                      workers=args.workers, ray_address=args.ray_address)
+                                 results_path=args.results or None, quiet=args.quiet, resume=args.resume,
+                                 workers=args.workers, ray_address=args.ray_address)
     except ValueError as e:  # a --resume that does not fit
         print(f"error: {e}", file=sys.stderr)
         return 2

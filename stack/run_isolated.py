@@ -26,22 +26,16 @@ from stack.evaluation.loop import print_outputs, report_failed_rounds
 from stack.executor.options import add_executor_args
 from stack.objects.sets import check_object_set
 from systems.pick_loop import isolated_rounds
-from systems.scenario import ScenarioError, load_scenario, validate_scenario
+from systems.scenario import ScenarioError, add_scenario_args, scenario_from_args
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
-    parser.add_argument("--scenario-name", default="isolated",
-                        help="which scenario of the file (default: 'isolated')")
-    parser.add_argument("--scenario-text", default="{}",
-                        help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
-    parser.add_argument("--detector", help="grasp detector: qd (default), qd-rot, qd-gc, gpd or oracle")
+    add_scenario_args(parser, default_name="isolated")
     parser.add_argument("--objects", type=int, default=15, help="how many objects of the set (default 15)")
     parser.add_argument("--max-lying", type=int, default=3,
                         help="lying configurations per object, at most (default 3)")
-    parser.add_argument("--object-set", help="a named object set or a directory of meshes")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the object draw and placements (default 0)")
     parser.add_argument("--rrd", default="out/isolated.rrd", help="rerun recording to write ('' for none)")
@@ -54,14 +48,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)  # Drake's INFO lines are set-up noise
     try:
-        scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name,
-                                 scenario_text=args.scenario_text)
-        if args.detector:
-            scenario.detector.name = args.detector
-        if args.object_set:
-            scenario.objects.object_set = args.object_set
-        scenario.objects.count = 1
-        validate_scenario(scenario)
+        scenario = scenario_from_args(args, **{"objects.count": 1})
         if args.objects < 1 or args.max_lying < 0 or args.workers < 1:
             raise ScenarioError("--objects and --workers must be >= 1 and --max-lying >= 0")
         check_object_set(scenario.objects.object_set)

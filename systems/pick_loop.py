@@ -101,39 +101,36 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     planner = builder.AddNamedSystem("planner", TaskPlanner(
         cycle_config(scenario, hand, len(station.objects), round_index), q_home=scenario.arm.q_home,
         period=P.period))
-    connect = builder.Connect
-    for src, dst in (("camera.point_cloud_W", "point_cloud_W"), ("camera.X_WC", "X_WC"),
-                     ("camera.depth_image", "depth_image"), ("body_poses", "body_poses")):
-        connect(station_system.GetOutputPort(src), det.GetInputPort(dst))
-    connect(det.GetOutputPort("detection"), sel.GetInputPort("detection"))
-    connect(station_system.GetOutputPort("ur5.state"), sel.GetInputPort("ur5.state"))
-    connect(sel.GetOutputPort("selection"), ik.GetInputPort("selection"))
-    connect(station_system.GetOutputPort("ur5.state"), ik.GetInputPort("ur5.state"))
-    connect(ik.GetOutputPort("view_path"), timer.GetInputPort("view_path"))
-    connect(ik.GetOutputPort("pick_paths"), timer.GetInputPort("pick_paths"))
-    connect(timer.GetOutputPort("view_trajectory"), planner.GetInputPort("view_trajectory"))
-    connect(timer.GetOutputPort("pick_trajectories"), planner.GetInputPort("pick_trajectories"))
-    connect(station_system.GetOutputPort("ur5.state"), planner.GetInputPort("ur5.state"))
-    connect(station_system.GetOutputPort("gripper.width"), planner.GetInputPort("gripper.width"))
-    connect(planner.GetOutputPort("ur5.desired_state"), station_system.GetInputPort("ur5.desired_state"))
-    connect(planner.GetOutputPort("gripper.command"), station_system.GetInputPort("gripper.command"))
-    connect(planner.GetOutputPort("cycle_events"), det.GetInputPort("cycle_events"))
+    st = station_system
+    for src, out, dst, into in (
+            (st, "camera.point_cloud_W", det, "point_cloud_W"), (st, "camera.X_WC", det, "X_WC"),
+            (st, "camera.depth_image", det, "depth_image"), (st, "body_poses", det, "body_poses"),
+            (det, "detection", sel, "detection"), (st, "ur5.state", sel, "ur5.state"),
+            (sel, "selection", ik, "selection"), (st, "ur5.state", ik, "ur5.state"),
+            (ik, "view_path", timer, "view_path"), (ik, "pick_paths", timer, "pick_paths"),
+            (timer, "view_trajectory", planner, "view_trajectory"),
+            (timer, "pick_trajectories", planner, "pick_trajectories"),
+            (st, "ur5.state", planner, "ur5.state"), (st, "gripper.width", planner, "gripper.width"),
+            (planner, "ur5.desired_state", st, "ur5.desired_state"),
+            (planner, "gripper.command", st, "gripper.command"),
+            (planner, "cycle_events", det, "cycle_events")):
+        builder.Connect(src.GetOutputPort(out), dst.GetInputPort(into))
     loop = PickLoop(det, sel, ik, timer, planner)
     if referee:
         loop.referee = builder.AddNamedSystem("referee", Referee(
             station, table=station.table, lift_height=P.lift_height,
             held_distance=P.held_distance, period=P.period))
-        connect(station_system.GetOutputPort("body_poses"), loop.referee.GetInputPort("body_poses"))
-        connect(planner.GetOutputPort("cycle_events"), loop.referee.GetInputPort("cycle_events"))
-        connect(loop.referee.GetOutputPort("verdict"), planner.GetInputPort("verdict"))
+        builder.Connect(st.GetOutputPort("body_poses"), loop.referee.GetInputPort("body_poses"))
+        builder.Connect(planner.GetOutputPort("cycle_events"), loop.referee.GetInputPort("cycle_events"))
+        builder.Connect(loop.referee.GetOutputPort("verdict"), planner.GetInputPort("verdict"))
     if recorder is not None:
         loop.logger = builder.AddNamedSystem("rerun_logger", RerunLogger(
             recorder, station, period=scenario.log_period, cycle_period=P.period, time_offset=time_offset,
             round_index=round_index))
-        connect(station_system.GetOutputPort("body_poses"), loop.logger.GetInputPort("body_poses"))
-        connect(planner.GetOutputPort("cycle_status"), loop.logger.GetInputPort("cycle_status"))
+        builder.Connect(st.GetOutputPort("body_poses"), loop.logger.GetInputPort("body_poses"))
+        builder.Connect(planner.GetOutputPort("cycle_status"), loop.logger.GetInputPort("cycle_status"))
         if loop.referee is not None:
-            connect(loop.referee.GetOutputPort("judgements"), loop.logger.GetInputPort("judgements"))
+            builder.Connect(loop.referee.GetOutputPort("judgements"), loop.logger.GetInputPort("judgements"))
     return loop
 
 

@@ -380,3 +380,38 @@ def scenario_from_text(text: str) -> Scenario:
 def scenario_sha256(scenario: Scenario) -> str:
     """A fingerprint of every scenario setting (its typed yaml dump)."""
     return hashlib.sha256(scenario_to_text(scenario).encode()).hexdigest()
+
+
+def add_scenario_args(parser, *, default_name: str | None = None) -> None:
+    """``--scenario``, ``--scenario-name``, ``--scenario-text``, ``--detector`` and
+    ``--object-set``: how a command chooses and overrides its scenario (:func:`scenario_from_args`)."""
+    parser.add_argument("--scenario", help="scenario yaml file (default: scenarios/clutter.yaml)")
+    parser.add_argument("--scenario-name", default=default_name,
+                        help=f"which scenario of the file (default: '{default_name or 'default'}')")
+    parser.add_argument("--scenario-text", default="{}",
+                        help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
+    parser.add_argument("--detector", help="grasp detector: qd (the scenario default, shipped weights), "
+                                           "qd-rot, qd-gc, gpd or oracle")
+    parser.add_argument("--object-set", help="a named object set or a directory of meshes")
+
+
+def scenario_from_args(args, **fields) -> Scenario:
+    """The scenario that :func:`add_scenario_args`' options name, with ``--detector`` and
+    ``--object-set`` applied and ``fields`` (``"objects.count": 1``...) set, validated.
+
+    Raises:
+      ScenarioError: a missing file or name, an unknown key, a bad value (the message names it).
+    """
+    scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name,
+                             scenario_text=args.scenario_text)
+    if args.detector:
+        scenario.detector.name = args.detector
+    if args.object_set:
+        scenario.objects.object_set = args.object_set
+    for path, value in fields.items():
+        if value is None:
+            continue
+        block, _, name = path.rpartition(".")
+        setattr(getattr(scenario, block) if block else scenario, name, value)
+    validate_scenario(scenario)
+    return scenario

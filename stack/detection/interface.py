@@ -15,6 +15,7 @@ import numpy as np
 
 from stack.geometry.cloud import transform_points
 from stack.geometry.grasp import Grasps
+from stack.io.shared import SharedValue
 
 
 @dataclasses.dataclass
@@ -82,7 +83,7 @@ class GraspDetector(abc.ABC):
 
 
 @dataclasses.dataclass(frozen=True)
-class Detection:
+class Detection(SharedValue):
     """One detection: the cloud a detector saw and the grasps it found, in W.
 
     Attributes:
@@ -112,9 +113,6 @@ class Detection:
     @classmethod
     def empty(cls) -> Detection:
         return cls(Grasps.empty("W"), np.zeros((0, 3)), np.eye(4), [], 0.0)
-
-    def __deepcopy__(self, memo):  # immutable and heavy: shared, not copied
-        return self
 
 
 def detect_in_world(detector: GraspDetector, points_W: np.ndarray, X_WC: np.ndarray, *,

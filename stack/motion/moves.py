@@ -30,6 +30,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from stack.io.shared import SharedValue
 from stack.motion import ur5 as kin
 from stack.motion.ik import (
     MotionError,
@@ -51,7 +52,7 @@ REORIENT_HEIGHT = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
-class JointPath:
+class JointPath(SharedValue):
     """Waypoints of one move and how fast it runs, or why the move cannot be made.
 
     Attributes:
@@ -71,12 +72,9 @@ class JointPath:
         """Where the arm rests after the move (the timed trajectory ends exactly here)."""
         return end_of(self.waypoints)
 
-    def __deepcopy__(self, memo):  # immutable: shared, not copied, by Drake's abstract values
-        return self
-
 
 @dataclasses.dataclass(frozen=True)
-class PickPaths:
+class PickPaths(SharedValue):
     """The paths of one pick (module docstring), for ``plan``."""
 
     plan: object  # stack.selection.ranking.GraspPlan
@@ -91,9 +89,6 @@ class PickPaths:
 
     def paths(self) -> list[JointPath]:
         return [getattr(self, name) for name in self.MOVES]
-
-    def __deepcopy__(self, memo):
-        return self
 
 
 def end_of(waypoints: np.ndarray) -> np.ndarray:
@@ -214,7 +209,7 @@ def first_executable_pick(q: np.ndarray, plans, **kwargs) -> tuple[PickPaths | N
 
 
 @dataclasses.dataclass(frozen=True)
-class PickChoice:
+class PickChoice(SharedValue):
     """What the IK made of a selection: the paths of the first executable plan, or None and why.
 
     Attributes:
@@ -228,24 +223,18 @@ class PickChoice:
     paths: PickPaths | None
     reason: str = ""
 
-    def __deepcopy__(self, memo):
-        return self
-
 
 @dataclasses.dataclass(frozen=True)
-class TimedMove:
+class TimedMove(SharedValue):
     """One move as a timed trajectory (``stack.motion.timing.JointTrajectory``), or its error."""
 
     what: str
     trajectory: object | None
     error: str = ""
 
-    def __deepcopy__(self, memo):
-        return self
-
 
 @dataclasses.dataclass(frozen=True)
-class TimedPick:
+class TimedPick(SharedValue):
     """A :class:`PickChoice` with every move of its paths timed (``moves`` by name)."""
 
     choice: PickChoice
@@ -254,9 +243,6 @@ class TimedPick:
     @property
     def plan(self):
         return None if self.choice.paths is None else self.choice.paths.plan
-
-    def __deepcopy__(self, memo):
-        return self
 
 
 def time_move(path: JointPath, speed_fraction: float, slow_speed_fraction: float) -> TimedMove:

@@ -22,6 +22,8 @@ import toppra.algorithm
 import toppra.constraint
 import toppra.interpolator
 
+from stack.io.shared import SharedValue
+
 #: Consecutive waypoints closer than this (rad, max-norm) are merged.
 DUPLICATE_TOLERANCE = 1e-9
 #: Default maximum spacing of the stored samples (s).
@@ -31,7 +33,7 @@ LIMIT_SLACK = 1e-6
 
 
 @dataclasses.dataclass
-class JointTrajectory:
+class JointTrajectory(SharedValue):
     """Joint trajectory stored as samples and read by cubic Hermite interpolation.
 
     Attributes:
@@ -52,9 +54,6 @@ class JointTrajectory:
             raise ValueError("JointTrajectory needs at least one sample")
         if np.any(np.diff(self.times) <= 0.0):
             raise ValueError("JointTrajectory.times must be strictly increasing")
-
-    def __deepcopy__(self, memo):  # never changed after it is made: shared, not copied
-        return self
 
     @property
     def duration(self) -> float:

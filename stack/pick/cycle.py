@@ -33,6 +33,7 @@ from typing import Protocol
 
 import numpy as np
 
+from stack.io.shared import SharedValue
 from stack.motion.ik import MotionError
 
 #: Seconds a finished trajectory is given to settle before the next mode.
@@ -86,7 +87,7 @@ class CycleConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class Look:
+class Look(SharedValue):
     """One look of the camera: what was seen and what the cycle chose (shared, never copied).
 
     Attributes:
@@ -101,12 +102,9 @@ class Look:
     executed: bool
     reason: str = ""
 
-    def __deepcopy__(self, memo):
-        return self
-
 
 @dataclasses.dataclass(frozen=True)
-class Event:
+class Event(SharedValue):
     """Something the cycle did at a tick, for the referee, the detector and the logger.
 
     ``kind``: "look", "attempt_started", "pregrasp_reached", "closed", "lift_done",
@@ -120,9 +118,6 @@ class Event:
     t: float
     attempt: int = -1
     data: dict = dataclasses.field(default_factory=dict)
-
-    def __deepcopy__(self, memo):
-        return self
 
 
 @dataclasses.dataclass

@@ -15,12 +15,13 @@ from collections.abc import Callable
 import numpy as np
 
 from stack.geometry.hand import HandGeometry
+from stack.io.shared import SharedValue
 from stack.selection.hierarchy import HierarchyConfig, refine, select_hierarchical
 from stack.selection.ranking import GraspPlan, RankingWeights, select_grasp
 
 
 @dataclasses.dataclass(frozen=True)
-class Selection:
+class Selection(SharedValue):
     """Reachable grasp plans, best first (empty, with the reason, when there is none), and
     the detection they came from.
 
@@ -43,9 +44,6 @@ class Selection:
     @classmethod
     def empty(cls) -> Selection:
         return cls([], "no_grasp", None, 0.0)
-
-    def __deepcopy__(self, memo):  # immutable and heavy: shared, not copied
-        return self
 
 
 def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: HierarchyConfig | None,

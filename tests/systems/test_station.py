@@ -1,29 +1,16 @@
 """The station diagram: named ports, the arm held by PD + gravity compensation, the gripper's
 width command, the wrist camera's view of the table."""
 import numpy as np
-import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from stack.motion import ik as motion
-from systems.scenario import Scenario
 from systems.station import MakeStation
 
 INPUTS = {"ur5.desired_state", "gripper.command"}
 OUTPUTS = {"ur5.state", "ur5.position", "gripper.state", "gripper.width", "camera.depth_image",
            "camera.X_WC", "camera.point_cloud_W", "body_poses", "contact_results", "query_object",
            "plant_state"}
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return Scenario()
-
-
-def _view_q(scenario, station):
-    X_WC = motion.look_down_camera_pose(np.asarray(scenario.planner.view_position))
-    return motion.solve_ik(X_WC @ np.linalg.inv(station.X_tool0_C), np.asarray(scenario.arm.q_home), "view")
 
 
 def _hold(station, q, width):
@@ -45,9 +32,8 @@ def test_ports_are_named(scenario):
     assert OUTPUTS <= {d.get_output_port(i).get_name() for i in range(d.num_output_ports())}
 
 
-def test_arm_holds_its_pose_and_gripper_follows_command(scenario):
-    station = MakeStation(scenario)
-    q = _view_q(scenario, station)
+def test_arm_holds_its_pose_and_gripper_follows_command(scenario, q_view):
+    q = q_view
     station = MakeStation(scenario, q_ur5=q)
     sim, s = _hold(station, q, 0.04)
     sim.AdvanceTo(1.5)
@@ -58,15 +44,11 @@ def test_arm_holds_its_pose_and_gripper_follows_command(scenario):
     assert abs(width - 0.04) < 2e-3, f"gripper width {width}, commanded 0.04"
 
 
-def test_without_gravity_compensation_the_arm_would_sag(scenario):
+def test_without_gravity_compensation_the_arm_would_sag(scenario, q_view):
     """The check above can fail: with the PD alone (gains 100x lower) the arm visibly sags."""
-    import copy
-
-    weak = copy.deepcopy(scenario)
-    weak.arm.kp = [k / 100 for k in weak.arm.kp]
-    station = MakeStation(weak)
-    q = _view_q(weak, station)
-    station = MakeStation(weak, q_ur5=q)
+    scenario.arm.kp = [k / 100 for k in scenario.arm.kp]
+    q = q_view
+    station = MakeStation(scenario, q_ur5=q)
     # Disconnect gravity compensation by zeroing the control plant's gravity.
     gc = station.diagram.GetSubsystemByName("gravity_compensation")
     gc._plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
@@ -76,9 +58,8 @@ def test_without_gravity_compensation_the_arm_would_sag(scenario):
     assert np.max(np.abs(q_now - q)) > 5e-3
 
 
-def test_camera_sees_the_table_from_the_viewpoint(scenario):
-    station = MakeStation(scenario)
-    q = _view_q(scenario, station)
+def test_camera_sees_the_table_from_the_viewpoint(scenario, q_view):
+    q = q_view
     station = MakeStation(scenario, q_ur5=q)
     sim, s = _hold(station, q, 0.085)
     ctx = s.GetMyContextFromRoot(sim.get_context())

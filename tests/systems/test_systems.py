@@ -145,19 +145,7 @@ def test_detector_system_forwards_why_qd_found_nothing():
     assert "above the table" in detection.reason, detection.reason
 
 
-def _checker_and_view():
-    from stack.motion import moves
-    from systems.arm_collision import ArmCollisionChecker
-    from systems.station import MakeStation
-
-    scenario = load_scenario()
-    station = MakeStation(scenario)
-    q_view = moves.viewpoint_configuration(scenario.planner.view_position, station.X_tool0_C,
-                                           scenario.arm.q_home)
-    return ArmCollisionChecker(scenario), q_view
-
-
-def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
+def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed(arm_checker, q_view):
     """A tilted grasp low over the table (from a GPD clutter round): IK reaches the grasp and
     the pre-grasp, but the straight-line lift turns the wrist into the arm; the pick's paths
     refuse the plan (MotionError, so the next plan is tried) instead of lifting into a pose from
@@ -167,7 +155,7 @@ def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
     from stack.motion import ur5 as kin
     from stack.selection.ranking import GraspPlan
 
-    checker, q_view = _checker_and_view()
+    checker = arm_checker
     q_grasp = np.array([2.98, -1.02, 1.69, -0.95, -1.76, 1.57])
     X_WG = kin.fk(q_grasp) @ HAND.X_tool0_G()
     back = np.eye(4)
@@ -186,7 +174,7 @@ def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed():
     assert paths is None and reason.startswith("unreachable: the lift"), reason
 
 
-def test_a_move_that_cannot_go_direct_reorients_the_hand_first():
+def test_a_move_that_cannot_go_direct_reorients_the_hand_first(arm_checker, q_view):
     """After a missed tilted grasp (a pile round), the straight joint move from the lift to the
     viewpoint swings the tilted wrist into the arm; the move turns the hand to look down in
     place first instead of ending the round."""
@@ -194,7 +182,7 @@ def test_a_move_that_cannot_go_direct_reorients_the_hand_first():
     from stack.motion import moves
     from stack.motion import ur5 as kin
 
-    checker, q_view = _checker_and_view()
+    checker = arm_checker
     q = np.array(Q_TILTED_GRASP)
     X = kin.fk(q)
     X_lift = X.copy()
