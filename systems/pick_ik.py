@@ -54,7 +54,6 @@ class PickIK(LeafSystem):
         self._kwargs = dict(X_tool0_G=hand.X_tool0_G(), lift_height=lift_height, q_view=self.q_view,
                             q_drop=self.q_drop, path_ok=None if checker is None else checker.path_ok,
                             config_ok=None if checker is None else checker.config_ok)
-        self._path_ok = self._kwargs["path_ok"]
         self._selection = self.DeclareAbstractInputPort("selection", Value(Selection.empty()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)
         state = {self.input_port_ticket(self._state.get_index())}
@@ -66,8 +65,9 @@ class PickIK(LeafSystem):
     def _calc_view(self, context, output):
         q = self._state.Eval(context)[:6]
         try:
-            path = moves.JointPath("view", moves.joint_move(q, self.q_view, q_view=self.q_view,
-                                                            path_ok=self._path_ok, what="viewpoint"))
+            waypoints = moves.joint_move(q, self.q_view, q_view=self.q_view, path_ok=self._kwargs["path_ok"],
+                                         what="viewpoint")
+            path = moves.JointPath("view", waypoints)
         except MotionError as e:
             path = moves.JointPath("view", None, error=str(e))
         output.set_value(path)

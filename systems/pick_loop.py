@@ -91,7 +91,8 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
         object_body_indices=[int(b.index()) for b in station.object_bodies],
         object_names=[o.name for o in station.objects], table=station.table, period=P.period))
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
-        hand, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok, hierarchy=hierarchy,
+        hand, table_z=station.table.z, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok,
+        hierarchy=hierarchy,
         weights=scenario.selection.ranking))
     ik = builder.AddNamedSystem("pick_ik", PickIK(
         hand, X_tool0_C=station.X_tool0_C, view_position=P.view_position, drop_position=P.drop_position,

@@ -105,7 +105,7 @@ class Referee(LeafSystem):
         m = self.memory(context)
         poses = self._poses.Eval(context)
         on_table = self._on_table(poses)
-        held = bool(m.at_close) and bool(self._held(poses, m.at_close, self._lift_rise))
+        held = bool(self._held(poses, m.at_close, self._lift_rise))
         delivered = any(n not in on_table for n in m.held_at_drop)
         output.set_value(Verdict(held_after_lift=held, delivered=delivered, table_clear=not on_table))
 
@@ -152,10 +152,12 @@ class Referee(LeafSystem):
             after = self._on_table(poses)
             removed = a.get("removed", [])
             knocked = sorted(set(a.get("on_table_before", [])) - set(after) - set(removed))
-            success = bool(removed) and e.data["sensed"] in ("", "slipped")
+            released = e.data["sensed"] in ("", "slipped")  # the attempt reached the drop point
+            success = released and bool(removed)
+            # the planner's "" (it thought the object delivered) with nothing removed is a slip
+            sensed = "slipped" if released else e.data["sensed"]
             reason = "" if success else judge.failure_reason(
-                e.data["sensed"] or "slipped", target=a["object"], target_moved_m=a.get("target_moved_m"),
-                knocked=knocked)
+                sensed, target=a["object"], target_moved_m=a.get("target_moved_m"), knocked=knocked)
             m.judged.append({**a, "success": success, "failure_reason": reason, "on_table_after": after,
                              "knocked_off": knocked})
             m.attempt, m.target_start, m.at_close, m.held_at_drop = None, None, {}, []

@@ -90,7 +90,8 @@ class RerunLogger(LeafSystem):
       time_offset: added to the simulation time on the recording's ``sim_time`` timeline, so
         that the rounds of a run follow each other.
 
-    A forced publish logs the poses (call it at the end of a run).
+    A forced publish logs the poses and what the last update did, if no publish followed it (call it
+    once, at the end of a run).
     """
 
     def __init__(self, recorder: Recorder, station, *, period: float = 0.1, cycle_period: float = 0.02,
@@ -118,7 +119,7 @@ class RerunLogger(LeafSystem):
         if period > 0:
             self.DeclarePeriodicPublishEvent(period, 0.0, self._publish_poses)
         self.DeclarePeriodicPublishEvent(self._cycle_period, 0.0, self._publish_cycle)
-        self.DeclareForcedPublishEvent(self._publish_poses)
+        self.DeclareForcedPublishEvent(self._publish_end)
         # Static geometry, once.
         self._rec.log_meshes_static({prefix + o.name: (np.asarray(o.mesh.vertices),
                                                        np.asarray(o.mesh.faces), None)
@@ -133,11 +134,20 @@ class RerunLogger(LeafSystem):
         self._rec.log_robot_links({name: poses[i].GetAsMatrix4() for i, name in self._robot})
 
     def _publish_cycle(self, context):
-        # What happened at the previous tick: events happen at ticks, and a publish at a tick may
-        # come before that tick's update (at the end of an AdvanceTo), so each tick's events are
-        # logged one tick later, exactly once.
+        # What happened at the previous tick: Drake publishes at a time at the end of the step
+        # that reaches it, before the updates at that time (the next step's start), so a publish
+        # at a tick sees the state as the tick before left it: each tick's events, exactly once.
         t = context.get_time()
-        lo, hi = t - 1.5 * self._cycle_period, t - 0.5 * self._cycle_period
+        self._log_events(context, t - 1.5 * self._cycle_period, t - 0.5 * self._cycle_period)
+
+    def _publish_end(self, context):
+        # The end of a run: the poses, and events of the current tick if its update ran and no
+        # publish followed (a simulation that failed after it); in a normal stop there are none.
+        self._publish_poses(context)
+        t = context.get_time()
+        self._log_events(context, t - 0.5 * self._cycle_period, t)
+
+    def _log_events(self, context, lo: float, hi: float):
         m = self._status.Eval(context)
         look = m.last_look
         if look is not None and lo <= look.t <= hi:

@@ -56,7 +56,8 @@ class TaskPlanner(LeafSystem):
     followed at the context's time; ``gripper.command`` (1) is the opening width, m.
     ``cycle_status`` is the memory (the attempts so far, the last look, why the round ended);
     ``cycle_events`` the :class:`stack.pick.cycle.Event` s of the step at the context's time
-    (what a referee or a detector with a random stream acts on, at the same tick).
+    (what a referee or a detector with a random stream acts on, at the same tick; none between
+    ticks). Systems that read ``cycle_events`` must update at the same period.
 
     Inputs: ``ur5.state`` (12) and ``gripper.width`` (1, m) from the station;
     ``view_trajectory`` and ``pick_trajectories`` from a
@@ -100,8 +101,15 @@ class TaskPlanner(LeafSystem):
         """The cycle's memory in ``context`` (this system's context)."""
         return context.get_abstract_state(self._memory_index).get_value()
 
+    def _on_tick(self, t: float) -> bool:
+        return abs(t - round(t / self.period) * self.period) <= 1e-9
+
     def _calc_step(self, context, value):
-        value.set_value(step(self.memory(context), context.get_time(), _PortSenses(self, context), self._cfg))
+        t = context.get_time()
+        if not self._on_tick(t):  # the cycle steps at its ticks only, whoever asks in between
+            value.set_value((self.memory(context), []))
+            return
+        value.set_value(step(self.memory(context), t, _PortSenses(self, context), self._cfg))
 
     def _update(self, context, state):
         memory, _ = self._step.Eval(context)

@@ -19,7 +19,6 @@ MIN_PROBABILITY = 0.02
 UPRIGHT_TOLERANCE_DEG = 20.0
 
 
-
 def configurations(mesh, *, max_lying: int = 3, upright: bool = True) -> list[tuple[str, np.ndarray]]:
     """The object's configurations: ``[(label, R_WO)]``, up to ``max_lying`` lying ones then
     the upright one; ``label`` is ``"lying0"``, ``"lying1"``, ... or ``"upright"``.

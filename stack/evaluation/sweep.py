@@ -22,7 +22,7 @@ class SharedRecording:
 
 
 def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, results_path: str | None,
-              summarize_fn, to_worker=None, workers: int = 1, ray_address: str | None = None,
+              summarize_fn, to_worker, workers: int = 1, ray_address: str | None = None,
               quiet: bool = False, desc: str = "rounds") -> dict:
     """Runs rounds as tasks through :func:`stack.executor.tasks.run_tasks` and returns the results.
 
@@ -70,7 +70,7 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
     if in_process:
         sent = scenario
     else:
-        sent = scenario if to_worker is None else to_worker(scenario)
+        sent = to_worker(scenario)
 
     def recording(k):
         """Round ``k``'s recording: the shared one in process, else the round's own (or none)."""

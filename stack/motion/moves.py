@@ -1,6 +1,6 @@
 """The joint-space paths of a pick: every move the arm makes between two looks of the camera.
 
-A pick of a grasp plan (:class:`stack.selection.ranking.GraspPlan`) is five moves, all
+A pick of a grasp plan (:class:`stack.selection.ranking.GraspPlan`) is six moves, all
 solved at the moment the plan is chosen, before the arm moves:
 
   to_pregrasp   the current configuration -> the plan's pre-grasp (a joint move)
@@ -40,11 +40,12 @@ from stack.motion.ik import (
     solve_ik,
     timed,
 )
+from stack.motion.timing import DUPLICATE_TOLERANCE
 
 PathCheck = Callable[[np.ndarray], bool]
 
-#: Consecutive waypoints closer than this (rad, max-norm) are one (as the timing merges them).
-SAME_WAYPOINT = 1e-9
+#: Consecutive waypoints closer than this (rad, max-norm) are one: the timing's own tolerance.
+SAME_WAYPOINT = DUPLICATE_TOLERANCE
 #: How far tool0 retreats straight up before a joint move that would hit the scene (m).
 RETREAT_HEIGHT = 0.15
 #: How far above its place the hand turns to look down before such a move (m).
@@ -246,10 +247,15 @@ class TimedPick(SharedValue):
 
 
 def time_move(path: JointPath, speed_fraction: float, slow_speed_fraction: float) -> TimedMove:
-    """``path`` timed by toppra at a fraction of the UR5's limits (``slow_...`` for slow moves)."""
+    """``path`` timed by toppra at a fraction of the UR5's limits (``slow_...`` for slow moves);
+    a path that cannot be timed keeps the reason as its error, like a path that cannot be made."""
     if path.error:
         return TimedMove(path.what, None, path.error)
-    return TimedMove(path.what, timed(path.waypoints, slow_speed_fraction if path.slow else speed_fraction))
+    try:
+        speed = slow_speed_fraction if path.slow else speed_fraction
+        return TimedMove(path.what, timed(path.waypoints, speed))
+    except RuntimeError as e:  # toppra found no timing: the move cannot be made, as a path error
+        return TimedMove(path.what, None, f"the {path.what} move could not be timed: {e}")
 
 
 def time_pick(choice: PickChoice, speed_fraction: float, slow_speed_fraction: float) -> TimedPick:

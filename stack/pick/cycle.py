@@ -185,14 +185,17 @@ def step(memory: CycleMemory, t: float, senses: Senses, cfg: CycleConfig) -> tup
         # A move that cannot be made ends the attempt (counted) or, between attempts, the round.
         _hold_at_end(m)
         m.gripper_width = cfg.max_aperture
-        if m.attempt is not None:
+        in_attempt = m.attempt is not None
+        at_lift_end = m.mode == Mode.LIFT  # the carry could not be made: the arm is at the lift's end
+        if in_attempt:
             m.attempt["motion_error"] = str(e)
             _finish_attempt(m, t, False, "motion_error", events)
+        if in_attempt and at_lift_end:
             try:
                 _next_or_done(m, t, senses, cfg, events, "back_to_view")
             except MotionError as e2:
                 _end_round(m, t, f"motion_error: {e2}", events)
-        else:
+        elif m.mode != Mode.DONE:  # between attempts, or somewhere no prepared move leads back from
             _end_round(m, t, f"motion_error: {e}", events)
     return m, events
 
@@ -220,17 +223,13 @@ def _trajectory(move):
     return move.trajectory
 
 
-def _verdict(senses: Senses) -> Verdict | None:
-    return senses.verdict()
-
-
 def _held_after_lift(senses: Senses, cfg: CycleConfig) -> bool:
-    v = _verdict(senses)
+    v = senses.verdict()
     return v.held_after_lift if v is not None else senses.gripper_width() >= cfg.holding_width
 
 
 def _table_clear(senses: Senses) -> bool:
-    v = _verdict(senses)
+    v = senses.verdict()
     return v is not None and v.table_clear
 
 
@@ -314,7 +313,7 @@ def _step(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: li
     elif mode == Mode.RELEASE:
         if elapsed >= cfg.open_time + RELEASE_WAIT:
             events.append(Event("released", t, i))
-            v = _verdict(senses)
+            v = senses.verdict()
             delivered = v.delivered if v is not None else m.holding_at_drop
             _finish_attempt(m, t, delivered, "" if delivered else "slipped", events)
             _next_or_done(m, t, senses, cfg, events, "return_to_view")
@@ -326,13 +325,21 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
     t0 = time.perf_counter()
     pick = senses.look()
     m.observations += 1
+    events.append(Event("look", t))
     choice = pick.choice
     selection = choice.selection
     detection = selection.detection
-    plan_error = choice.reason if choice.paths is None else ""
-    if choice.paths is not None:
+    # The moves to the grasp and away from it must be timed for the plan to be executed; the
+    # carry and the returns keep their errors until the cycle reaches them.
+    untimed = None if choice.paths is None else next(
+        (mv for k in ("to_pregrasp", "approach", "lift") if (mv := pick.moves[k]).trajectory is None), None)
+    if choice.paths is None:
+        plan_error = choice.reason
+    else:
+        plan_error = f"unreachable: {untimed.error}" if untimed else ""
+    if choice.paths is not None and untimed is None:
         plan = choice.paths.plan
-        trajs = [_trajectory(pick.moves[k]) for k in ("to_pregrasp", "approach", "lift")]
+        trajs = [pick.moves[k].trajectory for k in ("to_pregrasp", "approach", "lift")]
         labels = detection.grasps_W.info.get("object_name")
         m.pick = pick
         m.attempt = {
@@ -346,15 +353,13 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
         }
         m.consecutive_empty = 0
         m.last_look = Look(t, pick, True)
-        events.append(Event("look", t, m.attempt["attempt"]))
         events.append(Event("attempt_started", t, m.attempt["attempt"], {
             "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
         # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).
         m.gripper_width = float(np.clip(plan.width, 0.0, cfg.max_aperture))
         return _start(m, Mode.PREGRASP, t, trajs[0])
-    events.append(Event("look", t))
     if detection.error:  # a detector that cannot run will not run on a second look either
-        m.last_look = Look(t, pick, False, f"detector_error: {detection.error}")
+        m.last_look = Look(t, pick, False, plan_error)
         return _end_round(m, t, f"detector_error: {detection.error}", events)
     reason = "no_grasp" if plan_error == "no_grasp" else "unreachable"
     detail = (selection.detail if reason == "no_grasp" or plan_error == "unreachable"

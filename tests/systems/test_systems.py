@@ -194,3 +194,36 @@ def test_a_move_that_cannot_go_direct_reorients_the_hand_first(arm_checker, q_vi
     assert len(waypoints) >= 3 and checker.path_ok(waypoints)
     traj = motion.timed(waypoints, 0.5)
     np.testing.assert_allclose(traj.value(traj.duration), q_view, atol=1e-6)
+
+
+def test_the_loop_has_no_algebraic_loop_and_steps_only_at_ticks():
+    """The referee's verdict and the detection do not depend on the planner's events (which
+    depend on them), and the planner's events are empty between its ticks."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.pick_loop import add_pick_loop
+    from systems.station import MakeStation
+
+    scenario = load_scenario(scenario_text="{detector: {name: oracle}}")
+    objects = make_object_set("household", 1, 0)
+    station = MakeStation(scenario, objects, [RigidTransform([0.5, 0, 0.05]).GetAsMatrix4()])
+    builder = DiagramBuilder()
+    st = builder.AddSystem(station.diagram)
+    loop = add_pick_loop(builder, st, station, scenario, make_detector(scenario.detector, HAND))
+    diagram = builder.Build()   # would raise on an algebraic loop
+    referee, planner, detector = loop.referee, loop.planner, loop.detector
+
+    def feeds(system, into, out):
+        return system.HasDirectFeedthrough(system.GetInputPort(into).get_index(),
+                                           system.GetOutputPort(out).get_index())
+
+    assert not feeds(referee, "cycle_events", "verdict") and feeds(referee, "body_poses", "verdict")
+    assert not feeds(detector, "cycle_events", "detection") and feeds(planner, "verdict", "cycle_events")
+    assert not feeds(planner, "ur5.state", "ur5.desired_state")
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.5)
+    context = simulator.get_context()
+    events = planner.GetOutputPort("cycle_events")
+    between = context.Clone()
+    between.SetTime(0.5 + 0.5 * planner.period)
+    assert events.Eval(planner.GetMyContextFromRoot(between)) == [], "the cycle stepped between ticks"

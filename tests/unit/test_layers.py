@@ -71,7 +71,9 @@ def imports(path: Path) -> list[tuple[str, int, bool]]:
 
     def visit(node, in_function: bool):
         for child in ast.iter_child_nodes(node):
-            if _type_checking_block(child):
+            if _type_checking_block(child):  # its body never runs; an else branch does
+                for other in child.orelse:
+                    visit(ast.Module(body=[other], type_ignores=[]), in_function)
                 continue
             if isinstance(child, ast.Import):
                 out.extend((a.name, child.lineno, in_function) for a in child.names)
@@ -132,11 +134,11 @@ def test_the_library_imports_neither_drake_nor_systems(name):
 
 def test_no_import_cycles():
     # Tarjan's strongly connected components over the module graph
-    index, low, stack, on, sccs = {}, {}, [], set(), []
+    index, low, path, on, sccs = {}, {}, [], set(), []
 
     def strong(v):
         index[v] = low[v] = len(index)
-        stack.append(v)
+        path.append(v)
         on.add(v)
         for w in sorted(EDGES[v]):
             if w not in index:
@@ -147,7 +149,7 @@ def test_no_import_cycles():
         if low[v] == index[v]:
             comp = []
             while True:
-                w = stack.pop()
+                w = path.pop()
                 on.discard(w)
                 comp.append(w)
                 if w == v:

@@ -26,7 +26,7 @@ def _move(what, q0, q1, error=""):
     return moves.TimedMove(what, time_path(np.array([q0, q1]), 3.0, 8.0))
 
 
-def _pick(carry_error="", n_grasps=1) -> moves.TimedPick:
+def _pick(carry_error="", n_grasps=1, **move_errors) -> moves.TimedPick:
     grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.05])[None].repeat(n_grasps, 0),
                     [0.04] * n_grasps, [0.9] * n_grasps)
     detection = Detection(grasps_W=grasps, points_W=np.zeros((5, 3)), X_WC=np.eye(4), visible_objects=[],
@@ -44,6 +44,8 @@ def _pick(carry_error="", n_grasps=1) -> moves.TimedPick:
              "carry": _move("carry", q_lift, np.full(6, -0.5), carry_error),
              "back_to_view": _move("back_to_view", q_lift, Q_VIEW),
              "return_to_view": _move("return_to_view", np.full(6, -0.5), Q_VIEW)}
+    for k, error in move_errors.items():
+        timed[k] = moves.TimedMove(k, None, error)
     paths = moves.PickPaths(plan, *[moves.JointPath(k, np.zeros((2, 6))) for k in moves.PickPaths.MOVES])
     return moves.TimedPick(moves.PickChoice(selection, paths), timed)
 
@@ -194,4 +196,54 @@ def test_the_desired_arm_state_follows_the_trajectory_then_holds_its_end():
     q, v = m.desired_q(0.0)
     np.testing.assert_allclose(q, Q0)
     q, v = m.desired_q(m.traj.duration + 1.0)
-    np.testing.assert_allclose(q, Q_VIEW) and np.testing.assert_allclose(v, 0.0)
+    np.testing.assert_allclose(q, Q_VIEW)
+    np.testing.assert_allclose(v, 0.0)
+
+
+def done(m, events):
+    return m.mode == Mode.DONE
+
+
+def test_max_attempts_end_the_round():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True, delivered=True))
+    m, _, _ = run(senses, until=done)
+    assert m.done_reason == "max_attempts" and len(m.attempts) == CFG.max_attempts == 4
+    assert all(a["success"] for a in m.attempts)
+
+
+def test_a_detector_error_ends_the_round_at_the_first_look():
+    detection = Detection(grasps_W=Grasps.empty("W"), points_W=np.zeros((0, 3)), X_WC=np.eye(4),
+                          visible_objects=[], detect_s=0.01, error="DetectorError: a bad cloud")
+    selection = Selection([], "detector_error", detection, 0.0, detail="DetectorError: a bad cloud")
+    senses = FakeSenses(next_look=moves.TimedPick(moves.PickChoice(selection, None, "detector_error"), {}))
+    m, _, seen = run(senses, until=done)
+    assert m.done_reason == "detector_error: DetectorError: a bad cloud" and senses.looks == 1
+    assert [e.kind for e in seen] == ["look", "round_ended"] and m.last_look.reason == "detector_error"
+
+
+def test_a_return_that_cannot_be_made_ends_the_round_after_the_attempt():
+    miss = FakeSenses(verdict_now=Verdict(held_after_lift=False), next_look=_pick(back_to_view="no way back"))
+    m, _, _ = run(miss, until=done)
+    assert [a["failure_reason"] for a in m.attempts] == ["missed"]
+    assert m.done_reason == "motion_error: no way back"
+    drop = FakeSenses(verdict_now=Verdict(held_after_lift=True, delivered=True),
+                      next_look=_pick(return_to_view="no way back"))
+    m, _, _ = run(drop, until=done)
+    assert [a["success"] for a in m.attempts] == [True] and m.done_reason == "motion_error: no way back"
+
+
+def test_a_carry_and_a_return_that_cannot_be_made():
+    senses = FakeSenses(verdict_now=Verdict(held_after_lift=True),
+                        next_look=_pick(carry_error="no carry", back_to_view="no way back"))
+    m, _, seen = run(senses, until=done)
+    assert [(a["failure_reason"], a["motion_error"]) for a in m.attempts] == [("motion_error", "no carry")]
+    assert m.done_reason == "motion_error: no way back"
+    assert [e.kind for e in seen][-3:] == ["lift_done", "attempt_ended", "round_ended"]
+
+
+def test_a_grasp_whose_approach_cannot_be_timed_is_an_unreachable_look():
+    senses = FakeSenses(next_look=_pick(approach="the approach move could not be timed: toppra"))
+    m, _ = step(CycleMemory(q_hold=Q0.copy(), mode=Mode.DETECT), 1.0, senses, CFG)
+    assert m.attempts == [] and m.attempt is None and m.mode == Mode.OBSERVE
+    e = m.empty_observations[0]
+    assert e["reason"] == "unreachable" and "could not be timed" in e["detail"], e

@@ -1,9 +1,11 @@
 """Writes gpd_candidates.npz: GPD candidates on fixed clouds, the reference for test_gpd.py.
 
-Run against the code whose candidates are the reference (the flat layout before the push
-refactor had ``stack.gpd``; the subpackage layout has ``stack.detection.gpd``):
+Run against the code whose candidates are the reference, commit 952c60d (before the layout
+moved into subpackages and the push was unified; the script takes either layout's module
+names, the old ones first):
 
-    PYTHONPATH=/work/baseline python tests/unit/data/make_gpd_candidates.py OUT.npz
+    git worktree add ../gpd-reference 952c60d
+    cd ../gpd-reference && PYTHONPATH=. python ../qd-stack/tests/unit/data/make_gpd_candidates.py OUT.npz
 
 The clouds are stored too (rounded to float32, so they are small and exact), so the test does
 not depend on ray casting giving the same bits elsewhere: two sizes of bench_gpd's table
@@ -34,9 +36,9 @@ def main(out):
     sys.path.insert(0, str(Path(stack.__file__).resolve().parents[1] / "benchmarks"))
     from bench_gpd import scene_points_C
 
-    gpd = imp("stack.detection.gpd", "stack.gpd")
-    hand = imp("stack.geometry.hand", "stack.hand").default_hand()
-    render = imp("stack.groundtruth.render", "stack.render")
+    gpd = imp("stack.gpd", "stack.detection.gpd")
+    hand = imp("stack.hand", "stack.geometry.hand").default_hand()
+    render = imp("stack.render", "stack.groundtruth.render")
     from stack.objects import make_object
 
     clouds = {}
