@@ -19,8 +19,7 @@ import argparse
 import logging
 import sys
 
-from stack.evaluation.loop import format_table, print_outputs, report_failed_rounds
-from stack.executor.options import add_executor_args
+from stack.evaluation.loop import add_run_args, format_table, print_outputs, report_failed_rounds
 from stack.objects.sets import check_object_set
 from systems.pick_loop import clutter_rounds
 from systems.scenario import ScenarioError, add_scenario_args, scenario_from_args
@@ -34,13 +33,7 @@ def main(argv=None) -> int:
     parser.add_argument("--objects", type=int, help="objects per round (default: the scenario's, 10)")
     parser.add_argument("--seed", type=int,
                         help="seed of the first round (default: the scenario's random_seed)")
-    parser.add_argument("--rrd", default="out/clutter.rrd", help="rerun recording to write ('' for none)")
-    parser.add_argument("--results", default="out/clutter_results.json",
-                        help="results JSON to write ('' for none)")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the rounds already in --results (a killed run) and run the rest")
-    add_executor_args(parser, "rounds")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_run_args(parser, "clutter", "rounds")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)  # Drake's INFO lines are set-up noise
     try:

@@ -22,8 +22,7 @@ import logging
 import sys
 
 from stack.evaluation.isolated import format_isolated
-from stack.evaluation.loop import print_outputs, report_failed_rounds
-from stack.executor.options import add_executor_args
+from stack.evaluation.loop import add_run_args, print_outputs, report_failed_rounds
 from stack.objects.sets import check_object_set
 from systems.pick_loop import isolated_rounds
 from systems.scenario import ScenarioError, add_scenario_args, scenario_from_args
@@ -38,13 +37,7 @@ def main(argv=None) -> int:
                         help="lying configurations per object, at most (default 3)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the object draw and placements (default 0)")
-    parser.add_argument("--rrd", default="out/isolated.rrd", help="rerun recording to write ('' for none)")
-    parser.add_argument("--results", default="out/isolated_results.json",
-                        help="results JSON to write ('' for none)")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the configurations already in --results (a killed run) and run the rest")
-    add_executor_args(parser, "configurations")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_run_args(parser, "isolated", "configurations")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)  # Drake's INFO lines are set-up noise
     try:

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.executor.options import add_executor_args
+
 ATTEMPT_FAILURES = ("missed", "collision_on_approach", "knocked_off", "slipped", "motion_error")
 EMPTY_LOOKS = ("no_grasp", "unreachable")
 
@@ -149,6 +151,19 @@ def resumed_rounds(results_path, seeds: list[int], rrd: str | None, *, protocol:
         p = Path(rrd)
         rrd = str(p.with_name(f"{p.stem}.from-{len(done)}{p.suffix}"))
     return done, rrd
+
+
+def add_run_args(parser, name: str, what: str) -> None:
+    """``--rrd``, ``--results``, ``--resume``, the executor's ``--workers`` / ``--ray-address`` and
+    ``--quiet`` of a command that runs rounds (``name``: the files' stem under ``out/``, ``what``:
+    what its rounds are called)."""
+    parser.add_argument("--rrd", default=f"out/{name}.rrd", help="rerun recording to write ('' for none)")
+    parser.add_argument("--results", default=f"out/{name}_results.json",
+                        help="results JSON to write ('' for none)")
+    parser.add_argument("--resume", action="store_true",
+                        help=f"keep the {what} already in --results (a killed run) and run the rest")
+    add_executor_args(parser, what)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def round_recording(rrd: str, round_index: int) -> str:
