@@ -8,10 +8,11 @@ never a torn one, and a killed job leaves at most a ``*.tmp`` file behind.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO
 
@@ -37,6 +38,24 @@ def atomic_write(path: str | Path, data: bytes | str | Callable[[BinaryIO], None
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """:func:`atomic_write` for a writer that wants a file name (rerun's file sink): yields the
+    temporary path beside ``path`` (``NAME.<pid>.tmp``; the folder is created); when the block
+    ends the file is renamed over ``path``, and when it raises the file is removed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def json_default(x):
