@@ -1,0 +1,289 @@
+"""python -m stack.detect on inputs written from a rendered scene with known objects: the table
+found, the best grasps antipodal by our ground truth, the files written, the Python call the
+same as the command, every bad input refused with a message, and memory flat over many calls."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import open3d as o3d
+import pytest
+import yaml
+from PIL import Image
+from rerun.chunk import RrdReader
+
+from stack.detect import main
+from stack.detection.on_data import detect_file, detect_points, make_data_detector
+from stack.detection.qd import DEFAULT_WEIGHTS, QDParams
+from stack.geometry.hand import default_hand
+from stack.groundtruth.labels import label_grasps
+from stack.groundtruth.table_scene import make_table_scene
+from stack.io.files import file_sha256
+from stack.objects import make_object
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+KINDS = ("ply", "pcd", "npy", "png")
+
+
+def _write_ply_pcd(path, points):
+    pc = o3d.geometry.PointCloud()
+    pc.points = o3d.utility.Vector3dVector(points)
+    assert o3d.io.write_point_cloud(str(path), pc)
+
+
+def _write_inputs(folder, scene, view):
+    """scene.ply, scene.pcd, scene.npy, depth.png + camera.yaml, X_WC.txt, scene_W.npy."""
+    _write_ply_pcd(folder / "scene.ply", view.points_C)
+    _write_ply_pcd(folder / "scene.pcd", view.points_C)
+    np.save(folder / "scene.npy", view.points_C)
+    mm = np.where(np.isfinite(view.depth), np.round(1000 * view.depth), 0).astype(np.uint16)
+    Image.fromarray(mm).save(folder / "depth.png")
+    K = view.intrinsics
+    (folder / "camera.yaml").write_text(yaml.safe_dump(
+        {"fx": float(K.fx), "fy": float(K.fy), "cx": float(K.cx), "cy": float(K.cy),
+         "width": K.width, "height": K.height, "depth_scale": 0.001}))
+    np.savetxt(folder / "X_WC.txt", scene.X_WC)
+    np.save(folder / "scene_W.npy", view.points_C @ scene.X_WC[:3, :3].T + scene.X_WC[:3, 3])
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("detect_inputs")
+    objects = [make_object(c, np.random.default_rng([5, i])) for i, c in
+               enumerate(["box", "cylinder", "bottle"])]
+    scene = make_table_scene(objects, seed=1)
+    _write_inputs(folder, scene, scene.render())
+    empty = make_table_scene([], seed=1)
+    np.save(folder / "table_only.npy", empty.render().points_C)
+    return folder, scene
+
+
+def _input_args(folder, kind):
+    if kind == "png":
+        return [str(folder / "depth.png"), "--intrinsics", str(folder / "camera.yaml")]
+    return [str(folder / f"scene.{kind}")]
+
+
+@pytest.fixture(scope="module")
+def runs(data, tmp_path_factory):
+    """The command on each kind of input: kind -> (exit status, JSON, output folder)."""
+    folder, _ = data
+    out = {}
+    for kind in KINDS:
+        o = tmp_path_factory.mktemp(f"out_{kind}")
+        rc = main(_input_args(folder, kind) + ["--out", str(o)])
+        out[kind] = (rc, json.loads((o / "grasps.json").read_text()), o)
+    return out
+
+
+def _antipodal(scene, poses_CG, hand):
+    """Ground-truth label of each grasp on the object nearest to it."""
+    out = []
+    for X in poses_CG:
+        i = scene.nearest_object(X[:3, 3])
+        out.append(bool(label_grasps(scene.objects[i].mesh, scene.X_CO(i), X, hand)[0]))
+    return np.array(out)
+
+
+def _table_truth_C(scene):
+    """The table z_W = 0 in C: normal (row 2 of R_WC) and the camera's height."""
+    return scene.X_WC[2, :3], scene.X_WC[2, 3]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_each_input_kind_finds_the_table_and_antipodal_grasps(data, runs, hand, kind):
+    folder, scene = data
+    rc, r, out = runs[kind]
+    assert rc == 0 and r["n_grasps"] > 10 and r["reason"] == ""
+    n, d = _table_truth_C(scene)
+    t = r["table"]
+    assert t["source"] == "fit" and t["frame"] == "C"
+    assert np.degrees(np.arccos(np.clip(np.dot(t["normal"], n), -1, 1))) < 1.0
+    assert t["offset"] == pytest.approx(d, abs=0.003)
+    assert t["inliers"] > 0.8 * r["input"]["points"] and r["input"]["points_above_table"] > 1000
+    poses = np.array([g["X_CG"] for g in r["grasps"]])
+    labels = _antipodal(scene, poses[:10], hand)
+    assert labels[0], "the best grasp is antipodal on an object"
+    assert labels.sum() >= 7, labels
+    # the best grasp's closing region holds its object: its centre lies within 5 cm of it
+    i = scene.nearest_object(poses[0][:3, 3])
+    p_O = np.linalg.inv(scene.X_CO(i)) @ np.r_[poses[0][:3, 3], 1.0]
+    lo, hi = scene.objects[i].mesh.bounds
+    assert np.all(p_O[:3] > lo - 0.05) and np.all(p_O[:3] < hi + 0.05)
+    scores = [g["score"] for g in r["grasps"]]
+    assert scores == sorted(scores, reverse=True)
+    assert all(0 < g["width"] <= hand.max_aperture for g in r["grasps"])
+    assert r["input"]["kind"] == ("depth image" if kind == "png" else "cloud")
+    assert r["input"]["format"] == f".{kind}"
+    assert r["detector"] == "qd" and r["hand"] == hand.to_dict() and r["params"]["n_samples"] == 500
+    assert r["weights"]["files"] == {f: file_sha256(DEFAULT_WEIGHTS / f) for f in ("rot.pt", "gc.pt")}
+    assert r["timing"]["detect"] > 0 and "detector/rot" in r["timing"] and "detector/gc" in r["timing"]
+    assert sorted(p.name for p in out.iterdir()) == ["grasps.json", "grasps.png", "grasps.rrd"]
+
+
+def test_the_files_hold_the_cloud_the_table_and_the_grasps(runs):
+    _, r, out = runs["ply"]
+    with Image.open(out / "grasps.png") as img:
+        assert img.size[0] >= 640 and img.size[1] >= 400
+        pixels = np.asarray(img.convert("RGB")).reshape(-1, 3)
+    magenta = (pixels[:, 0] > 200) & (pixels[:, 1] < 60) & (pixels[:, 2] > 200)
+    assert magenta.sum() > 50, "the best grasp is drawn in magenta"
+    entities = {c.entity_path for c in RrdReader(out / "grasps.rrd").stream()}
+    for e in ("/world/cloud", "/world/table", "/world/grasps/candidates", "/world/grasps/top",
+              "/world/grasps/best", "/camera", "/detect"):
+        assert e in entities, (e, sorted(entities))
+    text = [c for c in RrdReader(out / "grasps.rrd").stream().filter(content="/detect")]
+    batch = text[0].to_record_batch()
+    column = [n for n in batch.schema.names if n.endswith("detect_json")][0]
+    record = json.loads(batch.column(column).to_pylist()[0][0])
+    assert record["grasps"] == r["grasps"] and record["frame"] == "T"
+    assert r["top"] == 10 and r["files"]["rrd"].endswith("grasps.rrd")
+
+
+def test_the_python_call_gives_the_commands_grasps(data, runs):
+    folder, _ = data
+    for kind in ("ply", "png"):
+        _, r, _ = runs[kind]
+        kw = {"intrinsics": folder / "camera.yaml"} if kind == "png" else {}
+        result = detect_file(_input_args(folder, kind)[0], **kw)
+        np.testing.assert_array_equal(result.grasps.poses, np.array([g["X_CG"] for g in r["grasps"]]))
+        np.testing.assert_array_equal(result.grasps.scores, [g["score"] for g in r["grasps"]])
+        np.testing.assert_array_equal(result.grasps.widths, [g["width"] for g in r["grasps"]])
+        assert result.table.to_dict() == {k: r["table"][k] for k in ("normal", "offset", "inliers", "above")}
+    # a detector kept for many calls gives the same grasps as one made per call
+    det = make_data_detector("qd")
+    again = detect_points(np.load(folder / "scene.npy"), detector=det)
+    np.testing.assert_array_equal(again.grasps.poses, np.array([g["X_CG"] for g in runs["npy"][1]["grasps"]]))
+
+
+def test_the_camera_pose_a_table_height_and_a_cloud_in_w(data, hand, tmp_path):
+    folder, scene = data
+    out = tmp_path / "png_W"
+    assert main(_input_args(folder, "png") + ["--camera-pose", str(folder / "X_WC.txt"), "--table-z", "0",
+                                               "--top", "3", "--out", str(out)]) == 0
+    r = json.loads((out / "grasps.json").read_text())
+    assert r["table"]["source"] == "given" and r["table"]["inliers"] > 0.8 * r["input"]["points"]
+    np.testing.assert_allclose(r["table"]["in_W"]["normal"], [0, 0, 1], atol=1e-9)
+    np.testing.assert_allclose(r["X_WC"], scene.X_WC, atol=1e-9)
+    for g in r["grasps"]:
+        np.testing.assert_allclose(g["X_WG"], scene.X_WC @ np.array(g["X_CG"]), atol=1e-9)
+    assert _antipodal(scene, np.array([g["X_CG"] for g in r["grasps"][:1]]), hand)[0]
+    # the cloud given in W with the pose: the same table, grasps in W
+    out = tmp_path / "npy_W"
+    assert main([str(folder / "scene_W.npy"), "--camera-pose", str(folder / "X_WC.txt"),
+                 "--cloud-frame", "world", "--detector", "gpd", "--out", str(out)]) == 0
+    r = json.loads((out / "grasps.json").read_text())
+    np.testing.assert_allclose(r["table"]["in_W"]["normal"], [0, 0, 1], atol=0.02)
+    assert r["table"]["in_W"]["offset"] == pytest.approx(0.0, abs=0.003)
+    assert r["detector"] == "gpd"
+    assert r["weights"]["files"] == {"gc.pt": file_sha256(DEFAULT_WEIGHTS / "gc.pt")}
+    assert _antipodal(scene, np.array([g["X_CG"] for g in r["grasps"][:1]]), hand)[0]
+
+
+def _other_hand(tmp_path):
+    d = default_hand().to_dict()
+    d.update(name="other_gripper", finger_width=0.012, outer_diameter=0.109)
+    path = tmp_path / "other_hand.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def _bad_cases(folder, tmp_path):
+    """(arguments, what stderr must say) for every kind of bad input."""
+    rng = np.random.default_rng(0)
+    (tmp_path / "garbage.ply").write_bytes(bytes(rng.integers(0, 256, 3000, dtype=np.uint8)))
+    (tmp_path / "notes.pcd").write_text("these are my notes, not a cloud\n")
+    np.save(tmp_path / "shape.npy", np.zeros((200, 4)))
+    np.save(tmp_path / "empty.npy", np.zeros((0, 3)))
+    np.save(tmp_path / "nan.npy", np.full((100, 3), np.nan))
+    np.save(tmp_path / "mm.npy", 1000 * np.load(folder / "scene.npy")[::50])
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump({"fx": 300, "fy": 300, "cx": 160, "cy": 120,
+                                                         "width": 320, "height": 240}))
+    X = np.loadtxt(folder / "X_WC.txt")
+    for name, change in (("scaled", lambda X: X[:3, :3] * 1.1),
+                         ("mirrored", lambda X: X[:3, :3] @ np.diag([1, 1, -1]))):
+        Y = X.copy()
+        Y[:3, :3] = change(X)
+        np.savetxt(tmp_path / f"{name}.txt", Y)
+    Y = X.copy()
+    Y[3] = [0, 0, 0.1, 1]
+    np.savetxt(tmp_path / "row.txt", Y)
+    (tmp_path / "scene.xyz").write_text("0 0 0.5\n")
+    cloud, pose = str(folder / "scene.npy"), str(folder / "X_WC.txt")
+    return [
+        ([str(tmp_path / "garbage.ply")], "not a PLY file"),
+        ([str(tmp_path / "notes.pcd")], "not a PCD file"),
+        ([str(tmp_path / "shape.npy")], "expected an N x 3 cloud"),
+        ([str(tmp_path / "empty.npy")], "empty cloud"),
+        ([str(tmp_path / "nan.npy")], "all 100 points are NaN or infinite"),
+        ([str(tmp_path / "mm.npy")],
+         "looks like millimetres: divide the points by 1000, or pass --scale 0.001"),
+        ([str(folder / "depth.png")], "it needs the camera's intrinsics, --intrinsics FILE"),
+        ([str(folder / "depth.png"), "--intrinsics", str(tmp_path / "small.yaml")],
+         "640 x 480 pixels, the intrinsics say 320 x 240"),
+        ([str(folder / "table_only.npy")], "no point lies above the table plane"),
+        ([cloud, "--camera-pose", pose, "--table-z", "0.5"], "no point lies above the table plane"),
+        ([cloud, "--camera-pose", str(tmp_path / "scaled.txt")],
+         "not rigid: its rotation is not orthonormal"),
+        ([cloud, "--camera-pose", str(tmp_path / "mirrored.txt")], "det R = -1.0000, not 1"),
+        ([cloud, "--camera-pose", str(tmp_path / "row.txt")], "bottom row is [0.0, 0.0, 0.1, 1.0]"),
+        ([cloud, "--detector", "oracle"], "the oracle needs ground truth"),
+        ([cloud, "--detector", "vgn"], "unknown detector 'vgn'"),
+        ([str(tmp_path / "missing.ply")], "does not exist"),
+        ([str(tmp_path / "scene.xyz")], "unknown suffix '.xyz'"),
+        ([cloud, "--table-z", "0"], "needs the camera pose (--camera-pose FILE)"),
+        ([cloud, "--cloud-frame", "world"], "a cloud in the world frame needs the camera pose"),
+        ([str(folder / "scene_W.npy")], "lie in front of the camera"),
+        ([cloud, "--hand", str(_other_hand(tmp_path))], "was trained for a hand with finger_width"),
+        ([cloud, "--hand", str(tmp_path / "no_hand.yaml")], "hand geometry file not found"),
+        ([cloud, "--weights", str(tmp_path / "no_weights")], "weights folder"),
+    ]
+
+
+def test_bad_inputs_exit_2_with_a_message(data, tmp_path, capsys):
+    folder, _ = data
+    for args, message in _bad_cases(folder, tmp_path):
+        out = tmp_path / "out"
+        rc = main(args + ["--out", str(out)])
+        err = capsys.readouterr().err
+        assert rc == 2, (args, err)
+        assert err.startswith("error: ") and message in err, (args, err)
+        assert "Traceback" not in err and not out.exists(), args
+
+
+def test_the_command_as_a_process(data, tmp_path):
+    folder, _ = data
+    env = {**os.environ, "PYTHONPATH": REPO}
+    good = subprocess.run([sys.executable, "-m", "stack.detect", str(folder / "scene.npy"), "--top", "3",
+                           "--out", str(tmp_path / "o")], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert good.returncode == 0, good.stderr
+    assert "table fit" in good.stdout and "   3  " in good.stdout and "wrote" in good.stdout
+    bad = subprocess.run([sys.executable, "-m", "stack.detect", str(folder / "X_WC.txt")], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "Traceback" not in bad.stderr
+    assert "unknown suffix '.txt'" in bad.stderr
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="reads /proc")
+def test_resident_memory_stays_flat_over_300_detections(data):
+    folder, _ = data
+    points = np.load(folder / "scene.npy")[::40]  # a small cloud: 7,680 points
+    # the whole path with fewer hypotheses, to keep the test short (the benchmark,
+    # benchmarks/bench_detect_memory.py, runs 10,000 with the shipped parameters)
+    det = make_data_detector("qd", params=QDParams(n_samples=60, top_k=10, n_classify=60, n_keep=30))
+    rss = []
+    for k in range(300):
+        r = detect_points(points, detector=det, seed=k)
+        assert len(r.grasps) > 0
+        if k in (49, 299):
+            rss.append(_rss_bytes())
+    assert rss[1] <= 1.05 * rss[0], (f"resident memory grew from {rss[0] / 2**20:.1f} to "
+                                     f"{rss[1] / 2**20:.1f} MiB")
