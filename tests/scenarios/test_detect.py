@@ -181,6 +181,24 @@ def test_the_camera_pose_a_table_height_and_a_cloud_in_w(data, hand, tmp_path):
     assert _antipodal(scene, np.array([g["X_CG"] for g in r["grasps"][:1]]), hand)[0]
 
 
+def test_no_table_and_no_grasp(data, hand, tmp_path, capsys):
+    folder, scene = data
+    out = tmp_path / "no_table"
+    assert main([str(folder / "scene.npy"), "--no-table", "--out", str(out)]) == 0
+    r = json.loads((out / "grasps.json").read_text())
+    assert r["table"] == {"source": "none"} and "points_above_table" not in r["input"]
+    assert _antipodal(scene, np.array([g["X_CG"] for g in r["grasps"][:1]]), hand)[0]
+    assert "no table" in capsys.readouterr().out
+    # the scene 4 times as far: beyond QD's 1.5 m, no grasp; exit 1, the reason, the files
+    out = tmp_path / "far"
+    assert main([str(folder / "scene.npy"), "--scale", "4", "--out", str(out)]) == 1
+    assert "no grasp found: all" in capsys.readouterr().out
+    r = json.loads((out / "grasps.json").read_text())
+    assert r["n_grasps"] == 0 and "farther than max_depth" in r["reason"]
+    assert r["table"]["offset"] == pytest.approx(4 * scene.X_WC[2, 3], abs=0.01)
+    assert (out / "grasps.png").stat().st_size > 1000 and (out / "grasps.rrd").stat().st_size > 1000
+
+
 def _other_hand(tmp_path):
     d = default_hand().to_dict()
     d.update(name="other_gripper", finger_width=0.012, outer_diameter=0.109)
