@@ -207,8 +207,9 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
         finite = np.isfinite(p).all(axis=1)
         if not finite.any():
             raise InputError(f"the cloud has no finite point ({len(p)} rows)")
-        summary = {"kind": "array", "rows": len(p), "non_finite_dropped": int((~finite).sum())}
+        summary = {"kind": "array", "points_in": len(p), "non_finite_dropped": int((~finite).sum())}
         p = p[finite]
+        summary["points_used"] = len(p)
     else:
         p, summary = np.asarray(points, float), source.summary()
     if cloud_frame == "world":

@@ -76,10 +76,15 @@ class InputCloud:
     depth_scale: float | None = None
 
     def summary(self) -> dict:
-        """The JSON of what was read (no arrays)."""
-        out = {"path": str(self.path), "format": self.path.suffix.lower(), "kind": self.kind,
-               "rows": int(self.rows), "non_finite_dropped": int(self.dropped),
-               "points": int(len(self.points)), "scale": float(self.scale)}
+        """The JSON of what was read (no arrays): a cloud's ``points_in`` and
+        ``non_finite_dropped``, a depth image's ``pixels`` and ``without_depth`` and its
+        intrinsics; ``points_used``, the finite points passed on."""
+        out = {"path": str(self.path), "format": self.path.suffix.lower(), "kind": self.kind}
+        if self.intrinsics is None:
+            out.update(points_in=int(self.rows), non_finite_dropped=int(self.dropped))
+        else:
+            out.update(pixels=int(self.rows), without_depth=int(self.dropped))
+        out.update(points_used=int(len(self.points)), scale=float(self.scale))
         if self.intrinsics is not None:
             out["intrinsics"] = dataclasses.asdict(self.intrinsics)
             out["depth_scale"] = self.depth_scale

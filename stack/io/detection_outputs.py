@@ -56,9 +56,12 @@ def format_grasp_table(result: DataDetection, top: int = 10) -> str:
     """The best ``top`` grasps as a table, with a header line of what was found."""
     g, frame = _shown(result)
     src = result.source
+    if "pixels" in src:
+        counts = f"{src['pixels']} pixels, {src['without_depth']} without depth"
+    else:
+        counts = f"{src['points_in']} points, {src['non_finite_dropped']} non-finite dropped"
     lines = [f"{result.detector} on {src.get('path', 'an array')}: {len(g)} grasps "
-             f"({src.get('points', len(result.points_C))} points, {src.get('non_finite_dropped', 0)} "
-             f"non-finite dropped; {_table_text(result)})"]
+             f"({counts}; {_table_text(result)})"]
     if not len(g):
         lines.append(f"no grasp found: {result.reason}")
         return "\n".join(lines)

@@ -101,7 +101,7 @@ def test_each_input_kind_finds_the_table_and_antipodal_grasps(data, runs, hand, 
     assert t["source"] == "fit" and t["frame"] == "C"
     assert np.degrees(np.arccos(np.clip(np.dot(t["normal"], n), -1, 1))) < 1.0
     assert t["offset"] == pytest.approx(d, abs=0.003)
-    assert t["inliers"] > 0.8 * r["input"]["points"] and r["input"]["points_above_table"] > 1000
+    assert t["inliers"] > 0.8 * r["input"]["points_used"] and r["input"]["points_above_table"] > 1000
     poses = np.array([g["X_CG"] for g in r["grasps"]])
     labels = _antipodal(scene, poses[:10], hand)
     assert labels[0], "the best grasp is antipodal on an object"
@@ -163,7 +163,7 @@ def test_the_camera_pose_a_table_height_and_a_cloud_in_w(data, hand, tmp_path):
     assert main(_input_args(folder, "png") + ["--camera-pose", str(folder / "X_WC.txt"), "--table-z", "0",
                                                "--top", "3", "--out", str(out)]) == 0
     r = json.loads((out / "grasps.json").read_text())
-    assert r["table"]["source"] == "given" and r["table"]["inliers"] > 0.8 * r["input"]["points"]
+    assert r["table"]["source"] == "given" and r["table"]["inliers"] > 0.8 * r["input"]["points_used"]
     np.testing.assert_allclose(r["table"]["in_W"]["normal"], [0, 0, 1], atol=1e-9)
     np.testing.assert_allclose(r["X_WC"], scene.X_WC, atol=1e-9)
     for g in r["grasps"]:

@@ -44,7 +44,8 @@ def test_ply_and_pcd_clouds_with_nan_rows(tmp_path, suffix):
     data = read_input(_write_o3d(tmp_path / f"c{suffix}", p))
     assert data.kind == "cloud" and data.rows == 500 and data.dropped == 2 and len(data.points) == 498
     np.testing.assert_allclose(data.points, p[np.isfinite(p).all(axis=1)], atol=1e-6)
-    assert data.summary()["non_finite_dropped"] == 2
+    assert data.summary()["non_finite_dropped"] == 2 and data.summary()["points_in"] == 500
+    assert data.summary()["points_used"] == 498
 
 
 def test_numpy_clouds_flat_organised_structured_and_npz(tmp_path):
@@ -136,6 +137,7 @@ def test_depth_images_png_npy_and_their_checks(tmp_path):
     np.testing.assert_allclose(data.points, expect, atol=1e-12)
     assert data.kind == "depth image" and data.rows == K.width * K.height
     assert data.dropped == int((mm == 0).sum()) and data.depth_scale == 0.001
+    assert data.summary()["without_depth"] == data.dropped and data.summary()["pixels"] == 1200
     np.save(tmp_path / "d.npy", np.where(d > 0, d, np.nan))  # metres, NaN without depth
     np.testing.assert_allclose(read_input(tmp_path / "d.npy", intrinsics=cam).points,
                                depth_to_points(d, K, depth_min=1e-9, depth_max=np.inf), atol=1e-12)
