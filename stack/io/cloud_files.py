@@ -25,7 +25,6 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 import yaml
 from PIL import Image, UnidentifiedImageError
 
@@ -298,6 +297,8 @@ def _read_o3d_cloud(path: Path) -> np.ndarray:
     if (row_size is not None or not binary) and _short_body(path, head, end, expected, row_size, binary):
         raise InputError(f"{path} is truncated: its data is shorter than the {expected} points its "
                          "header announces")
+    import open3d as o3d  # heavy (0.9 s to import): only .ply and .pcd files need it
+
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         cloud = o3d.io.read_point_cloud(str(path), remove_nan_points=False,
                                         remove_infinite_points=False)
