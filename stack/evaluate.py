@@ -3,7 +3,8 @@
 Usage::
 
     python -m stack.evaluate --object-set household --objects 45 --views 10 --seed 1 \\
-        --results out/eval.json --plots out/eval_plots
+        --results out/eval.json --plots out/eval_plots \\
+        [--hand models/franka_hand/hand_geometry.yaml --weights DIR]
 
 The protocol (test data, methods, labels, metrics, plots): :mod:`stack.evaluation.benchmark`.
 Exit status: 0 done, 2 bad arguments, unusable weights or an object set that overlaps training.
@@ -24,6 +25,7 @@ from stack.evaluation.benchmark import (
     run_benchmark,
 )
 from stack.executor.options import add_executor_args
+from stack.geometry.hand import add_hand_arg
 from stack.io.files import atomic_write, to_json
 
 D = BenchmarkConfig   # the defaults of the flags
@@ -49,6 +51,8 @@ def parse_args(argv=None) -> tuple[BenchmarkConfig, argparse.Namespace]:
                    f"(not the training data's: default {D.seed})")
     p.add_argument("--weights", default=None, help="folder with rot.pt and gc.pt (default models/qd)")
     p.add_argument("--eval-data", default=None, help="where the test views go (default data/eval/...)")
+    add_hand_arg(p, help="hand geometry file to evaluate with: the test views are labelled with it and "
+                         "the weights must be made for it (default: the Robotiq 2F-85's)")
     add_executor_args(p, "chunks of test views", default_workers=D.workers, ray=False)
     p.add_argument("--threads", type=int, default=D.threads, help="torch threads")
     p.add_argument("--results", default=None, help="results JSON to write")
@@ -58,8 +62,8 @@ def parse_args(argv=None) -> tuple[BenchmarkConfig, argparse.Namespace]:
     args = p.parse_args(argv)
     cfg = BenchmarkConfig(object_set=args.object_set, objects=args.objects, views=args.views,
                           samples=args.samples, methods=tuple(args.methods), seed=args.seed,
-                          weights=args.weights, eval_data=args.eval_data, workers=args.workers,
-                          threads=args.threads, quiet=args.quiet,
+                          weights=args.weights, eval_data=args.eval_data, hand=args.hand,
+                          workers=args.workers, threads=args.threads, quiet=args.quiet,
                           command="python -m stack.evaluate " + " ".join(argv))
     try:
         cfg.validate()

@@ -4,7 +4,8 @@ Usage::
 
     python -m stack.generate_data --object-set household --views 20 --samples 100 --out data/qd300 \\
         [--objects 300] [--workers 2] [--seed 0] [--chunk-size 20] [--split 0.7,0.15,0.15] \\
-        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] [--ray-address ADDRESS]
+        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] [--ray-address ADDRESS] \\
+        [--hand models/franka_hand/hand_geometry.yaml]
 
 The pipeline is :mod:`stack.data.generate`, the files it writes :mod:`stack.data.format` (both
 below the options); :class:`stack.data.dataset.Dataset` reads them.
@@ -23,6 +24,7 @@ from stack.data import format as data_format
 from stack.data import generate as data_generate
 from stack.data.generate import BadInput, ChunkFailed, DataConfig, generate, make_config
 from stack.executor.options import add_executor_args, available_cpus, check_executor_args
+from stack.geometry.hand import add_hand_arg
 
 
 def _split_arg(text: str) -> tuple[float, float, float]:
@@ -59,6 +61,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="most balanced GC poses per view (default 100)")
     p.add_argument("--max-cloud-points", type=int, default=8192, help="cap on each view's stored cloud")
     p.add_argument("--noise-std", type=float, default=0.0, help="depth noise, metres (default 0)")
+    add_hand_arg(p, help="hand geometry file the hypotheses are pushed and labelled with (default: "
+                         "the Robotiq 2F-85's, models/robotiq_2f85/hand_geometry.yaml); recorded in "
+                         "the manifest, and a resume with another hand is refused")
     p.add_argument("--max-chunks", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
@@ -81,8 +86,8 @@ def main(argv=None) -> int:
             check_executor_args(args)
         except ValueError as e:
             raise BadInput(str(e)) from None
-        m = generate(config_from_args(args), args.out, workers=args.workers, progress=not args.no_progress,
-                     max_chunks=args.max_chunks, ray_address=args.ray_address)
+        m = generate(config_from_args(args), args.out, hand=args.hand, workers=args.workers,
+                     progress=not args.no_progress, max_chunks=args.max_chunks, ray_address=args.ray_address)
     except BadInput as e:
         print(f"generate_data: error: {e}", file=sys.stderr)
         return 2

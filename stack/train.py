@@ -5,6 +5,9 @@ Usage::
     python -m stack.train rot --data data/household300 --out models/qd/rot.pt --epochs 8 --seed 0
     python -m stack.train gc  --data data/household300 --out models/qd/gc.pt  --epochs 8 --seed 0
 
+The hand is the dataset's (``stack.generate_data --hand``), recorded in the weights; ``--hand
+FILE`` only checks that it is that one (a dataset made for another hand is refused).
+
 The inputs, the recipe, the checkpoints it resumes from and what it writes:
 :mod:`stack.learning.trainer`. Exit status: 0 done, 2 bad arguments or an unusable dataset, 130
 interrupted (run the same command again to resume).
@@ -15,6 +18,7 @@ import argparse
 import shlex
 import sys
 
+from stack.geometry.hand import add_hand_arg
 from stack.learning.trainer import TrainConfig, TrainError, train
 
 D = TrainConfig   # the defaults of the flags
@@ -41,6 +45,8 @@ def parse_args(argv=None) -> TrainConfig:
     p.add_argument("--threads", type=int, default=D.threads, help="torch threads")
     p.add_argument("--cache", default=D.cache,
                    help="folder of cached inputs (default DATA/cache; '' for none)")
+    add_hand_arg(p, help="hand geometry file the weights are for: must be the hand the dataset was made "
+                         "with (default: the dataset's)")
     p.add_argument("--quiet", action="store_true")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = vars(p.parse_args(argv))

@@ -11,7 +11,11 @@ i])``): render the cloud in the camera frame C, drop non-finite points, keep at 
 ``samples`` of the kept points without replacement, and for each sampled point and each of the
 196 orientations of ``orientation_set()`` push the hand to contact with the kept cloud and label
 the resulting pose against the scaled mesh (``label_grasps``: collision-free and antipodal). A
-push that finds no pose is label 0 with ``rot_valid`` False. Every random draw of view v comes
+push that finds no pose is label 0 with ``rot_valid`` False. The hand is ``--hand FILE`` (default
+the Robotiq 2F-85's, :func:`stack.geometry.hand.default_hand`): the push, the labels and so the
+GC set are made with it, and the manifest records it (``config.hand``). The objects, their
+scales, the views and the sampled points do not depend on the hand, so datasets made for two
+hands with the same arguments hold the same clouds. Every random draw of view v comes
 from ``SeedSequence([seed, 12, i, v])`` (noise, cloud cap, point sample, GC subset), so the data
 never depends on worker scheduling, on interruptions, or on which other chunks exist.
 
@@ -34,7 +38,7 @@ Resume: run the same command again. Chunks whose file matches the manifest's sha
 a missing, corrupt or half-written chunk is made again; leftover ``*.tmp`` files are removed.
 Every file is written to a temporary name, fsynced and renamed, so a killed run loses at most
 the chunks in flight, and a resumed run writes the same bytes an uninterrupted one would. Other
-arguments into an existing DIR are refused, naming what differs.
+arguments (or another ``--hand``) into an existing DIR are refused, naming what differs.
 
 Workers: each chunk is a task of :func:`stack.executor.tasks.run_tasks`, the executor that physics
 trials use too. ``--workers 1`` runs in this process; more is a process pool with the ``spawn``
@@ -422,9 +426,9 @@ def _remove_temp_files(out_dir: Path) -> None:
                 p.unlink(missing_ok=True)
 
 
-def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = True,
-             task_fn=None, max_chunks: int | None = None, ray_address: str | None = None,
-             task_timeout: float | None = None) -> dict:
+def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, workers: int = 1,
+             progress: bool = True, task_fn=None, max_chunks: int | None = None,
+             ray_address: str | None = None, task_timeout: float | None = None) -> dict:
     """Makes (or resumes) the dataset ``cfg`` in ``out_dir``; returns the final manifest.
 
     The chunks are tasks of :func:`stack.executor.tasks.run_tasks`: in this process (``workers=1``),
@@ -436,6 +440,8 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
     Args:
       cfg: what to make.
       out_dir: the dataset folder (created if missing).
+      hand: the hand the hypotheses are pushed and labelled with (None: the 2F-85's); an
+        existing dataset made with another hand is refused (ConfigMismatch naming the fields).
       workers: processes; 1 runs in this process.
       progress: show a tqdm bar on stderr.
       task_fn: replaces :func:`make_chunk` (tests; picklable for ``workers > 1``).
@@ -457,7 +463,7 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
         raise BadInput(f"{out_dir} is not empty and holds no {MANIFEST_NAME}; choose an empty or new --out")
     objects, rejected = load_objects(cfg.object_set, cfg.objects, cfg.seed)
     splits = assign_splits([o.category for o in objects], cfg.split, cfg.seed)
-    hand = default_hand()
+    hand = default_hand() if hand is None else hand
     B = load_backend()
     config = {**cfg.to_dict(), "hand": hand.to_dict(),
               "orientation_set_sha256": orientation_checksum(B.orientation_set()),
@@ -481,6 +487,10 @@ def generate(cfg: DataConfig, out_dir, *, workers: int = 1, progress: bool = Tru
             raise ConfigMismatch(f"{manifest_path} is not a {FORMAT} v{FORMAT_VERSION} manifest; "
                                  "choose another --out")
         lines = _diff(old.get("config", {}), config)
+        old_hand = old.get("config", {}).get("hand", {})
+        if old_hand != config["hand"]:
+            lines.insert(0, f"  the hand: the dataset was made for {old_hand.get('name')!r}, this run's is "
+                            f"{hand.name!r} (pass --hand with the file it was made with)")
         if not lines and old.get("objects") != object_entries:
             lines.append("  objects: the object set gives other objects "
                          "(names, categories, meshes or splits)")

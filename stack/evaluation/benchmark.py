@@ -7,8 +7,9 @@ Protocol (the paper's "Antipodal Detection Experiments"):
    instances drawn with ``seed``; each is scaled at random and seen from ``views`` cameras
    on a 0.5 m sphere, and ``samples`` (100) points are drawn from each cloud. This is
    :func:`stack.data.generate.generate` with every object in the test split, written to
-   ``eval_data`` (default ``data/eval/<set>-o<objects>-v<views>-s<samples>-seed<seed>``), so
-   it is made once, in parallel (``workers``), and resumes if stopped. The labels of all 196
+   ``eval_data`` (default ``data/eval/<set>-o<objects>-v<views>-s<samples>-seed<seed>``, with
+   ``-<hand name>`` appended for a hand other than the 2F-85), so it is made once, in parallel
+   (``workers``), and resumes if stopped. The labels of all 196
    hypotheses at every sampled point are part of it. Instances must be new: a named set with
    the seed of the weights' training data makes the same instances, and every evaluated mesh
    is compared (sha256) with the training dataset's when that dataset is on disk
@@ -17,7 +18,9 @@ Protocol (the paper's "Antipodal Detection Experiments"):
    view (so load on the machine hits them alike), each call timed whole (both stages): ``qd``,
    ``qd-rot``, ``qd-gc`` (:class:`stack.detection.qd.QDDetector`, every candidate kept: ``n_keep`` off)
    and ``gpd`` (:class:`stack.detection.gpd.GPDCandidateGenerator` at those points, scored by GC:
-   :class:`GPDAtSamples`). The first view is run once untimed first (compilation).
+   :class:`GPDAtSamples`). The first view is run once untimed first (compilation). Everything
+   uses ``hand`` (``--hand FILE``, default the 2F-85): the test views' labels, the detectors,
+   GPD's candidates and their labels; weights made for another hand are refused.
 3. Labels: a QD-family candidate is a (point, orientation) hypothesis pushed exactly as in
    the data, so its label is the stored one; a GPD candidate is labelled with
    :func:`stack.groundtruth.labels.label_grasps` on the true mesh, the same rule.
@@ -53,7 +56,7 @@ from stack.evaluation.metrics import (
     precision_at_recall,
     precision_recall,
 )
-from stack.geometry.hand import default_hand
+from stack.geometry.hand import HandGeometry, default_hand
 from stack.groundtruth.labels import label_grasps
 
 METHODS = ("qd", "qd-rot", "qd-gc", "gpd")
@@ -105,6 +108,7 @@ class BenchmarkConfig:
       seed: the seed of the instances, views and samples (not the training data's).
       weights: a folder with rot.pt and gc.pt (None: the shipped models/qd).
       eval_data: where the test views go (None: data/eval/...).
+      hand: the hand to evaluate with (None: the 2F-85's); the weights must be made for it.
       workers: processes making the views; threads: torch threads.
       quiet: no progress bars.
       command: the command line recorded in the results.
@@ -118,6 +122,7 @@ class BenchmarkConfig:
     seed: int = 1
     weights: str | None = None
     eval_data: str | None = None
+    hand: HandGeometry | None = None
     workers: int = min(2, os.cpu_count() or 1)
     threads: int = min(2, os.cpu_count() or 1)
     quiet: bool = False
@@ -150,14 +155,16 @@ def check_new_instances(eval_ds, weights_meta: dict) -> dict:
 
 
 def make_eval_data(cfg: BenchmarkConfig) -> Path:
-    """Generates (or resumes) the test views; returns the folder."""
+    """Generates (or resumes) the test views, labelled with the config's hand; returns the folder."""
+    hand = default_hand() if cfg.hand is None else cfg.hand
+    suffix = "" if hand == default_hand() else f"-{hand.name}"
     folder = Path(cfg.eval_data) if cfg.eval_data else Path("data/eval") / (
-        f"{Path(str(cfg.object_set)).name}-o{cfg.objects}-v{cfg.views}-s{cfg.samples}-seed{cfg.seed}")
+        f"{Path(str(cfg.object_set)).name}-o{cfg.objects}-v{cfg.views}-s{cfg.samples}-seed{cfg.seed}{suffix}")
     try:
         data_cfg = make_config(cfg.object_set, views=cfg.views, samples=cfg.samples, objects=cfg.objects,
                                seed=cfg.seed, chunk_size=cfg.views, split=(0.0, 0.0, 1.0), gc_per_view=0,
                                max_cloud_points=8192, noise_std=0.0)
-        generate(data_cfg, folder, workers=cfg.workers, progress=not cfg.quiet)
+        generate(data_cfg, folder, hand=hand, workers=cfg.workers, progress=not cfg.quiet)
     except BadInput as e:
         raise BenchmarkError(str(e)) from None
     return folder
@@ -287,7 +294,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
       BenchmarkError: unusable weights or object set, instances of the weights' training data.
     """
     torch.set_num_threads(cfg.threads)
-    hand = default_hand()
+    hand = default_hand() if cfg.hand is None else cfg.hand
     weights = Path(cfg.weights) if cfg.weights else DEFAULT_WEIGHTS
     params = QDParams(n_samples=cfg.samples, n_keep=None, min_sample_height=None)
     try:
@@ -384,7 +391,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         "config": {"object_set": str(cfg.object_set), "objects": cfg.objects, "views_per_object": cfg.views,
                    "samples": cfg.samples, "seed": cfg.seed, "weights": str(weights),
                    "eval_data": str(folder), "threads": cfg.threads, "methods": list(cfg.methods),
-                   "command": cfg.command},
+                   "hand": hand.to_dict(), "command": cfg.command},
         "views": len(views),
         "objects": [{"index": o["index"], "name": o["name"], "category": o["category"],
                      "mesh_sha256": o["mesh_sha256"]} for o in ds.objects("test")],

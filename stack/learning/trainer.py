@@ -24,6 +24,11 @@ What it does:
    orientation-set checksum, the dataset (folder, manifest checksum, objects per split), the
    command, seed, epochs, the validation history and final metrics.
 
+The hand is the dataset's (its manifest's ``config.hand``, the hand ``stack.generate_data
+--hand`` labelled it with): GC's images are cut with it and the weights record it, so
+:func:`stack.detection.networks.load_network` refuses them for any other hand. ``TrainConfig.hand``
+(``--hand``) only checks: a dataset made for another hand is a TrainError naming the fields.
+
 The same seed gives the same weights (bit for bit on the same machine and thread count).
 """
 from __future__ import annotations
@@ -47,6 +52,7 @@ from stack.detection.descriptors import GCInput, RotInput, cloud_normals, gc_ima
 from stack.detection.hypotheses import orientation_set
 from stack.detection.networks import generate_config, make_network, metadata_path, predict, save_weights
 from stack.evaluation.metrics import average_precision
+from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid
 from stack.geometry.push import push_pairs
 from stack.io.files import atomic_write
@@ -240,6 +246,8 @@ class TrainConfig:
       gc_extra_per_view: GC: hypotheses per view added to the stored balanced poses (0: none).
       threads: torch threads.
       cache: folder of cached inputs (None: DATA/cache; "": none).
+      hand: the hand the weights must be for (None: the dataset's); another hand than the
+        dataset's is a TrainError.
       quiet: no progress bars or lines.
       command: the command line recorded in the weights' metadata.
     """
@@ -257,6 +265,7 @@ class TrainConfig:
     gc_extra_per_view: int = 150
     threads: int = min(2, os.cpu_count() or 1)
     cache: str | None = None
+    hand: HandGeometry | None = None
     quiet: bool = False
     command: str = ""
 
@@ -290,6 +299,14 @@ def train(cfg: TrainConfig) -> dict:
         ds = Dataset(cfg.data)
     except DatasetError as e:
         raise TrainError(str(e)) from None
+    try:
+        data_hand = ds.hand
+    except ValueError as e:
+        raise TrainError(f"{cfg.data}: the manifest's hand is not usable ({e})") from None
+    if cfg.hand is not None and (diff := cfg.hand.differences(data_hand)):
+        raise TrainError(f"--hand {cfg.hand.name!r} is not the hand {cfg.data} was made with "
+                         f"({data_hand.name!r}): {'; '.join(diff)} (this hand vs the data's); make a "
+                         "dataset with python -m stack.generate_data --hand FILE, or leave --hand out")
     rotations = orientation_set()
     if cfg.kind == "rot" and not ds.check_orientation_set(rotations):
         raise TrainError(f"{cfg.data} was labelled with another orientation set than the code's; "
@@ -381,7 +398,7 @@ def train(cfg: TrainConfig) -> dict:
     meta = {
         "kind": cfg.kind,
         "input": input_cfg.to_dict(),
-        "hand": ds.hand.to_dict(),
+        "hand": data_hand.to_dict(),
         "orientation_set_sha256": orientation_checksum(rotations) if cfg.kind == "rot" else None,
         "outputs": len(rotations) if cfg.kind == "rot" else 1,
         "data": {"folder": str(cfg.data), "manifest_sha256": config["manifest_sha256"],

@@ -115,3 +115,20 @@ def test_the_command_line_flag(tmp_path, capsys):
     assert f"argument --hand: hand file {bad}: field finger_width must be > 0" in err
     with pytest.raises(HandFileError, match="no such file"):
         hand_from_arg(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("command", ["stack.generate_data", "stack.train", "stack.evaluate"])
+def test_each_command_refuses_a_bad_hand_file_before_it_starts(tmp_path, capsys, command):
+    import importlib  # here: each command module is loaded only by its own case
+
+    main = importlib.import_module(command).main
+    d = str(tmp_path / "d")
+    required = {"stack.generate_data": ["--object-set", "household", "--views", "1", "--out", d],
+                "stack.train": ["rot", "--data", d, "--out", str(tmp_path / "w.pt")],
+                "stack.evaluate": ["--object-set", "household"]}[command]
+    bad = write(tmp_path, {k: v for k, v in good().items() if k != "palm_depth"})
+    with pytest.raises(SystemExit) as e:
+        main(required + ["--hand", str(bad)])
+    assert e.value.code == 2
+    assert f"hand file {bad}: missing field(s) ['palm_depth']" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
