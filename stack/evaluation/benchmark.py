@@ -154,12 +154,22 @@ def check_new_instances(eval_ds, weights_meta: dict) -> dict:
     return out
 
 
+def eval_data_folder(cfg: BenchmarkConfig) -> Path:
+    """Where the test views go: ``cfg.eval_data``, else ``data/eval/<set>-o<objects>-v<views>-
+    s<samples>-seed<seed>``, with ``-<hand name>`` appended for a hand other than the 2F-85 (so
+    views labelled for two hands never share a folder)."""
+    if cfg.eval_data:
+        return Path(cfg.eval_data)
+    suffix = "" if cfg.hand is None or cfg.hand == default_hand() else f"-{cfg.hand.name}"
+    return Path("data/eval") / (f"{Path(str(cfg.object_set)).name}-o{cfg.objects}-v{cfg.views}-"
+                                f"s{cfg.samples}-seed{cfg.seed}{suffix}")
+
+
 def make_eval_data(cfg: BenchmarkConfig) -> Path:
-    """Generates (or resumes) the test views, labelled with the config's hand; returns the folder."""
+    """Generates (or resumes) the test views in :func:`eval_data_folder`, labelled with the
+    config's hand; returns the folder."""
     hand = default_hand() if cfg.hand is None else cfg.hand
-    suffix = "" if hand == default_hand() else f"-{hand.name}"
-    folder = Path(cfg.eval_data) if cfg.eval_data else Path("data/eval") / (
-        f"{Path(str(cfg.object_set)).name}-o{cfg.objects}-v{cfg.views}-s{cfg.samples}-seed{cfg.seed}{suffix}")
+    folder = eval_data_folder(cfg)
     try:
         data_cfg = make_config(cfg.object_set, views=cfg.views, samples=cfg.samples, objects=cfg.objects,
                                seed=cfg.seed, chunk_size=cfg.views, split=(0.0, 0.0, 1.0), gc_per_view=0,

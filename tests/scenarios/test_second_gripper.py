@@ -16,6 +16,7 @@ from stack.detection.hypotheses import orientation_set
 from stack.detection.networks import WeightsError, load_network
 from stack.detection.qd import DEFAULT_WEIGHTS, QDDetector, QDParams
 from stack.evaluate import main as evaluate_main
+from stack.evaluation.benchmark import BenchmarkConfig, eval_data_folder
 from stack.generate_data import main as generate_main
 from stack.geometry.hand import DEFAULT_HAND_FILE, HandGeometry, default_hand
 from stack.geometry.hand_collision import hand_collides
@@ -140,3 +141,8 @@ def test_evaluate_with_the_franka_hand(franka_run, tmp_path, capsys):
     capsys.readouterr()
     assert evaluate_main(base + ["--eval-data", str(tmp_path / "v2")]) == 2   # the shipped 2F-85 weights
     assert "was trained for a hand with finger_width = 0.01" in capsys.readouterr().err
+    # without --eval-data the views of another hand go to a folder of their own
+    folders = {eval_data_folder(BenchmarkConfig(object_set="household", hand=h))
+               for h in (None, default_hand(), FRANKA)}
+    assert {f.name for f in folders} == {"household-o45-v20-s100-seed1",
+                                         "household-o45-v20-s100-seed1-franka_hand"}
