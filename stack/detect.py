@@ -18,6 +18,7 @@ import sys
 
 from stack.detection.interface import DETECTORS
 from stack.detection.on_data import detect_file
+from stack.geometry.hand import add_hand_arg
 from stack.io.cloud_files import InputError
 from stack.io.detection_outputs import default_out_dir, format_grasp_table, write_detection
 
@@ -42,7 +43,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--detector", default="qd", help=f"one of {', '.join(d for d in DETECTORS)} "
                    "(the oracle needs ground truth and is refused)")
     p.add_argument("--weights", default=None, help="folder with rot.pt and gc.pt (default models/qd)")
-    p.add_argument("--hand", default=None, help="hand geometry yaml (default the shipped 2F-85)")
+    add_hand_arg(p)
     p.add_argument("--top", type=int, default=10, help="grasps shown and drawn (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the detector's draws and the plane fit")
     p.add_argument("--out", default=None, help="output folder (default out/detect/<input stem>/)")

@@ -34,7 +34,7 @@ from stack.detection.networks import WeightsError
 from stack.detection.qd import DEFAULT_WEIGHTS, QDParams, make_qd_detector
 from stack.geometry.cloud import transform_points
 from stack.geometry.grasp import Grasps
-from stack.geometry.hand import HandGeometry, default_hand
+from stack.geometry.hand import HandFileError, HandGeometry, hand_from_arg
 from stack.geometry.plane import Plane, PlaneError, fit_table_plane, plane_from_height
 from stack.io.cloud_files import InputCloud, InputError, check_rigid, read_input, read_pose
 from stack.io.files import file_sha256
@@ -119,19 +119,18 @@ class DataDetection:
 
 
 def _hand(hand) -> HandGeometry:
-    if hand is None or isinstance(hand, HandGeometry):
-        return hand or default_hand()
     try:
-        return HandGeometry.load(hand)
-    except (OSError, ValueError) as e:
-        raise InputError(f"hand geometry {hand}: {e}") from None
+        return hand_from_arg(hand)
+    except HandFileError as e:
+        raise InputError(str(e)) from None
 
 
 def make_data_detector(name: str = "qd", *, hand=None, weights=None, params: QDParams | None = None,
                        seed: int = 0) -> GraspDetector:
     """A detector that runs on a cloud alone (``DATA_DETECTORS``), loaded once for many calls.
 
-    ``hand``: a HandGeometry or its yaml file (None: the 2F-85); ``weights``: a folder with
+    ``hand``: a HandGeometry or its file (:func:`stack.geometry.hand.hand_from_arg`; None: the
+    2F-85); ``weights``: a folder with
     rot.pt and gc.pt (None: the shipped ``models/qd``); weights made for another hand are
     refused (the WeightsError's message). The oracle is refused: it needs ground truth.
     """

@@ -13,10 +13,10 @@ import yaml
 from PIL import Image
 from rerun.chunk import RrdReader
 
+from models import MODELS_DIR
 from stack.detect import main
 from stack.detection.on_data import detect_file, detect_points, make_data_detector
 from stack.detection.qd import DEFAULT_WEIGHTS, QDParams
-from stack.geometry.hand import default_hand
 from stack.groundtruth.labels import label_grasps
 from stack.groundtruth.table_scene import make_table_scene
 from stack.io.files import file_sha256
@@ -24,6 +24,7 @@ from stack.objects import make_object
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 KINDS = ("ply", "pcd", "npy", "png")
+FRANKA = MODELS_DIR / "franka_hand" / "hand_geometry.yaml"  # a second gripper: not the weights' hand
 
 
 def _write_ply_pcd(path, points):
@@ -199,14 +200,6 @@ def test_no_table_and_no_grasp(data, hand, tmp_path, capsys):
     assert (out / "grasps.png").stat().st_size > 1000 and (out / "grasps.rrd").stat().st_size > 1000
 
 
-def _other_hand(tmp_path):
-    d = default_hand().to_dict()
-    d.update(name="other_gripper", finger_width=0.012, outer_diameter=0.109)
-    path = tmp_path / "other_hand.yaml"
-    path.write_text(yaml.safe_dump(d))
-    return path
-
-
 def _bad_cases(folder, tmp_path):
     """(arguments, what stderr must say) for every kind of bad input."""
     rng = np.random.default_rng(0)
@@ -253,20 +246,29 @@ def _bad_cases(folder, tmp_path):
         ([cloud, "--table-z", "0"], "needs the camera pose (--camera-pose FILE)"),
         ([cloud, "--cloud-frame", "world"], "a cloud in the world frame needs the camera pose"),
         ([str(folder / "scene_W.npy")], "lie in front of the camera"),
-        ([cloud, "--hand", str(_other_hand(tmp_path))], "was trained for a hand with finger_width"),
-        ([cloud, "--hand", str(tmp_path / "no_hand.yaml")], "hand geometry file not found"),
+        ([cloud, "--hand", str(FRANKA)], "was trained for a hand with finger_width"),
+        ([cloud, "--hand", str(tmp_path / "no_hand.yaml")], "no_hand.yaml: no such file"),
         ([cloud, "--weights", str(tmp_path / "no_weights")], "weights folder"),
     ]
+
+
+def _exit_status(argv) -> int:
+    """main's return, or the status argparse exits with (a bad --hand file is a usage error)."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return e.code
 
 
 def test_bad_inputs_exit_2_with_a_message(data, tmp_path, capsys):
     folder, _ = data
     for args, message in _bad_cases(folder, tmp_path):
         out = tmp_path / "out"
-        rc = main(args + ["--out", str(out)])
+        rc = _exit_status(args + ["--out", str(out)])
         err = capsys.readouterr().err
         assert rc == 2, (args, err)
-        assert err.startswith("error: ") and message in err, (args, err)
+        said = err.startswith("error: ") or (err.startswith("usage: ") and ": error: argument" in err)
+        assert said and message in err, (args, err)
         assert "Traceback" not in err and not out.exists(), args
 
 
