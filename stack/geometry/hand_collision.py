@@ -104,6 +104,55 @@ def points_in_hand(points_G: np.ndarray, hand: HandGeometry, width: float | None
 # The grid.
 
 
+def _grid_shape(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> tuple[float, np.ndarray]:
+    """Cell size and cell counts of a grid over the bounds [lo, hi]."""
+    extent = np.maximum(hi - lo, 1e-9)
+    cs = float(cell_size)
+    volume_cells = np.prod(extent / cs + 1.0)
+    if volume_cells > _MAX_CELLS:
+        cs *= (volume_cells / _MAX_CELLS) ** (1.0 / 3.0) * 1.01
+    return cs, np.floor(extent / cs).astype(np.int64) + 1
+
+
+@njit(cache=True)
+def _bounds(p):
+    """(lo, hi): the per-axis min and max of (M >= 1, 3) points, in one pass."""
+    lo = p[0].copy()
+    hi = p[0].copy()
+    for i in range(1, p.shape[0]):
+        for d in range(3):
+            v = p[i, d]
+            if v < lo[d]:
+                lo[d] = v
+            if v > hi[d]:
+                hi[d] = v
+    return lo, hi
+
+
+@njit(cache=True)
+def _bucket(p, lo, cs, dims, order, cell_start, points):
+    """Counting sort of points by cell (x-major, z fastest), stable: fills ``order`` (the
+    cloud row of each sorted point), ``cell_start`` (zeroed, CSR offsets) and ``points``."""
+    n = p.shape[0]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        ix = min(int(np.floor((p[i, 0] - lo[0]) / cs)), dims[0] - 1)
+        iy = min(int(np.floor((p[i, 1] - lo[1]) / cs)), dims[1] - 1)
+        iz = min(int(np.floor((p[i, 2] - lo[2]) / cs)), dims[2] - 1)
+        k = (ix * dims[1] + iy) * dims[2] + iz
+        key[i] = k
+        cell_start[k + 1] += 1
+    for c in range(1, cell_start.shape[0]):
+        cell_start[c] += cell_start[c - 1]
+    fill = cell_start[:-1].copy()
+    for i in range(n):
+        j = fill[key[i]]
+        fill[key[i]] = j + 1
+        order[j] = i
+        for d in range(3):
+            points[j, d] = p[i, d]
+
+
 @dataclasses.dataclass(frozen=True)
 class PointGrid:
     """Points of one cloud in frame F bucketed into a uniform grid of cubic cells.
@@ -128,18 +177,31 @@ class PointGrid:
 
     @classmethod
     def build(cls, points_F: np.ndarray, cell_size: float = DEFAULT_CELL_SIZE) -> PointGrid:
-        """Buckets (M, 3) points; the cell grows if the extent would need > 4 M cells."""
+        """Buckets (M, 3) finite points; the cell grows if the extent would need > 4 M cells.
+
+        One numba pass for the bounds and a counting sort by cell (stable, so the grid is
+        identical to :meth:`build_reference`'s argsort, about 5x faster at 100 k points)."""
         p = np.ascontiguousarray(np.asarray(points_F, dtype=float).reshape(-1, 3))
         if len(p) == 0:
-            return cls(p, np.zeros(0, np.int64), np.zeros(3), float(cell_size),
-                       np.ones(3, np.int64), np.zeros(2, np.int64))
+            return cls._empty(p, cell_size)
+        lo, hi = _bounds(p)
+        cs, dims = _grid_shape(lo, hi, cell_size)
+        order = np.empty(len(p), np.int64)
+        cell_start = np.zeros(int(np.prod(dims)) + 1, np.int64)
+        points = np.empty_like(p)
+        _bucket(p, lo, cs, dims, order, cell_start, points)
+        return cls(points, order, lo, cs, dims, cell_start)
+
+    @classmethod
+    def build_reference(cls, points_F: np.ndarray, cell_size: float = DEFAULT_CELL_SIZE) -> PointGrid:
+        """:meth:`build` as numpy did it before (bounds by ``min``/``max``, a stable argsort of
+        the cell keys): the same grid, kept as the reference of the tests and of
+        ``benchmarks/bench_qd.py``'s old path."""
+        p = np.ascontiguousarray(np.asarray(points_F, dtype=float).reshape(-1, 3))
+        if len(p) == 0:
+            return cls._empty(p, cell_size)
         lo, hi = p.min(axis=0), p.max(axis=0)
-        extent = np.maximum(hi - lo, 1e-9)
-        cs = float(cell_size)
-        volume_cells = np.prod(extent / cs + 1.0)
-        if volume_cells > _MAX_CELLS:
-            cs *= (volume_cells / _MAX_CELLS) ** (1.0 / 3.0) * 1.01
-        dims = (np.floor(extent / cs).astype(np.int64) + 1)
+        cs, dims = _grid_shape(lo, hi, cell_size)
         ijk = np.minimum(np.floor((p - lo) / cs).astype(np.int64), dims - 1)
         key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
         order = np.argsort(key, kind="stable")
@@ -148,6 +210,11 @@ class PointGrid:
         np.cumsum(counts, out=cell_start[1:])
         return cls(np.ascontiguousarray(p[order]), order.astype(np.int64), lo.astype(float), cs,
                    dims, cell_start)
+
+    @classmethod
+    def _empty(cls, p: np.ndarray, cell_size: float) -> PointGrid:
+        return cls(p, np.zeros(0, np.int64), np.zeros(3), float(cell_size), np.ones(3, np.int64),
+                   np.zeros(2, np.int64))
 
     def __len__(self) -> int:
         return len(self.points)
