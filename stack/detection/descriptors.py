@@ -52,7 +52,7 @@ from numba import njit, prange
 
 from stack.geometry.hand import HandGeometry
 from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_grid, as_poses
-from stack.geometry.normals import estimate_normals
+from stack.geometry.normals import estimate_normals, estimate_normals_reference
 
 #: radius of the normal estimate behind GC's normal channels, metres.
 NORMAL_RADIUS = 0.01
@@ -136,20 +136,71 @@ def _max_map(p, ax, ar, ac, origin, inv_cs, out):
         out[i, j] = max(out[i, j], h)
 
 
-def rot_height_maps(points_C: np.ndarray, config: RotInput = RotInput(), *,
-                    center_C: np.ndarray | None = None) -> HeightMaps:
-    """The three height maps of a cloud in C (finite (M, 3) points, M >= 1)."""
-    p = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64).reshape(-1, 3))
-    if len(p) == 0:
-        raise ValueError("rot_height_maps: the cloud is empty")
+@njit(cache=True)
+def _bounds_and_sum(p):
+    """(lo, hi, sum) of (M >= 1, 3) points in one pass; the sum accumulates row by row, as
+    numpy's ``p.sum(axis=0)`` does, so ``sum / M`` is ``p.mean(axis=0)`` to the bit."""
+    lo = p[0].copy()
+    hi = p[0].copy()
+    s = np.zeros(3)
+    for i in range(p.shape[0]):
+        for d in range(3):
+            v = p[i, d]
+            lo[d] = min(lo[d], v)
+            hi[d] = max(hi[d], v)
+            s[d] += v
+    return lo, hi, s
+
+
+@njit(cache=True)
+def _max_maps(p, origin, inv_cs, m0, m1, m2):
+    """The three views' maps (:data:`VIEW_AXES`) in one pass over the points."""
+    for k in range(p.shape[0]):
+        x, y, z = p[k, 0], p[k, 1], p[k, 2]
+        ix = int(np.floor((x - origin[0]) * inv_cs))
+        iy = int(np.floor((y - origin[1]) * inv_cs))
+        iz = int(np.floor((z - origin[2]) * inv_cs))
+        m0[ix, iy] = max(m0[ix, iy], np.float32(-z))
+        m1[iy, iz] = max(m1[iy, iz], np.float32(-x))
+        m2[ix, iz] = max(m2[ix, iz], np.float32(-y))
+
+
+def _map_frame(center, lo, hi, config: RotInput):
     cs = float(config.cell)
-    center = p.mean(axis=0) if center_C is None else np.asarray(center_C, float).reshape(3)
     pad = config.size // 2 + 1
-    lo, hi = p.min(axis=0), p.max(axis=0)
     # Corner on the lattice of cell centres through the point of interest.
     n_lo = np.ceil((center - lo) / cs - 0.5) + pad
     origin = center - (n_lo + 0.5) * cs
     dims = (np.floor((hi - origin) / cs).astype(np.int64) + 1 + pad)
+    return cs, origin, dims
+
+
+def rot_height_maps(points_C: np.ndarray, config: RotInput = RotInput(), *,
+                    center_C: np.ndarray | None = None) -> HeightMaps:
+    """The three height maps of a cloud in C (finite (M, 3) points, M >= 1).
+
+    One numba pass for the bounds and the centroid, one for the three maps (the same maps as
+    :func:`rot_height_maps_reference`)."""
+    p = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64).reshape(-1, 3))
+    if len(p) == 0:
+        raise ValueError("rot_height_maps: the cloud is empty")
+    lo, hi, total = _bounds_and_sum(p)
+    center = total / len(p) if center_C is None else np.asarray(center_C, float).reshape(3)
+    cs, origin, dims = _map_frame(center, lo, hi, config)
+    maps = tuple(np.full((int(dims[ar]), int(dims[ac])), -np.inf, np.float32) for _, ar, ac in VIEW_AXES)
+    _max_maps(p, origin, 1.0 / cs, *maps)
+    return HeightMaps(maps, origin, cs)
+
+
+def rot_height_maps_reference(points_C: np.ndarray, config: RotInput = RotInput(), *,
+                              center_C: np.ndarray | None = None) -> HeightMaps:
+    """:func:`rot_height_maps` with numpy's bounds and mean and one pass per view, as before
+    (the reference path)."""
+    p = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64).reshape(-1, 3))
+    if len(p) == 0:
+        raise ValueError("rot_height_maps: the cloud is empty")
+    center = p.mean(axis=0) if center_C is None else np.asarray(center_C, float).reshape(3)
+    cs, origin, dims = _map_frame(center, p.min(axis=0), p.max(axis=0), config)
     maps = []
     for ax, ar, ac in VIEW_AXES:
         m = np.full((int(dims[ar]), int(dims[ac])), -np.inf, np.float32)
@@ -158,12 +209,51 @@ def rot_height_maps(points_C: np.ndarray, config: RotInput = RotInput(), *,
     return HeightMaps(tuple(maps), origin, cs)
 
 
+@njit(cache=True, parallel=True)
+def _crop_kernel(q, m, c, ax, ar, ac, origin, inv_cs, S, depth, out):
+    """Channel c of every crop from view (ax, ar, ac)'s map m, in :func:`rot_crops_reference`'s
+    float32 arithmetic."""
+    H, W = m.shape
+    half = S // 2
+    lo_v = np.float32(_OCCUPIED_MIN)
+    one = np.float32(1.0)
+    mid = np.float32(0.5)
+    for n in prange(q.shape[0]):
+        i = int(np.floor((q[n, ar] - origin[ar]) * inv_cs))
+        j = int(np.floor((q[n, ac] - origin[ac]) * inv_cs))
+        h = np.float32(-q[n, ax])
+        for r in range(S):
+            row = min(max(i + r - half, 0), H - 1)
+            for s in range(S):
+                col = min(max(j + s - half, 0), W - 1)
+                w = m[row, col]
+                if np.isfinite(w):
+                    v = (w - h) / depth + mid
+                    out[n, c, r, s] = min(max(v, lo_v), one)
+                else:
+                    out[n, c, r, s] = np.float32(0.0)
+
+
 def rot_crops(maps: HeightMaps, points_C: np.ndarray, config: RotInput = RotInput()) -> np.ndarray:
     """(N, 3, size, size) float32 crops centred on points of the cloud the maps were made of.
 
     Only such points are guaranteed a window inside the maps (their margin is half a crop);
     for a point outside the cloud's bounds the window is clamped to the maps' edge cells.
+    A numba kernel parallel over points (the same values as :func:`rot_crops_reference`).
     """
+    q = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64).reshape(-1, 3))
+    S = config.size
+    out = np.empty((len(q), 3, S, S), np.float32)
+    if len(q) == 0:
+        return out
+    depth = np.float32(S * maps.cell)
+    for c, ((ax, ar, ac), m) in enumerate(zip(VIEW_AXES, maps.maps)):
+        _crop_kernel(q, m, c, ax, ar, ac, maps.origin, 1.0 / maps.cell, S, depth, out)
+    return out
+
+
+def rot_crops_reference(maps: HeightMaps, points_C: np.ndarray, config: RotInput = RotInput()) -> np.ndarray:
+    """:func:`rot_crops` by a numpy fancy-index gather, as before (the reference path)."""
     q = np.asarray(points_C, dtype=np.float64).reshape(-1, 3)
     S = config.size
     out = np.zeros((len(q), 3, S, S), np.float32)
@@ -343,12 +433,23 @@ def cloud_normals(points_C, radius: float = NORMAL_RADIUS, *, grid: PointGrid | 
                   mask: np.ndarray | None = None) -> np.ndarray:
     """(M, 3) normals of a cloud in C facing the camera (zero where too few neighbours), in the
     cloud's order; only rows where ``mask`` is True are estimated (the rest are zero)."""
+    return _cloud_normals(estimate_normals, points_C, radius, grid, mask)
+
+
+def cloud_normals_reference(points_C, radius: float = NORMAL_RADIUS, *, grid: PointGrid | None = None,
+                            mask: np.ndarray | None = None) -> np.ndarray:
+    """:func:`cloud_normals` by :func:`stack.geometry.normals.estimate_normals_reference` (the
+    reference path)."""
+    return _cloud_normals(estimate_normals_reference, points_C, radius, grid, mask)
+
+
+def _cloud_normals(estimate, points_C, radius, grid, mask) -> np.ndarray:
     p = np.asarray(points_C, float).reshape(-1, 3)
     grid = grid if grid is not None else PointGrid.build(p)
     out = np.zeros((len(p), 3))
     rows = np.arange(len(p)) if mask is None else np.flatnonzero(mask)
     if len(rows):
-        out[rows] = estimate_normals(grid, radius, query_points=p[rows])[0]
+        out[rows] = estimate(grid, radius, query_points=p[rows])[0]
     return out
 
 
@@ -429,10 +530,13 @@ __all__ = [
     "RotInput",
     "closing_region_mask",
     "cloud_normals",
+    "cloud_normals_reference",
     "gc_images",
     "grasp_widths",
     "opening_widths",
     "rot_crops",
+    "rot_crops_reference",
     "rot_height_maps",
+    "rot_height_maps_reference",
     "rot_inputs",
 ]
