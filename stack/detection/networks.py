@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from stack.detection.hypotheses import N_ORIENTATIONS
@@ -106,9 +108,122 @@ def make_network(kind: str, image_size: int, outputs: int | None = None, **sizes
     return QDNet(Architecture(IN_CHANNELS[kind], int(image_size), int(outputs), **sizes))
 
 
+#: images per pass of the convolutions in :func:`predict` (their activations stay in the L2
+#: cache: 16 x 28 x 28 floats are 50 kB an image).
+FEATURE_CHUNK = 128
+
+
+def _features_fast(net: QDNet, x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """The convolutional half of ``net`` on channels-last ``x``: conv, max-pool, then ReLU
+    (ReLU commutes with max-pooling, so the order changes no bit and the ReLU runs on a
+    quarter of the values), in place where it can."""
+    c1, c2 = net.features[0], net.features[3]
+    w1 = c1.weight.to(dtype).contiguous(memory_format=torch.channels_last)
+    w2 = c2.weight.to(dtype).contiguous(memory_format=torch.channels_last)
+    b1, b2 = c1.bias.to(dtype), c2.bias.to(dtype)
+    out = []
+    for i in range(0, len(x), FEATURE_CHUNK):
+        y = x[i:i + FEATURE_CHUNK].to(dtype).contiguous(memory_format=torch.channels_last)
+        y = F.max_pool2d(F.conv2d(y, w1, b1), 2).relu_()
+        y = F.max_pool2d(F.conv2d(y, w2, b2), 2).relu_()
+        out.append(y.flatten(1))
+    return torch.cat(out) if len(out) > 1 else out[0]
+
+
+def _classifier(net: QDNet, h: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    l1, l2 = net.classifier[0], net.classifier[2]
+    h = F.linear(h, l1.weight.to(dtype), l1.bias.to(dtype)).relu_()
+    return F.linear(h, l2.weight.to(dtype), l2.bias.to(dtype))
+
+
 @torch.inference_mode()
 def predict(net: QDNet, images: np.ndarray, *, batch: int = 1024, bf16: bool = False) -> np.ndarray:
-    """Sigmoid probabilities of ``images`` ((N, C, S, S) float32): (N, outputs) float32."""
+    """Sigmoid probabilities of ``images`` ((N, C, S, S) float32): (N, outputs) float32.
+
+    The layers of :class:`QDNet` called one by one on channels-last tensors, the convolutions
+    in chunks of :data:`FEATURE_CHUNK` images (oneDNN's direct convolution on the channels-
+    last layout, no reorders), the FC layers per ``batch`` as before: in fp32 the same bits
+    as :func:`predict_reference` (the module's own forward), 2.5-3x faster on two cores.
+    ``bf16``: weights and activations in bfloat16 (AMX where the CPU has it; see
+    :func:`choose_precision`), the FC layers' output read back in fp32.
+    """
+    if not isinstance(net, QDNet):
+        return predict_reference(net, images, batch=batch, bf16=bf16)
+    x = torch.from_numpy(np.ascontiguousarray(images, dtype=np.float32))
+    if len(x) == 0:
+        return np.zeros((0, net.arch.outputs), np.float32)
+    net.eval()
+    dtype = torch.bfloat16 if bf16 else torch.float32
+    out = []
+    for i in range(0, len(x), batch):
+        y = _classifier(net, _features_fast(net, x[i:i + batch], dtype), dtype)
+        out.append(torch.sigmoid(y.float()))
+    return torch.cat(out).numpy()
+
+
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags (``/proc/cpuinfo``; empty where there is none to read)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return frozenset(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return frozenset()
+
+
+#: the flags of a CPU that runs bfloat16 matrix work in hardware (AMX tiles or AVX-512 BF16).
+BF16_FLAGS = ("amx_bf16", "avx512_bf16")
+_CHOICES: dict = {}
+
+
+def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) -> dict:
+    """The faster precision for a network of ``arch`` on this CPU, chosen once per process
+    (per architecture, batch and torch thread count) and recorded.
+
+    bf16 is tried only where the CPU has one of :data:`BF16_FLAGS` (without them oneDNN
+    emulates it, several times slower than fp32); then both precisions run ``repeats``
+    alternating passes of :func:`predict` on ``batch`` images (a network of this
+    architecture with fixed random weights: the speed does not depend on the weights), and
+    bf16 is chosen when its fastest pass takes under 0.8 of fp32's (the fastest: the pass
+    least disturbed by other work on a shared machine).
+
+    Returns:
+      ``{"choice": "fp32" | "bf16", "reason": ..., "flags": [...], "fp32_ms": ..., "bf16_ms": ...}``
+      (the times only when both ran).
+    """
+    key = (arch, int(batch), torch.get_num_threads())
+    if key in _CHOICES:
+        return _CHOICES[key]
+    flags = sorted(f for f in BF16_FLAGS if f in cpu_flags())
+    if not flags:
+        out = {"choice": "fp32", "reason": f"the CPU has none of {', '.join(BF16_FLAGS)}", "flags": flags}
+    else:
+        with torch.random.fork_rng():
+            torch.manual_seed(0)
+            net = QDNet(arch).eval()
+        x = np.random.default_rng(0).random((int(batch), arch.in_channels, arch.image_size, arch.image_size),
+                                            dtype=np.float32)
+        times = {"fp32": [], "bf16": []}
+        for i in range(repeats + 1):
+            for name in ("fp32", "bf16"):
+                t0 = time.perf_counter()
+                predict(net, x, bf16=name == "bf16")
+                if i:   # the first pass of each creates oneDNN's kernels
+                    times[name].append(time.perf_counter() - t0)
+        t32, t16 = (1e3 * float(np.min(times[k])) for k in ("fp32", "bf16"))
+        choice = "bf16" if t16 < 0.8 * t32 else "fp32"
+        out = {"choice": choice, "flags": flags, "fp32_ms": t32, "bf16_ms": t16,
+               "reason": f"measured: fp32 {t32:.1f} ms, bf16 {t16:.1f} ms for {batch} images"}
+    _CHOICES[key] = out
+    return out
+
+
+@torch.inference_mode()
+def predict_reference(net: QDNet, images: np.ndarray, *, batch: int = 1024, bf16: bool = False) -> np.ndarray:
+    """:func:`predict` through the module's forward (NCHW; ``bf16``: under bf16 autocast), as
+    before: the reference of the tests and of ``benchmarks/bench_qd.py``'s old path."""
     x = torch.from_numpy(np.ascontiguousarray(images, dtype=np.float32))
     if len(x) == 0:
         return np.zeros((0, net.arch.outputs), np.float32)
@@ -261,14 +376,19 @@ def load_network(path, kind: str, *, hand=None, input_config=None,
 
 
 __all__ = [
+    "BF16_FLAGS",
+    "FEATURE_CHUNK",
     "IN_CHANNELS",
     "KINDS",
     "Architecture",
     "QDNet",
     "WeightsError",
+    "choose_precision",
+    "cpu_flags",
     "load_network",
     "make_network",
     "metadata_path",
     "predict",
+    "predict_reference",
     "save_weights",
 ]
