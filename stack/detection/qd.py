@@ -54,15 +54,18 @@ from stack.detection.descriptors import (
     RotInput,
     closing_region_mask,
     cloud_normals,
+    cloud_normals_reference,
     gc_images,
     grasp_widths,
     rot_crops,
+    rot_crops_reference,
     rot_height_maps,
+    rot_height_maps_reference,
 )
 from stack.detection.gpd import GPDDetector
 from stack.detection.hypotheses import orientation_set
 from stack.detection.interface import DetectorError, GraspDetector, Observation
-from stack.detection.networks import load_network, predict
+from stack.detection.networks import choose_precision, load_network, predict, predict_reference
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.geometry.hand_collision import PointGrid
@@ -87,7 +90,13 @@ class QDParams:
     max_points: int = 40_000
     voxel: float = 0.002
     width_margin: float = 0.005
-    bf16: bool = False
+    # The networks' precision: False fp32, True bfloat16, None chosen per network at the
+    # first detection from what the CPU has (stack.detection.networks.choose_precision; the
+    # choice is in QDDetector.precision).
+    bf16: bool | None = False
+    # False: every stage by its reference implementation (the code before the fast kernels,
+    # kept for benchmarks/bench_qd.py's side-by-side and the tests; the same grasps in fp32).
+    fast: bool = True
     # When the table is known (X_WC and table_z), points lower than this above it are left out
     # of the networks' inputs (ROT's height maps, GC's images and widths), which were trained
     # on objects alone; the push still sees them, so no hand goes through the table. None:
@@ -150,29 +159,109 @@ def _voxel_keys(p, voxel):
     return keys
 
 
-def _clean_cloud(points_C, params: QDParams) -> tuple[np.ndarray, np.ndarray, str]:
-    """Finite points within max_depth: (points, their rows in the input, reason if unusable)."""
+@njit(cache=True)
+def _first_per_voxel(p, rows, n, voxel):
+    """Keeps, in place and in order, the first of ``rows[:n]`` (rows of ``p``) in every
+    ``voxel`` cube of the lattice anchored at their lower bounds; returns how many are kept.
+
+    The cubes and keys are :func:`_voxel_keys`'s; the first of each is found with an open-
+    addressing hash set of the keys (one pass, no sort)."""
+    lo = np.empty(3)
+    hi = np.empty(3)
+    r0 = rows[0]
+    for d in range(3):
+        lo[d] = p[r0, d]
+        hi[d] = p[r0, d]
+    for t in range(n):
+        r = rows[t]
+        for d in range(3):
+            lo[d] = min(lo[d], p[r, d])
+            hi[d] = max(hi[d], p[r, d])
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        dims[d] = int(np.floor((hi[d] - lo[d]) / voxel)) + 1
+    bits = 4
+    while (1 << bits) < 2 * n:
+        bits += 1
+    mask = (1 << bits) - 1
+    shift = np.uint64(64 - bits)
+    golden = np.uint64(0x9E3779B97F4A7C15)   # Fibonacci hashing
+    table = np.full(1 << bits, -1, np.int64)
+    kept = 0
+    for t in range(n):
+        r = rows[t]
+        ix = int(np.floor((p[r, 0] - lo[0]) / voxel))
+        iy = int(np.floor((p[r, 1] - lo[1]) / voxel))
+        iz = int(np.floor((p[r, 2] - lo[2]) / voxel))
+        key = (ix * dims[1] + iy) * dims[2] + iz
+        h = np.int64((np.uint64(key) * golden) >> shift)
+        while True:
+            k = table[h]
+            if k == key:
+                break
+            if k == -1:
+                table[h] = key
+                rows[kept] = r
+                kept += 1
+                break
+            h = (h + 1) & mask
+    return kept
+
+
+def _as_cloud(points_C) -> np.ndarray:
     try:
         p = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64))
     except (TypeError, ValueError) as e:
         raise DetectorError(f"qd: a cloud must be an (M, 3) array of numbers: {e}") from None
     if p.ndim != 2 or p.shape[1] != 3:
         raise DetectorError(f"qd: a cloud must be an (M, 3) array, got shape {p.shape}")
+    return p
+
+
+def _unusable(n_all: int, n_finite: int, n: int, params: QDParams) -> str:
+    if n_finite == 0:
+        return (f"the cloud has no finite points ({n_all} rows, all NaN/inf)" if n_all
+                else "the cloud is empty")
+    if n == 0:
+        return (f"all {n_finite} finite points are farther than max_depth = "
+                f"{params.max_depth} m from the camera")
+    return ""
+
+
+def _clean_cloud(points_C, params: QDParams, *, downsample: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray, str]:
+    """Finite points within max_depth: (points, their rows in the input, reason if unusable).
+
+    ``downsample``: and of those, when there are more than ``max_points``, the first (in the
+    cloud's order) of every ``voxel`` cube (:func:`_downsample`'s result) in the same pass
+    over the rows, without sorting or copying the whole cloud."""
+    p = _as_cloud(points_C)
     rows = np.empty(len(p), np.int64)
     n, n_finite = _finite_near_rows(p, float(params.max_depth) ** 2, rows)
-    if n_finite == 0:
-        return p[:0], rows[:0], (f"the cloud has no finite points ({len(p)} rows, all NaN/inf)" if len(p)
-                                 else "the cloud is empty")
-    if n == 0:
-        return p[:0], rows[:0], (f"all {n_finite} finite points are farther than max_depth = "
-                                 f"{params.max_depth} m from the camera")
+    reason = _unusable(len(p), n_finite, n, params)
+    if reason:
+        return p[:0], rows[:0], reason
+    if downsample and n > params.max_points:
+        n = _first_per_voxel(p, rows, n, float(params.voxel))
+    rows = rows[:n]
+    return p[rows], rows, ""
+
+
+def _clean_cloud_reference(points_C, params: QDParams) -> tuple[np.ndarray, np.ndarray, str]:
+    """:func:`_clean_cloud` without downsampling, as before (the reference path)."""
+    p = _as_cloud(points_C)
+    rows = np.empty(len(p), np.int64)
+    n, n_finite = _finite_near_rows(p, float(params.max_depth) ** 2, rows)
+    reason = _unusable(len(p), n_finite, n, params)
+    if reason:
+        return p[:0], rows[:0], reason
     rows = rows[:n]
     return p[rows], rows, ""
 
 
 def _downsample(p: np.ndarray, rows: np.ndarray, params: QDParams) -> tuple[np.ndarray, np.ndarray]:
     """The first point (in the cloud's order) of every ``voxel`` cube, when there are more
-    than ``max_points``."""
+    than ``max_points`` (by a stable sort of the voxel keys: the reference path)."""
     if len(p) <= params.max_points:
         return p, rows
     keys = _voxel_keys(p, float(params.voxel))
@@ -191,22 +280,33 @@ class GCScorer:
     default :class:`GCInput`.
     """
 
-    def __init__(self, net, hand: HandGeometry, config: GCInput | None = None, *, bf16: bool = False):
+    def __init__(self, net, hand: HandGeometry, config: GCInput | None = None, *,
+                 bf16: bool | None = False, fast: bool = True):
         config = GCInput() if config is None else config
-        self.net, self.hand, self.config, self.bf16 = net, hand, config, bf16
+        self.net, self.hand, self.config, self.bf16, self.fast = net, hand, config, bf16, fast
         self.last_timing: dict[str, float] = {}
+
+    @property
+    def precision(self) -> str:
+        """"bf16" or "fp32": the one asked for, or (``bf16`` None) the one chosen for this CPU."""
+        if self.bf16 is None:
+            return choose_precision(self.net.arch, batch=256)["choice"]
+        return "bf16" if self.bf16 else "fp32"
 
     def score_poses(self, points_C, poses_CG: np.ndarray, *, grid: PointGrid | None = None):
         """(scores (N,), GraspImages) of poses X_CG in a finite cloud."""
         t0 = time.perf_counter()
-        grid = grid if grid is not None else PointGrid.build(points_C)
+        build = PointGrid.build if self.fast else PointGrid.build_reference
+        grid = grid if grid is not None else build(points_C)
         p = np.asarray(points_C, float) if points_C is not None else None
         mask = closing_region_mask(grid, poses_CG, self.hand)
-        normals = cloud_normals(p, self.config.normal_radius, grid=grid, mask=mask)
+        normals = (cloud_normals if self.fast else cloud_normals_reference)(
+            p, self.config.normal_radius, grid=grid, mask=mask)
         t1 = time.perf_counter()
         images = gc_images(p, normals, poses_CG, self.hand, self.config, grid=grid)
         t2 = time.perf_counter()
-        scores = predict(self.net, images.images, bf16=self.bf16)[:, 0].astype(float)
+        run = predict if self.fast else predict_reference
+        scores = run(self.net, images.images, bf16=self.precision == "bf16")[:, 0].astype(float)
         t3 = time.perf_counter()
         self.last_timing = {"normals": t1 - t0, "gc_images": t2 - t1, "gc": t3 - t2}
         return scores, images
@@ -244,10 +344,24 @@ class QDDetector(GraspDetector):
         rot_input = RotInput() if rot_input is None else rot_input
         gc_input = GCInput() if gc_input is None else gc_input
         self.rot_input, self.gc_input, self.seed = rot_input, gc_input, int(seed)
-        self.gc = GCScorer(gc_net, hand, gc_input, bf16=self.params.bf16) if gc_net is not None else None
+        self.gc = (GCScorer(gc_net, hand, gc_input, bf16=self.params.bf16, fast=self.params.fast)
+                   if gc_net is not None else None)
         self.rotations = orientation_set()
         self.last_timing: dict[str, float] = {}
         self.last_reason = ""
+
+    @property
+    def precision(self) -> dict[str, str]:
+        """Each network's precision, "fp32" or "bf16" (``params.bf16`` None: the choice made
+        for this CPU, :func:`stack.detection.networks.choose_precision`, on first use)."""
+        out = {}
+        if self.rot_net is not None:
+            b = self.params.bf16
+            out["rot"] = (choose_precision(self.rot_net.arch, batch=self.params.n_samples)["choice"]
+                          if b is None else ("bf16" if b else "fp32"))
+        if self.gc is not None:
+            out["gc"] = self.gc.precision
+        return out
 
     @classmethod
     def load(cls, weights_dir=None, *, hand: HandGeometry | None = None, mode: str = "qd",
@@ -299,7 +413,9 @@ class QDDetector(GraspDetector):
         P = self.params
         timing: dict[str, float] = {}
         t0 = time.perf_counter()
-        p, rows, reason = _clean_cloud(points_C, P)
+        downsample = P.fast and sample_indices is None
+        p, rows, reason = (_clean_cloud(points_C, P, downsample=downsample) if P.fast
+                           else _clean_cloud_reference(points_C, P))
         if reason:
             return self._empty(reason, timing)
         if len(p) < MIN_POINTS:
@@ -316,7 +432,7 @@ class QDDetector(GraspDetector):
                                     f"{int((bad | (local < 0)).sum())} are not")
             p_all, rows_all = p, rows
         else:
-            p_all, rows_all = _downsample(p, rows, P)
+            p_all, rows_all = (p, rows) if downsample else _downsample(p, rows, P)
             cand = np.arange(len(p_all))
             if P.min_sample_height is not None and X_WC is not None and table_z is not None:
                 X = np.asarray(X_WC, float)
@@ -326,7 +442,8 @@ class QDDetector(GraspDetector):
                     return self._empty(f"no point lies {P.min_sample_height} m or more above the table "
                                        "(nothing to grasp in view)", timing)
             local = np.sort(rng.choice(cand, P.n_samples, replace=False)) if len(cand) > P.n_samples else cand
-        grid = PointGrid.build(p_all)
+        build = PointGrid.build if P.fast else PointGrid.build_reference
+        grid = build(p_all)
         centers = p_all[local]
         n, R = len(centers), len(self.rotations)
         p_net, grid_net = p_all, grid
@@ -335,19 +452,20 @@ class QDDetector(GraspDetector):
             above = p_all @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
             if not above.all():
                 p_net = p_all[above]
-                grid_net = PointGrid.build(p_net)
+                grid_net = build(p_net)
         timing["prepare"] = time.perf_counter() - t0
 
         rot_scores = None
         if self.rot_net is not None:
             t = time.perf_counter()
-            maps = rot_height_maps(p_net, self.rot_input)
+            maps = (rot_height_maps if P.fast else rot_height_maps_reference)(p_net, self.rot_input)
             timing["height_maps"] = time.perf_counter() - t
             t = time.perf_counter()
-            crops = rot_crops(maps, centers, self.rot_input)
+            crops = (rot_crops if P.fast else rot_crops_reference)(maps, centers, self.rot_input)
             timing["crops"] = time.perf_counter() - t
             t = time.perf_counter()
-            rot_scores = predict(self.rot_net, crops, bf16=P.bf16).astype(float)
+            run = predict if P.fast else predict_reference
+            rot_scores = run(self.rot_net, crops, bf16=self.precision["rot"] == "bf16").astype(float)
             timing["rot"] = time.perf_counter() - t
 
         # The hypotheses to push: (point, orientation) pairs.
@@ -424,7 +542,7 @@ def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir
         folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
         gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
         P = params or QDParams()
-        return GPDDetector(hand, scorer=GCScorer(gc_net, hand, bf16=P.bf16), max_grasps=P.n_keep,
+        return GPDDetector(hand, scorer=GCScorer(gc_net, hand, bf16=P.bf16, fast=P.fast), max_grasps=P.n_keep,
                            n_samples=P.n_samples, seed=seed, scorer_min_height=P.network_min_height)
     raise DetectorError(f"unknown QD detector {name!r}; available: {', '.join(MODES + ('gpd',))}")
 
