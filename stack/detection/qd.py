@@ -7,6 +7,7 @@ Usage::
     grasps = detector.detect_cloud(points_C)       # (M, 3) cloud in the camera frame C
     grasps.poses, grasps.widths, grasps.scores     # X_CG (N, 4, 4), metres, GC probabilities
     detector.last_timing                           # seconds per stage of that call
+    detector.last_counts                           # points, samples and hands placed by the push
     detector.last_reason                           # why a result is empty ("" otherwise)
 
 Modes (``mode``; the name on the command line and in results):
@@ -348,6 +349,7 @@ class QDDetector(GraspDetector):
                    if gc_net is not None else None)
         self.rotations = orientation_set()
         self.last_timing: dict[str, float] = {}
+        self.last_counts: dict[str, int] = {}
         self.last_reason = ""
 
     @property
@@ -411,6 +413,8 @@ class QDDetector(GraspDetector):
           (NaN for qd-gc). ``last_timing`` and ``last_reason`` describe the call.
         """
         P = self.params
+        precision = self.precision   # chosen before the clock starts (a calibration on first use)
+        self.last_counts = {}
         timing: dict[str, float] = {}
         t0 = time.perf_counter()
         downsample = P.fast and sample_indices is None
@@ -465,7 +469,7 @@ class QDDetector(GraspDetector):
             timing["crops"] = time.perf_counter() - t
             t = time.perf_counter()
             run = predict if P.fast else predict_reference
-            rot_scores = run(self.rot_net, crops, bf16=self.precision["rot"] == "bf16").astype(float)
+            rot_scores = run(self.rot_net, crops, bf16=precision["rot"] == "bf16").astype(float)
             timing["rot"] = time.perf_counter() - t
 
         # The hypotheses to push: (point, orientation) pairs.
@@ -503,6 +507,7 @@ class QDDetector(GraspDetector):
             poses, ok = push_pairs(None, centers[pi], self.rotations[oi], self.hand, grid=grid)
             poses, pi, oi = poses[ok], pi[ok], oi[ok]
         timing["push"] = time.perf_counter() - t
+        self.last_counts = {"points": len(p_all), "samples": n, "placed": len(poses)}
         if len(poses) == 0:
             return self._empty(f"no hypothesis at the {n} sampled points could be pushed to contact", timing)
 
