@@ -37,9 +37,11 @@ GC input (:func:`gc_images`)
   :data:`NORMAL_RADIUS`) in training and at run time alike, so the network never sees the
   renderer's exact normals. Sizes (:class:`GCInput`): 32 x 32.
 
-Both are array work: the maps are one numba pass over the cloud, the crops one fancy-index
-gather, the GC images one numba kernel parallel over grasps over a
-:class:`stack.geometry.hand_collision.PointGrid` (``benchmarks/bench_qd.py`` has the times).
+Both are array work: the maps are two numba passes over the cloud (bounds and centroid; the
+three maps), the crops a numba kernel parallel over points, the GC images one numba kernel
+parallel over grasps over a :class:`stack.geometry.hand_collision.PointGrid`
+(``benchmarks/bench_qd.py`` has the times). The numpy versions they replaced are kept as
+``*_reference`` (the same values, for the tests and the benchmark's old path).
 
 Units: metres.
 """

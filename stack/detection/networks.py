@@ -113,6 +113,15 @@ def make_network(kind: str, image_size: int, outputs: int | None = None, **sizes
 FEATURE_CHUNK = 128
 
 
+def _max_pool2(y: torch.Tensor) -> torch.Tensor:
+    """``F.max_pool2d(y, 2)`` of a channels-last ``y`` as two maxima of strided views (rows,
+    then columns): the same values, without the indices max_pool2d computes, 1.3x faster."""
+    H, W = y.shape[2] // 2 * 2, y.shape[3] // 2 * 2
+    z = y.permute(0, 2, 3, 1)[:, :H, :W]            # NHWC, the memory order
+    z = torch.maximum(z[:, 0::2], z[:, 1::2])
+    return torch.maximum(z[:, :, 0::2], z[:, :, 1::2]).permute(0, 3, 1, 2)
+
+
 def _features_fast(net: QDNet, x: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     """The convolutional half of ``net`` on channels-last ``x``: conv, max-pool, then ReLU
     (ReLU commutes with max-pooling, so the order changes no bit and the ReLU runs on a
@@ -124,8 +133,8 @@ def _features_fast(net: QDNet, x: torch.Tensor, dtype: torch.dtype) -> torch.Ten
     out = []
     for i in range(0, len(x), FEATURE_CHUNK):
         y = x[i:i + FEATURE_CHUNK].to(dtype).contiguous(memory_format=torch.channels_last)
-        y = F.max_pool2d(F.conv2d(y, w1, b1), 2).relu_()
-        y = F.max_pool2d(F.conv2d(y, w2, b2), 2).relu_()
+        y = _max_pool2(F.conv2d(y, w1, b1)).relu_()
+        y = _max_pool2(F.conv2d(y, w2, b2)).relu_()
         out.append(y.flatten(1))
     return torch.cat(out) if len(out) > 1 else out[0]
 
@@ -173,7 +182,7 @@ def cpu_flags() -> frozenset[str]:
     return frozenset()
 
 
-#: the flags of a CPU that runs bfloat16 matrix work in hardware (AMX tiles or AVX-512 BF16).
+#: the flags of a CPU that runs bfloat16 matrix work in hardware: AMX tiles, AVX-512 BF16.
 BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 _CHOICES: dict = {}
 
@@ -182,16 +191,17 @@ def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) 
     """The faster precision for a network of ``arch`` on this CPU, chosen once per process
     (per architecture, batch and torch thread count) and recorded.
 
-    bf16 is tried only where the CPU has one of :data:`BF16_FLAGS` (without them oneDNN
-    emulates it, several times slower than fp32); then both precisions run ``repeats``
-    alternating passes of :func:`predict` on ``batch`` images (a network of this
-    architecture with fixed random weights: the speed does not depend on the weights), and
-    bf16 is chosen when its fastest pass takes under 0.8 of fp32's (the fastest: the pass
-    least disturbed by other work on a shared machine).
+    - no flag of :data:`BF16_FLAGS`: fp32 (oneDNN would emulate bf16, several times slower);
+    - ``amx_bf16``: bf16 (AMX tiles: about twice fp32's speed on these networks,
+      ``benchmarks/bench_qd.py``; no timing, so the choice is the same in every process);
+    - ``avx512_bf16`` alone: both precisions run ``repeats`` alternating passes of
+      :func:`predict` on ``batch`` images (a network of this architecture with fixed random
+      weights: the speed does not depend on the weights), and bf16 is chosen when its fastest
+      pass takes under 0.8 of fp32's (the fastest: the pass least disturbed by other work).
 
     Returns:
-      ``{"choice": "fp32" | "bf16", "reason": ..., "flags": [...], "fp32_ms": ..., "bf16_ms": ...}``
-      (the times only when both ran).
+      ``{"choice": "fp32" | "bf16", "reason": ..., "flags": [...]}``, with ``fp32_ms`` and
+      ``bf16_ms`` when it timed them.
     """
     key = (arch, int(batch), torch.get_num_threads())
     if key in _CHOICES:
@@ -199,6 +209,8 @@ def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) 
     flags = sorted(f for f in BF16_FLAGS if f in cpu_flags())
     if not flags:
         out = {"choice": "fp32", "reason": f"the CPU has none of {', '.join(BF16_FLAGS)}", "flags": flags}
+    elif "amx_bf16" in flags:
+        out = {"choice": "bf16", "reason": "the CPU has AMX (amx_bf16)", "flags": flags}
     else:
         with torch.random.fork_rng():
             torch.manual_seed(0)
