@@ -91,10 +91,10 @@ class QDParams:
     max_points: int = 40_000
     voxel: float = 0.002
     width_margin: float = 0.005
-    # The networks' precision: False fp32, True bfloat16, None chosen per network at the
-    # first detection from what the CPU has (stack.detection.networks.choose_precision; the
-    # choice is in QDDetector.precision).
-    bf16: bool | None = False
+    # The networks' precision: None (default) chosen per network from what the CPU has
+    # (stack.detection.networks.choose_precision: bf16 with AMX, fp32 without bf16 hardware;
+    # the choice is in QDDetector.precision); False fp32; True bfloat16.
+    bf16: bool | None = None
     # False: every stage by its reference implementation (the code before the fast kernels,
     # kept for benchmarks/bench_qd.py's side-by-side and the tests; the same grasps in fp32).
     fast: bool = True
@@ -282,7 +282,7 @@ class GCScorer:
     """
 
     def __init__(self, net, hand: HandGeometry, config: GCInput | None = None, *,
-                 bf16: bool | None = False, fast: bool = True):
+                 bf16: bool | None = None, fast: bool = True):
         config = GCInput() if config is None else config
         self.net, self.hand, self.config, self.bf16, self.fast = net, hand, config, bf16, fast
         self.last_timing: dict[str, float] = {}

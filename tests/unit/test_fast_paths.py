@@ -154,8 +154,8 @@ def test_fast_predict_equals_the_module_forward(kind, n):
 def test_fast_detection_equals_the_reference_detection(scene):
     p, X_WC = scene
     for mode, params in (("qd", {}), ("qd", {"network_min_height": 0.005}), ("qd-rot", {})):
-        fast = QDDetector.load(mode=mode, params=QDParams(**params))
-        ref = QDDetector.load(mode=mode, params=QDParams(fast=False, **params))
+        fast = QDDetector.load(mode=mode, params=QDParams(bf16=False, **params))
+        ref = QDDetector.load(mode=mode, params=QDParams(fast=False, bf16=False, **params))
         a = fast.detect_cloud(p, X_WC=X_WC, table_z=0.0)
         b = ref.detect_cloud(p, X_WC=X_WC, table_z=0.0)
         assert len(a) > 20 and fast.last_reason == ref.last_reason == ""
@@ -167,8 +167,8 @@ def test_fast_detection_equals_the_reference_detection(scene):
         assert fast.last_counts == ref.last_counts and fast.last_counts["placed"] >= len(a)
     # given samples: no downsampling on either path
     sample = np.flatnonzero(np.isfinite(p).all(axis=1) & (np.abs(p).max(axis=1) < 1.5))[::400]
-    a = QDDetector.load().detect_cloud(p, sample_indices=sample)
-    b = QDDetector.load(params=QDParams(fast=False)).detect_cloud(p, sample_indices=sample)
+    a = QDDetector.load(params=QDParams(bf16=False)).detect_cloud(p, sample_indices=sample)
+    b = QDDetector.load(params=QDParams(fast=False, bf16=False)).detect_cloud(p, sample_indices=sample)
     np.testing.assert_array_equal(a.poses, b.poses)
     np.testing.assert_array_equal(a.scores, b.scores)
 
@@ -190,7 +190,9 @@ def test_precision_is_chosen_from_the_cpu(monkeypatch):
     assert c["fp32_ms"] > 0 and c["bf16_ms"] > 0
     assert (c["choice"] == "bf16") == (c["bf16_ms"] < 0.8 * c["fp32_ms"])
     assert choose_precision(arch, batch=16) is c                  # chosen once
-    det = QDDetector.load(params=QDParams(bf16=None))
-    assert set(det.precision) == {"rot", "gc"} and set(det.precision.values()) <= {"fp32", "bf16"}
+    det = QDDetector.load()                                          # the default: bf16=None
+    assert det.params.bf16 is None and set(det.precision) == {"rot", "gc"}
+    assert set(det.precision.values()) <= {"fp32", "bf16"}
+    assert det.precision["gc"] == choose_precision(det.gc.net.arch, batch=256)["choice"]
     assert QDDetector.load(params=QDParams(bf16=True)).precision == {"rot": "bf16", "gc": "bf16"}
     assert QDDetector.load(params=QDParams(bf16=False)).precision == {"rot": "fp32", "gc": "fp32"}
