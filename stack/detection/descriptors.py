@@ -38,7 +38,7 @@ GC input (:func:`gc_images`)
   renderer's exact normals. Sizes (:class:`GCInput`): 32 x 32.
 
 Both are array work: the maps are two numba passes over the cloud (bounds and centroid; the
-three maps), the crops a numba kernel parallel over points, the GC images one numba kernel
+three maps), the crops one numba pass, the GC images one numba kernel
 parallel over grasps over a :class:`stack.geometry.hand_collision.PointGrid`
 (``benchmarks/bench_qd.py`` has the times). The numpy versions they replaced are kept as
 ``*_reference`` (the same values, for the tests and the benchmark's old path).
@@ -211,29 +211,37 @@ def rot_height_maps_reference(points_C: np.ndarray, config: RotInput = RotInput(
     return HeightMaps(tuple(maps), origin, cs)
 
 
-@njit(cache=True, parallel=True)
-def _crop_kernel(q, m, c, ax, ar, ac, origin, inv_cs, S, depth, out):
-    """Channel c of every crop from view (ax, ar, ac)'s map m, in :func:`rot_crops_reference`'s
-    float32 arithmetic."""
-    H, W = m.shape
-    half = S // 2
+@njit(cache=True)
+def _crop_kernel(q, m0, m1, m2, origin, inv_cs, S, depth, out):
+    """Every crop's three channels (views :data:`VIEW_AXES`, maps m0, m1, m2) in
+    :func:`rot_crops_reference`'s float32 arithmetic. Serial: 1.5 M values take about a
+    millisecond, less than a parallel loop's start costs on a busy machine."""
     lo_v = np.float32(_OCCUPIED_MIN)
     one = np.float32(1.0)
     mid = np.float32(0.5)
-    for n in prange(q.shape[0]):
-        i = int(np.floor((q[n, ar] - origin[ar]) * inv_cs))
-        j = int(np.floor((q[n, ac] - origin[ac]) * inv_cs))
-        h = np.float32(-q[n, ax])
-        for r in range(S):
-            row = min(max(i + r - half, 0), H - 1)
-            for s in range(S):
-                col = min(max(j + s - half, 0), W - 1)
-                w = m[row, col]
-                if np.isfinite(w):
-                    v = (w - h) / depth + mid
-                    out[n, c, r, s] = min(max(v, lo_v), one)
-                else:
-                    out[n, c, r, s] = np.float32(0.0)
+    half = S // 2
+    for n in range(q.shape[0]):
+        for c in range(3):   # VIEW_AXES, spelled out
+            if c == 0:
+                m, ax, ar, ac = m0, 2, 0, 1
+            elif c == 1:
+                m, ax, ar, ac = m1, 0, 1, 2
+            else:
+                m, ax, ar, ac = m2, 1, 0, 2
+            H, W = m.shape
+            i = int(np.floor((q[n, ar] - origin[ar]) * inv_cs))
+            j = int(np.floor((q[n, ac] - origin[ac]) * inv_cs))
+            h = np.float32(-q[n, ax])
+            for r in range(S):
+                row = min(max(i + r - half, 0), H - 1)
+                for s in range(S):
+                    col = min(max(j + s - half, 0), W - 1)
+                    w = m[row, col]
+                    if np.isfinite(w):
+                        v = (w - h) / depth + mid
+                        out[n, c, r, s] = min(max(v, lo_v), one)
+                    else:
+                        out[n, c, r, s] = np.float32(0.0)
 
 
 def rot_crops(maps: HeightMaps, points_C: np.ndarray, config: RotInput = RotInput()) -> np.ndarray:
@@ -241,16 +249,14 @@ def rot_crops(maps: HeightMaps, points_C: np.ndarray, config: RotInput = RotInpu
 
     Only such points are guaranteed a window inside the maps (their margin is half a crop);
     for a point outside the cloud's bounds the window is clamped to the maps' edge cells.
-    A numba kernel parallel over points (the same values as :func:`rot_crops_reference`).
+    One numba pass (the same values as :func:`rot_crops_reference`).
     """
     q = np.ascontiguousarray(np.asarray(points_C, dtype=np.float64).reshape(-1, 3))
     S = config.size
     out = np.empty((len(q), 3, S, S), np.float32)
     if len(q) == 0:
         return out
-    depth = np.float32(S * maps.cell)
-    for c, ((ax, ar, ac), m) in enumerate(zip(VIEW_AXES, maps.maps)):
-        _crop_kernel(q, m, c, ax, ar, ac, maps.origin, 1.0 / maps.cell, S, depth, out)
+    _crop_kernel(q, *maps.maps, maps.origin, 1.0 / maps.cell, S, np.float32(S * maps.cell), out)
     return out
 
 
