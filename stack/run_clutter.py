@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     try:
         results = clutter_rounds(scenario, rounds=args.rounds, seed=args.seed, rrd=args.rrd or None,
                                  results_path=args.results or None, quiet=args.quiet, resume=args.resume,
-                                 workers=args.workers, ray_address=args.ray_address)
+                                 workers=args.workers, ray_address=args.ray_address, rrd_full=args.rrd_full)
     except ValueError as e:  # a --resume that does not fit
         print(f"error: {e}", file=sys.stderr)
         return 2

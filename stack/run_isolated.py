@@ -52,7 +52,7 @@ def main(argv=None) -> int:
         results = isolated_rounds(scenario, objects=args.objects, seed=args.seed, max_lying=args.max_lying,
                                   rrd=args.rrd or None, results_path=args.results or None,
                                   quiet=args.quiet, resume=args.resume, workers=args.workers,
-                                  ray_address=args.ray_address)
+                                  ray_address=args.ray_address, rrd_full=args.rrd_full)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -20,7 +20,7 @@ from pydrake.systems.framework import DiagramBuilder
 from stack.detection.factory import make_detector
 from stack.evaluation.isolated import configurations, place, summarize_isolated
 from stack.evaluation.loop import resumed_rounds, summarize
-from stack.evaluation.sweep import SharedRecording, run_sweep
+from stack.evaluation.sweep import RecordingFile, SharedRecording, run_sweep
 from stack.geometry.hand import default_hand
 from stack.io.recording import Recorder
 from stack.objects import make_object_set
@@ -252,7 +252,8 @@ def round_task(scenario, round_index: int, seed: int, recording=None, placement=
     """One round as a task of :func:`stack.executor.tasks.run_tasks`: :func:`run_round`, with
     ``extra`` merged into its record. ``scenario``: a Scenario, or its typed yaml text (what a
     worker gets). ``recording``: None, a :class:`stack.evaluation.sweep.SharedRecording` (in this
-    process, rounds one after another), or the path of this round's own ``.rrd`` (in a worker).
+    process, rounds one after another), or this round's own ``.rrd`` (in a worker): a
+    :class:`stack.evaluation.sweep.RecordingFile`, or its path (a compact recording).
     ``placement``: ``(objects, X_WO)`` for a scene of the caller's, else the box dump."""
     if isinstance(scenario, str):  # a worker gets the scenario as its typed yaml
         scenario = scenario_from_text(scenario)
@@ -266,7 +267,8 @@ def round_task(scenario, round_index: int, seed: int, recording=None, placement=
             raise
         recording.offset += r["sim_time_s"] + 1.0
     elif recording:
-        recorder = Recorder(recording)
+        recorder = (Recorder(recording.path, detail=recording.detail) if isinstance(recording, RecordingFile)
+                    else Recorder(recording))
         try:
             r = run_round(scenario, round_index, seed, recorder=recorder, objects=objects, X_WO=X_WO)
         finally:
@@ -284,13 +286,14 @@ def _run_description(scenario: Scenario) -> dict:
 
 def clutter_rounds(scenario: Scenario, *, rounds: int = 1, seed: int | None = None, rrd: str | None = None,
                    results_path: str | None = None, quiet: bool = False, resume: bool = False,
-                   workers: int = 1, ray_address: str | None = None) -> dict:
+                   workers: int = 1, ray_address: str | None = None, rrd_full: bool = False) -> dict:
     """Runs ``rounds`` rounds with seeds ``seed, seed + 1, ...`` (default: the scenario's), in
     this process or, with ``workers > 1`` or ``ray_address``, in parallel
     (:func:`stack.evaluation.sweep.run_sweep`); returns the results JSON.
 
     The results JSON is rewritten after every round; with ``resume`` the rounds it already
-    holds are kept and not run again (:func:`stack.evaluation.loop.resumed_rounds`)."""
+    holds are kept and not run again (:func:`stack.evaluation.loop.resumed_rounds`). The recording
+    ``rrd`` is compact, or with ``rrd_full`` full (:class:`stack.io.recording.Recorder`)."""
     seed0 = scenario.random_seed if seed is None else seed
     run = _run_description(scenario)
     kept = []
@@ -303,13 +306,15 @@ def clutter_rounds(scenario: Scenario, *, rounds: int = 1, seed: int | None = No
     jobs = [(r, seed0 + r, None, None) for r in range(rounds)]
     return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path,
                      workers=workers, ray_address=ray_address, quiet=quiet, desc="clutter rounds",
+                     rrd_detail="full" if rrd_full else "compact",
                      to_worker=scenario_to_text,
                      summarize_fn=lambda rs, wall: summarize(rs, wall, protocol=scenario.protocol, **run))
 
 
 def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3,
                     rrd: str | None = None, results_path: str | None = None, quiet: bool = False,
-                    resume: bool = False, workers: int = 1, ray_address: str | None = None) -> dict:
+                    resume: bool = False, workers: int = 1, ray_address: str | None = None,
+                    rrd_full: bool = False) -> dict:
     """Every configuration (:func:`stack.evaluation.isolated.configurations`) of ``objects``
     objects of the scenario's set (drawn with ``seed`` from the robot experiments' instance
     stream), one round each, as :func:`clutter_rounds` runs rounds. With ``resume``, the
@@ -329,5 +334,6 @@ def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max
         jobs.append((k, seed, ([obj], [X_WO]), {"configuration": label, "object": obj.name}))
     return run_sweep(round_task, scenario, jobs, kept=kept, rrd=rrd, results_path=results_path,
                      workers=workers, ray_address=ray_address, quiet=quiet, desc="isolated configurations",
+                     rrd_detail="full" if rrd_full else "compact",
                      to_worker=scenario_to_text,
                      summarize_fn=lambda rounds, wall: summarize_isolated(rounds, wall, **run))

@@ -82,10 +82,13 @@ class RerunLogger(LeafSystem):
     Args:
       recorder: a :class:`stack.io.recording.Recorder` (owned by the caller, who closes it).
       station: the station (bodies, meshes, hand, camera intrinsics).
-      period: seconds between pose logs (0: none).
+      period: seconds between pose logs (0: none); a compact recorder writes only the bodies
+        that moved (:meth:`stack.io.recording.Recorder.log_body_poses`).
       cycle_period: the task planner's period, s: at each of its ticks the logger records what
         the planner's ``cycle_status`` shows happened at the tick before (a look, an attempt's end,
         the round's end; each happens at a tick and shows in the status from then on).
+      max_cloud_points: the most points of a look's cloud recorded (a random subset above it;
+        a compact recorder first keeps one per 5 mm voxel).
       round_index: prefixes the objects' entity names (``r<round>_<name>``).
       time_offset: added to the simulation time on the recording's ``sim_time`` timeline, so
         that the rounds of a run follow each other.
@@ -174,10 +177,7 @@ class RerunLogger(LeafSystem):
         choice = look.pick.choice
         selection = choice.selection
         detection = selection.detection
-        pts = detection.points_W
-        if len(pts) > self._max_points:
-            pts = pts[np.random.default_rng(0).choice(len(pts), self._max_points, replace=False)]
-        self._rec.log_cloud(pts)
+        self._rec.log_cloud(detection.points_W, max_points=self._max_points)
         if detection.depth is not None:
             self._rec.log_depth_image(detection.depth, X_WC=detection.X_WC, intrinsics=self._intrinsics)
         self._rec.log_grasps(detection.grasps_W, self._hand)

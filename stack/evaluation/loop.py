@@ -154,10 +154,14 @@ def resumed_rounds(results_path, seeds: list[int], rrd: str | None, *, protocol:
 
 
 def add_run_args(parser, name: str, what: str) -> None:
-    """``--rrd``, ``--results``, ``--resume``, the executor's ``--workers`` / ``--ray-address`` and
-    ``--quiet`` of a command that runs rounds (``name``: the files' stem under ``out/``, ``what``:
-    what its rounds are called)."""
+    """``--rrd``, ``--rrd-full``, ``--results``, ``--resume``, the executor's ``--workers`` /
+    ``--ray-address`` and ``--quiet`` of a command that runs rounds (``name``: the files' stem
+    under ``out/``, ``what``: what its rounds are called)."""
     parser.add_argument("--rrd", default=f"out/{name}.rrd", help="rerun recording to write ('' for none)")
+    parser.add_argument("--rrd-full", action="store_true",
+                        help="record everything (every cloud point up to 20 000, full-resolution float32 "
+                             "depth, every pose every log period) instead of the compact recording: clouds "
+                             "in 5 mm voxels, half-resolution depth in mm, a body's pose when it moved")
     parser.add_argument("--results", default=f"out/{name}_results.json",
                         help="results JSON to write ('' for none)")
     parser.add_argument("--resume", action="store_true",

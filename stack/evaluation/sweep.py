@@ -6,12 +6,13 @@ the last on its timeline; in workers each round writes its own ``NAME.round-NNN.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from stack.evaluation.loop import round_recording
 from stack.executor.tasks import choose_backend, run_tasks
 from stack.io.files import write_json
-from stack.io.recording import Recorder
+from stack.io.recording import RECORDING_DETAILS, Recorder
 
 
 class SharedRecording:
@@ -21,9 +22,18 @@ class SharedRecording:
         self.recorder, self.offset = recorder, offset
 
 
+@dataclasses.dataclass(frozen=True)
+class RecordingFile:
+    """A worker's round recording: where it goes and its ``detail``
+    (:data:`stack.io.recording.RECORDING_DETAILS`)."""
+
+    path: str
+    detail: str = RECORDING_DETAILS[0]
+
+
 def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, results_path: str | None,
               summarize_fn, to_worker, workers: int = 1, ray_address: str | None = None,
-              quiet: bool = False, desc: str = "rounds") -> dict:
+              quiet: bool = False, desc: str = "rounds", rrd_detail: str = RECORDING_DETAILS[0]) -> dict:
     """Runs rounds as tasks through :func:`stack.executor.tasks.run_tasks` and returns the results.
 
     ``task_fn(scenario, round_index, seed, recording, placement, extra) -> dict`` runs one
@@ -32,7 +42,8 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
     ``jobs``: ``(round_index, seed, placement, extra)`` per round;
     ``kept``: records of rounds already done (a resumed run), not run again. In this process
     (``workers == 1``, no Ray) the rounds share the recording ``rrd``, one after another; on a
-    pool or Ray each round writes its own (:func:`round_recording`). The results JSON is
+    pool or Ray each round writes its own (:func:`round_recording`, a :class:`RecordingFile`);
+    ``rrd_detail``: "compact" or "full" (:class:`stack.io.recording.Recorder`). The results JSON is
     rewritten after every round (``summarize_fn(rounds in order, wall_s)``), so a killed run
     keeps what it did; a round whose task fails (raises, or its worker dies) is listed in
     ``failed_rounds`` (round index and reason) and is not kept: ``--resume`` runs it again.
@@ -65,7 +76,7 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
             if results_path:
                 write_json(results(), results_path)
 
-    shared = (SharedRecording(Recorder(rrd), sum(r["sim_time_s"] + 1.0 for r in kept))
+    shared = (SharedRecording(Recorder(rrd, detail=rrd_detail), sum(r["sim_time_s"] + 1.0 for r in kept))
               if rrd and in_process else None)
     if in_process:
         sent = scenario
@@ -76,7 +87,7 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
         """Round ``k``'s recording: the shared one in process, else the round's own (or none)."""
         if in_process:
             return shared
-        return round_recording(rrd, k) if rrd else None
+        return RecordingFile(round_recording(rrd, k), rrd_detail) if rrd else None
 
     try:
         tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra))

@@ -1,5 +1,6 @@
-"""Reads a run's ``.rrd`` recording back: its attempts, looks, plans and metrics, the
-per-attempt table, and the viewer (the library of ``python -m stack.replay``).
+"""Reads a run's ``.rrd`` recording back: its attempts, looks, plans and metrics, its clouds
+and depth images, the per-attempt table, what takes the space, and the viewer (the library of
+``python -m stack.replay``).
 
 Reading uses rerun-sdk 0.41's chunk API (``rerun.chunk.RrdReader``): 0.41 has no
 ``rerun.dataframe`` module, and ``ChunkStore.reader`` needs the optional ``datafusion``
@@ -14,19 +15,27 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
+import numpy as np
+import rerun as rr
 from rerun.chunk import RrdReader
+from scipy.spatial.transform import Rotation
 
 from stack.io.recording import (
     ATTEMPT_JSON_FIELD,
     ATTEMPTS_ENTITY,
+    CLOUD_ENTITY,
+    DEPTH_ENTITY,
     METRICS_PREFIX,
+    OBJECTS_PREFIX,
     OBSERVATION_JSON_FIELD,
     OBSERVATIONS_ENTITY,
     PLAN_ENTITY,
     PLAN_JSON_FIELD,
+    ROBOT_PREFIX,
     SIM_TIME,
 )
 
@@ -134,6 +143,117 @@ def read_metrics(rrd_path: str | Path, timeline: str = SIM_TIME
                 rows.append((row_id, t, float(v[0])))
     return {k: [(t, v) for _, t, v in sorted(rows, key=lambda r: r[0])]
             for k, rows in sorted(out.items())}
+
+
+def _column_rows(rrd_path, entity: str, column: str, also: tuple[str, ...] = ()) -> list[tuple]:
+    """(value, values of the ``also`` columns...) of every row of ``entity`` that has ``column``,
+    in logging order."""
+    rows = []
+    for chunk in _chunks(rrd_path, f"/{entity}"):
+        row_ids, values, batch = _rows(chunk, column)
+        others = [batch.column(c).to_pylist() if c in batch.schema.names else [None] * len(row_ids)
+                  for c in also]
+        for k, (row_id, value) in enumerate(zip(row_ids, values)):
+            if value is not None:
+                rows.append((row_id, value, *(o[k] for o in others)))
+    rows.sort(key=lambda r: r[0])
+    return [r[1:] for r in rows]
+
+
+def read_clouds(rrd_path: str | Path, entity: str = CLOUD_ENTITY) -> list[np.ndarray]:
+    """The point clouds logged at ``entity`` (:meth:`stack.io.recording.Recorder.log_cloud`), in
+    logging order: (M, 3) float32 arrays in W, metres."""
+    return [np.asarray(v, np.float32).reshape(-1, 3)
+            for (v,) in _column_rows(rrd_path, entity, "Points3D:positions")]
+
+
+def read_poses(rrd_path: str | Path, entity: str) -> list[tuple[float | None, np.ndarray]]:
+    """The poses logged at ``entity`` (:meth:`stack.io.recording.Recorder.log_body_poses`, e.g.
+    ``world/robot/tool0``), in logging order: (``sim_time`` in seconds or None, X 4x4), from a
+    3x3 matrix or a quaternion, whichever the recorder wrote."""
+    out = []
+    for translation, mat, quat, t in _column_rows(
+            rrd_path, entity, "Transform3D:translation",
+            ("Transform3D:mat3x3", "Transform3D:quaternion", SIM_TIME)):
+        X = np.eye(4)
+        X[:3, 3] = np.asarray(translation[0], float)
+        if mat:
+            X[:3, :3] = np.asarray(mat[0], float).reshape(3, 3, order="F")  # rerun: column-major
+        elif quat:
+            X[:3, :3] = Rotation.from_quat(np.asarray(quat[0], float)).as_matrix()
+        out.append((None if t is None else _seconds(t), X))
+    return out
+
+
+def _seconds(t) -> float:
+    """A ``sim_time`` cell (a timedelta or nanoseconds) in seconds."""
+    return t.total_seconds() if hasattr(t, "total_seconds") else float(t) / 1e9
+
+
+# rerun's ChannelDatatype codes (rerun.encodings) of the depth images we write
+_CHANNEL_DTYPES = {6: np.uint8, 8: np.uint16, 9: np.int16, 10: np.uint32, 11: np.int32, 33: np.float16,
+                   34: np.float32, 35: np.float64}
+
+
+def read_depth_images(rrd_path: str | Path, entity: str = DEPTH_ENTITY) -> list[tuple[np.ndarray, str]]:
+    """The depth images logged at ``entity`` (:meth:`stack.io.recording.Recorder.log_depth_image`),
+    in logging order: (depth (H, W) in metres as float32, 0 where none; the stored dtype's name),
+    at the resolution they were recorded at."""
+    out = []
+    for buffer, fmt, meter in _column_rows(rrd_path, entity, "DepthImage:buffer",
+                                           ("DepthImage:format", "DepthImage:meter")):
+        fmt = fmt[0]
+        dtype = _CHANNEL_DTYPES[fmt["channel_datatype"]]
+        raw = np.frombuffer(bytes(buffer[0]), dtype=dtype).reshape(fmt["height"], fmt["width"])
+        scale = 1.0 if not meter else float(meter[0])
+        out.append(((raw.astype(np.float32) / np.float32(scale)), np.dtype(dtype).name))
+    return out
+
+
+def entity_kind(entity_path: str) -> str:
+    """The kind an entity belongs to in :func:`recording_sizes`: its path, with a body's or a
+    link's name under ``world/objects`` or ``world/robot`` replaced by ``*``."""
+    path = entity_path.strip("/")
+    for prefix in (OBJECTS_PREFIX, ROBOT_PREFIX):
+        if path.startswith(prefix + "/"):
+            return prefix + "/*"
+    return path or "/"
+
+
+def recording_sizes(rrd_path: str | Path) -> list[dict]:
+    """What takes the space in a recording: per entity kind (:func:`entity_kind`, static data
+    apart), its chunks, rows and the bytes they take in a file of their own (its chunks written
+    as they are, compressed as rerun writes them), largest first. The sum is the file's size
+    within a few kilobytes (each file's header)."""
+    groups: dict[tuple[str, bool], list] = {}
+    for chunk in _chunks(rrd_path, "/**"):
+        groups.setdefault((entity_kind(chunk.entity_path), chunk.is_static), []).append(chunk)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for (kind, static), chunks in groups.items():
+            path = Path(tmp) / "kind.rrd"
+            stream = rr.RecordingStream("sizes", send_properties=False,
+                                        batcher_config=rr.ChunkBatcherConfig.NEVER())
+            stream.save(str(path))
+            stream.send_chunks(chunks)
+            stream.flush()
+            stream.disconnect()
+            out.append({"kind": kind, "static": static, "chunks": len(chunks),
+                        "rows": sum(c.num_rows for c in chunks), "bytes": path.stat().st_size})
+    return sorted(out, key=lambda r: -r["bytes"])
+
+
+def sizes_table(sizes: list[dict], total_bytes: int | None = None) -> str:
+    """:func:`recording_sizes` as text, with each kind's share."""
+    whole = sum(r["bytes"] for r in sizes) or 1
+    lines = [f"{'entity kind':36s} {'chunks':>7s} {'rows':>7s} {'MB':>8s}  share"]
+    for r in sizes:
+        name = r["kind"] + (" (static)" if r["static"] else "")
+        lines.append(f"{name:36s} {r['chunks']:7d} {r['rows']:7d} {r['bytes'] / 1e6:8.3f}  "
+                     f"{100.0 * r['bytes'] / whole:5.1f} %")
+    lines.append(f"{'sum':36s} {'':7s} {'':7s} {whole / 1e6:8.3f}"
+                 + ("" if total_bytes is None else f"  (the file: {total_bytes / 1e6:.3f} MB)"))
+    return "\n".join(lines)
 
 
 def attempts_table(attempts: list[dict], observations: list[dict] | None = None) -> str:

@@ -4,6 +4,24 @@ One :class:`Recorder` per run. It owns a ``rr.RecordingStream`` whose only sink 
 (no viewer, no network), so it works headless and in tests; open the file later with
 ``python -m stack.replay FILE.rrd --open`` or ``rerun FILE.rrd``.
 
+Detail: a recorder is ``compact`` (the default: what a person looks at) or ``full``
+(:data:`RECORDING_DETAILS`; ``--rrd-full`` on the commands that run rounds). Both hold every
+attempt, look, plan, metric, mesh and text line exactly; they differ in the bulky streams:
+
+  - clouds: compact keeps one point (the first) per 5 mm voxel (:data:`COMPACT_CLOUD_VOXEL`),
+    full every point; both then keep a random subset above the caller's cap.
+  - depth images: compact keeps every 2nd pixel of every 2nd row (:data:`COMPACT_DEPTH_STRIDE`)
+    in millimetres (uint16), full every pixel in metres (float32).
+  - body poses: compact logs a body's pose when it moved by 1 mm or 0.5 deg since it was last
+    logged (:data:`COMPACT_POSE_TOLERANCE`), as a quaternion; full logs every pose it is given,
+    as a 3x3 matrix.
+
+rerun shows an entity's latest logged value, so a compact pose is never more than the tolerance
+from the true one. Rows are gathered into chunks for :data:`FLUSH_TICK_S` seconds of wall time
+(rerun's default is 0.2 s, which with a pose stream every 0.1 s of simulated time made chunks
+of about three rows, each carrying its ~2 KB schema: most of a round's file); a run that is
+killed loses at most that much of its recording's end.
+
 Timelines:
   - ``sim_time``: simulated time, a duration in seconds (:meth:`Recorder.set_time`).
   - ``attempt``: a sequence, the index of the grasp attempt (:meth:`Recorder.set_attempt`).
@@ -38,12 +56,14 @@ Entity paths (all 3D data is expressed in the world frame W, z up, metres):
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
+from scipy.spatial.transform import Rotation
 
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
@@ -60,6 +80,21 @@ PLAN_ENTITY = "plan"
 PLAN_JSON_FIELD = "plan_json"
 CENTER_GRASP_COLOR = (0, 220, 255, 255)   # cyan: cluster centres
 METRICS_PREFIX = "metrics"
+CLOUD_ENTITY = "world/cloud"
+DEPTH_ENTITY = "camera/depth"
+OBJECTS_PREFIX = "world/objects"
+ROBOT_PREFIX = "world/robot"
+
+#: The recorder's detail levels (module docstring); the first is the default.
+RECORDING_DETAILS = ("compact", "full")
+#: Compact clouds keep one point (the first) per voxel of this edge, metres.
+COMPACT_CLOUD_VOXEL = 0.005
+#: Compact depth images keep every n-th pixel of every n-th row (half resolution).
+COMPACT_DEPTH_STRIDE = 2
+#: A compact recording logs a body's pose again once it moved by this much: (metres, radians).
+COMPACT_POSE_TOLERANCE = (0.001, np.deg2rad(0.5))
+#: Seconds of wall time rows are gathered into one chunk per entity before they are written.
+FLUSH_TICK_S = 20.0
 
 CHOSEN_GRASP_COLOR = (255, 0, 255, 255)   # magenta: not on the score colormap
 PLAIN_GRASP_COLOR = (60, 120, 255, 255)   # candidates when not coloured by score
@@ -166,6 +201,28 @@ def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return n_v / np.where(norm > 0, norm, 1.0)
 
 
+def voxel_rows(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Sorted rows of ``points`` (M, 3) that are the first of their voxel (cubes of edge
+    ``voxel`` metres): the rule of :func:`stack.geometry.cloud.voxel_downsample`."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return np.zeros(0, np.int64)
+    ijk = np.floor(p / voxel).astype(np.int64)
+    ijk -= ijk.min(axis=0)
+    dims = ijk.max(axis=0) + 1
+    keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    _, first = np.unique(keys, return_index=True)
+    return np.sort(first)
+
+
+def _pose_moved(X_old: np.ndarray, X_new: np.ndarray, tolerance: tuple[float, float]) -> bool:
+    """Whether X_new is farther than ``tolerance`` (metres, radians) from X_old."""
+    if np.linalg.norm(X_new[:3, 3] - X_old[:3, 3]) > tolerance[0]:
+        return True
+    cos = 0.5 * (np.trace(X_old[:3, :3].T @ X_new[:3, :3]) - 1.0)
+    return bool(np.arccos(np.clip(cos, -1.0, 1.0)) > tolerance[1])
+
+
 def _part(name: str) -> str:
     """One entity-path part for a body or link name (escapes '/', spaces, ...)."""
     return rr.escape_entity_path_part(str(name))
@@ -179,19 +236,28 @@ class Recorder:
         all return at once, so callers need no ``if recorder`` checks.
       application_id: rerun application id (groups recordings in the viewer).
       recording_id: rerun recording id; None lets rerun pick a random one.
+      detail: "compact" (the default) or "full" (:data:`RECORDING_DETAILS`, the module
+        docstring).
 
     Every method accepts empty inputs (no points, no grasps, no bodies) without raising.
     Logging after :meth:`close` raises RuntimeError.
     """
 
     def __init__(self, path: str | Path | None, application_id: str = "qd_stack",
-                 recording_id: str | None = None):
+                 recording_id: str | None = None, detail: str = RECORDING_DETAILS[0]):
+        if detail not in RECORDING_DETAILS:
+            raise ValueError(f"Recorder: detail must be one of {RECORDING_DETAILS}, got {detail!r}")
         self.path = None if path is None else Path(path)
         self.enabled = self.path is not None
+        self.detail = detail
+        self.compact = detail == "compact"
         self._closed = False
         self._links_with_axes: set[str] = set()
+        self._static_meshes: dict[str, str] = {}   # entity -> fingerprint of the mesh logged there
+        self._last_pose: dict[str, np.ndarray] = {}  # entity -> the pose last logged (compact)
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id,
-                                       default_enabled=self.enabled)
+                                       default_enabled=self.enabled,
+                                       batcher_config=rr.ChunkBatcherConfig(flush_tick=FLUSH_TICK_S))
         if not self.enabled:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -240,9 +306,12 @@ class Recorder:
 
     # ---------------------------------------------------------------- scene and robot
 
-    def log_meshes_static(self, meshes: Mapping[str, tuple], prefix: str = "world/objects"
+    def log_meshes_static(self, meshes: Mapping[str, tuple], prefix: str = OBJECTS_PREFIX
                           ) -> None:
         """Logs meshes once (static), at ``<prefix>/<name>``.
+
+        A mesh equal to the one this recorder already logged at the same entity (the robot's
+        links, once per round of a run) is not written again.
 
         Args:
           meshes: name -> (vertices (V, 3) in the body frame B, metres; faces (F, 3) int;
@@ -256,24 +325,41 @@ class Recorder:
             f = np.asarray(faces, dtype=np.uint32).reshape(-1, 3)
             if len(v) == 0 or len(f) == 0:
                 continue
-            self._rec.log(f"{prefix}/{_part(name)}",
+            entity = f"{prefix}/{_part(name)}"
+            rgba = _rgba(color)
+            fingerprint = hashlib.sha256(v.tobytes() + f.tobytes()
+                                         + (b"" if rgba is None else rgba.tobytes())).hexdigest()
+            if self._static_meshes.get(entity) == fingerprint:
+                continue
+            self._static_meshes[entity] = fingerprint
+            self._rec.log(entity,
                           rr.Mesh3D(vertex_positions=v, triangle_indices=f,
                                     vertex_normals=_vertex_normals(v, f.astype(np.int64)),
-                                    albedo_factor=_rgba(color)),
+                                    albedo_factor=rgba),
                           static=True)
 
-    def log_body_poses(self, X_WB: Mapping[str, np.ndarray], prefix: str = "world/objects"
+    def log_body_poses(self, X_WB: Mapping[str, np.ndarray], prefix: str = OBJECTS_PREFIX
                        ) -> None:
         """Logs each body's pose X_WB (4x4, metres) at the current time, at ``<prefix>/<name>``.
 
-        The static mesh logged there by :meth:`log_meshes_static` moves with it.
+        The static mesh logged there by :meth:`log_meshes_static` moves with it. A compact
+        recorder logs a body only when it moved by :data:`COMPACT_POSE_TOLERANCE` since it last
+        logged it, and as a quaternion; a full one logs every pose as a 3x3 matrix.
         """
         if not self._active():
             return
         for name, X in X_WB.items():
             X = np.asarray(X, dtype=float).reshape(4, 4)
-            self._rec.log(f"{prefix}/{_part(name)}",
-                          rr.Transform3D(translation=X[:3, 3], mat3x3=X[:3, :3]))
+            entity = f"{prefix}/{_part(name)}"
+            if not self.compact:
+                self._rec.log(entity, rr.Transform3D(translation=X[:3, 3], mat3x3=X[:3, :3]))
+                continue
+            last = self._last_pose.get(entity)
+            if last is not None and not _pose_moved(last, X, COMPACT_POSE_TOLERANCE):
+                continue
+            self._last_pose[entity] = X
+            q = rr.Quaternion(xyzw=Rotation.from_matrix(X[:3, :3]).as_quat())
+            self._rec.log(entity, rr.Transform3D(translation=X[:3, 3], quaternion=q))
 
     def log_robot_links(self, X_WL: Mapping[str, np.ndarray], axis_length: float = 0.05
                         ) -> None:
@@ -287,43 +373,53 @@ class Recorder:
         for name in X_WL:
             if name not in self._links_with_axes:
                 self._links_with_axes.add(name)
-                self._rec.log(f"world/robot/{_part(name)}",
+                self._rec.log(f"{ROBOT_PREFIX}/{_part(name)}",
                               rr.TransformAxes3D(axis_length), static=True)
-        self.log_body_poses(X_WL, prefix="world/robot")
+        self.log_body_poses(X_WL, prefix=ROBOT_PREFIX)
 
     def log_robot_link_meshes(self, meshes: Mapping[str, tuple]) -> None:
         """Logs link meshes once: name -> (vertices (V, 3) in the link frame L, faces, colour)."""
-        self.log_meshes_static(meshes, prefix="world/robot")
+        self.log_meshes_static(meshes, prefix=ROBOT_PREFIX)
 
     # ---------------------------------------------------------------- sensing
 
     def log_cloud(self, points_W: np.ndarray, colors: np.ndarray | None = None,
-                  path: str = "world/cloud", radius: float = 0.002) -> None:
+                  path: str = CLOUD_ENTITY, radius: float = 0.002, max_points: int | None = None
+                  ) -> None:
         """Logs a point cloud (M, 3) in W, metres, at the current time.
 
-        Non-finite points are dropped. ``colors`` (M, 3|4): floats in [0, 1] or uint8; None
-        lets the viewer choose. ``radius`` in metres. An empty cloud logs an empty batch,
-        which clears the previous cloud from the view.
+        Non-finite points are dropped. A compact recorder keeps one point per
+        :data:`COMPACT_CLOUD_VOXEL` voxel (the first, in the cloud's order). Then, above
+        ``max_points`` (None: no cap), a random subset of that many (the same for the same
+        cloud). ``colors`` (M, 3|4): floats in [0, 1] or uint8; None lets the viewer choose.
+        ``radius`` in metres. An empty cloud logs an empty batch, which clears the previous
+        cloud from the view.
         """
         if not self._active():
             return
         p = np.asarray(points_W, dtype=np.float32).reshape(-1, 3)
-        keep = np.isfinite(p).all(axis=1)
+        rows = np.flatnonzero(np.isfinite(p).all(axis=1))
+        if self.compact:
+            rows = rows[voxel_rows(p[rows], COMPACT_CLOUD_VOXEL)]
+        if max_points is not None and len(rows) > max_points:
+            rows = np.sort(np.random.default_rng(0).choice(rows, int(max_points), replace=False))
         c = None
         if colors is not None:
             c = _rgba(np.asarray(colors).reshape(len(p), -1))
-            c = c if keep.all() else c[keep]
-        if not keep.all():
-            p = p[keep]
+            c = c if len(rows) == len(p) else c[rows]
+        if len(rows) != len(p):
+            p = p[rows]
         self._rec.log(path, rr.Points3D(p, colors=c, radii=rr.Radius.ui_points(1.5)
                                         if radius is None else float(radius)))
 
-    def log_depth_image(self, depth: np.ndarray, path: str = "camera/depth",
+    def log_depth_image(self, depth: np.ndarray, path: str = DEPTH_ENTITY,
                         X_WC: np.ndarray | None = None, intrinsics: tuple | None = None) -> None:
         """Logs a depth image (H, W) in metres at the current time.
 
         Pixels that are not finite or not positive (Drake's too-near 0 and too-far inf) are
-        stored as 0, which rerun treats as "no depth".
+        stored as 0, which rerun treats as "no depth". A compact recorder keeps every
+        :data:`COMPACT_DEPTH_STRIDE`-th pixel of every such row, in millimetres (uint16; the
+        Pinhole's intrinsics scaled to match); a full one every pixel, float32 metres.
 
         Args:
           depth: (H, W) depths along the camera's z axis, metres.
@@ -339,18 +435,29 @@ class Recorder:
         if d.ndim != 2 or d.size == 0:
             return
         d = np.where(np.isfinite(d) & (d > 0), d, np.float32(0.0))
+        k = COMPACT_DEPTH_STRIDE if self.compact else 1
+        if k > 1:
+            d = d[::k, ::k]
         parent = path.rsplit("/", 1)[0] if "/" in path.strip("/") else path
         if X_WC is not None:
             X = np.asarray(X_WC, dtype=float).reshape(4, 4)
             self._rec.log(parent, rr.Transform3D(translation=X[:3, 3], mat3x3=X[:3, :3]))
         if intrinsics is not None:
             fx, fy, cx, cy, width, height = intrinsics
+            if k > 1:  # pixel i of the kept ones is pixel k * i: centres (i + 0.5) <- (k i + 0.5)
+                fx, fy = fx / k, fy / k
+                cx, cy = (cx - 0.5) / k + 0.5, (cy - 0.5) / k + 0.5
+                width, height = d.shape[1], d.shape[0]
             self._rec.log(path, rr.Pinhole(focal_length=[float(fx), float(fy)],
                                            principal_point=[float(cx), float(cy)],
                                            width=int(width), height=int(height),
                                            camera_xyz=rr.ViewCoordinates.RDF,
                                            image_plane_distance=0.1))
-        self._rec.log(path, rr.DepthImage(d, meter=1.0))
+        if self.compact:
+            mm = np.rint(np.minimum(d, np.float32(65.535)) * 1000.0).astype(np.uint16)
+            self._rec.log(path, rr.DepthImage(mm, meter=1000.0))
+        else:
+            self._rec.log(path, rr.DepthImage(d, meter=1.0))
 
     # ---------------------------------------------------------------- grasps
 

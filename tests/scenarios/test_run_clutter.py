@@ -11,7 +11,16 @@ import trimesh
 
 from stack import run_clutter
 from stack.evaluation.loop import end_reason_class
-from stack.io.readback import read_attempts
+from stack.io.readback import (
+    read_attempts,
+    read_clouds,
+    read_depth_images,
+    read_observations,
+    read_plans,
+    read_poses,
+    recording_sizes,
+)
+from stack.io.recording import COMPACT_CLOUD_VOXEL, COMPACT_DEPTH_STRIDE
 from systems import pick_loop
 
 RESULT_KEYS = {"attempts", "successes", "grasp_success_rate", "objects", "removed",
@@ -54,6 +63,33 @@ def test_recording_verifies_and_holds_the_attempts(smoke_run):
     logged = read_attempts(rrd)
     assert [a["object"] for a in logged] == [a["object"] for a in r["rounds"][0]["attempts"]]
     assert [a["success"] for a in logged] == [a["success"] for a in r["rounds"][0]["attempts"]]
+
+
+@pytest.mark.slow
+def test_the_default_recording_is_compact_and_holds_every_attempt_look_and_plan(smoke_run):
+    rrd, r = smoke_run
+    rnd = r["rounds"][0]
+    assert read_attempts(rrd) == rnd["attempts"]                 # every record, every field
+    looks = read_observations(rrd)
+    assert len(looks) == len(rnd["attempts"]) + len(rnd["empty_observations"])
+    assert sum(o["executed"] for o in looks) == len(rnd["attempts"])
+    plans = read_plans(rrd)
+    assert len(plans) == len(rnd["attempts"])
+    for plan, a in zip(plans, rnd["attempts"]):
+        assert (plan["group"], plan["score"], plan["width"]) == (a["group"], a["score"], a["width"])
+        np.testing.assert_allclose(plan["X_WG"], a["X_WG"], atol=1e-5)
+    # compact: the clouds in 5 mm voxels, the depth at half resolution in mm, still every look
+    clouds = read_clouds(rrd)
+    assert len(clouds) == len(looks)
+    for cloud, look in zip(clouds, looks):
+        keys = np.floor(cloud.astype(float) / COMPACT_CLOUD_VOXEL).astype(np.int64)
+        assert 0 < len(cloud) == len(np.unique(keys, axis=0)) < look["points"] / 5
+    depths = read_depth_images(rrd)
+    assert len(depths) == len(looks)
+    assert all(dtype == "uint16" and d.shape == (480 // COMPACT_DEPTH_STRIDE, 640 // COMPACT_DEPTH_STRIDE)
+               for d, dtype in depths)
+    tool0 = read_poses(rrd, "world/robot/tool0")
+    assert len(tool0) < rnd["sim_time_s"] / 0.1                 # only the poses that moved
 
 
 def _main_fails(args, capsys, match):
@@ -144,7 +180,7 @@ def test_rounds_on_a_process_pool_match_the_rounds_run_here(tmp_path):
     base = ["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1", "--rounds", "2", "--quiet"]
     assert run_clutter.main(base + ["--results", str(tmp_path / "here.json"),
                                     "--rrd", str(tmp_path / "here.rrd")]) == 0
-    assert run_clutter.main(base + ["--results", str(tmp_path / "pool.json"),
+    assert run_clutter.main(base + ["--results", str(tmp_path / "pool.json"), "--rrd-full",
                                     "--rrd", str(tmp_path / "pool.rrd"), "--workers", "2"]) == 0
     here, pool = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("here", "pool"))
     assert pool["executor"]["backend"] == "process" and here["executor"]["backend"] == "serial"
@@ -155,11 +191,28 @@ def test_rounds_on_a_process_pool_match_the_rounds_run_here(tmp_path):
 
     assert outcome(pool["rounds"]) == outcome(here["rounds"])
     assert pool["attempts"] == here["attempts"] and pool["successes"] == here["successes"]
-    # in a worker each round writes its own recording, and it reads back
+    # in a worker each round writes its own recording, and it reads back; --rrd-full makes
+    # them full (every cloud point up to the cap, full-resolution float32 depth, every pose),
+    # what is recorded changes nothing else
+    here_rrd = tmp_path / "here.rrd"
     for k in (0, 1):
         rrd = tmp_path / f"pool.round-{k:03d}.rrd"
-        assert len(read_attempts(str(rrd))) == len(pool["rounds"][k]["attempts"])
-    assert not (tmp_path / "pool.rrd").exists() and (tmp_path / "here.rrd").is_file()
+        assert read_attempts(str(rrd)) == pool["rounds"][k]["attempts"]
+        looks, depths = read_observations(rrd), read_depth_images(rrd)
+        assert len(depths) == len(looks) > 0
+        assert all(dtype == "float32" and d.shape == (480, 640) for d, dtype in depths)
+        for cloud, look in zip(read_clouds(rrd), looks):
+            assert len(cloud) == min(look["points"], 20000)
+        assert len(read_poses(rrd, "world/robot/tool0")) >= pool["rounds"][k]["sim_time_s"] / 0.1 - 2
+    assert [a["object"] for a in read_attempts(here_rrd)] == [a["object"] for x in here["rounds"]
+                                                              for a in x["attempts"]]
+    assert all(dtype == "uint16" for _, dtype in read_depth_images(here_rrd))
+    def depth_bytes(path):
+        return sum(r["bytes"] for r in recording_sizes(path) if r["kind"] == "camera/depth")
+
+    full = sum(depth_bytes(tmp_path / f"pool.round-{k:03d}.rrd") for k in (0, 1))
+    assert 0 < depth_bytes(here_rrd) < full / 4
+    assert not (tmp_path / "pool.rrd").exists() and here_rrd.is_file()
 
 
 @pytest.mark.slow

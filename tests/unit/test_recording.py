@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
+from scipy.spatial.transform import Rotation
 
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import HandGeometry
@@ -16,11 +18,24 @@ from stack.io.readback import (
     RecordingError,
     attempts_table,
     read_attempts,
+    read_clouds,
+    read_depth_images,
     read_metrics,
     read_observations,
     read_plans,
+    read_poses,
+    recording_sizes,
 )
-from stack.io.recording import Recorder, hand_outline_G, hand_outlines_W, score_colors
+from stack.io.recording import (
+    COMPACT_CLOUD_VOXEL,
+    COMPACT_DEPTH_STRIDE,
+    COMPACT_POSE_TOLERANCE,
+    Recorder,
+    hand_outline_G,
+    hand_outlines_W,
+    score_colors,
+    voxel_rows,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 RERUN_CLI = Path(sys.executable).parent / "rerun"
@@ -243,3 +258,182 @@ def test_score_colors():
     assert c[0, 0] > c[0, 1] and c[1, 1] > c[1, 0], "low should be red, high green"
     assert score_colors(np.zeros(0)).shape == (0, 4)
     np.testing.assert_array_equal(score_colors(np.array([-3.0, 7.0])), c[:2])
+
+
+# ---------------------------------------------------------------- compact and full recordings
+
+def _dense_cloud(rng, n=20000):
+    """A cloud far denser than the compact voxel, as a camera sees a surface: a 10 cm square
+    sheet of points 1 cm thick, a few not finite."""
+    p = rng.uniform(0.0, 1.0, (n, 3)) * [0.1, 0.1, 0.01] + [0.3, -0.05, 0.02]
+    p[::997] = np.nan
+    return p
+
+
+def _voxels(points, voxel):
+    return {tuple(k) for k in np.floor(np.asarray(points, float) / voxel).astype(np.int64)}
+
+
+def _bulky_recording(path, detail, rng):
+    """What the loop logs in bulk (a cloud, a depth image with its pinhole, body poses moving
+    by small steps, the robot's meshes logged twice); returns what was logged."""
+    cloud = _dense_cloud(rng)
+    depth = rng.uniform(0.3, 1.2, (48, 64)).astype(np.float32)
+    depth[5, 6], depth[10, 10] = np.inf, 0.0
+    box_v = np.array([[x, y, z] for x in (0, 0.05) for y in (0, 0.05) for z in (0, 0.05)], float)
+    box_f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    poses = []
+    with Recorder(path, detail=detail) as rec:
+        for _ in range(2):  # two rounds of a run: the robot's meshes each time
+            rec.log_robot_link_meshes({"ur5/base_link": (box_v, box_f, None)})
+        rec.set_time(0.0)
+        rec.log_cloud(cloud)
+        rec.log_depth_image(depth, X_WC=np.eye(4), intrinsics=(50.0, 50.0, 31.5, 23.5, 64, 48))
+        for k in range(60):  # 0.2 mm and 0.05 deg per step: the compact tolerance every 5 to 10 steps
+            X = np.eye(4)
+            c, s_ = np.cos(np.deg2rad(0.05 * k)), np.sin(np.deg2rad(0.05 * k))
+            X[:2, :2] = [[c, -s_], [s_, c]]
+            X[:3, 3] = [0.5 + 0.0002 * k, 0.0, 0.1]
+            rec.set_time(0.1 * k)
+            rec.log_body_poses({"moving": X, "resting": np.eye(4)})
+            poses.append(X)
+    return {"cloud": cloud, "depth": depth, "poses": poses}
+
+
+@pytest.fixture(scope="module")
+def bulky(tmp_path_factory):
+    out = {}
+    for detail in ("compact", "full"):
+        path = tmp_path_factory.mktemp(detail) / f"{detail}.rrd"
+        out[detail] = (path, _bulky_recording(path, detail, np.random.default_rng(3)))
+    return out
+
+
+def test_compact_is_the_default_and_details_are_checked(tmp_path):
+    assert Recorder(None).detail == "compact"
+    with pytest.raises(ValueError, match="detail"):
+        Recorder(tmp_path / "x.rrd", detail="everything")
+
+
+def test_compact_cloud_keeps_one_point_per_voxel(bulky):
+    path, logged = bulky["compact"]
+    (got,) = read_clouds(path)
+    finite = logged["cloud"][np.isfinite(logged["cloud"]).all(axis=1)]
+    keys = np.floor(got.astype(float) / COMPACT_CLOUD_VOXEL).astype(np.int64)
+    assert len(np.unique(keys, axis=0)) == len(got), "two points in one voxel"
+    assert _voxels(got, COMPACT_CLOUD_VOXEL) == _voxels(finite.astype(np.float32), COMPACT_CLOUD_VOXEL), \
+        "every occupied voxel keeps a point"
+    assert len(got) < len(finite) / 5
+    # each kept point is one of the cloud's (the first of its voxel), not a made-up centroid
+    first = finite.astype(np.float32)[voxel_rows(finite.astype(np.float32), COMPACT_CLOUD_VOXEL)]
+    np.testing.assert_array_equal(got, first)
+
+
+def test_full_cloud_keeps_every_finite_point(bulky):
+    path, logged = bulky["full"]
+    (got,) = read_clouds(path)
+    finite = logged["cloud"][np.isfinite(logged["cloud"]).all(axis=1)]
+    np.testing.assert_array_equal(got, finite.astype(np.float32))
+
+
+def test_cloud_cap_applies_after_the_voxels(tmp_path):
+    cloud = _dense_cloud(np.random.default_rng(4))
+    for detail in ("compact", "full"):
+        with Recorder(tmp_path / f"{detail}.rrd", detail=detail) as rec:
+            rec.log_cloud(cloud, max_points=500, colors=np.tile([0.1, 0.5, 0.9], (len(cloud), 1)))
+        (got,) = read_clouds(tmp_path / f"{detail}.rrd")
+        assert len(got) == 500
+        assert np.isfinite(got).all()
+
+
+def test_compact_depth_is_half_resolution_in_millimetres(bulky):
+    path, logged = bulky["compact"]
+    ((got, dtype),) = read_depth_images(path)
+    k = COMPACT_DEPTH_STRIDE
+    want = logged["depth"][::k, ::k]
+    assert dtype == "uint16" and got.shape == want.shape
+    valid = np.isfinite(want) & (want > 0)
+    assert np.all(got[~valid] == 0)
+    np.testing.assert_allclose(got[valid], want[valid], atol=0.0005 + 1e-6, rtol=0)
+
+
+def test_full_depth_is_every_pixel_in_metres(bulky):
+    path, logged = bulky["full"]
+    ((got, dtype),) = read_depth_images(path)
+    d = logged["depth"]
+    assert dtype == "float32" and got.shape == d.shape
+    valid = np.isfinite(d) & (d > 0)
+    np.testing.assert_array_equal(got[valid], d[valid])
+    assert np.all(got[~valid] == 0)
+
+
+def _pinhole(path):
+    for chunk in RrdReader(path).stream().filter(content="/camera/depth"):
+        batch = chunk.to_record_batch()
+        if "Pinhole:resolution" in batch.schema.names:
+            return (batch.column("Pinhole:resolution").to_pylist()[0][0],
+                    np.asarray(batch.column("Pinhole:image_from_camera").to_pylist()[0][0]).reshape(3, 3).T)
+    raise AssertionError("no pinhole")
+
+
+def test_compact_pinhole_matches_the_kept_pixels(bulky):
+    (res_c, K_c), (res_f, K_f) = _pinhole(bulky["compact"][0]), _pinhole(bulky["full"][0])
+    assert list(res_f) == [64, 48] and list(res_c) == [32, 24]
+    # a point seen at full-resolution pixel centre (k i + 0.5) is at compact pixel centre (i + 0.5)
+    p = np.array([0.03, -0.02, 0.7])
+    u_f, u_c = (K_f @ p)[:2] / p[2], (K_c @ p)[:2] / p[2]
+    k = COMPACT_DEPTH_STRIDE
+    np.testing.assert_allclose(u_c, (u_f - 0.5) / k + 0.5, atol=1e-4)
+
+
+def _deviation(a, b):
+    """(distance, angle) between two poses."""
+    R = a[:3, :3].T @ b[:3, :3]
+    u, _, vt = np.linalg.svd(R)  # the nearest rotation: the recording holds float32
+    return np.linalg.norm(a[:3, 3] - b[:3, 3]), Rotation.from_matrix(u @ vt).magnitude()
+
+
+def test_compact_poses_follow_the_truth_within_the_tolerance(bulky):
+    path, logged = bulky["compact"]
+    moving = read_poses(path, "world/objects/moving")
+    assert 3 < len(moving) < len(logged["poses"]) / 3, len(moving)
+    assert len(read_poses(path, "world/objects/resting")) == 1
+    times = np.array([t for t, _ in moving])
+    for k, truth in enumerate(logged["poses"]):  # what the viewer shows at each step: the latest
+        shown = moving[int(np.searchsorted(times, 0.1 * k + 1e-9)) - 1][1]
+        dist, angle = _deviation(shown, truth)
+        assert dist <= COMPACT_POSE_TOLERANCE[0] + 1e-6 and angle <= COMPACT_POSE_TOLERANCE[1] + 1e-6
+
+
+def test_full_poses_are_every_pose(bulky):
+    path, logged = bulky["full"]
+    moving = read_poses(path, "world/objects/moving")
+    assert len(moving) == len(logged["poses"]) and len(read_poses(path, "world/objects/resting")) == 60
+    for k, ((t, X), truth) in enumerate(zip(moving, logged["poses"])):
+        assert t == pytest.approx(0.1 * k) and max(_deviation(X, truth)) < 1e-6
+
+
+def test_a_mesh_logged_again_unchanged_is_written_once(bulky, tmp_path):
+    path, _ = bulky["compact"]
+    static = [r for r in recording_sizes(path) if r["kind"] == "world/robot/*" and r["static"]]
+    assert static and static[0]["rows"] == 1, static
+    box_v = np.eye(3)
+    with Recorder(tmp_path / "changed.rrd") as rec:  # a different mesh at the same entity is logged
+        rec.log_robot_link_meshes({"link": (box_v, np.array([[0, 1, 2]]), None)})
+        rec.log_robot_link_meshes({"link": (2 * box_v, np.array([[0, 1, 2]]), None)})
+    static = [r for r in recording_sizes(tmp_path / "changed.rrd") if r["kind"] == "world/robot/*"]
+    assert sum(r["rows"] for r in static) == 2
+
+
+def test_sizes_add_up_to_the_file(bulky):
+    for path, _ in bulky.values():
+        sizes = recording_sizes(path)
+        kinds = {r["kind"] for r in sizes}
+        assert {"world/cloud", "camera/depth", "world/objects/*", "world/robot/*"} <= kinds, kinds
+        total = sum(r["bytes"] for r in sizes)
+        assert abs(total - path.stat().st_size) < 4096 * len(sizes), (total, path.stat().st_size)
+    compact, full = ({r["kind"]: r["bytes"] for r in recording_sizes(bulky[d][0])}
+                     for d in ("compact", "full"))
+    for kind in ("world/cloud", "camera/depth", "world/objects/*"):
+        assert compact[kind] < full[kind], kind
