@@ -69,7 +69,9 @@ Building blocks (numba, inlined into the kernels that use them)
   differs (each visits at least every cloud point of the swept box) and the arithmetic of
   the coordinates (a point exactly on a box face at a lattice offset may tie differently).
   numba's on-disk cache of a kernel is checked against its own file only: after editing a
-  building block, delete the ``__pycache__`` of the modules whose kernels use it (GPD's).
+  building block, delete the ``__pycache__`` of the modules whose kernels use it (GPD's), or
+  run ``python -m stack.warm_up --fresh`` (``venv-run`` does after any change to a module
+  that uses numba: :mod:`stack.io.numba_cache`).
 
 Options of :func:`push_offsets` the other callers need
   - ``paired``: centre i goes with rotation i only (N hands), instead of every (centre,
