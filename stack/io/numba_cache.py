@@ -30,6 +30,7 @@ so the argument types (dtypes, layouts, read-only flags) are theirs.
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import pkgutil
 import re
@@ -153,10 +154,10 @@ def _workloads(hand: HandGeometry) -> list[tuple[str, Callable[[], object]]]:
     small = QDParams(n_samples=40, top_k=5, n_classify=40, n_keep=20, max_points=1000)
     found = {}
 
-    def detect(name):
+    def detect(name, params=small):
         def run():
             detector = (OracleDetector(hand, max_grasps_per_object=5, friction_coefficient=0.7)
-                        if name == "oracle" else make_qd_detector(name, hand=hand, params=small))
+                        if name == "oracle" else make_qd_detector(name, hand=hand, params=params))
             found[name] = detect_in_world(detector, points_W, X_WC, table_z=0.0,
                                           ground_truth=truth if name == "oracle" else None)
             if found[name].error:
@@ -193,8 +194,12 @@ def _workloads(hand: HandGeometry) -> list[tuple[str, Callable[[], object]]]:
         push_offsets(p, centers[:5], rotations, hand, grid=grid, paired=True, no_contact="farthest",
                      inflate=1e-9)
 
+    # The reference path (QDParams.fast=False, what bench_qd compares against) has kernels of its
+    # own: its voxel keys and height maps.
+    reference = dataclasses.replace(small, fast=False)
     return ([(f"detect ({name})", detect(name)) for name in ("qd", "qd-rot", "qd-gc", "gpd", "oracle")]
-            + [("selection hierarchy", selection), ("ground-truth labels", labels),
+            + [("detect (qd, reference path)", detect("qd", reference)),
+               ("selection hierarchy", selection), ("ground-truth labels", labels),
                ("hand collision, normals, push", geometry)])
 
 
