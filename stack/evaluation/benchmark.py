@@ -112,6 +112,9 @@ class BenchmarkConfig:
       workers: processes making the views; threads: torch threads.
       quiet: no progress bars.
       command: the command line recorded in the results.
+      fast, bf16: :class:`QDParams`' path and precision for the QD methods and GC (default: the
+        fast kernels, the precision chosen for this CPU); ``benchmarks/bench_qd_accuracy.py``
+        sets them to compare the paths' accuracy.
     """
 
     object_set: str
@@ -127,6 +130,8 @@ class BenchmarkConfig:
     threads: int = min(2, os.cpu_count() or 1)
     quiet: bool = False
     command: str = ""
+    fast: bool = True
+    bf16: bool | None = None
 
     def validate(self) -> None:
         """Raises BenchmarkError when a count is below 1."""
@@ -306,7 +311,8 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     torch.set_num_threads(cfg.threads)
     hand = default_hand() if cfg.hand is None else cfg.hand
     weights = Path(cfg.weights) if cfg.weights else DEFAULT_WEIGHTS
-    params = QDParams(n_samples=cfg.samples, n_keep=None, min_sample_height=None)
+    params = QDParams(n_samples=cfg.samples, n_keep=None, min_sample_height=None, fast=cfg.fast,
+                      bf16=cfg.bf16)
     try:
         dets = {m: QDDetector.load(weights, hand=hand, mode=m, params=params, seed=cfg.seed)
                 for m in cfg.methods if m != "gpd"}
@@ -401,7 +407,8 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         "config": {"object_set": str(cfg.object_set), "objects": cfg.objects, "views_per_object": cfg.views,
                    "samples": cfg.samples, "seed": cfg.seed, "weights": str(weights),
                    "eval_data": str(folder), "threads": cfg.threads, "methods": list(cfg.methods),
-                   "hand": hand.to_dict(), "command": cfg.command},
+                   "hand": hand.to_dict(), "command": cfg.command,
+                   "qd_path": "fast" if cfg.fast else "reference", "precision": gc_det.precision},
         "views": len(views),
         "objects": [{"index": o["index"], "name": o["name"], "category": o["category"],
                      "mesh_sha256": o["mesh_sha256"]} for o in ds.objects("test")],

@@ -6,6 +6,7 @@ import pytest
 
 from stack.detection.qd import DEFAULT_WEIGHTS
 from stack.evaluate import main as evaluate_main
+from stack.evaluation.benchmark import BenchmarkConfig, run_benchmark
 
 
 def test_small_evaluation_writes_results_and_plots(tmp_path, capsys):
@@ -55,3 +56,21 @@ def test_training_instances_and_bad_sets_are_refused(tmp_path, capsys):
     assert "not one of the named sets" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         evaluate_main(["--object-set", "household", "--methods", "qd,foo"])
+
+
+def test_the_reference_and_fast_paths_score_alike(tmp_path):
+    """BenchmarkConfig.fast / bf16 reach the detectors (what bench_qd_accuracy compares): the
+    reference path and the fast one in fp32 score the same views identically, and the results
+    say which path and precision ran."""
+    runs = {}
+    for fast in (False, True):
+        cfg = BenchmarkConfig(object_set="household", objects=1, views=1, samples=12, methods=("qd",),
+                              seed=7, eval_data=str(tmp_path / "views"), workers=1, threads=1, quiet=True,
+                              fast=fast, bf16=False)
+        runs[fast] = run_benchmark(cfg)
+    assert [r["config"]["qd_path"] for r in runs.values()] == ["reference", "fast"]
+    assert all(r["config"]["precision"] == {"rot": "fp32", "gc": "fp32"} for r in runs.values())
+    ref, new = (runs[f]["methods"]["qd"] for f in (False, True))
+    assert new["candidates"] == ref["candidates"] > 0
+    assert new["average_precision"] == ref["average_precision"]
+    assert new["positives"] == ref["positives"]
