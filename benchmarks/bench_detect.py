@@ -4,7 +4,8 @@ The detect tests' scene (a box, a cylinder and a bottle on a table, 0.56 m from 
 :mod:`stack.groundtruth.table_scene`) rendered at 640 x 480 (307,200 points) and written as a
 ``.ply``, a ``.pcd``, an ``.npy`` and a 16-bit depth ``.png`` with its intrinsics. For each:
 the whole command as a process (``--processes`` runs: Python, torch and the weights loaded, the
-files written), and in one process the median over ``--repeats`` calls after a warm-up of
+files written; and the time to its answer, the grasp table it prints before writing them), and
+in one process the median over ``--repeats`` calls after a warm-up of
 :func:`stack.detection.on_data.detect_file` (a detector loaded once) by stage (reading, the
 table fit, the detector) and of :func:`stack.io.detection_outputs.write_detection`.
 
@@ -74,15 +75,21 @@ def main():
         detector = make_data_detector(args.detector)
         env = {**os.environ, "PYTHONPATH": str(REPO)}
         for kind, argv in inputs.items():
-            walls = []
+            walls, answers = [], []
             for k in range(args.processes):
                 t0 = time.perf_counter()
-                command = [sys.executable, "-m", "stack.detect", *argv, "--detector", args.detector,
+                command = [sys.executable, "-u", "-m", "stack.detect", *argv, "--detector", args.detector,
                            "--out", str(tmp / f"out_{kind}_{k}")]
-                proc = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True)
+                with subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True) as proc:
+                    # The answer: the grasp table, the command's first line on stdout (the
+                    # files are written after it).
+                    first = proc.stdout.readline()
+                    answers.append(time.perf_counter() - t0)
+                    rest, err = proc.communicate()
                 walls.append(time.perf_counter() - t0)
-                if proc.returncode != 0:
-                    raise SystemExit(f"{kind}: exit {proc.returncode}\n{proc.stderr}")
+                if proc.returncode != 0 or not first:
+                    raise SystemExit(f"{kind}: exit {proc.returncode}\n{err}")
             kw = {"intrinsics": argv[2]} if kind == "png" else {}
             stages, writes = [], []
             for k in range(args.repeats + 1):  # the first is the warm-up
@@ -93,11 +100,13 @@ def main():
                     stages.append(r.timing)
                     writes.append(time.perf_counter() - t0)
             med = {s: float(np.median([t[s] for t in stages])) for s in ("read", "table", "detect", "total")}
-            row = {"process_wall_s": float(np.median(walls)), **{f"{s}_s": v for s, v in med.items()},
+            row = {"process_wall_s": float(np.median(walls)), "process_answer_s": float(np.median(answers)),
+                   **{f"{s}_s": v for s, v in med.items()},
                    "write_s": float(np.median(writes)), "points": r.source["points_used"],
                    "grasps": len(r.grasps)}
             results["kinds"][kind] = row
-            print(f"{kind}: process {row['process_wall_s']:.2f} s; in one process: read "
+            print(f"{kind}: process {row['process_wall_s']:.2f} s (the grasp table printed after "
+                  f"{row['process_answer_s']:.2f} s); in one process: read "
                   f"{row['read_s']:.3f} s, table {row['table_s']:.3f} s, detect {row['detect_s']:.3f} s, "
                   f"total {row['total_s']:.3f} s, writing the files {row['write_s']:.3f} s "
                   f"({row['points']} points, {row['grasps']} grasps)", flush=True)

@@ -17,7 +17,7 @@ import argparse
 import sys
 
 from stack.detection.interface import DETECTORS
-from stack.detection.on_data import detect_file
+from stack.detection.on_data import TABLE_CLEARANCE, detect_file
 from stack.geometry.hand import add_hand_arg
 from stack.io.cloud_files import InputError
 from stack.io.detection_outputs import default_out_dir, format_grasp_table, write_detection
@@ -40,6 +40,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     table.add_argument("--table-z", type=float, default=None, help="the table's height in W "
                        "(needs --camera-pose); default: found by a plane fit")
     table.add_argument("--no-table", action="store_true", help="no table: grasp any point")
+    p.add_argument("--table-clearance", type=float, default=TABLE_CLEARANCE, help="with a table, "
+                   "grasps whose open hand reaches lower than this above it are dropped, metres "
+                   f"(default {TABLE_CLEARANCE:g}, the loop's)")
     p.add_argument("--detector", default="qd", help=f"one of {', '.join(d for d in DETECTORS)} "
                    "(the oracle needs ground truth and is refused)")
     p.add_argument("--weights", default=None, help="folder with rot.pt and gc.pt (default models/qd)")
@@ -60,7 +63,7 @@ def main(argv=None) -> int:
         result = detect_file(args.input, intrinsics=args.intrinsics, camera_pose=args.camera_pose,
                              cloud_frame=args.cloud_frame, scale=args.scale, table=table,
                              detector=args.detector, hand=args.hand, weights=args.weights,
-                             seed=args.seed)
+                             seed=args.seed, table_clearance=args.table_clearance)
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

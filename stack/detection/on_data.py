@@ -35,6 +35,7 @@ from stack.detection.qd import DEFAULT_WEIGHTS, QDParams, make_qd_detector
 from stack.geometry.cloud import transform_points
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandFileError, HandGeometry, hand_from_arg
+from stack.geometry.hand_collision import hand_corners_G
 from stack.geometry.plane import Plane, PlaneError, fit_table_plane, plane_from_height
 from stack.io.cloud_files import InputCloud, InputError, check_rigid, read_input, read_pose
 from stack.io.files import file_sha256
@@ -46,6 +47,13 @@ DATA_DETECTORS = tuple(d for d in DETECTORS if d != "oracle")
 MIN_HEIGHT = 0.01
 #: A camera sees nothing nearer than this (metres): a cloud in C has most points farther.
 MIN_DEPTH = 0.02
+#: The open hand's lowest corner (fingers and palm at the grasp's width) must lie this far above
+#: the table plane, metres: the loop's rule (stack.selection.hierarchy.HierarchyConfig's
+#: table_clearance). A detector checks the hand against the cloud's points, and a sparse or
+#: thinned cloud (20,000 points over a table) leaves gaps a finger fits through; the plane has
+#: none. Grasps that reach lower are dropped and counted (DataDetection.below_table).
+TABLE_CLEARANCE = 0.005
+
 #: A point within this distance of a given table plane is one of its inliers, metres.
 TABLE_DISTANCE = 0.005
 #: Weights each detector reads.
@@ -70,6 +78,9 @@ class DataDetection:
       source: the input's summary (:meth:`stack.io.cloud_files.InputCloud.summary`), points
         above the table added.
       depth, intrinsics: the depth image (metres) and its intrinsics when the input was one.
+      below_table: how many of the detector's grasps were dropped because the open hand reached
+        within ``table_clearance`` of the table plane (or below it).
+      table_clearance: that distance, metres (None without a table).
     """
 
     grasps: Grasps
@@ -87,6 +98,8 @@ class DataDetection:
     seed: int = 0
     depth: np.ndarray | None = None
     intrinsics: object = None
+    below_table: int = 0
+    table_clearance: float | None = None
 
     @property
     def grasps_W(self) -> Grasps | None:
@@ -115,6 +128,7 @@ class DataDetection:
                 "seed": self.seed, "input": self.source,
                 "X_WC": None if self.X_WC is None else self.X_WC.tolist(),
                 "table": table if table is not None else {"source": "none"},
+                "below_table": {"dropped": self.below_table, "clearance": self.table_clearance},
                 "timing": self.timing, "reason": self.reason, "n_grasps": len(g), "grasps": grasps}
 
 
@@ -180,7 +194,7 @@ def _table(points_C: np.ndarray, table, X_WC, seed: int) -> tuple[Plane | None, 
 
 def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit",
                   detector: str | GraspDetector = "qd", hand=None, weights=None,
-                  params: QDParams | None = None, seed: int = 0,
+                  params: QDParams | None = None, seed: int = 0, table_clearance: float = TABLE_CLEARANCE,
                   source: InputCloud | None = None, read_s: float = 0.0) -> DataDetection:
     """Grasps in an (M, 3) cloud in metres (module docstring).
 
@@ -192,6 +206,8 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
       detector: a name of ``DATA_DETECTORS`` or a ready GraspDetector (kept for many calls:
         then ``hand`` must be the one it was built for, and ``weights`` only names its weights).
       hand, weights, params, seed: for a detector built by name (:func:`make_data_detector`).
+      table_clearance: with a table, grasps whose open hand reaches lower than this above the
+        plane are dropped (:data:`TABLE_CLEARANCE`).
       source, read_s: the file it came from and the seconds reading it (:func:`detect_file`).
     """
     t_start = time.perf_counter()
@@ -248,6 +264,11 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
         grasps = det.detect(observation).sorted_by_score()
     except (DetectorError, ValueError) as e:
         raise InputError(f"the detector cannot use this cloud: {e}") from None
+    below_table = 0
+    if plane is not None and len(grasps):
+        keep = hand_heights(grasps.poses, det_hand, plane) >= float(table_clearance)
+        below_table = int((~keep).sum())
+        grasps = grasps.subset(np.flatnonzero(keep))
     t_detect = time.perf_counter() - t0
     timing = {"read": float(read_s), "table": t_table, "detect": t_detect}
     stages = dict(getattr(det, "last_timing", {}) or {})
@@ -255,19 +276,32 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
     stages.update({f"gc/{k}": v for k, v in (getattr(scorer, "last_timing", {}) or {}).items()})
     timing.update({f"detector/{k}": float(v) for k, v in stages.items()})
     timing["total"] = float(read_s) + time.perf_counter() - t_start
-    reason = "" if len(grasps) else (getattr(det, "last_reason", "") or "the detector returned no grasp")
+    reason = "" if len(grasps) else (
+        f"all {below_table} grasps reached into the table (the open hand within "
+        f"{1e3 * table_clearance:g} mm of its plane)" if below_table
+        else getattr(det, "last_reason", "") or "the detector returned no grasp")
     name = det.name
     return DataDetection(
         grasps=grasps, points_C=p, X_WC=X_WC, table=plane, table_source=table_source, detector=name,
         weights=weights_record(name, weights) if name in WEIGHT_FILES else None, hand=det_hand,
         params=det_params, timing=timing, reason=reason, source=summary, seed=int(seed),
         depth=None if source is None else source.depth,
-        intrinsics=None if source is None else source.intrinsics)
+        intrinsics=None if source is None else source.intrinsics, below_table=below_table,
+        table_clearance=None if plane is None else float(table_clearance))
+
+
+def hand_heights(poses_CG: np.ndarray, hand: HandGeometry, plane: Plane) -> np.ndarray:
+    """(N,) height above ``plane`` of the lowest corner of each open hand (fingers and palm at
+    the aperture), metres."""
+    P = np.asarray(poses_CG, float).reshape(-1, 4, 4)
+    corners = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
+    return plane.heights(corners.reshape(-1, 3)).reshape(len(P), -1).min(axis=1)
 
 
 def detect_file(path, *, intrinsics=None, camera_pose=None, cloud_frame: str = "camera",
                 scale: float = 1.0, table="fit", detector: str | GraspDetector = "qd", hand=None,
-                weights=None, params: QDParams | None = None, seed: int = 0) -> DataDetection:
+                weights=None, params: QDParams | None = None, seed: int = 0,
+                table_clearance: float = TABLE_CLEARANCE) -> DataDetection:
     """Grasps in a cloud or depth-image file: :func:`stack.io.cloud_files.read_input`, then
     :func:`detect_points` (see both for the arguments; ``camera_pose`` is X_WC or its file)."""
     if isinstance(detector, str):  # refuse a detector before reading anything
@@ -282,8 +316,8 @@ def detect_file(path, *, intrinsics=None, camera_pose=None, cloud_frame: str = "
     data = read_input(path, intrinsics=intrinsics, scale=scale)
     return detect_points(data.points, X_WC=X_WC, cloud_frame=cloud_frame, table=table,
                          detector=detector, hand=hand, weights=weights, params=params, seed=seed,
-                         source=data, read_s=time.perf_counter() - t0)
+                         table_clearance=table_clearance, source=data, read_s=time.perf_counter() - t0)
 
 
-__all__ = ["DATA_DETECTORS", "DataDetection", "detect_file", "detect_points", "make_data_detector",
-           "weights_record"]
+__all__ = ["DATA_DETECTORS", "TABLE_CLEARANCE", "DataDetection", "detect_file", "detect_points",
+           "hand_heights", "make_data_detector", "weights_record"]

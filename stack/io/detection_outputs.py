@@ -79,8 +79,11 @@ def _table_text(result: DataDetection) -> str:
     if t is None:
         return "no table"
     n = np.round(t.normal, 3).tolist()
-    return (f"table {result.table_source}: normal {n} in C, {t.offset:.3f} m from the camera, "
+    text = (f"table {result.table_source}: normal {n} in C, {t.offset:.3f} m from the camera, "
             f"{t.inliers} inliers")
+    if result.below_table:
+        text += f"; {result.below_table} grasps reaching into the table dropped"
+    return text
 
 
 def write_detection(result: DataDetection, out_dir, *, top: int = 10) -> dict[str, Path]:

@@ -15,8 +15,16 @@ from rerun.chunk import RrdReader
 
 from models import MODELS_DIR
 from stack.detect import main
-from stack.detection.on_data import detect_file, detect_points, make_data_detector
+from stack.detection.interface import GraspDetector
+from stack.detection.on_data import (
+    TABLE_CLEARANCE,
+    detect_file,
+    detect_points,
+    hand_heights,
+    make_data_detector,
+)
 from stack.detection.qd import DEFAULT_WEIGHTS, QDParams
+from stack.geometry.grasp import Grasps
 from stack.groundtruth.labels import label_grasps
 from stack.groundtruth.table_scene import make_table_scene
 from stack.io.files import file_sha256
@@ -307,3 +315,49 @@ def test_resident_memory_stays_flat_over_300_detections(data):
             rss.append(_rss_bytes())
     assert rss[1] <= 1.05 * rss[0], (f"resident memory grew from {rss[0] / 2**20:.1f} to "
                                      f"{rss[1] / 2**20:.1f} MiB")
+
+
+class _GivenGrasps(GraspDetector):
+    """Returns fixed grasps in C, whatever the cloud: what a detector that missed the table
+    between a sparse cloud's points would return."""
+
+    name = "given"
+
+    def __init__(self, grasps, hand):
+        self.grasps, self.hand = grasps, hand
+
+    def detect(self, observation, rng=None):
+        return self.grasps
+
+
+def test_grasps_reaching_into_the_table_are_dropped(data, hand):
+    folder, scene = data
+    points_C = np.load(folder / "scene.npy")
+    # Two top-down grasps over the table's middle (W's origin): the closing region's centre
+    # 3 cm above the table, and 1 cm above it, where the fingers (finger_depth deep, centred
+    # on the closing region) reach below the plane.
+    poses_W = []
+    for z in (0.03 + 0.5 * hand.finger_depth, 0.01):
+        X_WG = np.eye(4)
+        X_WG[:3, :3] = np.diag([1.0, -1.0, -1.0])  # approach +z_G = -z_W
+        X_WG[:3, 3] = [0.0, 0.2, z]
+        poses_W.append(X_WG)
+    poses_C = np.linalg.inv(scene.X_WC) @ np.array(poses_W)
+    given = Grasps(poses_C, np.full(2, 0.05), np.array([0.9, 0.8]), "C")
+    r = detect_points(points_C, detector=_GivenGrasps(given, hand), hand=hand, table=0.0, X_WC=scene.X_WC)
+    assert r.below_table == 1 and len(r.grasps) == 1
+    np.testing.assert_allclose(r.grasps.poses[0], poses_C[0])
+    heights = hand_heights(poses_C, hand, r.table)
+    assert heights[0] >= TABLE_CLEARANCE > heights[1]
+    d = r.to_dict()
+    assert d["below_table"] == {"dropped": 1, "clearance": TABLE_CLEARANCE} and d["n_grasps"] == 1
+    # a looser clearance keeps both; no table keeps both and checks nothing
+    r = detect_points(points_C, detector=_GivenGrasps(given, hand), hand=hand, table=0.0, X_WC=scene.X_WC,
+                      table_clearance=-1.0)
+    assert r.below_table == 0 and len(r.grasps) == 2
+    r = detect_points(points_C, detector=_GivenGrasps(given, hand), hand=hand, table=None)
+    assert r.below_table == 0 and len(r.grasps) == 2 and r.to_dict()["below_table"]["clearance"] is None
+    # all of them into the table: none left, and the reason says so
+    r = detect_points(points_C, detector=_GivenGrasps(given.subset([1]), hand), hand=hand, table=0.0,
+                      X_WC=scene.X_WC)
+    assert len(r.grasps) == 0 and "reached into the table" in r.reason
