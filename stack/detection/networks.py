@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 
@@ -186,12 +187,32 @@ def cpu_flags() -> frozenset[str]:
 BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 _CHOICES: dict = {}
 
+#: oneDNN's instruction-set caps (``ONEDNN_MAX_CPU_ISA``, older ``DNNL_MAX_CPU_ISA``) below
+#: which it has no bf16 matrix instructions, and those with AVX512-BF16 but no AMX tiles.
+_ISA_WITHOUT_BF16 = ("SSE41", "AVX", "AVX2", "AVX2_VNNI", "AVX2_VNNI_2", "AVX512_CORE", "AVX512_CORE_VNNI")
+_ISA_WITHOUT_AMX = ("AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX10_1_512")
+
+
+def usable_bf16_flags() -> list[str]:
+    """The :data:`BF16_FLAGS` the CPU has and oneDNN may use: a cap set in the environment
+    (``ONEDNN_MAX_CPU_ISA=AVX2``, say) takes away what it excludes, since oneDNN would then
+    emulate bf16 however the CPU is built."""
+    flags = [f for f in BF16_FLAGS if f in cpu_flags()]
+    cap = (os.environ.get("ONEDNN_MAX_CPU_ISA") or os.environ.get("DNNL_MAX_CPU_ISA") or "").strip().upper()
+    if cap in _ISA_WITHOUT_BF16:
+        return []
+    if cap in _ISA_WITHOUT_AMX:
+        return [f for f in flags if f != "amx_bf16"]
+    return flags
+
 
 def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) -> dict:
     """The faster precision for a network of ``arch`` on this CPU, chosen once per process
     (per architecture, batch and torch thread count) and recorded.
 
-    - no flag of :data:`BF16_FLAGS`: fp32 (oneDNN would emulate bf16, several times slower);
+    - no flag of :data:`BF16_FLAGS` (:func:`usable_bf16_flags`: those the CPU has and no
+      ``ONEDNN_MAX_CPU_ISA`` cap excludes): fp32 (oneDNN would emulate bf16, several times
+      slower);
     - ``amx_bf16``: bf16 (AMX tiles: about twice fp32's speed on these networks,
       ``benchmarks/bench_qd.py``; no timing, so the choice is the same in every process);
     - ``avx512_bf16`` alone: both precisions run ``repeats`` alternating passes of
@@ -206,9 +227,11 @@ def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) 
     key = (arch, int(batch), torch.get_num_threads())
     if key in _CHOICES:
         return _CHOICES[key]
-    flags = sorted(f for f in BF16_FLAGS if f in cpu_flags())
+    flags = sorted(usable_bf16_flags())
+    capped = [f for f in BF16_FLAGS if f in cpu_flags() and f not in flags]
+    cap = f" (oneDNN capped below {', '.join(capped)} by ONEDNN_MAX_CPU_ISA)" if capped else ""
     if not flags:
-        out = {"choice": "fp32", "reason": f"the CPU has none of {', '.join(BF16_FLAGS)}", "flags": flags}
+        out = {"choice": "fp32", "reason": f"no usable {' or '.join(BF16_FLAGS)}{cap}", "flags": flags}
     elif "amx_bf16" in flags:
         out = {"choice": "bf16", "reason": "the CPU has AMX (amx_bf16)", "flags": flags}
     else:

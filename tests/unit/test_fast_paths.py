@@ -178,7 +178,7 @@ def test_precision_is_chosen_from_the_cpu(monkeypatch):
     monkeypatch.setattr(networks, "_CHOICES", {})
     monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx2", "fma"}))
     c = choose_precision(arch, batch=16)
-    assert c["choice"] == "fp32" and "none of" in c["reason"] and "fp32_ms" not in c
+    assert c["choice"] == "fp32" and "no usable" in c["reason"] and "fp32_ms" not in c
     monkeypatch.setattr(networks, "_CHOICES", {})
     monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx512f", "avx512_bf16", "amx_bf16"}))
     c = choose_precision(arch, batch=16)
@@ -196,3 +196,19 @@ def test_precision_is_chosen_from_the_cpu(monkeypatch):
     assert det.precision["gc"] == choose_precision(det.gc.net.arch, batch=256)["choice"]
     assert QDDetector.load(params=QDParams(bf16=True)).precision == {"rot": "bf16", "gc": "bf16"}
     assert QDDetector.load(params=QDParams(bf16=False)).precision == {"rot": "fp32", "gc": "fp32"}
+
+
+def test_a_onednn_cap_takes_away_the_bf16_it_excludes(monkeypatch):
+    """ONEDNN_MAX_CPU_ISA set below bf16: oneDNN would emulate it, so fp32 is chosen however
+    the CPU is built; a cap at AVX512_CORE_BF16 takes away AMX only."""
+    arch = make_network("gc", 32).arch
+    monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx512f", "avx512_bf16", "amx_bf16"}))
+    monkeypatch.delenv("DNNL_MAX_CPU_ISA", raising=False)
+    for cap, usable in (("", ["amx_bf16", "avx512_bf16"]), ("ALL", ["amx_bf16", "avx512_bf16"]),
+                        ("avx2", []), ("AVX512_CORE", []), ("AVX512_CORE_BF16", ["avx512_bf16"])):
+        monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", cap)
+        assert networks.usable_bf16_flags() == usable, cap
+    monkeypatch.setattr(networks, "_CHOICES", {})
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX2")
+    c = choose_precision(arch, batch=16)
+    assert c["choice"] == "fp32" and "ONEDNN_MAX_CPU_ISA" in c["reason"] and "fp32_ms" not in c
