@@ -9,8 +9,9 @@ for QD alone by each path and precision, on the same test views:
 - ``fast-auto``: the default, each network's precision chosen for this CPU.
 
 Printed per variant: the average precision, the positives among the detections, the
-precision chosen, and the difference of AP from ``reference-fp32``; the seconds per variant are
-the whole evaluation's (test views made once, by the first). The README's figure is
+precision chosen, the detector's seconds per view (as ``evaluate`` times them, both stages) and
+the difference of AP from ``reference-fp32``; the seconds in all are the whole evaluation's
+(the test views are made once, by the first variant). The README's figure is
 ``--objects 45 --views 10`` (450 views: on 2 cores, half a minute for the reference path and
 a quarter of a minute for each fast one, once the first variant has made the test views).
 
@@ -58,10 +59,11 @@ def main():
         m = results["methods"]["qd"]
         out["variants"][v] = {"average_precision": m["average_precision"], "positives": m.get("positives"),
                               "precision": results["config"]["precision"],
+                              "detection_s_per_view": m["seconds"] / m["views"],
                               "seconds": time.perf_counter() - t0}
         print(f"{v:15s} AP {m['average_precision']:.4f}  positives {m.get('positives')}  "
-              f"precision {results['config']['precision']}  {out['variants'][v]['seconds']:.0f} s",
-              flush=True)
+              f"precision {results['config']['precision']}  {1e3 * m['seconds'] / m['views']:.1f} ms "
+              f"per view  ({out['variants'][v]['seconds']:.0f} s in all)", flush=True)
     base = out["variants"].get("reference-fp32")
     if base:
         for v, r in out["variants"].items():

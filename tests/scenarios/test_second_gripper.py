@@ -11,6 +11,7 @@ import trimesh
 
 from models import MODELS_DIR
 from stack.data.dataset import Dataset
+from stack.detect import main as detect_main
 from stack.detection.descriptors import grasp_widths
 from stack.detection.hypotheses import orientation_set
 from stack.detection.networks import WeightsError, load_network
@@ -124,6 +125,22 @@ def test_detection_with_the_franka_weights(franka_run):
     assert np.array_equal(g.widths, grasp_widths(view.points_C, g.poses, FRANKA, 0.005))
     # every grasp was pushed with the Franka: its open hand is clear of the cloud
     assert not hand_collides(view.points_C, g.poses, FRANKA).any()
+
+
+def test_stack_detect_with_the_franka_hand_file(franka_run, tmp_path):
+    """The command a user runs on their cloud: --hand FILE with the weights trained for it; the
+    shipped weights with that hand are refused (exit 2)."""
+    obj = make_object_set("household", 1, 78)[0]
+    mesh = random_scale(obj.mesh, np.random.default_rng(0))
+    view = render_view(mesh, view_poses(1, rng=np.random.default_rng(2))[0])
+    np.save(tmp_path / "cloud.npy", view.points_C)
+    args = [str(tmp_path / "cloud.npy"), "--no-table", "--hand", str(FRANKA_FILE),
+            "--out", str(tmp_path / "o")]
+    assert detect_main(args + ["--weights", str(franka_run["weights"])]) == 0
+    r = json.loads((tmp_path / "o" / "grasps.json").read_text())
+    assert HandGeometry.from_dict(r["hand"]) == FRANKA and r["n_grasps"] > 0
+    assert all(FRANKA.min_aperture <= g["width"] <= FRANKA.max_aperture + 1e-12 for g in r["grasps"])
+    assert detect_main(args) == 2
 
 
 def test_evaluate_with_the_franka_hand(franka_run, tmp_path, capsys):
