@@ -199,6 +199,11 @@ class DetectorConfig:
     # (ROT's height maps, GC's images), which were trained on objects without a table; the
     # push and the collision checks still see them (null: the networks see the whole cloud).
     network_min_height: float | None = None
+    # QD / GPD: the networks' arithmetic: "auto" (default) chosen for this CPU (bfloat16 where
+    # it has AMX, stack.detection.networks.choose_precision), "fp32" or "bf16". The scores of
+    # the two differ in their last bits, so a round's attempts can differ between CPUs; "fp32"
+    # gives the same grasps on every CPU that runs fp32 alike.
+    precision: str = "auto"
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0

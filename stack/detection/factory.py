@@ -6,6 +6,9 @@ from stack.detection.networks import WeightsError
 from stack.detection.oracle import OracleDetector
 from stack.detection.qd import QDParams, make_qd_detector
 
+#: ``DetectorConfig.precision`` -> ``QDParams.bf16``.
+PRECISIONS = {"auto": None, "fp32": False, "bf16": True}
+
 
 def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
     """The detector named by ``config.name`` (a ``systems.scenario.DetectorConfig``).
@@ -13,14 +16,20 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
     ``oracle``: ground-truth grasps from the true meshes and poses; ``qd``, ``qd-rot``,
     ``qd-gc``: :class:`stack.detection.qd.QDDetector` and its ablations; ``gpd``: the GPD-style
     geometric candidates scored by GC. The learned ones load the weights in
-    ``config.weights`` (empty: the shipped ``models/qd``).
+    ``config.weights`` (empty: the shipped ``models/qd``) and run in ``config.precision``
+    (:data:`PRECISIONS`).
     """
     if config.name == "oracle":
         return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
                               approach_cone_deg=config.approach_cone_deg,
                               friction_coefficient=config.friction_coefficient, seed=seed)
     if config.name in ("qd", "qd-rot", "qd-gc", "gpd"):
-        params = QDParams(network_min_height=getattr(config, "network_min_height", None))
+        precision = getattr(config, "precision", "auto")
+        if precision not in PRECISIONS:
+            raise DetectorError(f"detector precision must be one of {', '.join(PRECISIONS)}, "
+                                f"got {precision!r}")
+        params = QDParams(network_min_height=getattr(config, "network_min_height", None),
+                          bf16=PRECISIONS[precision])
         try:
             return make_qd_detector(config.name, hand=hand,
                                     weights_dir=getattr(config, "weights", "") or None,

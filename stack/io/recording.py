@@ -344,12 +344,16 @@ class Recorder:
 
         The static mesh logged there by :meth:`log_meshes_static` moves with it. A compact
         recorder logs a body only when it moved by :data:`COMPACT_POSE_TOLERANCE` since it last
-        logged it, and as a quaternion; a full one logs every pose as a 3x3 matrix.
+        logged it, and as a quaternion; a full one logs every pose as a 3x3 matrix. A pose that
+        is not finite (a simulation that diverged) is not logged: the body stays where it was
+        last seen.
         """
         if not self._active():
             return
         for name, X in X_WB.items():
             X = np.asarray(X, dtype=float).reshape(4, 4)
+            if not np.isfinite(X).all():
+                continue
             entity = f"{prefix}/{_part(name)}"
             if not self.compact:
                 self._rec.log(entity, rr.Transform3D(translation=X[:3, 3], mat3x3=X[:3, :3]))

@@ -135,6 +135,12 @@ def test_every_name_behind_make_detector():
         make_detector(DetectorConfig(name="qd", weights="/nonexistent"), HAND)
     with pytest.raises(DetectorError, match="unknown"):
         make_qd_detector("qd-xyz")
+    # the scenario's precision reaches the networks
+    for precision, want in (("fp32", {"rot": "fp32", "gc": "fp32"}), ("bf16", {"rot": "bf16", "gc": "bf16"})):
+        assert make_detector(DetectorConfig(name="qd", precision=precision), HAND).precision == want
+    assert make_detector(DetectorConfig(name="qd"), HAND).params.bf16 is None      # auto
+    with pytest.raises(DetectorError, match="precision must be one of auto, fp32, bf16"):
+        make_detector(DetectorConfig(name="qd", precision="int8"), HAND)
 
 
 def test_dense_clouds_are_voxel_downsampled_keeping_first_points():

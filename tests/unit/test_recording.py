@@ -437,3 +437,23 @@ def test_sizes_add_up_to_the_file(bulky):
                      for d in ("compact", "full"))
     for kind in ("world/cloud", "camera/depth", "world/objects/*"):
         assert compact[kind] < full[kind], kind
+
+
+@pytest.mark.parametrize("detail", ["compact", "full"])
+def test_a_pose_that_is_not_finite_is_left_out(tmp_path, detail):
+    """A diverged simulation hands the logger NaN poses at the round's end: they are skipped
+    (the round's other records still written), not a failed round."""
+    path = tmp_path / f"nan_{detail}.rrd"
+    X = np.eye(4)
+    with Recorder(path, detail=detail) as rec:
+        rec.set_time(0.0)
+        rec.log_body_poses({"a": X, "b": X})
+        rec.set_time(1.0)
+        X_nan = X.copy()
+        X_nan[:3, :3] = np.nan
+        X_moved = X.copy()
+        X_moved[0, 3] = 0.1
+        rec.log_body_poses({"a": X_nan, "b": X_moved})
+    assert [t for t, _ in read_poses(path, "world/objects/a")] == [0.0]
+    b = read_poses(path, "world/objects/b")
+    assert [t for t, _ in b] == [0.0, 1.0] and b[1][1][0, 3] == pytest.approx(0.1)
