@@ -28,6 +28,14 @@ ratio new / old, and whether the paths return the same grasps. Also:
   input), so the choice of sizes can be checked;
 - QD:ROT and QD:GC on the same cloud (new path), and the process's peak memory.
 
+To see roughly what a CPU with AVX2 only would do, on one with more: cap torch's and oneDNN's
+kernels and numba's target (its cache elsewhere, as it compiles anew for that CPU)::
+
+    ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2 NUMBA_CPU_NAME=haswell \
+        NUMBA_CACHE_DIR=/tmp/numba_haswell python benchmarks/bench_qd.py
+
+(``choose_precision`` then takes fp32: the cap leaves oneDNN no bf16 instructions.)
+
 Usage: python benchmarks/bench_qd.py [--repeats 15] [--json out/bench_qd.json] [--quick]
 """
 from __future__ import annotations
@@ -109,7 +117,9 @@ def print_table(res: dict) -> None:
     print(f"\nCPU flags: {' '.join(res['cpu_flags']) or '-'}; torch threads {res['torch_threads']}; "
           f"load average {res['load_average_1min']:.2f} -> {res['load_average_1min_after']:.2f}")
     peak = res["peak_gflops"]
-    print(f"peak: fp32 {peak['fp32']:.0f} GFLOP/s, bf16 {peak['bf16']:.0f} GFLOP/s (matmul {peak['n']}^3)")
+    emulated = " (slower than fp32: emulated, no bf16 hardware in use)" if peak["bf16"] < peak["fp32"] else ""
+    print(f"peak: fp32 {peak['fp32']:.0f} GFLOP/s, bf16 {peak['bf16']:.1f} GFLOP/s{emulated} "
+          f"(matmul {peak['n']}^3)")
     for k, v in res["precision_choice"].items():
         print(f"precision chosen for {k}: {v['choice']} ({v['reason']})")
     print("\n" + "stage".ljust(12) + "".join(n.rjust(w) for n in names) + "  new/old".rjust(10))
@@ -120,11 +130,12 @@ def print_table(res: dict) -> None:
     print("detect_cloud".ljust(12) + "".join(f"{runs[n]['detect_ms']:{w}.2f}" for n in names)
           + f"{runs['new']['detect_ms'] / runs['old']['detect_ms']:10.2f}")
     print("same grasps as old: " + ", ".join(f"{n} {runs[n]['same_grasps_as_first']}" for n in names))
-    print("\nnetworks, achieved GFLOP/s in their stage (% of the peak of the precision they ran in):")
+    print("\nnetworks, achieved GFLOP/s in their stage (% of the peak of the precision they ran in, or "
+          "of fp32's where bf16 is emulated):")
     for n in names:
         e = res["network_rate"][n]
-        print(f"  {n}: " + "; ".join(f"{k} {v['gflops']:.0f} ({100 * v['of_peak']:.1f} % of {v['precision']})"
-                                      for k, v in e.items()))
+        print(f"  {n}: " + "; ".join(f"{k} {v['gflops']:.0f} in {v['precision']} ({100 * v['of_peak']:.1f} % "
+                                      f"of {v['peak_of']})" for k, v in e.items()))
 
 
 def main():
@@ -167,8 +178,10 @@ def main():
         for key, net, n_img in (("rot", d.rot_net, d.params.n_samples), ("gc", d.gc.net, n_gc)):
             prec = d.precision[key]
             gf = 2.0 * net.arch.multiply_adds() * n_img / (st[key] / 1e3) / 1e9
-            rates[key] = {"images": n_img, "gflops": gf, "precision": prec,
-                          "of_peak": gf / res["peak_gflops"][prec]}
+            # Emulated bf16 (slower than fp32) has no peak of its own: the CPU's is fp32's.
+            of = prec if res["peak_gflops"]["bf16"] >= res["peak_gflops"]["fp32"] else "fp32"
+            rates[key] = {"images": n_img, "gflops": gf, "precision": prec, "peak_of": of,
+                          "of_peak": gf / res["peak_gflops"][of]}
         res["network_rate"][name] = rates
     if not args.quick:
         for mode in ("qd-rot", "qd-gc"):
