@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from stack.detection import networks
+from stack.detection import qd as qd_module
 from stack.detection.descriptors import (
     RotInput,
     cloud_normals,
@@ -23,6 +24,10 @@ from stack.detection.networks import choose_precision, make_network, predict, pr
 from stack.detection.qd import QDDetector, QDParams, _clean_cloud, _clean_cloud_reference, _downsample
 from stack.geometry.hand_collision import PointGrid
 from stack.geometry.normals import estimate_normals, estimate_normals_reference
+
+#: torch's fp32 convolutions give the same bits channels-last and NCHW with its AVX-512 kernels
+#: (checked here); with its AVX2 ones they round differently (ATEN_CPU_CAPABILITY=avx2).
+SAME_FP32_BITS = torch.backends.cpu.get_cpu_capability().startswith("AVX512")
 
 
 def table_scene(seed=0, width=320, height=240):
@@ -144,14 +149,26 @@ def test_fast_predict_equals_the_module_forward(kind, n):
     rng = np.random.default_rng(0)
     x = rng.random((n, net.arch.in_channels, 32, 32)) * (rng.random((n, 1, 32, 32)) < 0.6)
     x = x.astype(np.float32)
-    np.testing.assert_array_equal(predict(net, x), predict_reference(net, x))
+    if SAME_FP32_BITS:
+        np.testing.assert_array_equal(predict(net, x), predict_reference(net, x))
+    else:  # torch's AVX2 kernels sum channels-last convolutions in another order
+        np.testing.assert_allclose(predict(net, x), predict_reference(net, x), rtol=1e-5, atol=1e-6)
     assert predict(net, x[:0]).shape == (0, net.arch.outputs)
     b = predict(net, x, bf16=True)
     assert b.dtype == np.float32 and b.shape == (n, net.arch.outputs)
     np.testing.assert_allclose(b, predict_reference(net, x), atol=0.05)
 
 
-def test_fast_detection_equals_the_reference_detection(scene):
+@pytest.mark.parametrize("networks", ["the same", "fast"])
+def test_fast_detection_equals_the_reference_detection(scene, networks, monkeypatch):
+    """Every fast stage gives the reference's bits. With ``networks="the same"`` both paths run
+    the networks by predict_reference, so this holds on every CPU; with ``"fast"`` the fast
+    predict too, bit for bit where torch runs its AVX-512 kernels."""
+    if networks == "the same":
+        monkeypatch.setattr(qd_module, "predict", predict_reference)
+    elif not SAME_FP32_BITS:
+        pytest.skip(f"torch runs its {torch.backends.cpu.get_cpu_capability()} kernels here, whose "
+                    "channels-last convolutions round differently from NCHW ones (AVX-512: the same bits)")
     p, X_WC = scene
     for mode, params in (("qd", {}), ("qd", {"network_min_height": 0.005}), ("qd-rot", {})):
         fast = QDDetector.load(mode=mode, params=QDParams(bf16=False, **params))
@@ -175,6 +192,8 @@ def test_fast_detection_equals_the_reference_detection(scene):
 
 def test_precision_is_chosen_from_the_cpu(monkeypatch):
     arch = make_network("gc", 32).arch
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    monkeypatch.delenv("DNNL_MAX_CPU_ISA", raising=False)
     monkeypatch.setattr(networks, "_CHOICES", {})
     monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx2", "fma"}))
     c = choose_precision(arch, batch=16)
