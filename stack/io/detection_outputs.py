@@ -14,7 +14,7 @@ each atomically (:mod:`stack.io.files`):
   ``detect_json``). Its frame is W when the camera pose is given; else the table frame T (z up
   from the table) when there is a table; else C turned so that z is up in the image;
 * ``grasps.png``: the cloud seen from the camera coloured by depth (the depth image itself for a
-  depth input), the best ``top`` grasps drawn over it as the hand's outline (both faces of the
+  depth input; a sparse cloud's points as squares of up to 9 x 9 pixels), the best ``top`` grasps drawn over it as the hand's outline (both faces of the
   fingers) with their ranks, the best in magenta.
 
 :func:`format_grasp_table` is the terminal's table: rank, score, width, position and approach
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+from scipy.ndimage import minimum_filter
 
 from stack.detection.on_data import DataDetection
 from stack.geometry.cloud import transform_points
@@ -193,8 +194,17 @@ def _depth_raster(result: DataDetection, cam) -> np.ndarray:
     ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     img = np.full(h * w, np.inf)
     np.minimum.at(img, v[ok] * w + u[ok], p[ok, 2])  # the nearest point of each pixel
+    img = img.reshape(h, w)
+    # A sparse cloud (thinned, or far) hits few pixels and reads as dust: each point is drawn
+    # as a square of k x k pixels, k from the share of pixels hit within the points' bounds.
+    if ok.any():
+        box = img[v[ok].min():v[ok].max() + 1, u[ok].min():u[ok].max() + 1]
+        hit = float(np.isfinite(box).mean())
+        k = min(int(np.ceil(np.sqrt(1.0 / max(hit, 1e-3)))), 9)
+        if k > 1:
+            img = np.where(np.isfinite(img), img, minimum_filter(img, size=k, mode="constant", cval=np.inf))
     img[~np.isfinite(img)] = np.nan
-    return img.reshape(h, w)
+    return img
 
 
 def grasp_outlines_C(grasps: Grasps, hand) -> np.ndarray:

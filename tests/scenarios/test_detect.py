@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import open3d as o3d
@@ -30,6 +31,7 @@ from stack.geometry.grasp import Grasps
 from stack.geometry.hand_collision import closing_region_points
 from stack.groundtruth.labels import label_grasps
 from stack.groundtruth.table_scene import make_table_scene
+from stack.io.detection_outputs import _depth_raster, _image_plane
 from stack.io.files import file_sha256
 from stack.objects import make_object
 
@@ -401,3 +403,24 @@ def test_contact_graspnets_example_scenes(index, hand, tmp_path):
     indptr, _ = closing_region_points(points_W @ X_CW[:3, :3].T + X_CW[:3, 3], best[None], hand)
     assert indptr[1] >= 5
     assert np.array(r["grasps"][0]["X_WG"])[2, 3] > -r["table"]["in_W"]["offset"]
+
+
+def test_the_snapshot_draws_a_sparse_cloud_as_squares(data):
+    """The PNG's depth raster: a dense cloud one pixel per point; a thinned one (every 40th
+    point) as squares, so the objects read as surfaces rather than dust."""
+    folder, _ = data
+    p = np.load(folder / "scene.npy")
+    p = p[np.isfinite(p).all(axis=1)]
+    for points, splat in ((p, False), (p[::40], True)):
+        result = SimpleNamespace(points_C=points, depth=None, intrinsics=None)
+        cam = _image_plane(result)
+        img = _depth_raster(result, cam)
+        fx, fy, cx, cy, w, h = cam
+        u = np.round(fx * points[:, 0] / points[:, 2] + cx).astype(int)
+        v = np.round(fy * points[:, 1] / points[:, 2] + cy).astype(int)
+        ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        hit = len(np.unique(v[ok] * w + u[ok]))
+        filled = int(np.isfinite(img).sum())
+        assert (filled > 3 * hit) if splat else (filled < 1.5 * hit), (filled, hit)
+        # every point's own pixel keeps the nearest depth there
+        assert np.all(img[v[ok], u[ok]] <= points[ok, 2] + 1e-12)
