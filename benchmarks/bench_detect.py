@@ -80,13 +80,17 @@ def main():
                 t0 = time.perf_counter()
                 command = [sys.executable, "-u", "-m", "stack.detect", *argv, "--detector", args.detector,
                            "--out", str(tmp / f"out_{kind}_{k}")]
-                with subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True) as proc:
+                # stderr to a file: a pipe nobody reads while we wait for stdout could fill
+                with tempfile.TemporaryFile("w+") as err_file, subprocess.Popen(
+                        command, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=err_file,
+                        text=True) as proc:
                     # The answer: the grasp table, the command's first line on stdout (the
                     # files are written after it).
                     first = proc.stdout.readline()
                     answers.append(time.perf_counter() - t0)
-                    rest, err = proc.communicate()
+                    proc.communicate()
+                    err_file.seek(0)
+                    err = err_file.read()
                 walls.append(time.perf_counter() - t0)
                 if proc.returncode != 0 or not first:
                     raise SystemExit(f"{kind}: exit {proc.returncode}\n{err}")

@@ -117,7 +117,7 @@ def print_table(res: dict) -> None:
     print(f"\nCPU flags: {' '.join(res['cpu_flags']) or '-'}; torch threads {res['torch_threads']}; "
           f"load average {res['load_average_1min']:.2f} -> {res['load_average_1min_after']:.2f}")
     peak = res["peak_gflops"]
-    emulated = " (slower than fp32: emulated, no bf16 hardware in use)" if peak["bf16"] < peak["fp32"] else ""
+    emulated = " (emulated: no bf16 hardware in use)" if not res["bf16_hardware"] else ""
     print(f"peak: fp32 {peak['fp32']:.0f} GFLOP/s, bf16 {peak['bf16']:.1f} GFLOP/s{emulated} "
           f"(matmul {peak['n']}^3)")
     for k, v in res["precision_choice"].items():
@@ -149,7 +149,7 @@ def main():
     import bench_gpd
     import torch
 
-    from stack.detection.networks import choose_precision, cpu_flags
+    from stack.detection.networks import choose_precision, cpu_flags, usable_bf16_flags
     from stack.detection.qd import QDDetector, QDParams
 
     torch.set_num_threads(2)
@@ -168,6 +168,7 @@ def main():
     res["precision_choice"] = {
         "rot": choose_precision(det.rot_net.arch, batch=det.params.n_samples),
         "gc": choose_precision(det.gc.net.arch, batch=256)}
+    res["bf16_hardware"] = usable_bf16_flags()
     res["peak_gflops"] = {"n": 2048, "fp32": peak_gflops(torch, torch.float32),
                           "bf16": peak_gflops(torch, torch.bfloat16)}
     res["network_rate"] = {}
@@ -178,8 +179,8 @@ def main():
         for key, net, n_img in (("rot", d.rot_net, d.params.n_samples), ("gc", d.gc.net, n_gc)):
             prec = d.precision[key]
             gf = 2.0 * net.arch.multiply_adds() * n_img / (st[key] / 1e3) / 1e9
-            # Emulated bf16 (slower than fp32) has no peak of its own: the CPU's is fp32's.
-            of = prec if res["peak_gflops"]["bf16"] >= res["peak_gflops"]["fp32"] else "fp32"
+            # Emulated bf16 has no peak of its own: the CPU's is fp32's.
+            of = prec if res["bf16_hardware"] else "fp32"
             rates[key] = {"images": n_img, "gflops": gf, "precision": prec, "peak_of": of,
                           "of_peak": gf / res["peak_gflops"][of]}
         res["network_rate"][name] = rates

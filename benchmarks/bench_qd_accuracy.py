@@ -58,11 +58,11 @@ def main():
         results = run_benchmark(cfg)
         m = results["methods"]["qd"]
         out["variants"][v] = {"average_precision": m["average_precision"], "positives": m.get("positives"),
-                              "precision": results["config"]["precision"],
+                              "precision": results["config"]["precision"]["qd"],
                               "detection_s_per_view": m["seconds"] / m["views"],
                               "seconds": time.perf_counter() - t0}
         print(f"{v:15s} AP {m['average_precision']:.4f}  positives {m.get('positives')}  "
-              f"precision {results['config']['precision']}  {1e3 * m['seconds'] / m['views']:.1f} ms "
+              f"precision {results['config']['precision']['qd']}  {1e3 * m['seconds'] / m['views']:.1f} ms "
               f"per view  ({out['variants'][v]['seconds']:.0f} s in all)", flush=True)
     base = out["variants"].get("reference-fp32")
     if base:

@@ -24,6 +24,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from models import MODELS_DIR
+from stack.detection.factory import PRECISIONS
 from stack.detection.interface import DETECTORS
 from stack.selection.hierarchy import HierarchyConfig
 from systems.scene import resolve_url, table_top
@@ -199,8 +200,9 @@ class DetectorConfig:
     # (ROT's height maps, GC's images), which were trained on objects without a table; the
     # push and the collision checks still see them (null: the networks see the whole cloud).
     network_min_height: float | None = None
-    # QD / GPD: the networks' arithmetic: "auto" (default) chosen for this CPU (bfloat16 where
-    # it has AMX, stack.detection.networks.choose_precision), "fp32" or "bf16". The scores of
+    # QD / GPD: the networks' arithmetic: "auto" (default) chosen for this CPU (bfloat16 with
+    # AMX, fp32 without bf16 hardware, timed with AVX512-BF16 alone:
+    # stack.detection.networks.choose_precision), "fp32" or "bf16". The scores of
     # the two differ in their last bits, so a round's attempts can differ between CPUs; "fp32"
     # gives the same grasps on every CPU that runs fp32 alike.
     precision: str = "auto"
@@ -351,6 +353,8 @@ def validate_scenario(s: Scenario) -> None:
          "width_margin and table_clearance must be >= 0")
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
+    need(s.detector.precision in PRECISIONS, "detector.precision",
+         f"must be one of {', '.join(PRECISIONS)}, got {s.detector.precision!r}")
     _validate_scene(s)
 
 

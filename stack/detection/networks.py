@@ -188,9 +188,10 @@ BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 _CHOICES: dict = {}
 
 #: oneDNN's instruction-set caps (``ONEDNN_MAX_CPU_ISA``, older ``DNNL_MAX_CPU_ISA``) below
-#: which it has no bf16 matrix instructions, and those with AVX512-BF16 but no AMX tiles.
+#: which it has no bf16 dot-product instructions (AVX2_VNNI_2 converts bf16 but has none), and
+#: those with AVX512-BF16 but no AMX tiles.
 _ISA_WITHOUT_BF16 = ("SSE41", "AVX", "AVX2", "AVX2_VNNI", "AVX2_VNNI_2", "AVX512_CORE", "AVX512_CORE_VNNI")
-_ISA_WITHOUT_AMX = ("AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX10_1_512")
+_ISA_WITHOUT_AMX = ("AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX10_1_512", "AVX10_2_512")
 
 
 def usable_bf16_flags() -> list[str]:
@@ -250,7 +251,7 @@ def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) 
         t32, t16 = (1e3 * float(np.min(times[k])) for k in ("fp32", "bf16"))
         choice = "bf16" if t16 < 0.8 * t32 else "fp32"
         out = {"choice": choice, "flags": flags, "fp32_ms": t32, "bf16_ms": t16,
-               "reason": f"measured: fp32 {t32:.1f} ms, bf16 {t16:.1f} ms for {batch} images"}
+               "reason": f"measured: fp32 {t32:.1f} ms, bf16 {t16:.1f} ms for {batch} images{cap}"}
     _CHOICES[key] = out
     return out
 

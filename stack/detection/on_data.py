@@ -47,7 +47,7 @@ DATA_DETECTORS = tuple(d for d in DETECTORS if d != "oracle")
 MIN_HEIGHT = 0.01
 #: A camera sees nothing nearer than this (metres): a cloud in C has most points farther.
 MIN_DEPTH = 0.02
-#: The open hand's lowest corner (fingers and palm at the grasp's width) must lie this far above
+#: The open hand's lowest corner (fingers and palm, fully open) must lie this far above
 #: the table plane, metres: the loop's rule (stack.selection.hierarchy.HierarchyConfig's
 #: table_clearance). A detector checks the hand against the cloud's points, and a sparse or
 #: thinned cloud (20,000 points over a table) leaves gaps a finger fits through; the plane has
@@ -236,6 +236,8 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
         raise InputError(f"only {100 * in_front:.0f} % of the points lie in front of the camera (z > "
                          f"{100 * MIN_DEPTH:.0f} cm in C: z forward, x right, y down): is the cloud in "
                          "another frame? A cloud in W needs --camera-pose FILE --cloud-frame world")
+    if not np.isfinite(table_clearance):
+        raise InputError(f"the table clearance must be a finite number of metres, got {table_clearance}")
     det = detector if isinstance(detector, GraspDetector) else make_data_detector(
         detector, hand=hand, weights=weights, params=params, seed=seed)
     det_hand = getattr(det, "hand", None) or _hand(hand)
@@ -265,6 +267,8 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
     except (DetectorError, ValueError) as e:
         raise InputError(f"the detector cannot use this cloud: {e}") from None
     below_table = 0
+    if len(grasps) and grasps.frame != "C":
+        raise InputError(f"the detector {det.name!r} returned grasps in frame {grasps.frame!r}, not C")
     if plane is not None and len(grasps):
         keep = hand_heights(grasps.poses, det_hand, plane) >= float(table_clearance)
         below_table = int((~keep).sum())

@@ -14,8 +14,9 @@ each atomically (:mod:`stack.io.files`):
   ``detect_json``). Its frame is W when the camera pose is given; else the table frame T (z up
   from the table) when there is a table; else C turned so that z is up in the image;
 * ``grasps.png``: the cloud seen from the camera coloured by depth (the depth image itself for a
-  depth input; a sparse cloud's points as squares of up to 9 x 9 pixels), the best ``top`` grasps drawn over it as the hand's outline (both faces of the
-  fingers) with their ranks, the best in magenta.
+  depth input; a sparse cloud's points as squares of up to 9 x 9 pixels), the best ``top``
+  grasps drawn over it as the hand's outline (both faces of the fingers) with their ranks, the
+  best in magenta.
 
 :func:`format_grasp_table` is the terminal's table: rank, score, width, position and approach
 (in W with the camera pose, else in C).

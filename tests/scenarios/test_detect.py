@@ -31,6 +31,7 @@ from stack.geometry.grasp import Grasps
 from stack.geometry.hand_collision import closing_region_points
 from stack.groundtruth.labels import label_grasps
 from stack.groundtruth.table_scene import make_table_scene
+from stack.io.cloud_files import InputError
 from stack.io.detection_outputs import _depth_raster, _image_plane
 from stack.io.files import file_sha256
 from stack.objects import make_object
@@ -366,6 +367,12 @@ def test_grasps_reaching_into_the_table_are_dropped(data, hand):
     r = detect_points(points_C, detector=_GivenGrasps(given.subset([1]), hand), hand=hand, table=0.0,
                       X_WC=scene.X_WC)
     assert len(r.grasps) == 0 and "reached into the table" in r.reason
+    with pytest.raises(InputError, match="table clearance must be a finite"):
+        detect_points(points_C, detector=_GivenGrasps(given, hand), hand=hand, table=0.0, X_WC=scene.X_WC,
+                      table_clearance=float("nan"))
+    with pytest.raises(InputError, match="in frame 'W', not C"):
+        detect_points(points_C, detector=_GivenGrasps(given.transformed(scene.X_WC, "W"), hand), hand=hand,
+                      table=0.0, X_WC=scene.X_WC)
 
 
 def _cgn_scenes():

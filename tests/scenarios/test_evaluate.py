@@ -4,6 +4,8 @@ import shutil
 
 import pytest
 
+from stack.detection import qd as qd_module
+from stack.detection.networks import predict_reference
 from stack.detection.qd import DEFAULT_WEIGHTS
 from stack.evaluate import main as evaluate_main
 from stack.evaluation.benchmark import BenchmarkConfig, run_benchmark
@@ -58,10 +60,13 @@ def test_training_instances_and_bad_sets_are_refused(tmp_path, capsys):
         evaluate_main(["--object-set", "household", "--methods", "qd,foo"])
 
 
-def test_the_reference_and_fast_paths_score_alike(tmp_path):
+def test_the_reference_and_fast_paths_score_alike(tmp_path, monkeypatch):
     """BenchmarkConfig.fast / bf16 reach the detectors (what bench_qd_accuracy compares): the
     reference path and the fast one in fp32 score the same views identically, and the results
-    say which path and precision ran."""
+    say which path and precision ran. The networks run alike on both paths (predict_reference):
+    the fast predict gives the same bits only with torch's AVX-512 kernels
+    (tests/unit/test_fast_paths.py)."""
+    monkeypatch.setattr(qd_module, "predict", predict_reference)
     runs = {}
     for fast in (False, True):
         cfg = BenchmarkConfig(object_set="household", objects=1, views=1, samples=12, methods=("qd",),
@@ -69,7 +74,7 @@ def test_the_reference_and_fast_paths_score_alike(tmp_path):
                               fast=fast, bf16=False)
         runs[fast] = run_benchmark(cfg)
     assert [r["config"]["qd_path"] for r in runs.values()] == ["reference", "fast"]
-    assert all(r["config"]["precision"] == {"rot": "fp32", "gc": "fp32"} for r in runs.values())
+    assert all(r["config"]["precision"] == {"qd": {"rot": "fp32", "gc": "fp32"}} for r in runs.values())
     ref, new = (runs[f]["methods"]["qd"] for f in (False, True))
     assert new["candidates"] == ref["candidates"] > 0
     assert new["average_precision"] == ref["average_precision"]

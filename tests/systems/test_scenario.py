@@ -61,3 +61,6 @@ def test_bad_values_are_named():
         load_scenario(scenario_text="{plant_config: {discrete_contact_approximation: tamsi}}")
     with pytest.raises(ScenarioError, match="detector.name"):
         load_scenario(scenario_text="{detector: {name: magic}}")
+    with pytest.raises(ScenarioError, match="detector.precision.*fp16"):
+        load_scenario(scenario_text="{detector: {precision: fp16}}")
+    assert load_scenario(scenario_text="{detector: {precision: fp32}}").detector.precision == "fp32"

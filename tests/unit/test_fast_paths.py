@@ -25,9 +25,20 @@ from stack.detection.qd import QDDetector, QDParams, _clean_cloud, _clean_cloud_
 from stack.geometry.hand_collision import PointGrid
 from stack.geometry.normals import estimate_normals, estimate_normals_reference
 
-#: torch's fp32 convolutions give the same bits channels-last and NCHW with its AVX-512 kernels
-#: (checked here); with its AVX2 ones they round differently (ATEN_CPU_CAPABILITY=avx2).
-SAME_FP32_BITS = torch.backends.cpu.get_cpu_capability().startswith("AVX512")
+
+def _same_fp32_bits() -> bool:
+    """Whether this CPU's torch / oneDNN kernels give the fast predict (channels-last) the same
+    fp32 bits as the module's NCHW forward: so with the AVX-512 kernels of this project's
+    machine; not with the AVX2 ones (ATEN_CPU_CAPABILITY=avx2, ONEDNN_MAX_CPU_ISA=AVX2). Probed
+    on a small batch rather than read off the flags, since which kernels run is oneDNN's
+    choice."""
+    torch.manual_seed(1)
+    net = make_network("rot", 32)
+    x = np.random.default_rng(1).random((64, net.arch.in_channels, 32, 32)).astype(np.float32)
+    return bool(np.array_equal(predict(net, x), predict_reference(net, x)))
+
+
+SAME_FP32_BITS = _same_fp32_bits()
 
 
 def table_scene(seed=0, width=320, height=240):
@@ -167,8 +178,8 @@ def test_fast_detection_equals_the_reference_detection(scene, networks, monkeypa
     if networks == "the same":
         monkeypatch.setattr(qd_module, "predict", predict_reference)
     elif not SAME_FP32_BITS:
-        pytest.skip(f"torch runs its {torch.backends.cpu.get_cpu_capability()} kernels here, whose "
-                    "channels-last convolutions round differently from NCHW ones (AVX-512: the same bits)")
+        pytest.skip(f"torch's kernels here ({torch.backends.cpu.get_cpu_capability()}) round the "
+                    "channels-last convolutions differently from NCHW ones (AVX-512: the same bits)")
     p, X_WC = scene
     for mode, params in (("qd", {}), ("qd", {"network_min_height": 0.005}), ("qd-rot", {})):
         fast = QDDetector.load(mode=mode, params=QDParams(bf16=False, **params))
