@@ -30,27 +30,14 @@ REPO = Path(__file__).resolve().parents[1]
 
 def write_inputs(folder: Path) -> dict[str, list[str]]:
     """The scene's inputs; kind -> the command's input arguments."""
-    import open3d as o3d
-    import yaml
-    from PIL import Image
-
     from stack.groundtruth.table_scene import make_table_scene
+    from stack.io.cloud_files import write_view_files
     from stack.objects import make_object
 
     objects = [make_object(c, np.random.default_rng([5, i])) for i, c in
                enumerate(["box", "cylinder", "bottle"])]
     view = make_table_scene(objects, seed=1).render()
-    pc = o3d.geometry.PointCloud()
-    pc.points = o3d.utility.Vector3dVector(view.points_C)
-    for suffix in ("ply", "pcd"):
-        o3d.io.write_point_cloud(str(folder / f"scene.{suffix}"), pc)
-    np.save(folder / "scene.npy", view.points_C)
-    mm = np.where(np.isfinite(view.depth), np.round(1000 * view.depth), 0).astype(np.uint16)
-    Image.fromarray(mm).save(folder / "depth.png")
-    K = view.intrinsics
-    (folder / "camera.yaml").write_text(yaml.safe_dump(
-        {"fx": float(K.fx), "fy": float(K.fy), "cx": float(K.cx), "cy": float(K.cy),
-         "width": K.width, "height": K.height, "depth_scale": 0.001}))
+    write_view_files(folder, view.points_C, view.depth, view.intrinsics)
     return {"ply": [str(folder / "scene.ply")], "pcd": [str(folder / "scene.pcd")],
             "npy": [str(folder / "scene.npy")],
             "png": [str(folder / "depth.png"), "--intrinsics", str(folder / "camera.yaml")]}

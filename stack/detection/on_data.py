@@ -35,7 +35,7 @@ from stack.detection.qd import DEFAULT_WEIGHTS, QDParams, make_qd_detector
 from stack.geometry.cloud import transform_points
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandFileError, HandGeometry, hand_from_arg
-from stack.geometry.hand_collision import hand_corners_G
+from stack.geometry.hand_collision import lowest_height
 from stack.geometry.plane import Plane, PlaneError, fit_table_plane, plane_from_height
 from stack.io.cloud_files import InputCloud, InputError, check_rigid, read_input, read_pose
 from stack.io.files import file_sha256
@@ -297,9 +297,7 @@ def detect_points(points, *, X_WC=None, cloud_frame: str = "camera", table="fit"
 def hand_heights(poses_CG: np.ndarray, hand: HandGeometry, plane: Plane) -> np.ndarray:
     """(N,) height above ``plane`` of the lowest corner of each open hand (fingers and palm at
     the aperture), metres."""
-    P = np.asarray(poses_CG, float).reshape(-1, 4, 4)
-    corners = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
-    return plane.heights(corners.reshape(-1, 3)).reshape(len(P), -1).min(axis=1)
+    return lowest_height(poses_CG, hand, plane.normal) + plane.offset
 
 
 def detect_file(path, *, intrinsics=None, camera_pose=None, cloud_frame: str = "camera",

@@ -486,5 +486,13 @@ def hand_corners_G(hand: HandGeometry) -> np.ndarray:
     return np.concatenate([fingers, palm])
 
 
+def lowest_height(poses_FG: np.ndarray, hand: HandGeometry, up_F=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(N,) height along ``up_F`` of the lowest corner of each open hand (fingers and palm,
+    :func:`hand_corners_G`): the selection's and ``stack.detect``'s table checks."""
+    P = np.asarray(poses_FG, float).reshape(-1, 4, 4)
+    pts = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
+    return (pts @ np.asarray(up_F, float)).min(axis=1)
+
+
 __all__ = ["HandMasks", "PointGrid", "as_grid", "closing_region_any", "closing_region_points",
-           "finger_inner_half_width", "hand_collides", "hand_corners_G", "points_in_hand"]
+           "finger_inner_half_width", "hand_collides", "hand_corners_G", "lowest_height", "points_in_hand"]

@@ -480,5 +480,37 @@ def _is_depth_array(a: np.ndarray, intrinsics) -> bool:
     return min(a.shape) >= 8  # thinner: a cloud with extra or missing columns
 
 
+def write_view_files(folder, points_C: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                     X_WC: np.ndarray | None = None) -> dict[str, Path]:
+    """A rendered view written as the files :func:`read_input` reads, into ``folder``:
+    ``scene.ply``, ``scene.pcd``, ``scene.npy`` (the cloud in C, metres), ``depth.png`` (16-bit,
+    millimetres, 0 where no depth) with ``camera.yaml`` (its intrinsics, depth_scale 0.001), and
+    with ``X_WC`` also ``X_WC.txt`` and ``scene_W.npy`` (the cloud in W). Returns name -> path."""
+    import open3d as o3d  # heavy, as in _read_o3d_cloud
+
+    folder = Path(folder)
+    points_C = np.asarray(points_C, float).reshape(-1, 3)
+    names = ("scene.ply", "scene.pcd", "scene.npy", "depth.png", "camera.yaml")
+    out = {name: folder / name for name in names}
+    pc = o3d.geometry.PointCloud()
+    pc.points = o3d.utility.Vector3dVector(points_C)
+    for name in ("scene.ply", "scene.pcd"):
+        if not o3d.io.write_point_cloud(str(out[name]), pc):
+            raise OSError(f"open3d could not write {out[name]}")
+    np.save(out["scene.npy"], points_C)
+    mm = np.where(np.isfinite(depth), np.round(1000 * depth), 0).astype(np.uint16)
+    Image.fromarray(mm).save(out["depth.png"])
+    K = intrinsics
+    out["camera.yaml"].write_text(yaml.safe_dump(
+        {"fx": float(K.fx), "fy": float(K.fy), "cx": float(K.cx), "cy": float(K.cy),
+         "width": K.width, "height": K.height, "depth_scale": 0.001}))
+    if X_WC is not None:
+        out["X_WC.txt"], out["scene_W.npy"] = folder / "X_WC.txt", folder / "scene_W.npy"
+        np.savetxt(out["X_WC.txt"], X_WC)
+        np.save(out["scene_W.npy"], points_C @ X_WC[:3, :3].T + X_WC[:3, 3])
+    return out
+
+
 __all__ = ["CLOUD_SUFFIXES", "DEFAULT_DEPTH_SCALE", "DEPTH_SUFFIXES", "INTRINSICS_KEYS", "InputCloud",
-           "InputError", "MAX_METRES", "check_rigid", "read_input", "read_intrinsics", "read_pose"]
+           "InputError", "MAX_METRES", "check_rigid", "read_input", "read_intrinsics", "read_pose",
+           "write_view_files"]

@@ -42,7 +42,7 @@ import numpy as np
 from stack.detection.descriptors import closing_extents
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, hand_corners_G
+from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, lowest_height
 from stack.geometry.push import VALID, push_offsets
 from stack.selection.ranking import RankingWeights, select_grasp
 
@@ -78,13 +78,6 @@ class HierarchyConfig:
     # corner must stay table_clearance above the table plane.
     width_margin: float = 0.005
     table_clearance: float = 0.005
-
-
-def lowest_height(poses_FG: np.ndarray, hand: HandGeometry, up_F=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """(N,) height along ``up_F`` of the lowest corner of each open hand (fingers and palm)."""
-    P = np.asarray(poses_FG, float).reshape(-1, 4, 4)
-    pts = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
-    return (pts @ np.asarray(up_F, float)).min(axis=1)
 
 
 def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: float = 0.005,
@@ -284,4 +277,4 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
 
 
 __all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
-           "lowest_height", "push_forward", "refine", "select_hierarchical"]
+           "push_forward", "refine", "select_hierarchical"]

@@ -10,7 +10,6 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-import open3d as o3d
 import pytest
 import yaml
 from PIL import Image
@@ -31,7 +30,7 @@ from stack.geometry.grasp import Grasps
 from stack.geometry.hand_collision import closing_region_points
 from stack.groundtruth.labels import label_grasps
 from stack.groundtruth.table_scene import make_table_scene
-from stack.io.cloud_files import InputError
+from stack.io.cloud_files import InputError, write_view_files
 from stack.io.detection_outputs import _depth_raster, _image_plane
 from stack.io.files import file_sha256
 from stack.objects import make_object
@@ -41,25 +40,9 @@ KINDS = ("ply", "pcd", "npy", "png")
 FRANKA = MODELS_DIR / "franka_hand" / "hand_geometry.yaml"  # a second gripper: not the weights' hand
 
 
-def _write_ply_pcd(path, points):
-    pc = o3d.geometry.PointCloud()
-    pc.points = o3d.utility.Vector3dVector(points)
-    assert o3d.io.write_point_cloud(str(path), pc)
-
-
 def _write_inputs(folder, scene, view):
     """scene.ply, scene.pcd, scene.npy, depth.png + camera.yaml, X_WC.txt, scene_W.npy."""
-    _write_ply_pcd(folder / "scene.ply", view.points_C)
-    _write_ply_pcd(folder / "scene.pcd", view.points_C)
-    np.save(folder / "scene.npy", view.points_C)
-    mm = np.where(np.isfinite(view.depth), np.round(1000 * view.depth), 0).astype(np.uint16)
-    Image.fromarray(mm).save(folder / "depth.png")
-    K = view.intrinsics
-    (folder / "camera.yaml").write_text(yaml.safe_dump(
-        {"fx": float(K.fx), "fy": float(K.fy), "cx": float(K.cx), "cy": float(K.cy),
-         "width": K.width, "height": K.height, "depth_scale": 0.001}))
-    np.savetxt(folder / "X_WC.txt", scene.X_WC)
-    np.save(folder / "scene_W.npy", view.points_C @ scene.X_WC[:3, :3].T + scene.X_WC[:3, 3])
+    write_view_files(folder, view.points_C, view.depth, view.intrinsics, X_WC=scene.X_WC)
 
 
 @pytest.fixture(scope="module")
