@@ -32,6 +32,25 @@ def trial_task(obj, X_OG, config):
     return {"outcome": r.outcome, "wall_s": r.wall_s, "sim_time": r.sim_time}
 
 
+def make_tasks(trials: int, n_objects: int, config: dict) -> list:
+    """``trials`` tasks (name, args of :func:`trial_task`): top-down grasps 1.5 cm below the top
+    of the first ``n_objects`` BBBCM objects of the robot experiments' stream, in turn."""
+    from stack.geometry.grasp import make_pose
+    from stack.objects import make_object_set
+    from stack.objects.sets import LOOP_STREAM
+
+    objects = make_object_set("bbbcm", n_objects, 1, stream=LOOP_STREAM)
+    tasks = []
+    for k in range(trials):
+        obj = objects[k % len(objects)]
+        e = obj.mesh.extents
+        axis = [1, 0, 0] if e[0] <= e[1] else [0, 1, 0]
+        top = float(obj.mesh.bounds[1, 2])
+        # G 1.5 cm below the top: the fingers straddle the top of the object
+        tasks.append((f"t{k}", (obj, make_pose([0, 0, -1], axis, [0, 0, top - 0.015]), config)))
+    return tasks
+
+
 def cfg_duration(config) -> float:
     from systems.physics_trial import TrialConfig
 
@@ -49,20 +68,9 @@ def main(argv=None):
     logging.getLogger("drake").setLevel(logging.WARNING)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from stack.executor.tasks import ResultStore, run_tasks
-    from stack.geometry.grasp import make_pose
-    from stack.objects import make_object_set
-    from stack.objects.sets import LOOP_STREAM
 
-    objects = make_object_set("bbbcm", args.objects, 1, stream=LOOP_STREAM)
     config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
-    tasks = []
-    for k in range(args.trials):
-        obj = objects[k % len(objects)]
-        e = obj.mesh.extents
-        axis = [1, 0, 0] if e[0] <= e[1] else [0, 1, 0]
-        top = float(obj.mesh.bounds[1, 2])
-        # G 1.5 cm below the top: the fingers straddle the top of the object
-        tasks.append((f"t{k}", (obj, make_pose([0, 0, -1], axis, [0, 0, top - 0.015]), config)))
+    tasks = make_tasks(args.trials, args.objects, config)
     out = {"trials": args.trials, "shake_cycles": args.shake_cycles, "cpus": os.cpu_count()}
 
     # serial, in this process (after one warm-up trial)

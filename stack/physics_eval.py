@@ -50,7 +50,7 @@ from stack.evaluation.physics import (
 )
 from stack.executor.options import add_executor_args
 from stack.objects.sets import check_object_set
-from systems.physics_trial import robust_label_task
+from systems.physics_trial import parse_trial_config, robust_label_task
 
 
 def main(argv=None) -> int:
@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     parser.add_argument("--weights", default=None,
                         help="folder with rot.pt and gc.pt for the detectors "
                              "(default: the shipped models/qd)")
+    parser.add_argument("--trial", default="{}",
+                        help="yaml of the trials' settings (systems.physics_trial.TrialConfig fields, "
+                             "e.g. '{time_step: 0.002}'); the run records the time step always")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)
@@ -94,13 +97,14 @@ def main(argv=None) -> int:
         check_object_set(args.object_set)
         qd_params = parse_qd_params(args.qd_params)
         check_detectors(methods, qd_params, args.weights)
+        trial = parse_trial_config(args.trial)
     except (ValueError, TypeError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cfg = PhysicsEvalConfig(object_set=args.object_set, methods=tuple(methods), objects=args.objects,
                             instances=args.instances, views=args.views, grasps=args.grasps,
                             perturbations=args.perturbations, shake_cycles=args.shake_cycles, seed=args.seed,
-                            qd_params=qd_params, weights=args.weights, results=args.results)
+                            qd_params=qd_params, weights=args.weights, results=args.results, trial=trial)
     try:
         results = run_physics_eval(cfg, robust_label_task, workers=args.workers, ray_address=args.ray_address,
                                    progress=not args.quiet)

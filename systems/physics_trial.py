@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
@@ -93,6 +94,32 @@ class TrialConfig:
     @property
     def duration(self) -> float:
         return self.close_time + self.settle_time + self.shake_time + self.rest_time
+
+
+def parse_trial_config(text: str) -> dict:
+    """The trial settings of a yaml mapping of :class:`TrialConfig` fields (``physics_eval
+    --trial``), checked, with the time step always in it (a run records what its trials used).
+
+    Raises:
+      ValueError: not a mapping, an unknown field (the message lists the known ones), a shake
+        cycle (``--shake-cycles`` sets those), or a value TrialConfig refuses.
+    """
+    try:
+        tree = yaml.safe_load(text) or {}
+    except yaml.YAMLError as e:
+        raise ValueError(f"--trial {text!r} is not yaml: {e}") from None
+    if not isinstance(tree, dict):
+        raise ValueError(f"--trial {text!r}: give a mapping, e.g. '{{time_step: 0.002}}'")
+    fields = {f.name for f in dataclasses.fields(TrialConfig)}
+    unknown = sorted(set(tree) - fields)
+    if unknown:
+        raise ValueError(f"--trial: unknown field(s) {unknown}; TrialConfig has {sorted(fields)}")
+    if {"shake_cycles_z", "shake_cycles_rot"} & set(tree):
+        raise ValueError("--trial: set the shake's cycles with --shake-cycles")
+    cfg = TrialConfig(**tree)
+    if not cfg.time_step > 0:
+        raise ValueError(f"--trial: time_step must be positive, got {cfg.time_step}")
+    return dict(sorted({**tree, "time_step": cfg.time_step}.items()))
 
 
 @dataclasses.dataclass

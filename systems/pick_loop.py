@@ -29,6 +29,7 @@ from stack.pick.cycle import CycleConfig, Mode
 from stack.pick.judge import merge_attempt, object_on_table
 from systems.arm_collision import ArmCollisionChecker
 from systems.clutter_scene import make_clutter
+from systems.freeze import FallenObjectFreezer
 from systems.grasp_detector import GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
 from systems.pick_ik import PickIK
@@ -186,6 +187,7 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     simulator.Initialize()
     context = simulator.get_context()
     status_port = loop.planner.GetOutputPort("cycle_status")
+    freezer = FallenObjectFreezer(station) if scenario.objects.freeze_fallen else None
     t_sim0 = time.perf_counter()
     error = ""
     n_seen = 0
@@ -202,6 +204,8 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
         except Exception as e:  # a diverging simulation ends the round, counted and reported
             error = f"simulation failed at t = {t:.2f} s: {type(e).__name__}: {e}"
             break
+        if freezer is not None:
+            freezer.update(simulator.get_mutable_context())
         if progress is not None and len(memory.attempts) != n_seen:
             n_seen = len(memory.attempts)
             progress.set_postfix_str(f"round {round_index}: {n_seen} attempts")

@@ -11,14 +11,17 @@ from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from stack.io.shared import SharedValue
 from stack.pick import judge
 from stack.pick.cycle import Verdict
 from systems.scene import TableTop
 
 
 @dataclasses.dataclass
-class RefereeMemory:
-    """The referee's state: the attempt being judged and the judgements so far."""
+class RefereeMemory(SharedValue):
+    """The referee's state: the attempt being judged and the judgements so far. ``_update``
+    never modifies a memory (it makes a new one, copying what it changes), so Drake's copies
+    of the state share it (:class:`SharedValue`)."""
 
     attempt: dict | None = None  # what is judged of the attempt in progress
     target_start: np.ndarray | None = None

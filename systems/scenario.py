@@ -70,6 +70,14 @@ class ObjectsConfig:
     hydroelastic: str = "rigid"
     # Modulus for compliant objects, Pa.
     hydroelastic_modulus: float = 5.0e6
+    # Most vertices of a convex piece in the simulation: pieces with more are thinned to this
+    # many (stack.objects.convex.reduced_hull) when the station loads them. The detectors, the
+    # labels and the pictures keep the object's mesh. Fewer vertices: fewer contact polygons
+    # against the table and the pads, and a smaller SAP problem.
+    contact_vertices: int = 64
+    # Freeze objects that fell off the table and landed on the floor (systems.freeze): their
+    # joints locked, their collisions filtered, so they cost the simulation nothing.
+    freeze_fallen: bool = False
 
 
 @dc.dataclass

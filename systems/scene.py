@@ -101,7 +101,7 @@ def add_objects(plant: MultibodyPlant, objects, scenario: Scenario, sdf_dir: Pat
     o = scenario.objects
     for obj in objects:
         sdf = write_sdf(obj, sdf_dir, friction=o.friction, hydroelastic=o.hydroelastic,
-                        hydroelastic_modulus=o.hydroelastic_modulus)
+                        hydroelastic_modulus=o.hydroelastic_modulus, contact_vertices=o.contact_vertices)
         (instance,) = parser.AddModels(str(sdf))
         body_indices = plant.GetBodyIndices(instance)
         bodies.append(plant.get_body(body_indices[0]))

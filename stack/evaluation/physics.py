@@ -340,6 +340,9 @@ def run_command(config: dict, detectors, results: str) -> str:
                      + ", ".join(f"{k}: {json.dumps(v)}" for k, v in sorted(changed.items())) + "}'")
     if config.get("weights"):
         parts.append(f"--weights {config['weights']['folder']}")
+    if config.get("trial"):
+        items = sorted(config["trial"].items())
+        parts.append("--trial '{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in items) + "}'")
     return "python -m stack.physics_eval " + " ".join(parts) + f" --results {results}"
 
 
@@ -359,6 +362,9 @@ class PhysicsEvalConfig:
     qd_params: QDParams = dataclasses.field(default_factory=QDParams)
     weights: str | None = None     # a folder with rot.pt and gc.pt (None: the shipped ones)
     results: str = "out/physics_eval/results.json"
+    # fields of systems.physics_trial.TrialConfig for every trial, beyond the shake's cycles
+    # (the command puts the time step here always, so that a run records it)
+    trial: dict = dataclasses.field(default_factory=dict)
 
 
 def run_config(cfg: PhysicsEvalConfig) -> dict:
@@ -367,6 +373,8 @@ def run_config(cfg: PhysicsEvalConfig) -> dict:
     meta = {"object_set": cfg.object_set, "objects": cfg.objects, "views": cfg.views, "grasps": cfg.grasps,
             "perturbations": cfg.perturbations, "shake_cycles": cfg.shake_cycles, "seed": cfg.seed,
             "held_rule": "distance_gain"}
+    if cfg.trial:
+        meta["trial"] = dict(sorted(cfg.trial.items()))
     if cfg.qd_params != QDParams():  # recorded when any field differs from the defaults
         meta["qd_params"] = dataclasses.asdict(cfg.qd_params)
     if cfg.instances != "test":
@@ -396,7 +404,7 @@ def run_physics_eval(cfg: PhysicsEvalConfig, label_task, *, workers: int = 1, ra
                             params=cfg.qd_params, weights_dir=cfg.weights)
     files = run_files(cfg.results)
     store = ResultStore(files["trials"])
-    trial_config = {"shake_cycles_z": cfg.shake_cycles, "shake_cycles_rot": cfg.shake_cycles}
+    trial_config = {**cfg.trial, "shake_cycles_z": cfg.shake_cycles, "shake_cycles_rot": cfg.shake_cycles}
     tasks = [(grasp_key(d, g), (objects[d.obj_index], d.poses_OG[g], task_seed(cfg.seed, d, g), trial_config,
                                 cfg.perturbations))
              for d in detections for g in range(len(d.scores))]

@@ -109,6 +109,26 @@ class JointTrajectory(SharedValue):
         outside = (t_raw < self.times[0]) | (t_raw > self.times[-1])
         return np.where(np.asarray(outside)[..., None], 0.0, v)
 
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(value(t), velocity(t))`` for one time t: the same numbers, bit for bit, without
+        the array machinery (the task planner asks for them at every simulation step)."""
+        t_raw = float(t)
+        times = self.times
+        if len(times) == 1 or t_raw <= times[0] or t_raw >= times[-1]:
+            return self.value(t_raw), self.velocity(t_raw)
+        i = int(np.searchsorted(times, t_raw, side="right")) - 1
+        h = times[i + 1] - times[i]
+        s = (t_raw - times[i]) / h
+        # numpy's array power (as value() uses) can differ from Python's in the last bit for s**3
+        s2, s3 = s * s, float(np.power(np.array([s]), 3)[0])
+        p0, p1 = self.positions[i], self.positions[i + 1]
+        v0, v1 = self.velocities[i], self.velocities[i + 1]
+        q = ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * h * v0 + (-2 * s3 + 3 * s2) * p1
+             + (s3 - s2) * h * v1)
+        v = ((6 * s2 - 6 * s) / h * p0 + (3 * s2 - 4 * s + 1) * v0 + (-6 * s2 + 6 * s) / h * p1
+             + (3 * s2 - 2 * s) * v1)
+        return q, v
+
     def max_abs_velocity_acceleration(self):
         """Exact per-joint maxima of |velocity| and |acceleration| of the interpolant, (n,) each."""
         if len(self.times) == 1:

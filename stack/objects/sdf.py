@@ -9,6 +9,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 import trimesh
 
+from stack.objects.convex import reduced_hull
 from stack.objects.model import ObjectModel
 
 #: Visual RGBA per category (user categories get a colour hashed from their name).
@@ -138,6 +139,7 @@ def write_sdf(
     hydroelastic_modulus: float = 1e6,
     hunt_crossley_dissipation: float | None = None,
     color: tuple[float, float, float, float] | None = None,
+    contact_vertices: int | None = None,
 ) -> Path:
     """Writes ``<name>.sdf``, ``<name>_visual.obj`` and ``<name>_convex_NN.obj`` into ``out_dir``.
 
@@ -160,6 +162,9 @@ def write_sdf(
         flipped at 1e6 Pa, and settled at 1e5 Pa, at a 1 ms step, or at 0.15 kg.
       hunt_crossley_dissipation: s/m, written when given.
       color: visual RGBA (default: the category's colour).
+      contact_vertices: most vertices of a convex piece: pieces with more are thinned to
+        this many (:func:`stack.objects.convex.reduced_hull`, the hull of a farthest-point
+        subset) for the collision geometry only; None keeps the pieces as they are.
 
     Returns:
       The path of the SDF file.
@@ -169,7 +174,11 @@ def write_sdf(
     visual_name = f"{obj.name}_visual.obj"
     _write_obj(obj.mesh, out_dir / visual_name, normals=True)
     piece_names = []
+    if contact_vertices is not None and contact_vertices < 4:
+        raise ValueError(f"contact_vertices must be at least 4 (a tetrahedron), got {contact_vertices}")
     for i, piece in enumerate(obj.convex_pieces):
+        if contact_vertices is not None and len(piece.vertices) > contact_vertices:
+            piece = reduced_hull(piece.vertices, contact_vertices)
         piece_names.append(f"{obj.name}_convex_{i:02d}.obj")
         _write_obj(piece, out_dir / piece_names[-1])
     text = object_sdf_string(

@@ -121,8 +121,10 @@ class Event(SharedValue):
 
 
 @dataclasses.dataclass
-class CycleMemory:
-    """The cycle's state (copied at every tick: heavy payloads are shared, see Look)."""
+class CycleMemory(SharedValue):
+    """The cycle's state. :func:`step` never modifies a memory (it makes a new one, copying
+    what it changes), so Drake's copies of the state share it (:class:`SharedValue`) instead of
+    deep-copying the round's attempts at every simulation step."""
 
     mode: Mode = Mode.START
     mode_start: float = 0.0
@@ -146,8 +148,7 @@ class CycleMemory:
     def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The arm's desired joint positions and velocities at time t."""
         if self.traj is not None:
-            s = t - self.traj_start
-            return self.traj.value(s), self.traj.velocity(s)
+            return self.traj.state_at(t - self.traj_start)
         return self.q_hold, np.zeros(6)
 
 

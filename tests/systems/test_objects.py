@@ -229,6 +229,25 @@ def test_sdf_options_are_checked():
             and "/abs/a.obj" in text)
 
 
+def test_contact_vertices_thins_the_collision_pieces_only(tmp_path):
+    obj = make_object("can", 0)  # a 64-vertex hull
+    assert max(len(p.vertices) for p in obj.convex_pieces) > 24
+    kept = write_sdf(obj, tmp_path / "kept")
+    thin = write_sdf(obj, tmp_path / "thin", contact_vertices=24)
+    piece = trimesh.load(thin.parent / f"{obj.name}_convex_00.obj", process=False)
+    assert len(np.unique(piece.vertices, axis=0)) <= 24
+    full = trimesh.load(kept.parent / f"{obj.name}_convex_00.obj", process=False)
+    assert len(np.unique(full.vertices, axis=0)) == len(obj.convex_pieces[0].vertices)
+    # the thinned hull's corners are corners of the full one (it lies inside), and the visual
+    # mesh is the object's
+    gaps = np.linalg.norm(piece.vertices[:, None, :] - full.vertices[None, :, :], axis=2).min(axis=1)
+    assert gaps.max() < 1e-8
+    assert ((thin.parent / f"{obj.name}_visual.obj").read_bytes()
+            == (kept.parent / f"{obj.name}_visual.obj").read_bytes())
+    with pytest.raises(ValueError, match="contact_vertices"):
+        write_sdf(obj, tmp_path / "bad", contact_vertices=3)
+
+
 # --------------------------------------------------------------------------------------------
 # User meshes
 

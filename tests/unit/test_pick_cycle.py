@@ -1,7 +1,9 @@
 """stack.pick.cycle: the pick cycle stepped on hand-made senses, without a simulator."""
 from __future__ import annotations
 
+import copy
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -247,3 +249,23 @@ def test_a_grasp_whose_approach_cannot_be_timed_is_an_unreachable_look():
     assert m.attempts == [] and m.attempt is None and m.mode == Mode.OBSERVE
     e = m.empty_observations[0]
     assert e["reason"] == "unreachable" and "could not be timed" in e["detail"], e
+
+
+def test_a_step_never_modifies_the_memory_it_was_given():
+    # CycleMemory is shared, not copied, when Drake copies the state (SharedValue): that is
+    # exact only while no step changes a memory in place. Walk a pick, a miss and a look
+    # without a grasp and compare each memory before and after the step that read it.
+    senses = FakeSenses(width=0.03)
+    m = CycleMemory(q_hold=Q0.copy())
+    assert copy.deepcopy(m) is m
+    t = 0.0
+    for k in range(1500):
+        if k == 700:
+            senses.verdict_now = Verdict(held_after_lift=False)
+        before = pickle.dumps(m)
+        new, _ = step(m, t, senses, CFG)
+        assert pickle.dumps(m) == before, f"step changed its input memory at t = {t}"
+        m, t = new, round(t + PERIOD, 10)
+        if m.mode == Mode.DONE:
+            break
+    assert len(m.attempts) >= 2

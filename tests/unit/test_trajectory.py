@@ -105,3 +105,14 @@ def test_bad_input_raises():
         gridpoints = kwargs.pop("gridpoints", None)
         with pytest.raises(ValueError, match=message):
             tr.time_path(kwargs["waypoints"], kwargs["v_max"], kwargs["a_max"], gridpoints=gridpoints)
+
+
+def test_state_at_is_value_and_velocity_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for m in (1, 2, 7, 40):
+        times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.002, 0.05, m - 1))])
+        traj = tr.JointTrajectory(times, rng.normal(size=(m, 6)), rng.normal(size=(m, 6)))
+        for t in np.concatenate([rng.uniform(-0.1, times[-1] + 0.1, 300), times]):
+            q, v = traj.state_at(t)
+            np.testing.assert_array_equal(q, traj.value(t))
+            np.testing.assert_array_equal(v, traj.velocity(t))
