@@ -8,8 +8,13 @@ machine: a trial's median and worst wall time in this process (serial), then tri
 through Ray with 1 and with 2 workers (a local Ray instance started for each) and through the
 local process pool with 2 workers; each backend's results land in a scratch result store.
 
+With ``--variant NAME=YAML`` (repeatable; ``systems.physics_trial.TrialConfig`` fields, e.g.
+``"before={time_step: 0.002}"``) only the serial part runs, once per variant in turn for
+``--repeats`` rounds, and the variants are printed side by side: a simulated trial's median
+wall time, its ratio to the first variant's, and whether every trial's outcome is the first's.
+
 Usage: python benchmarks/bench_physics.py [--trials 8] [--objects 4] [--shake-cycles 4]
-           [--json out/bench_physics.json]
+           [--variant NAME=YAML ...] [--repeats 1] [--json out/bench_physics.json]
 """
 from __future__ import annotations
 
@@ -57,12 +62,52 @@ def cfg_duration(config) -> float:
     return TrialConfig(**config).duration
 
 
+def compare_variants(args, config: dict) -> None:
+    """The serial trials under each variant, in turn, side by side."""
+    import yaml
+
+    variants = []
+    for v in args.variant:
+        name, _, text = v.partition("=")
+        variants.append((name, {**config, **(yaml.safe_load(text) or {})}))
+    runs = {name: [] for name, _ in variants}
+    trial_task(*make_tasks(1, args.objects, variants[0][1])[0][1])  # warm-up
+    for rep in range(args.repeats):
+        for name, cfg in variants:
+            results = [trial_task(*a) for _, a in make_tasks(args.trials, args.objects, cfg)]
+            runs[name].append(results)
+            full = [r["wall_s"] for r in results if r["outcome"] != "starts_in_collision"]
+            print(f"[{name}, run {rep + 1}] a simulated trial: median {np.median(full):.2f} s "
+                  f"({len(full)} of {args.trials}); outcomes {[r['outcome'] for r in results]}", flush=True)
+    ref = variants[0][0]
+
+    def median(name):
+        return float(np.median([r["wall_s"] for rs in runs[name] for r in rs
+                                if r["outcome"] != "starts_in_collision"]))
+
+    out = {"trials": args.trials, "shake_cycles": args.shake_cycles, "repeats": args.repeats, "variants": {}}
+    print(f"\nside by side ({args.trials} trials x {args.repeats}; ratios to {ref}):")
+    for name, cfg in variants:
+        same = all([r["outcome"] for r in rs] == [r["outcome"] for r in runs[ref][0]] for rs in runs[name])
+        out["variants"][name] = {"config": cfg, "simulated_trial_median_s": median(name),
+                                 "speed_up": median(ref) / median(name), "same_outcomes": same,
+                                 "outcomes": [r["outcome"] for r in runs[name][0]]}
+        print(f"  {name:<12} median {median(name):.2f} s  speed-up {median(ref) / median(name):.2f}  "
+              f"same outcomes as {ref}: {'yes' if same else 'no'}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1))
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=8)
     parser.add_argument("--objects", type=int, default=4)
     parser.add_argument("--shake-cycles", type=int, default=4)
+    parser.add_argument("--variant", action="append", default=[],
+                        help="NAME=YAML TrialConfig overrides (repeatable; the first is the reference)")
+    parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--json", default="out/bench_physics.json")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)
@@ -70,6 +115,8 @@ def main(argv=None):
     from stack.executor.tasks import ResultStore, run_tasks
 
     config = {"shake_cycles_z": args.shake_cycles, "shake_cycles_rot": args.shake_cycles}
+    if args.variant:
+        return compare_variants(args, config)
     tasks = make_tasks(args.trials, args.objects, config)
     out = {"trials": args.trials, "shake_cycles": args.shake_cycles, "cpus": os.cpu_count()}
 

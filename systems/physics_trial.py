@@ -62,7 +62,9 @@ OUTCOMES = (HELD, DROPPED, IN_COLLISION, DIVERGED)
 class TrialConfig:
     """The trial's numbers. Seconds, metres, radians (degrees where named), kilograms."""
 
-    time_step: float = 0.002
+    # 4 ms (2 ms until 2026-12-17: the same outcome in 99.5 % of a physics_eval run's trials at
+    # 1.8x the speed; docs/RESULTS.md, "A faster simulation")
+    time_step: float = 0.004
     object_mass: float = 0.5
     object_friction: float = 0.8
     # Fingers close with the object's weight cancelled, then gravity comes on for settle_time.

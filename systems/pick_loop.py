@@ -29,7 +29,7 @@ from stack.pick.cycle import CycleConfig, Mode
 from stack.pick.judge import merge_attempt, object_on_table
 from systems.arm_collision import ArmCollisionChecker
 from systems.clutter_scene import make_clutter
-from systems.freeze import FallenObjectFreezer
+from systems.freeze import FREEZE_CHECK_PERIOD, ObjectFreezer
 from systems.grasp_detector import GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
 from systems.pick_ik import PickIK
@@ -187,7 +187,9 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     simulator.Initialize()
     context = simulator.get_context()
     status_port = loop.planner.GetOutputPort("cycle_status")
-    freezer = FallenObjectFreezer(station) if scenario.objects.freeze_fallen else None
+    freezer = (None if scenario.objects.freeze == "none"
+               else ObjectFreezer(station, resting=scenario.objects.freeze == "resting"))
+    chunk = FREEZE_CHECK_PERIOD if freezer is not None else 0.5
     t_sim0 = time.perf_counter()
     error = ""
     n_seen = 0
@@ -200,12 +202,13 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
             error = f"stopped at the round's time limit of {scenario.max_sim_time} s simulated"
             break
         try:
-            simulator.AdvanceTo(t + 0.5)
+            simulator.AdvanceTo(t + chunk)
         except Exception as e:  # a diverging simulation ends the round, counted and reported
             error = f"simulation failed at t = {t:.2f} s: {type(e).__name__}: {e}"
             break
         if freezer is not None:
-            freezer.update(simulator.get_mutable_context())
+            freezer.update(simulator.get_mutable_context(),
+                           status_port.Eval(loop.planner.GetMyContextFromRoot(context)).mode)
         if progress is not None and len(memory.attempts) != n_seen:
             n_seen = len(memory.attempts)
             progress.set_postfix_str(f"round {round_index}: {n_seen} attempts")
@@ -241,6 +244,10 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
         "clutter_wall_s": clutter_s,
         "sim_wall_s": sim_wall,
         "real_time_factor": context.get_time() / sim_wall if sim_wall > 0 else None,
+        # what the freezer did (systems.freeze): objects frozen for good, frozen at rest, early wakes
+        "freeze": None if freezer is None else {
+            "mode": scenario.objects.freeze, "fallen": freezer.fallen, "freezes_at_rest": freezer.freezes,
+            "early_wakes": freezer.wakes},
     }
 
 
@@ -249,7 +256,8 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
             "objects_fell_off_while_dumping": [], "categories": {}, "attempts": [],
             "successes": 0, "removed": 0, "removed_by_grasp": 0, "knocked_off": [],
             "left_on_table": [], "empty_observations": [], "end_reason": reason, "sim_time_s": 0.0,
-            "wall_s": wall_s, "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None}
+            "wall_s": wall_s, "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None,
+            "freeze": None}
 
 
 def round_task(scenario, round_index: int, seed: int, recording=None, placement=None, extra=None) -> dict:

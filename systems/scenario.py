@@ -36,6 +36,7 @@ DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "clutter.yaml"
 def _default_plant_config() -> MultibodyPlantConfig:
     # SAP with hydroelastic contact: point contact lets boxes rock and fingers sink (docs/DESIGN.md),
     # and the PD-controlled actuators of the arm and gripper need SAP.
+    # 4 ms: at 5 ms the oracle's grasps slipped more often (docs/RESULTS.md, "A faster simulation").
     return MultibodyPlantConfig(
         time_step=0.004,
         discrete_contact_approximation="sap",
@@ -75,9 +76,11 @@ class ObjectsConfig:
     # labels and the pictures keep the object's mesh. Fewer vertices: fewer contact polygons
     # against the table and the pads, and a smaller SAP problem.
     contact_vertices: int = 64
-    # Freeze objects that fell off the table and landed on the floor (systems.freeze): their
-    # joints locked, their collisions filtered, so they cost the simulation nothing.
-    freeze_fallen: bool = False
+    # Freeze objects nothing can move (systems.freeze): "fallen" (off the table, landed on the
+    # floor: for good), "resting" (also those at rest on the table while the arm is away, from
+    # the carry to the next look) or "none". A frozen object's joint is locked and its contacts
+    # with the fixed scene and other frozen objects are filtered: it costs the simulation little.
+    freeze: str = "resting"
 
 
 @dc.dataclass
@@ -335,6 +338,10 @@ def validate_scenario(s: Scenario) -> None:
     need(s.objects.count >= 1, "objects.count", f"must be >= 1, got {s.objects.count}")
     need(s.objects.hydroelastic in ("rigid", "compliant", "none"), "objects.hydroelastic",
          f"must be rigid, compliant or none, got {s.objects.hydroelastic!r}")
+    need(s.objects.freeze in ("none", "fallen", "resting"), "objects.freeze",
+         f"must be none, fallen or resting, got {s.objects.freeze!r}")
+    need(s.objects.contact_vertices >= 4, "objects.contact_vertices",
+         f"must be >= 4 (a tetrahedron), got {s.objects.contact_vertices}")
     need(len(s.arm.kp) == 6 and len(s.arm.kd) == 6 and len(s.arm.q_home) == 6, "arm",
          "kp, kd and q_home need 6 values each")
     need(0 < s.arm.speed_fraction <= 1 and 0 < s.arm.approach_speed_fraction <= 1, "arm",

@@ -33,7 +33,10 @@ from models import MODELS_DIR, add_to_package_map
 
 SDF_PATH = MODELS_DIR / "robotiq_2f85" / "robotiq_2f85.sdf"
 OBJECT_MASS = 0.5          # kg (docs/DESIGN.md physics trials)
-TIME_STEP = 0.002          # s
+TIME_STEP = 0.002          # s, the physics trials' step until 2026-12-17
+# ... and the steps the loop and the physics trials use now (systems.scenario,
+# systems.physics_trial.TrialConfig): the grasp must hold the same at each
+TIME_STEPS = (TIME_STEP, 0.004, 0.005)
 T_CLOSE = 1.0              # s, fingers close with the object's weight cancelled
 T_END = 2.0                # s, then 1 s with gravity on the object
 Z_GRASP_W = 0.35           # m, height of the grasp frame above the world origin
@@ -54,10 +57,10 @@ class GraspOutcome:
     rtf: float                  # simulated seconds per wall-clock second
 
 
-def _run_grasp(shape, half_width: float) -> GraspOutcome:
+def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP) -> GraspOutcome:
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=TIME_STEP, discrete_contact_approximation="sap",
+        MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap",
                              contact_model="hydroelastic_with_fallback"), builder)
     parser = Parser(plant)
     add_to_package_map(parser.package_map())
@@ -147,10 +150,11 @@ OBJECTS = {
 }
 
 
+@pytest.mark.parametrize("time_step", TIME_STEPS)
 @pytest.mark.parametrize("name", sorted(OBJECTS))
-def test_closed_gripper_holds_half_kilo_object(name):
+def test_closed_gripper_holds_half_kilo_object(name, time_step):
     shape, half_width = OBJECTS[name]
-    out = _run_grasp(shape, half_width)
+    out = _run_grasp(shape, half_width, time_step)
     print(f"\n{name}: slip {out.drift * 1e3:.3f} mm, tilt {np.degrees(out.tilt_rad):.3f} deg, "
           f"q {out.q_left:.5f}/{out.q_right:.5f} m, penetration {out.penetration * 1e3:.2f} mm, "
           f"pad force {out.pad_force_left:.1f}/{out.pad_force_right:.1f} N, "
