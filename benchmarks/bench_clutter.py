@@ -68,7 +68,8 @@ def bench_round(scenario, seed: int) -> dict:
         "planning_s_median": float(np.median(plan_s)) if plan_s else None,
         "planning_s_max": float(np.max(plan_s)) if plan_s else None,
         "detect_s_median": float(np.median(detect_s)) if detect_s else None,
-        "outcomes": [[a["object"], bool(a["success"]), a.get("failure_reason") or ""] for a in r["attempts"]],
+        "outcomes": [[a.get("object"), bool(a.get("success")), a.get("failure_reason") or ""]
+                     for a in r["attempts"]],
     }
 
 
@@ -106,6 +107,8 @@ def main(argv=None):
             hold = bench_station_hold(scenario, args.hold)
             rr = bench_round(scenario, args.seed)
             rr["station_hold"] = hold
+            if rr["real_time_factor"] is None:  # the clutter could not be made: nothing was simulated
+                parser.exit(1, f"[{name}] the round was not simulated: {rr['end_reason']}\n")
             rr["rtf_ratio_round_to_hold"] = rr["real_time_factor"] / hold["real_time_factor"]
             runs[name].append(rr)
             print(f"[{name}, run {rep + 1}] station alone: real-time factor {hold['real_time_factor']:.2f}; "

@@ -5,7 +5,8 @@ Two kinds of object cost the simulation every step and cannot change the round:
 * **Fallen objects.** An object that fell (or was dropped) off the table and landed on the
   floor cannot come back: the table top is 0.75 m above the floor and nothing moves objects
   there. As the floor has point contact, a box there rocks on its corners for good (1-2
-  rad/s), so it never even comes to rest. Frozen for the rest of the round.
+  rad/s), so it never even comes to rest. Frozen for the rest of the round once it has moved
+  slower than 0.1 m/s at two checks in a row (the top of a bounce is slow only for a moment).
 * **Objects at rest away from the hand.** An object lying still on the table, farther than
   ``hand_clearance`` from the hand and the wrist, stays still while nothing moves near it.
   Frozen until the hand or the wrist comes within that distance of a frozen object, or a live
@@ -39,7 +40,7 @@ FREEZE_CHECK_PERIOD = 0.1
 HANDS_ON = frozenset({Mode.CLOSE, Mode.LIFT})
 #: The bodies whose origins count as "the hand and the wrist" for the clearance.
 HAND_FRAMES = (("grasp_frame", "gripper"), ("robotiq_base", "gripper"), ("wrist_3_link", "ur5"),
-               ("wrist_2_link", "ur5"), ("wrist_1_link", "ur5"))
+               ("wrist_2_link", "ur5"), ("wrist_1_link", "ur5"), ("forearm_link", "ur5"))
 
 
 class ObjectFreezer:
@@ -55,9 +56,10 @@ class ObjectFreezer:
       rest_speed, rest_rate: an object on the table is at rest below these, m/s and rad/s;
         a live object above the table faster than ``2 * rest_speed`` wakes the frozen ones.
       hand_clearance: an object whose origin is nearer than this to the origin of one of
-        ``HAND_FRAMES`` (the grasp frame, the gripper's base, the three wrist links) is not
-        frozen at rest, and a frozen one that comes this near wakes all, m. At the check
-        period of 0.1 s the hand moves at most ~0.1 m between checks.
+        ``HAND_FRAMES`` (the grasp frame, the gripper's base, the three wrist links, the
+        elbow) is not frozen at rest, and a frozen one that comes this near wakes all, m.
+        Between two checks (0.1 s) the hand moves up to about 0.12 m in the fastest moves
+        (half the UR5's joint speed at a 0.8 m reach), 0.04 m in the approach and the lift.
     """
 
     def __init__(self, station, *, resting: bool = True, drop_below: float = 0.3, landed_speed: float = 0.1,
@@ -85,10 +87,11 @@ class ObjectFreezer:
         self._fixed = [g for b in bodies if self._plant.IsAnchored(b)
                        for g in self._plant.GetCollisionGeometriesForBody(b)]
         self._fallen: list = []              # bodies frozen for good, in the order they landed
+        self._slow_below: set = set()        # indices of bodies below the table slow at the last check
         self._resting_frozen: list = []      # bodies frozen at rest on the table (until woken)
         self._filters: list = []             # the transient filter declarations of those
         self.freezes = 0                     # objects frozen at rest, counted over the round
-        self.wakes = 0                       # times the frozen ones were woken early
+        self.wakes = 0                       # wakes because a live object moved above the table
 
     @property
     def fallen(self) -> list[str]:
@@ -109,6 +112,7 @@ class ObjectFreezer:
         fallen = {b.index() for b in self._fallen}
         resting = {b.index() for b in self._resting_frozen}
         landed, at_rest, moving_above_table, hand_near_frozen = [], [], False, False
+        slow_below = set()
         for body in self._bodies:
             if body.index() not in self._joints or body.index() in fallen:
                 continue
@@ -124,8 +128,11 @@ class ObjectFreezer:
             speed, rate = np.linalg.norm(V.translational()), np.linalg.norm(V.rotational())
             X = self._plant.EvalBodyPoseInWorld(plant_context, body).GetAsMatrix4()
             if p[2] < self._z_fallen:
+                # slow at two checks in a row: landed (the top of a bounce is slow only for a moment)
                 if speed < self._landed_speed:
-                    landed.append(body)
+                    if body.index() in self._slow_below:
+                        landed.append(body)
+                    slow_below.add(body.index())
             elif object_on_table(X, *self._table):
                 if speed < self._rest_speed and rate < self._rest_rate:
                     if clear:
@@ -134,24 +141,25 @@ class ObjectFreezer:
                     moving_above_table = True
         if self._resting_frozen and (not may_rest or moving_above_table or hand_near_frozen):
             self._wake(plant_context, manager, early=may_rest and moving_above_table)
-        for body in landed:  # for good: its filter is never removed
-            self._lock(plant_context, manager, body)
+        self._slow_below = slow_below
+        for body in landed:  # for good: its filter (against the fixed scene and the fallen) stays
+            self._lock(plant_context, manager, body, self._fallen)
             self._fallen.append(body)
         if may_rest and not moving_above_table:
             resting = {b.index() for b in self._resting_frozen}
             for body in at_rest:
                 if body.index() not in resting:
-                    self._filters.append(self._lock(plant_context, manager, body))
+                    self._filters.append(self._lock(plant_context, manager, body,
+                                                    self._fallen + self._resting_frozen))
                     self._resting_frozen.append(body)
                     self.freezes += 1
 
-    def _lock(self, plant_context, manager, body):
-        """Locks ``body`` and filters its collisions with the frozen ones and the fixed scene
-        (a transient declaration: returns its id)."""
+    def _lock(self, plant_context, manager, body, frozen: list):
+        """Locks ``body`` and filters its collisions with the fixed scene and the ``frozen``
+        bodies (a transient declaration: returns its id)."""
         self._joints[body.index()].Lock(plant_context)
         mine = GeometrySet(self._geometries[body.index()])
-        others = GeometrySet(self._fixed + [g for b in self._fallen + self._resting_frozen
-                                            for g in self._geometries[b.index()]])
+        others = GeometrySet(self._fixed + [g for b in frozen for g in self._geometries[b.index()]])
         return manager.ApplyTransient(CollisionFilterDeclaration().ExcludeBetween(mine, others))
 
     def _wake(self, plant_context, manager, *, early: bool) -> None:

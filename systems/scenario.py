@@ -77,9 +77,10 @@ class ObjectsConfig:
     # against the table and the pads, and a smaller SAP problem.
     contact_vertices: int = 64
     # Freeze objects nothing can move (systems.freeze): "fallen" (off the table, landed on the
-    # floor: for good), "resting" (also those at rest on the table while the arm is away, from
-    # the carry to the next look) or "none". A frozen object's joint is locked and its contacts
-    # with the fixed scene and other frozen objects are filtered: it costs the simulation little.
+    # floor: for good), "resting" (also those at rest on the table farther than 0.3 m from the
+    # hand and the wrist, until the hand comes near or something moves above the table; never
+    # during the close and the lift) or "none". A frozen object's joint is locked and its
+    # contacts with the fixed scene and other frozen objects are filtered: it costs little.
     freeze: str = "resting"
 
 

@@ -35,6 +35,9 @@ def test_only_objects_landed_below_the_table_are_frozen(scenario):
     simulator = Simulator(builder.Build())
     simulator.Initialize()
     freezer = ObjectFreezer(station, resting=False)
+    simulator.AdvanceTo(0.5)
+    freezer.update(context := simulator.get_mutable_context(), Mode.CARRY)
+    assert freezer.frozen() == []  # slow below the table once: it may be at the top of a bounce
     simulator.AdvanceTo(0.6)  # the first two have landed; the third is falling below the top
     plant, context = station.plant, simulator.get_mutable_context()
     plant_context = plant.GetMyContextFromRoot(context)
@@ -43,11 +46,13 @@ def test_only_objects_landed_below_the_table_are_frozen(scenario):
     freezer.update(context, Mode.CARRY)
     assert freezer.frozen() == ["on_floor"]
     before = station.object_poses(context)
+    simulator.AdvanceTo(2.4)
+    freezer.update(context, Mode.CARRY)
     simulator.AdvanceTo(2.5)
     after = station.object_poses(context)
     np.testing.assert_array_equal(after[1], before[1])  # frozen: not a bit moved
     assert after[2][2, 3] < -0.6  # the falling one went on falling to the floor
-    freezer.update(context, Mode.CARRY)  # ... and now has landed there
+    freezer.update(context, Mode.CARRY)  # ... and now has landed there (slow at two checks)
     assert abs(after[0][2, 3] - before[0][2, 3]) < 1e-3 and after[0][2, 3] > 0  # still on the table
     assert freezer.frozen() == ["on_floor", "falling"] == freezer.fallen
 
