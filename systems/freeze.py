@@ -116,7 +116,8 @@ class ObjectFreezer:
         for body in self._bodies:
             if body.index() not in self._joints or body.index() in fallen:
                 continue
-            p = self._plant.EvalBodyPoseInWorld(plant_context, body).translation()
+            X = self._plant.EvalBodyPoseInWorld(plant_context, body).GetAsMatrix4()
+            p = X[:3, 3]
             clear = np.min(np.linalg.norm(p_hand - p, axis=1)) > self._hand_clearance
             if body.index() in resting:
                 if clear:
@@ -126,7 +127,6 @@ class ObjectFreezer:
                 continue
             V = self._plant.EvalBodySpatialVelocityInWorld(plant_context, body)
             speed, rate = np.linalg.norm(V.translational()), np.linalg.norm(V.rotational())
-            X = self._plant.EvalBodyPoseInWorld(plant_context, body).GetAsMatrix4()
             if p[2] < self._z_fallen:
                 # slow at two checks in a row: landed (the top of a bounce is slow only for a moment)
                 if speed < self._landed_speed:

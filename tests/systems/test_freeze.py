@@ -16,14 +16,7 @@ def _pose(xyz):
     return X
 
 
-def test_only_objects_landed_below_the_table_are_frozen(scenario):
-    objects = [make_object("box", 0, name="on_table"), make_object("box", 1, name="on_floor"),
-               make_object("box", 2, name="falling")]
-    cx, cy = 0.5, 0.0
-    rest = [-float(o.mesh.bounds[0, 2]) + 0.001 for o in objects]  # origin above the bottom face
-    # resting on the table; resting on the floor beside it (its top at z = -0.75); dropped
-    # from 1.3 m beside the table, falling past the table top at t = 0.6 s
-    X_WO = [_pose([cx, cy, rest[0]]), _pose([cx, -0.7, -0.75 + rest[1]]), _pose([cx, 0.7, 1.3])]
+def _station_holding_still(scenario, objects, X_WO):
     station = MakeStation(scenario, objects, X_WO)
     builder = DiagramBuilder()
     s = builder.AddSystem(station.diagram)
@@ -34,6 +27,18 @@ def test_only_objects_landed_below_the_table_are_frozen(scenario):
                     s.GetInputPort("gripper.command"))
     simulator = Simulator(builder.Build())
     simulator.Initialize()
+    return station, simulator
+
+
+def test_only_objects_landed_below_the_table_are_frozen(scenario):
+    objects = [make_object("box", 0, name="on_table"), make_object("box", 1, name="on_floor"),
+               make_object("box", 2, name="falling")]
+    cx, cy = 0.5, 0.0
+    rest = [-float(o.mesh.bounds[0, 2]) + 0.001 for o in objects]  # origin above the bottom face
+    # resting on the table; resting on the floor beside it (its top at z = -0.75); dropped
+    # from 1.3 m beside the table, falling past the table top at t = 0.6 s
+    X_WO = [_pose([cx, cy, rest[0]]), _pose([cx, -0.7, -0.75 + rest[1]]), _pose([cx, 0.7, 1.3])]
+    station, simulator = _station_holding_still(scenario, objects, X_WO)
     freezer = ObjectFreezer(station, resting=False)
     simulator.AdvanceTo(0.5)
     freezer.update(context := simulator.get_mutable_context(), Mode.CARRY)
@@ -55,20 +60,6 @@ def test_only_objects_landed_below_the_table_are_frozen(scenario):
     freezer.update(context, Mode.CARRY)  # ... and now has landed there (slow at two checks)
     assert abs(after[0][2, 3] - before[0][2, 3]) < 1e-3 and after[0][2, 3] > 0  # still on the table
     assert freezer.frozen() == ["on_floor", "falling"] == freezer.fallen
-
-
-def _station_holding_still(scenario, objects, X_WO):
-    station = MakeStation(scenario, objects, X_WO)
-    builder = DiagramBuilder()
-    s = builder.AddSystem(station.diagram)
-    q = np.asarray(scenario.arm.q_home, float)
-    hold = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(6)])))
-    builder.Connect(hold.get_output_port(), s.GetInputPort("ur5.desired_state"))
-    builder.Connect(builder.AddSystem(ConstantVectorSource([0.085])).get_output_port(),
-                    s.GetInputPort("gripper.command"))
-    simulator = Simulator(builder.Build())
-    simulator.Initialize()
-    return station, simulator
 
 
 def test_objects_at_rest_away_from_the_hand_freeze_and_wake_when_something_moves(scenario):
