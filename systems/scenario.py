@@ -204,7 +204,10 @@ class DetectorConfig:
 
     # "qd" (default): the learned QD detector with the shipped weights; "qd-rot", "qd-gc":
     # its ablations; "gpd": the GPD-style geometric candidates scored by the GC network;
-    # "oracle": ground-truth antipodal grasps from the true meshes and poses.
+    # "oracle": ground-truth antipodal grasps from the true meshes and poses; the peers
+    # (optional packages, README "Peer detectors"): "contact-graspnet" (Contact-GraspNet's
+    # PyTorch port and its checkpoint), "gpg" (GPD's original candidate generator, ranked by its
+    # own antipodal test) and "gpg-gc" (GPG's candidates scored by the GC network).
     name: str = "qd"
     # QD / GPD: folder holding rot.pt and gc.pt ("": the shipped models/qd).
     weights: str = ""

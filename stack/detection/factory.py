@@ -1,7 +1,7 @@
 """Detectors by name: what the scenario, ``--detector`` and ``--methods`` choose from."""
 from __future__ import annotations
 
-from stack.detection.interface import DETECTORS, DetectorError, GraspDetector
+from stack.detection.interface import DETECTORS, PEERS, DetectorError, GraspDetector
 from stack.detection.networks import WeightsError
 from stack.detection.oracle import OracleDetector
 from stack.detection.qd import QDParams, make_qd_detector
@@ -15,7 +15,8 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
 
     ``oracle``: ground-truth grasps from the true meshes and poses; ``qd``, ``qd-rot``,
     ``qd-gc``: :class:`stack.detection.qd.QDDetector` and its ablations; ``gpd``: the GPD-style
-    geometric candidates scored by GC. The learned ones load the weights in
+    geometric candidates scored by GC; ``contact-graspnet``, ``gpg``, ``gpg-gc``: the peers
+    (:func:`stack.detection.qd.make_peer_detector`, optional packages). The learned ones load the weights in
     ``config.weights`` (empty: the shipped ``models/qd``) and run in ``config.precision``
     (:data:`PRECISIONS`).
     """
@@ -23,7 +24,7 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
         return OracleDetector(hand, max_grasps_per_object=config.max_grasps_per_object,
                               approach_cone_deg=config.approach_cone_deg,
                               friction_coefficient=config.friction_coefficient, seed=seed)
-    if config.name in ("qd", "qd-rot", "qd-gc", "gpd"):
+    if config.name in ("qd", "qd-rot", "qd-gc", "gpd") + PEERS:
         precision = getattr(config, "precision", "auto")
         if precision not in PRECISIONS:
             raise DetectorError(f"detector precision must be one of {', '.join(PRECISIONS)}, "

@@ -1,6 +1,7 @@
 """The one detector interface: a single-view cloud in, scored grasps out.
 
-Every detector (QD, QD:ROT, QD:GC, the GPD baseline and the ground-truth oracle) implements
+Every detector (QD, QD:ROT, QD:GC, the GPD baseline, the ground-truth oracle and the peers,
+Contact-GraspNet and GPG) implements
 :class:`GraspDetector`, so the evaluation harness, the Drake diagram and the command line can
 swap them (``stack.detection.factory.make_detector`` builds one by name). :func:`detect_in_world`
 runs one on a cloud in W and returns a :class:`Detection`, what the loop's systems pass on.
@@ -50,8 +51,10 @@ class Observation:
     ground_truth: list[GroundTruthObject] | None = None
 
 
+#: The peer detectors (optional packages: README, "Peer detectors"): Contact-GraspNet and GPG.
+PEERS = ("contact-graspnet", "gpg", "gpg-gc")
 #: The detectors ``stack.detection.factory.make_detector`` builds, by name.
-DETECTORS = ("oracle", "qd", "qd-rot", "qd-gc", "gpd")
+DETECTORS = ("oracle", "qd", "qd-rot", "qd-gc", "gpd") + PEERS
 
 
 class DetectorError(RuntimeError):

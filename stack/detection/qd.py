@@ -65,7 +65,7 @@ from stack.detection.descriptors import (
 )
 from stack.detection.gpd import GPDDetector
 from stack.detection.hypotheses import orientation_set
-from stack.detection.interface import DetectorError, GraspDetector, Observation
+from stack.detection.interface import PEERS, DetectorError, GraspDetector, Observation
 from stack.detection.networks import choose_precision, load_network, predict, predict_reference
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
@@ -543,13 +543,41 @@ def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir
     hand = hand or default_hand()
     if name in MODES:
         return QDDetector.load(weights_dir, hand=hand, mode=name, params=params, seed=seed)
+    P = params or QDParams()
     if name == "gpd":
-        folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
-        gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
-        P = params or QDParams()
-        return GPDDetector(hand, scorer=GCScorer(gc_net, hand, bf16=P.bf16, fast=P.fast), max_grasps=P.n_keep,
+        return GPDDetector(hand, scorer=load_gc_scorer(weights_dir, hand, P), max_grasps=P.n_keep,
                            n_samples=P.n_samples, seed=seed, scorer_min_height=P.network_min_height)
-    raise DetectorError(f"unknown QD detector {name!r}; available: {', '.join(MODES + ('gpd',))}")
+    if name in PEERS:
+        return make_peer_detector(name, hand=hand, weights_dir=weights_dir, params=P, seed=seed)
+    raise DetectorError(f"unknown QD detector {name!r}; available: {', '.join(MODES + ('gpd',) + PEERS)}")
 
 
-__all__ = ["DEFAULT_WEIGHTS", "MODES", "GCScorer", "QDDetector", "QDParams", "make_qd_detector"]
+def load_gc_scorer(weights_dir, hand: HandGeometry, params: QDParams) -> GCScorer:
+    """GC of the weights in ``weights_dir`` (None: the shipped ones) as a scorer of any grasps."""
+    folder = Path(weights_dir) if weights_dir is not None else DEFAULT_WEIGHTS
+    gc_net, _ = load_network(folder / "gc.pt", "gc", hand=hand, input_config=GCInput())
+    return GCScorer(gc_net, hand, bf16=params.bf16, fast=params.fast)
+
+
+def make_peer_detector(name: str, *, hand: HandGeometry, weights_dir=None, params: QDParams | None = None,
+                       seed: int = 0) -> GraspDetector:
+    """``contact-graspnet``, ``gpg`` or ``gpg-gc`` (GPG's candidates scored by GC of the weights in
+    ``weights_dir``), keeping ``params.n_keep`` grasps and, for GPG, drawing ``params.n_samples``
+    samples at least ``params.min_sample_height`` above the table, as the ``gpd`` baseline does.
+    A peer that is not installed raises :class:`stack.detection.gpg.PeerUnavailable`."""
+    P = params or QDParams()
+    if name == "contact-graspnet":
+        from stack.detection.contact_graspnet import ContactGraspNetDetector  # the peers' modules load
+        return ContactGraspNetDetector(hand, max_grasps=P.n_keep, seed=seed)
+    if name in ("gpg", "gpg-gc"):
+        from stack.detection.gpg import GPGDetector, load_gpg  # on demand (optional packages)
+        load_gpg()   # before the GC weights: say first that the peer is missing
+        scorer = load_gc_scorer(weights_dir, hand, P) if name == "gpg-gc" else None
+        return GPGDetector(hand, scorer=scorer, n_samples=P.n_samples, max_grasps=P.n_keep, seed=seed,
+                           min_sample_height=P.min_sample_height,
+                           scorer_min_height=P.network_min_height if scorer is not None else None)
+    raise DetectorError(f"unknown peer detector {name!r}; available: {', '.join(PEERS)}")
+
+
+__all__ = ["DEFAULT_WEIGHTS", "MODES", "GCScorer", "QDDetector", "QDParams", "load_gc_scorer",
+           "make_peer_detector", "make_qd_detector"]

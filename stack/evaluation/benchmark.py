@@ -47,8 +47,9 @@ from stack.data.dataset import Dataset, DatasetError
 from stack.data.generate import BadInput, generate, make_config
 from stack.detection.gpd import GPDCandidateGenerator
 from stack.detection.hypotheses import orientation_set
+from stack.detection.interface import DetectorError, Observation
 from stack.detection.networks import WeightsError, metadata_path
-from stack.detection.qd import DEFAULT_WEIGHTS, QDDetector, QDParams
+from stack.detection.qd import DEFAULT_WEIGHTS, QDDetector, QDParams, make_peer_detector
 from stack.evaluation.metrics import (
     average_precision,
     dps_at_precision,
@@ -60,8 +61,12 @@ from stack.geometry.hand import HandGeometry, default_hand
 from stack.groundtruth.labels import label_grasps
 
 METHODS = ("qd", "qd-rot", "qd-gc", "gpd")
-COLORS = {"qd": "tab:blue", "qd-rot": "tab:green", "qd-gc": "tab:orange", "gpd": "tab:red"}
-LABELS = {"qd": "QD", "qd-rot": "QD:ROT", "qd-gc": "QD:GC", "gpd": "GPD"}
+#: The peers (optional packages, README "Peer detectors"): asked for by name in ``--methods``.
+PEER_METHODS = ("gpg", "gpg-gc", "contact-graspnet")
+COLORS = {"qd": "tab:blue", "qd-rot": "tab:green", "qd-gc": "tab:orange", "gpd": "tab:red",
+          "gpg": "tab:brown", "gpg-gc": "tab:purple", "contact-graspnet": "tab:gray"}
+LABELS = {"qd": "QD", "qd-rot": "QD:ROT", "qd-gc": "QD:GC", "gpd": "GPD", "gpg": "GPG",
+          "gpg-gc": "GPG+GC", "contact-graspnet": "CGN"}
 
 
 class BenchmarkError(ValueError):
@@ -69,11 +74,13 @@ class BenchmarkError(ValueError):
 
 
 def parse_methods(text: str) -> list[str]:
-    """``--methods``: comma-separated names of :data:`METHODS`; ValueError naming unknown ones."""
+    """``--methods``: comma-separated names of :data:`METHODS` and :data:`PEER_METHODS`;
+    ValueError naming unknown ones."""
     names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [n for n in names if n not in METHODS]
+    known = METHODS + PEER_METHODS
+    bad = [n for n in names if n not in known]
     if bad or not names:
-        raise ValueError(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
+        raise ValueError(f"unknown method(s) {bad}; choose from {', '.join(known)}")
     return names
 
 
@@ -97,6 +104,15 @@ class GPDAtSamples:
         return g, scores
 
 
+def run_peer(detector, points_C: np.ndarray, sample_rows: np.ndarray, X_OC: np.ndarray):
+    """A peer's grasps on one test view, every one it keeps: GPG (``gpg``, ``gpg-gc``) searches at
+    the view's sample points, as GPD does; Contact-GraspNet samples the cloud its own way (FPS),
+    in the object's frame O as its world (+z_O up; no table)."""
+    if hasattr(detector, "detect_at"):
+        return detector.detect_at(points_C, sample_rows)
+    return detector.detect(Observation(points_C=points_C, X_WC=X_OC, table_z=None))
+
+
 @dataclasses.dataclass(frozen=True)
 class BenchmarkConfig:
     """One evaluation (the flags of ``python -m stack.evaluate``; these are their defaults).
@@ -104,7 +120,7 @@ class BenchmarkConfig:
     Attributes:
       object_set: a named set or a folder of meshes.
       objects, views, samples: object instances, views per object, points sampled per view.
-      methods: from :data:`METHODS`.
+      methods: from :data:`METHODS` and :data:`PEER_METHODS`.
       seed: the seed of the instances, views and samples (not the training data's).
       weights: a folder with rot.pt and gc.pt (None: the shipped models/qd).
       eval_data: where the test views go (None: data/eval/...).
@@ -315,7 +331,7 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
                       bf16=cfg.bf16)
     try:
         dets = {m: QDDetector.load(weights, hand=hand, mode=m, params=params, seed=cfg.seed)
-                for m in cfg.methods if m != "gpd"}
+                for m in cfg.methods if m in METHODS and m != "gpd"}
         gc_det = dets.get("qd") or dets.get("qd-gc") or QDDetector.load(weights, hand=hand, mode="qd-gc",
                                                                         params=params)
         gc_meta_path = metadata_path(weights / "gc.pt")
@@ -324,6 +340,12 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         raise BenchmarkError(str(e)) from None
     if "gpd" in cfg.methods:
         gpd = GPDAtSamples(hand, gc_det.gc, cfg.seed)
+    peers = {}
+    try:
+        for m in (m for m in cfg.methods if m in PEER_METHODS):
+            peers[m] = make_peer_detector(m, hand=hand, weights_dir=weights, params=params, seed=cfg.seed)
+    except DetectorError as e:
+        raise BenchmarkError(str(e)) from None
 
     train_folder = meta.get("data", {}).get("folder")
     if (str(cfg.object_set) == meta.get("data", {}).get("object_set") and train_folder
@@ -362,11 +384,15 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
     def run(m, v, timed=True):
         p = v["points_C"].astype(np.float64)
         sample = v["sample_indices"]
-        if m == "gpd":
+        if m == "gpd" or m in peers:
             t = time.perf_counter()
-            g, scores = gpd.detect(p, sample)
+            if m == "gpd":
+                g, scores = gpd.detect(p, sample)
+                timing = gpd.last_timing
+            else:
+                g = run_peer(peers[m], p, sample, v["X_OC"])
+                scores, timing = g.scores, dict(peers[m].last_timing)
             dt = time.perf_counter() - t
-            timing = gpd.last_timing
             labels = (label_grasps(meshes[v["object"]], np.linalg.inv(v["X_OC"]), g.poses, hand)
                       if len(g) else np.zeros(0, bool))
         else:
@@ -409,7 +435,9 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
                    "eval_data": str(folder), "threads": cfg.threads, "methods": list(cfg.methods),
                    "hand": hand.to_dict(), "command": cfg.command,
                    "qd_path": "fast" if cfg.fast else "reference",
-                   "precision": {m: (dets[m] if m in dets else gc_det).precision for m in cfg.methods}},
+                   "precision": {m: ("fp32" if m in ("gpg", "contact-graspnet")
+                                     else (dets[m] if m in dets else gc_det).precision)
+                                 for m in cfg.methods}},
         "views": len(views),
         "objects": [{"index": o["index"], "name": o["name"], "category": o["category"],
                      "mesh_sha256": o["mesh_sha256"]} for o in ds.objects("test")],
