@@ -419,7 +419,8 @@ def add_scenario_args(parser, *, default_name: str | None = None) -> None:
     parser.add_argument("--scenario-text", default="{}",
                         help="yaml overrides, e.g. '{planner: {lift_height: 0.25}}'")
     parser.add_argument("--detector", help="grasp detector: qd (the scenario default, shipped weights), "
-                                           "qd-rot, qd-gc, gpd or oracle")
+                                           "qd-rot, qd-gc, gpd, oracle, or a peer (contact-graspnet, gpg, "
+                                           "gpg-gc: installed with QD_PEERS=1 ./venv-run)")
     parser.add_argument("--object-set", help="a named object set or a directory of meshes")
 
 

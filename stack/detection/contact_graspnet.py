@@ -192,7 +192,7 @@ class ContactGraspNetDetector(GraspDetector):
                 torch.manual_seed(int(rng.integers(2**31)))
                 _LIBC.srand(int(rng.integers(2**31)))    # torch-cluster's fps starts at libc's rand()
                 idx = self._fps(pcd, batch, min(1.0, FPS_POINTS / len(pcd)))
-                _, grasps, confidence, widths, _, _ = self.model(
+                contacts, grasps, confidence, widths, _, _ = self.model(
                     pcd[:, 3:], pcd_poses=pcd, batch=batch, idxs=idx,
                     gripper_depth=GRIPPER_DEPTH, gripper_width=GRIPPER_WIDTH)
         finally:
@@ -200,7 +200,8 @@ class ContactGraspNetDetector(GraspDetector):
         t1 = time.perf_counter()
         conf = torch.sigmoid(confidence).reshape(-1).numpy().astype(float)
         if self.min_contact_height is not None and observation.table_z is not None:
-            on_object = p_W[idx.numpy(), 2] - observation.table_z >= self.min_contact_height
+            z_W = contacts.reshape(-1, 3)[:, 2].numpy().astype(float) + mean[2]   # each grasp's contact
+            on_object = z_W - observation.table_z >= self.min_contact_height
             self.last_counts["masked"] = int((~on_object).sum())
             conf = conf * on_object
         X_Wc = grasps.reshape(-1, 4, 4).numpy().astype(float)

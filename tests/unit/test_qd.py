@@ -124,7 +124,7 @@ def test_weights_for_another_hand_are_refused():
 def test_every_name_behind_make_detector():
     from systems.scenario import DetectorConfig
 
-    assert set(DETECTORS) == {"oracle", "qd", "qd-rot", "qd-gc", "gpd"}
+    assert set(DETECTORS) == {"oracle", "qd", "qd-rot", "qd-gc", "gpd", "contact-graspnet", "gpg", "gpg-gc"}
     p = box_cloud()
     for name in ("qd", "gpd"):
         det = make_detector(DetectorConfig(name=name), HAND, seed=0)
