@@ -19,6 +19,8 @@ import argparse
 import logging
 import sys
 
+from stack.detection.interface import DetectorError
+from stack.detection.qd import require_peer
 from stack.evaluation.loop import add_run_args, format_table, print_outputs, report_failed_rounds
 from stack.objects.sets import check_object_set
 from systems.pick_loop import clutter_rounds
@@ -41,7 +43,8 @@ def main(argv=None) -> int:
         if args.rounds < 1 or args.workers < 1:
             raise ScenarioError(f"--rounds and --workers must be >= 1, got {args.rounds} and {args.workers}")
         check_object_set(scenario.objects.object_set)
-    except (ScenarioError, ValueError, FileNotFoundError) as e:
+        require_peer(scenario.detector.name)       # a peer that is not installed: say so before round 1
+    except (ScenarioError, ValueError, FileNotFoundError, DetectorError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:

@@ -21,6 +21,8 @@ import argparse
 import logging
 import sys
 
+from stack.detection.interface import DetectorError
+from stack.detection.qd import require_peer
 from stack.evaluation.isolated import format_isolated
 from stack.evaluation.loop import add_run_args, print_outputs, report_failed_rounds
 from stack.objects.sets import check_object_set
@@ -45,7 +47,8 @@ def main(argv=None) -> int:
         if args.objects < 1 or args.max_lying < 0 or args.workers < 1:
             raise ScenarioError("--objects and --workers must be >= 1 and --max-lying >= 0")
         check_object_set(scenario.objects.object_set)
-    except (ScenarioError, ValueError, FileNotFoundError) as e:
+        require_peer(scenario.detector.name)       # a peer that is not installed: say so before round 1
+    except (ScenarioError, ValueError, FileNotFoundError, DetectorError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:

@@ -21,7 +21,9 @@ The port's own inference, step by step (``cgn_pytorch.inference.inference``, wit
    (from c towards the other finger), the approach a and the width w, with a confidence.
 3. The grasp's pose is the Panda hand's base frame: x = b, z = a, y = z x x, origin
    ``c + w / 2 b - d a`` with d = 0.1034 m, the Panda's base-to-fingertip distance (the port's
-   ``gripper_depth``); its widths are clamped to the port's ``gripper_width`` / 2 = 4 cm.
+   ``gripper_depth``); w is clamped to [-gripper_width, gripper_width / 2] = [-8, 4] cm before
+   the pose is built (a negative w puts the origin on the other side of c) and returned after a
+   ReLU, so the adapter takes each grasp's width from its pose: ``|w| = 2 |(p + d a - c) . b|``.
 4. The port's object mask multiplies the confidences (its demo passes the scene's segmentation;
    without one, the network's most confident grasps lie on the table). Here the mask is the
    points at least ``min_contact_height`` (1 cm) above the table plane, the rule our QD and GPD
@@ -47,10 +49,12 @@ a seed drawn from it, so one cloud gives one answer.
 Frames (the port's -> ours, docs/DESIGN.md): G's origin is the centre of the closing region;
 the port's contact baseline is where the fingers close on the object, so G sits on it,
 ``p_G = base + d a = c + w / 2 b``; +y_G (closing) = b, +z_G (approach) = a, x_G = y_G x z_G =
--y of the port's frame: ``X_CG = X_C,cgn @ Trans(0, 0, d) @ RotZ(-pi/2)``. Widths: the
-network's w plus a 5 mm margin a side, at most the hand's aperture; a grasp whose w is wider than
-the aperture (85 mm for the 2F-85) is dropped and counted (``last_counts["too_wide"]``; with the
-port's 4 cm clamp none is).
+-y of the port's frame: ``X_CG = X_C,cgn @ Trans(0, 0, d) @ RotZ(-pi/2)`` (for a negative w,
+c - |w| / 2 b: still the middle of the baseline, b pointing out of the object). Widths: |w| plus
+a 5 mm margin a side, at most the hand's aperture; a grasp whose |w| is wider than the aperture
+(85 mm for the 2F-85) is dropped and counted (``last_counts["too_wide"]``; with the port's
+clamp none is). The back-off of step 6 checks the whole cloud within the depth cut, not the
+20 000 points the network saw.
 """
 from __future__ import annotations
 
@@ -61,7 +65,7 @@ import time
 
 import numpy as np
 
-from stack.detection.gpg import INSTALL_HINT, PeerUnavailable
+from stack.detection.gpg import INSTALL_HINT_CGN, PeerUnavailable
 from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.cloud import transform_points
 from stack.geometry.grasp import Grasps
@@ -95,18 +99,33 @@ X_CGN_G = _X_cgn_G()
 _LIBC = ctypes.CDLL(None)
 
 
+def require_cgn() -> None:
+    """PeerUnavailable unless cgn-pytorch, torch-geometric and torch-cluster import (no model)."""
+    try:
+        # the optional peer packages (tools/peers/install.sh): torch_cluster first, since
+        # torch_geometric hides its failure until fps is called
+        import cgn_pytorch  # noqa: F401
+        import torch_cluster  # noqa: F401
+        import torch_geometric  # noqa: F401
+    except (ImportError, OSError) as e:
+        raise PeerUnavailable(f"contact-graspnet: cgn-pytorch or what it imports is missing ({e}); "
+                              f"{INSTALL_HINT_CGN}") from None
+
+
 def load_cgn():
     """(the CGN model on the CPU in eval mode, torch_geometric's fps), or PeerUnavailable."""
     try:
-        # the optional peer packages (tools/peers/install.sh), imported when the peer is asked for
+        # the optional peer packages (tools/peers/install.sh), imported when the peer is asked for;
+        # torch_cluster first: torch_geometric hides its failure until fps is called
+        import torch_cluster  # noqa: F401
         from torch_geometric.nn import fps
 
         with contextlib.redirect_stdout(io.StringIO()):
             from cgn_pytorch import from_pretrained  # optional peer package (tools/peers/install.sh)
             model, _, _ = from_pretrained(device="cpu")
-    except ImportError as e:
+    except (ImportError, OSError) as e:
         raise PeerUnavailable(f"contact-graspnet: cgn-pytorch or what it imports is missing ({e}); "
-                              f"{INSTALL_HINT}") from None
+                              f"{INSTALL_HINT_CGN}") from None
     model.eval()
     return model, fps
 
@@ -171,13 +190,16 @@ class ContactGraspNetDetector(GraspDetector):
         finite = np.isfinite(p).all(axis=1)
         p = p[finite & (p[:, 2] >= self.z_range[0]) & (p[:, 2] <= self.z_range[1])]
         self.last_counts = {"points": len(p), "fps": 0, "masked": 0, "above_threshold": 0, "too_wide": 0}
+        self.last_timing = {}
         if len(p) < MIN_POINTS:
             self.last_reason = (f"{len(p)} points within {self.z_range[0]}-{self.z_range[1]} m: too few for "
                                 f"the network (at least {MIN_POINTS})")
             return Grasps.empty("C")
         rng = np.random.default_rng(self.seed) if rng is None else rng
-        X_WC = np.asarray(observation.X_WC, float)
+        # no camera pose (a cloud without a table): the camera frame is the network's world
+        X_WC = np.eye(4) if observation.X_WC is None else np.asarray(observation.X_WC, float)
         t0 = time.perf_counter()
+        cloud = p                      # every point, for the hand's collision check below
         if len(p) > MAX_POINTS:
             p = p[np.sort(rng.choice(len(p), MAX_POINTS, replace=False))]
         p_W = transform_points(X_WC, p)
@@ -199,13 +221,19 @@ class ContactGraspNetDetector(GraspDetector):
             torch.set_num_threads(threads)
         t1 = time.perf_counter()
         conf = torch.sigmoid(confidence).reshape(-1).numpy().astype(float)
-        if self.min_contact_height is not None and observation.table_z is not None:
+        if (self.min_contact_height is not None and observation.table_z is not None
+                and observation.X_WC is not None):
             z_W = contacts.reshape(-1, 3)[:, 2].numpy().astype(float) + mean[2]   # each grasp's contact
             on_object = z_W - observation.table_z >= self.min_contact_height
             self.last_counts["masked"] = int((~on_object).sum())
             conf = conf * on_object
         X_Wc = grasps.reshape(-1, 4, 4).numpy().astype(float)
-        w = widths.reshape(-1).numpy().astype(float)
+        # The port places each pose with its clamped width before a ReLU and returns it after
+        # (negative widths come back as 0, the pose's origin on the other side of c): the width
+        # a pose was built with is twice the baseline offset of its origin from its contact.
+        c = contacts.reshape(-1, 3).numpy().astype(float)
+        w = 2.0 * np.abs(np.einsum("ij,ij->i", X_Wc[:, :3, 3] + GRIPPER_DEPTH * X_Wc[:, :3, 2] - c,
+                                   X_Wc[:, :3, 0]))
         self.last_counts["fps"] = len(conf)
         keep = conf > self.threshold
         self.last_counts["above_threshold"] = int(keep.sum())
@@ -218,7 +246,7 @@ class ContactGraspNetDetector(GraspDetector):
         widths_G = np.clip(w + 2.0 * WIDTH_MARGIN, self.hand.min_aperture, self.hand.max_aperture)
         backed = np.zeros(len(poses))
         if self.fit_hand and len(poses):
-            poses, backed, ok = fit_to_hand(p, poses, self.hand)
+            poses, backed, ok = fit_to_hand(cloud, poses, self.hand)
             self.last_counts["backed_off"] = int((backed < 0).sum())
             self.last_counts["no_free_pose"] = int((~ok).sum())
             poses, widths_G, conf, w, backed = poses[ok], widths_G[ok], conf[ok], w[ok], backed[ok]

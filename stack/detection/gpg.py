@@ -36,7 +36,8 @@ approach, +y_G the closing axis (GPG's binormal), x_G = y_G x z_G = -axis, and i
 finger depth in front of the base: ``p_G = bottom + finger_depth / 2 * approach``. Widths: the
 symmetric opening that clears the closing-region points about G plus a 5 mm margin a side (the
 convention of our other detectors, :func:`stack.detection.descriptors.grasp_widths`); GPG's own
-width (the points' extent) is kept in ``info["gpg_width"]``. GPG's hands are free of the cloud
+width is kept in ``info["gpg_width"]`` (GPG measures its closing-region points' extent along row 0
+of its hand frame, which is the approach, not the closing axis). GPG's hands are free of the cloud
 with the fingers fully open, so every candidate fits the hand's aperture (85 mm for the 2F-85).
 """
 from __future__ import annotations
@@ -54,8 +55,10 @@ from stack.detection.interface import DetectorError, GraspDetector, Observation
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
 
-#: How a user installs the peers (the README's "Peer detectors").
+#: How a user installs the peers (the README's "Peer detectors"): both, GPG, Contact-GraspNet.
 INSTALL_HINT = "install the peer detectors with: QD_PEERS=1 ./venv-run true (README, 'Peer detectors')"
+INSTALL_HINT_GPG = "install it with: QD_PEERS=gpg ./venv-run true (README, 'Peer detectors')"
+INSTALL_HINT_CGN = "install it with: QD_PEERS=cgn ./venv-run true (README, 'Peer detectors')"
 #: GPD's initial bite: how far the fingertips reach past the sample before the push, metres.
 INIT_BITE = 0.01
 #: Scores of ``gpg``'s ranking by GPG's antipodal labels.
@@ -70,11 +73,12 @@ def load_gpg():
     """The ``grasp_pose_generator`` module with this project's binding, or PeerUnavailable."""
     try:
         import grasp_pose_generator as gpg  # optional peer package (tools/peers/install.sh)
-    except ImportError as e:
-        raise PeerUnavailable(f"gpg: the GPG library is not installed ({e}); {INSTALL_HINT}") from None
+    except (ImportError, OSError) as e:
+        raise PeerUnavailable(f"gpg: the GPG library is not installed ({e}); {INSTALL_HINT_GPG}") from None
     if not hasattr(gpg, "generate_grasps_at"):
         raise PeerUnavailable("gpg: grasp_pose_generator is the package's own binding, which cannot take "
-                              f"sample points or give GPG's labels; {INSTALL_HINT} (it builds our binding)")
+                              f"sample points or give GPG's labels; {INSTALL_HINT_GPG} "
+                              "(it builds our binding)")
     return gpg
 
 
@@ -145,7 +149,9 @@ class GPGDetector(GraspDetector):
             raise DetectorError(f"gpg: a cloud must be an (M, 3) array, got shape {p.shape}")
         p = p[np.isfinite(p).all(axis=1)]
         mask = np.ones(len(p), bool)
-        if self.min_sample_height is not None and observation.X_WC is not None:
+        self.last_timing, self.last_counts = {}, {}
+        if (self.min_sample_height is not None and observation.X_WC is not None
+                and observation.table_z is not None):
             mask = self._heights(p, observation) >= self.min_sample_height
         candidates = np.flatnonzero(mask)
         if len(p) < 3 or len(candidates) == 0:
@@ -188,7 +194,7 @@ class GPGDetector(GraspDetector):
         if len(grasps) and self.scorer is not None:
             keep = np.ones(len(points_C), bool)
             if (self.scorer_min_height is not None and observation is not None
-                    and observation.X_WC is not None):
+                    and observation.X_WC is not None and observation.table_z is not None):
                 keep = self._heights(points_C, observation) >= self.scorer_min_height
             scores = np.asarray(self.scorer(points_C[keep], grasps), float).reshape(-1)
             grasps = Grasps(grasps.poses, grasps.widths, scores, "C", grasps.info)
@@ -200,4 +206,5 @@ class GPGDetector(GraspDetector):
         return grasps
 
 
-__all__ = ["GPGDetector", "INSTALL_HINT", "PeerUnavailable", "gpg_poses", "load_gpg"]
+__all__ = ["GPGDetector", "INSTALL_HINT", "INSTALL_HINT_CGN", "INSTALL_HINT_GPG", "PeerUnavailable",
+           "gpg_poses", "load_gpg"]

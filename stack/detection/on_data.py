@@ -58,7 +58,7 @@ TABLE_CLEARANCE = 0.005
 TABLE_DISTANCE = 0.005
 #: Weights each detector reads.
 WEIGHT_FILES = {"qd": ("rot.pt", "gc.pt"), "qd-rot": ("rot.pt",), "qd-gc": ("gc.pt",), "gpd": ("gc.pt",),
-                "gpg-gc": ("gc.pt",), "gpg": ()}
+                "gpg-gc": ("gc.pt",), "contact-graspnet": ("current.pth",)}
 
 
 @dataclasses.dataclass

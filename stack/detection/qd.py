@@ -559,6 +559,17 @@ def load_gc_scorer(weights_dir, hand: HandGeometry, params: QDParams) -> GCScore
     return GCScorer(gc_net, hand, bf16=params.bf16, fast=params.fast)
 
 
+def require_peer(name: str) -> None:
+    """Raises :class:`stack.detection.gpg.PeerUnavailable` now if ``name`` is a peer whose packages
+    do not load (a command checks before its first round); nothing for any other name."""
+    if name in ("gpg", "gpg-gc"):
+        from stack.detection.gpg import load_gpg  # the peers' modules load on demand (optional)
+        load_gpg()
+    elif name == "contact-graspnet":
+        from stack.detection.contact_graspnet import require_cgn  # on demand (optional packages)
+        require_cgn()
+
+
 def make_peer_detector(name: str, *, hand: HandGeometry, weights_dir=None, params: QDParams | None = None,
                        seed: int = 0) -> GraspDetector:
     """``contact-graspnet``, ``gpg`` or ``gpg-gc`` (GPG's candidates scored by GC of the weights in
@@ -580,4 +591,4 @@ def make_peer_detector(name: str, *, hand: HandGeometry, weights_dir=None, param
 
 
 __all__ = ["DEFAULT_WEIGHTS", "MODES", "GCScorer", "QDDetector", "QDParams", "load_gc_scorer",
-           "make_peer_detector", "make_qd_detector"]
+           "make_peer_detector", "make_qd_detector", "require_peer"]

@@ -104,8 +104,10 @@ def test_venv_run_warms_up_once_per_version_of_the_kernels(tmp_path):
     project, venv, log = _fake_project(tmp_path)
 
     def run():
-        r = subprocess.run([str(project / "venv-run"), "true"], env=dict(os.environ, QD_VENV=str(venv)),
-                           capture_output=True, text=True, timeout=60)
+        # (QD_PEERS off: CI sets it, and the peers' installer is not part of this small project)
+        env = dict(os.environ, QD_VENV=str(venv), QD_PEERS="")
+        r = subprocess.run([str(project / "venv-run"), "true"], env=env, capture_output=True, text=True,
+                           timeout=60)
         assert r.returncode == 0, r.stderr
         calls = log.read_text().splitlines() if log.exists() else []
         log.unlink(missing_ok=True)

@@ -76,8 +76,15 @@ def test_a_missing_peer_says_how_to_install_it(monkeypatch, hand, name):
     # (torch_cluster is left alone: torch_geometric reads it once, at its own first import)
     for module in ("grasp_pose_generator", "cgn_pytorch"):
         monkeypatch.setitem(sys.modules, module, None)     # import of it raises ImportError
-    with pytest.raises(PeerUnavailable, match="QD_PEERS=1"):
+    with pytest.raises(PeerUnavailable, match="QD_PEERS=(gpg|cgn)"):
         make_qd_detector(name, hand=hand)
+
+
+def test_a_missing_peer_stops_run_clutter_before_its_first_round(monkeypatch, capsys):
+    from stack.run_clutter import main
+    monkeypatch.setitem(sys.modules, "grasp_pose_generator", None)
+    assert main(["--detector", "gpg", "--rounds", "1", "--rrd", "", "--results", ""]) == 2
+    assert "QD_PEERS=gpg" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

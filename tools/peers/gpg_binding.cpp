@@ -115,7 +115,8 @@ PYBIND11_MODULE(grasp_pose_generator, m) {
       .def("get_grasp_approach", &Grasp::getApproach, "the approach direction")
       .def("get_grasp_binormal", &Grasp::getBinormal, "the closing direction")
       .def("get_grasp_axis", &Grasp::getAxis, "the hand axis (approach x binormal)")
-      .def("get_grasp_width", &Grasp::getGraspWidth, "the points' extent along the binormal")
+      .def("get_grasp_width", &Grasp::getGraspWidth,
+           "GPG's width: the closing region's points' extent along row 0 of its hand frame (the approach)")
       .def("get_sample", &Grasp::getSample, "the sample point the hand was found at")
       .def("is_full_antipodal", &Grasp::isFullAntipodal, "GPG's antipodal test: both fingers")
       .def("is_half_antipodal", &Grasp::isHalfAntipodal, "GPG's antipodal test: indeterminate or full");

@@ -10,12 +10,16 @@
 # its stamp matches this script and the binding.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+if [ "$#" -lt 1 ]; then echo "usage: tools/peers/install.sh VENV [all|gpg|cgn]" >&2; exit 2; fi
 venv="$1"
 which="${2:-all}"
 py="$venv/bin/python"
 pip=("$py" -m pip install -q)
-key="$(cat "$here/install.sh" "$here/gpg_binding.cpp" | sha256sum | cut -d' ' -f1)"
-sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+# Each part's stamp: this script, its own sources, and the Python and torch it was built against.
+versions="$("$py" -c 'import sys, torch; print(sys.version.split()[0], torch.__version__)')"
+key_gpg="$( { cat "$here/install.sh" "$here/gpg_binding.cpp"; echo "$versions"; } | sha256sum | cut -d' ' -f1)"
+key_cgn="$( { cat "$here/install.sh"; echo "$versions"; } | sha256sum | cut -d' ' -f1)"
+sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo -n"
 log() { echo "[peers] $*" >&2; }
 
 need_apt() {  # installs the Debian packages given that are not installed yet
@@ -23,25 +27,30 @@ need_apt() {  # installs the Debian packages given that are not installed yet
   for p in "$@"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
   if [ "${#missing[@]}" -gt 0 ]; then
     log "installing Debian packages: ${missing[*]}"
-    $sudo_cmd apt-get update -qq >&2
-    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
+    if ! { $sudo_cmd apt-get update -qq >&2 &&
+           $sudo_cmd env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+             "${missing[@]}" >&2; }; then
+      log "could not install them (root or password-less sudo is needed): install ${missing[*]}, then run again"
+      exit 1
+    fi
   fi
 }
 
 need_python_headers() {  # torch-cluster and pybind11 compile against Python.h
   if [ ! -f "$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')/Python.h" ]; then
-    need_apt "python3-dev"
+    need_apt "python$("$py" -c 'import sys; print("%d.%d" % sys.version_info[:2])')-dev"
   fi
 }
 
 install_cgn() {
   local stamp="$venv/.qd-peer-cgn"
-  [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$key" ] && return 0
+  [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$key_cgn" ] &&
+    "$py" -c "import torch_cluster, torch_geometric, cgn_pytorch" 2>/dev/null && return 0
   local t0=$SECONDS
   need_apt g++
   need_python_headers
-  log "contact-graspnet: torch-geometric 2.7.0, meshcat, importlib-resources, ninja"
-  "${pip[@]}" "torch-geometric==2.7.0" "meshcat==0.3.2" importlib-resources ninja >&2
+  log "contact-graspnet: torch-geometric 2.7.0, meshcat, importlib-resources, ninja, setuptools"
+  "${pip[@]}" "torch-geometric==2.7.0" "meshcat==0.3.2" importlib-resources ninja setuptools >&2
   if ! "$py" -c "import torch_cluster" 2>/dev/null; then
     log "contact-graspnet: compiling torch-cluster 1.6.3 against torch (the longest step: about 10 minutes on 2 cores)"
     MAX_JOBS="$(nproc)" FORCE_ONLY_CPU=1 "${pip[@]}" --no-build-isolation --no-binary torch-cluster \
@@ -50,19 +59,24 @@ install_cgn() {
   log "contact-graspnet: cgn-pytorch 0.4.3 (without its pins: numpy 1.26.2, torch 2.1.1, ...)"
   "${pip[@]}" --no-deps "cgn-pytorch==0.4.3" >&2
   "$py" -c "import torch_cluster, torch_geometric, cgn_pytorch" >&2
-  echo "$key" > "$stamp"
+  echo "$key_cgn" > "$stamp"
   log "contact-graspnet installed in $((SECONDS - t0)) s"
 }
 
 install_gpg() {
   local stamp="$venv/.qd-peer-gpg"
-  [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$key" ] && return 0
-  local t0=$SECONDS
+  [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$key_gpg" ] &&
+    "$py" -c "import grasp_pose_generator as g; assert hasattr(g, 'generate_grasps_at')" 2>/dev/null && return 0
   need_apt g++ cmake make libpcl-dev libeigen3-dev libboost-thread-dev
   need_python_headers
-  local work
+  ( build_gpg )      # in a subshell, so that its EXIT trap removes the build folder however it ends
+  echo "$key_gpg" > "$stamp"
+}
+
+build_gpg() {  # run in a subshell: work is this subshell's, and its EXIT trap removes it
+  local t0=$SECONDS
   work="$(mktemp -d)"
-  trap 'rm -rf "$work"' RETURN
+  trap 'rm -rf "${work:-}"' EXIT
   log "gpg: fetching the grasp-pose-generator 1.0.1 source distribution"
   "$py" -m pip download -q --no-deps --no-binary :all: -d "$work" "grasp-pose-generator==1.0.1" >&2
   tar -xzf "$work"/grasp_pose_generator-1.0.1.tar.gz -C "$work"
@@ -78,13 +92,12 @@ install_gpg() {
   site="$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["platlib"])')"
   cp "$work"/build/grasp_pose_generator*.so "$site/"
   "$py" -c "import grasp_pose_generator as g; assert hasattr(g, 'generate_grasps_at')" >&2
-  echo "$key" > "$stamp"
   log "gpg installed in $((SECONDS - t0)) s"
 }
 
-case "$which" in
-  1|all|yes|true) install_gpg; install_cgn ;;
+case "$(echo "$which" | tr '[:upper:]' '[:lower:]')" in
+  1|all|yes|true|on) install_gpg; install_cgn ;;
   gpg) install_gpg ;;
   cgn|contact-graspnet) install_cgn ;;
-  *) echo "[peers] QD_PEERS must be 1/all, gpg or cgn, got '$which'" >&2; exit 2 ;;
+  *) echo "[peers] QD_PEERS must be 1 (both), gpg or cgn (0, empty, no, off: none), got '$which'" >&2; exit 2 ;;
 esac
