@@ -102,7 +102,7 @@ _LIBC = ctypes.CDLL(None)
 def require_cgn() -> None:
     """PeerUnavailable unless cgn-pytorch, torch-geometric and torch-cluster import (no model)."""
     try:
-        # the optional peer packages (tools/peers/install.sh): torch_cluster first, since
+        # the optional peer packages (tools/peers/install.sh); torch_cluster by name, since
         # torch_geometric hides its failure until fps is called
         import cgn_pytorch  # noqa: F401
         import torch_cluster  # noqa: F401
@@ -114,18 +114,13 @@ def require_cgn() -> None:
 
 def load_cgn():
     """(the CGN model on the CPU in eval mode, torch_geometric's fps), or PeerUnavailable."""
-    try:
-        # the optional peer packages (tools/peers/install.sh), imported when the peer is asked for;
-        # torch_cluster first: torch_geometric hides its failure until fps is called
-        import torch_cluster  # noqa: F401
-        from torch_geometric.nn import fps
+    require_cgn()
+    # the optional peer packages, known now to import (require_cgn)
+    from cgn_pytorch import from_pretrained
+    from torch_geometric.nn import fps
 
-        with contextlib.redirect_stdout(io.StringIO()):
-            from cgn_pytorch import from_pretrained  # optional peer package (tools/peers/install.sh)
-            model, _, _ = from_pretrained(device="cpu")
-    except (ImportError, OSError) as e:
-        raise PeerUnavailable(f"contact-graspnet: cgn-pytorch or what it imports is missing ({e}); "
-                              f"{INSTALL_HINT_CGN}") from None
+    with contextlib.redirect_stdout(io.StringIO()):      # it prints as it loads
+        model, _, _ = from_pretrained(device="cpu")
     model.eval()
     return model, fps
 

@@ -577,12 +577,12 @@ def make_peer_detector(name: str, *, hand: HandGeometry, weights_dir=None, param
     samples at least ``params.min_sample_height`` above the table, as the ``gpd`` baseline does.
     A peer that is not installed raises :class:`stack.detection.gpg.PeerUnavailable`."""
     P = params or QDParams()
+    require_peer(name)   # before the GC weights: say first that a peer is missing
     if name == "contact-graspnet":
         from stack.detection.contact_graspnet import ContactGraspNetDetector  # the peers' modules load
         return ContactGraspNetDetector(hand, max_grasps=P.n_keep, seed=seed)
     if name in ("gpg", "gpg-gc"):
-        from stack.detection.gpg import GPGDetector, load_gpg  # on demand (optional packages)
-        load_gpg()   # before the GC weights: say first that the peer is missing
+        from stack.detection.gpg import GPGDetector  # on demand (optional packages)
         scorer = load_gc_scorer(weights_dir, hand, P) if name == "gpg-gc" else None
         return GPGDetector(hand, scorer=scorer, n_samples=P.n_samples, max_grasps=P.n_keep, seed=seed,
                            min_sample_height=P.min_sample_height,
