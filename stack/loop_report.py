@@ -6,7 +6,7 @@
 Prints, one row per run: protocol, detector, rounds, objects, attempts, successes, grasp success
 rate, objects removed (of which knocked off), object removal rate, planning time per attempt
 (median / worst), and the failure breakdown: failed attempts by reason (missed,
-collision_on_approach, knocked_off, slipped, motion_error) and observations without an
+collision_on_approach, knocked_off, slipped, stuck_in_hand, motion_error) and observations without an
 executable grasp (no_grasp, unreachable). ``--plot`` draws the rates and the breakdown side by side.
 """
 from __future__ import annotations

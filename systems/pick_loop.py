@@ -214,7 +214,8 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
             progress.set_postfix_str(f"round {round_index}: {n_seen} attempts")
     sim_wall = time.perf_counter() - t_sim0
     memory = status_port.Eval(loop.planner.GetMyContextFromRoot(context))
-    judged = loop.referee.GetOutputPort("judgements").Eval(loop.referee.GetMyContextFromRoot(context)).judged
+    judgements = loop.referee.GetOutputPort("judgements").Eval(loop.referee.GetMyContextFromRoot(context))
+    judged = judgements.judged
     if recorder is not None:
         diagram.ForcedPublish(context)
     attempts = [merge_attempt(a, judged[k] if k < len(judged) else None)
@@ -224,7 +225,9 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
                 if object_on_table(station.plant.EvalBodyPoseInWorld(plant_context, b).GetAsMatrix4(),
                                    *table)]
     removed_by_grasp = sorted({n for a in attempts if a["success"] for n in a.get("removed", [])})
-    removed = [o.name for o in station.objects if o.name not in still_on]
+    # an object still in the opened hand at the end has not been cleared (stack.pick.judge)
+    removed = [o.name for o in station.objects
+               if o.name not in still_on and o.name not in judgements.in_hand_at_end]
     return {
         "round": round_index, "seed": seed,
         "objects": len(objects_on_table),
@@ -237,6 +240,7 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
         "removed_by_grasp": len(removed_by_grasp),
         "knocked_off": sorted(set(removed) - set(removed_by_grasp)),
         "left_on_table": still_on,
+        "in_hand_at_end": list(judgements.in_hand_at_end),
         "empty_observations": memory.empty_observations,
         "end_reason": error or memory.done_reason,
         "sim_time_s": context.get_time(),
@@ -255,7 +259,8 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
     return {"round": round_index, "seed": seed, "objects": 0, "objects_made": len(objects),
             "objects_fell_off_while_dumping": [], "categories": {}, "attempts": [],
             "successes": 0, "removed": 0, "removed_by_grasp": 0, "knocked_off": [],
-            "left_on_table": [], "empty_observations": [], "end_reason": reason, "sim_time_s": 0.0,
+            "left_on_table": [], "in_hand_at_end": [], "empty_observations": [], "end_reason": reason,
+            "sim_time_s": 0.0,
             "wall_s": wall_s, "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None,
             "freeze": None}
 

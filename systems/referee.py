@@ -28,6 +28,9 @@ class RefereeMemory(SharedValue):
     at_close: dict = dataclasses.field(default_factory=dict)  # followed objects: name -> (p_GO, z)
     held_at_drop: list = dataclasses.field(default_factory=list)
     judged: list = dataclasses.field(default_factory=list)  # one dict per finished attempt
+    # a success not yet confirmed where its objects came to rest: (index in judged, name -> (p_GO, z))
+    pending: tuple | None = None
+    in_hand_at_end: list = dataclasses.field(default_factory=list)  # objects in the open hand at the end
     round_end: str = ""
 
 
@@ -129,8 +132,23 @@ class Referee(LeafSystem):
             self._judge(m, e, poses)
         state.get_mutable_abstract_state(self._memory_index).set_value(m)
 
+    def _confirm(self, m: RefereeMemory, poses) -> None:
+        """Judges the pending success where its objects came to rest (:func:`judge.came_to_rest`)."""
+        if m.pending is None:
+            return
+        k, delivered = m.pending
+        m.pending = None
+        removed, stuck = judge.came_to_rest(delivered, self._p_GO(poses), self._p_WO(poses),
+                                            self._on_table(poses), held_distance=self._held_distance)
+        if stuck:
+            a = {**m.judged[k], "removed": removed, "stuck_in_hand": stuck}
+            if not removed:
+                a.update(success=False, failure_reason="stuck_in_hand")
+            m.judged[k] = a
+
     def _judge(self, m: RefereeMemory, e, poses) -> None:
         if e.kind == "attempt_started":
+            self._confirm(m, poses)
             target = judge.target_of(e.data["X_WG"], e.data.get("label"), self._p_WO(poses))
             m.attempt = {"object": target, "category": self._category[target],
                          "on_table_before": self._on_table(poses)}
@@ -145,7 +163,8 @@ class Referee(LeafSystem):
         elif e.kind == "lift_done":
             m.attempt = {**m.attempt, "held_after_lift": self._held(poses, m.at_close, self._lift_rise)}
         elif e.kind == "carry_done":
-            m.held_at_drop = self._held(poses, m.at_close, judge.DROP_MIN_RISE)
+            on_table = set(self._on_table(poses))
+            m.held_at_drop = [n for n in self._held(poses, m.at_close, None) if n not in on_table]
             m.attempt = {**m.attempt, "held_at_drop": list(m.held_at_drop)}
         elif e.kind == "released":
             on_table = set(self._on_table(poses))
@@ -163,6 +182,13 @@ class Referee(LeafSystem):
                 sensed, target=a["object"], target_moved_m=a.get("target_moved_m"), knocked=knocked)
             m.judged.append({**a, "success": success, "failure_reason": reason, "on_table_after": after,
                              "knocked_off": knocked})
+            if success:
+                m.pending = (len(m.judged) - 1, {n: m.at_close[n] for n in removed})
             m.attempt, m.target_start, m.at_close, m.held_at_drop = None, None, {}, []
         elif e.kind == "round_ended":
+            pending = {} if m.pending is None else m.pending[1]
+            self._confirm(m, poses)
+            k = len(m.judged) - 1
+            m.in_hand_at_end = list(m.judged[k].get("stuck_in_hand", [])) if pending and k >= 0 else []
+            m.in_hand_at_end = [n for n in m.in_hand_at_end if n not in self._on_table(poses)]
             m.round_end = e.data["reason"]

@@ -18,7 +18,8 @@ import numpy as np
 
 from stack.executor.options import add_executor_args
 
-ATTEMPT_FAILURES = ("missed", "collision_on_approach", "knocked_off", "slipped", "motion_error")
+ATTEMPT_FAILURES = ("missed", "collision_on_approach", "knocked_off", "slipped", "stuck_in_hand",
+                    "motion_error")
 EMPTY_LOOKS = ("no_grasp", "unreachable")
 
 

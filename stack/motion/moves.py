@@ -118,6 +118,18 @@ def drop_configuration(drop_position, q_view: np.ndarray) -> np.ndarray:
     return solve_ik(look_down_tool_pose(p_drop), q_seed, "drop point")
 
 
+def drop_turned_as(q_drop: np.ndarray, q_lift_end: np.ndarray) -> np.ndarray:
+    """The drop configuration with the last wrist joint where the lift leaves it.
+
+    At the drop, tool0 has only to point down at the drop point: its turn about its own axis
+    (the last joint) is free. Keeping that joint still spares the held object the wrist's spin
+    during the carry (up to 1.6 rad/s on top of the arm's turn), which made grasps far from an
+    object's centre of mass slip in simulation (docs/RESULTS.md, "Why objects slipped")."""
+    q = np.array(q_drop, float)
+    q[5] = float(q_lift_end[5])
+    return q
+
+
 def joint_move(q0, q1, *, q_view: np.ndarray, path_ok: PathCheck | None, what: str) -> np.ndarray:
     """Waypoints (K, 6) of a move from q0 to q1 that ``path_ok`` accepts (module docstring);
     MotionError when none of the alternatives is accepted."""
@@ -187,6 +199,7 @@ def pick_paths(q: np.ndarray, plan, *, X_tool0_G: np.ndarray, lift_height: float
             if not all(config_ok(qk) for qk in path):
                 raise MotionError(f"the {name} would put the arm in collision")
     lift_end = end_of(lift)
+    q_drop = drop_turned_as(q_drop, lift_end)
     carry = _kept("carry", lambda: joint_move(lift_end, q_drop, q_view=q_view, path_ok=path_ok, what="carry"))
     back = _kept("back_to_view", lambda: joint_move(lift_end, q_view, q_view=q_view, path_ok=path_ok,
                                                     what="viewpoint"))

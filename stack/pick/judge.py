@@ -7,13 +7,19 @@ A real robot cannot know these; in simulation they decide the results (``systems
 * An object is **held** when it stayed with the hand since the fingers closed: its centre is no
   farther from the grasp frame G than it was then, plus ``held_distance`` (it may swing in the
   fingers), and it rose by at least ``min_rise`` above where it lay (:func:`held_objects`).
-  After the lift ``min_rise`` is half the lift height; at the drop point 5 cm.
+  After the lift ``min_rise`` is half the lift height. At the drop point, which lies off the
+  table, an object is held when it is near the hand and not over the table, however high it
+  hangs (an object held by its rim hangs lower than its centre rose on the table).
 * An attempt **succeeds** when an object held at the drop point has left the table once the
-  gripper opened. Failure reasons (:func:`failure_reason`): ``missed`` (nothing held after the
+  gripper opened, and is judged **where the object comes to rest**: at the start of the next
+  attempt (the arm has gone back to the viewpoint and looked) or at the round's end, an object
+  delivered must be neither on the table nor still in the open hand (:func:`came_to_rest`).
+  Failure reasons (:func:`failure_reason`): ``missed`` (nothing held after the
   lift), ``collision_on_approach`` (nothing held and the target was pushed more than
   ``pushed_distance`` before the fingers closed), ``knocked_off`` (nothing held and the target
-  left the table), ``slipped`` (held after the lift, lost before the drop), ``motion_error``
-  (a move the arm could not make).
+  left the table), ``slipped`` (held after the lift, lost before the drop), ``stuck_in_hand``
+  (delivered, but it stayed in the opened hand: still there, or back on the table after the
+  next move), ``motion_error`` (a move the arm could not make).
 * The target of a grasp is the object the detector labelled it with (the oracle), else the
   object whose centre is nearest the grasp (:func:`target_of`).
 
@@ -27,8 +33,6 @@ import numpy as np
 FOLLOW_RADIUS = 0.3
 #: The target moved farther than this before the close: a collision on the approach (m).
 PUSHED_DISTANCE = 0.02
-#: Rise of a held object at the drop point (m).
-DROP_MIN_RISE = 0.05
 
 #: The fields of an attempt record, in the order results list them (planner and referee merged).
 ATTEMPT_FIELDS = (
@@ -60,18 +64,33 @@ def followed_at_close(p_GO: dict, p_WO: dict) -> dict:
 
 
 def held_objects(p_GO_now: dict, p_WO_now: dict, at_close: dict, *, held_distance: float,
-                 min_rise: float) -> list[str]:
-    """Names of the objects held now (module docstring), in the order of ``p_GO_now``."""
+                 min_rise: float | None) -> list[str]:
+    """Names of the objects held now (module docstring), in the order of ``p_GO_now``;
+    ``min_rise`` None: near the hand, however high (at the drop point, off the table)."""
     held = []
     for name in p_GO_now:
         if name not in at_close:
             continue
         p_GO, z0 = at_close[name]
         near = np.linalg.norm(p_GO_now[name]) < np.linalg.norm(p_GO) + held_distance
-        rose = p_WO_now[name][2] - z0 > min_rise
+        rose = min_rise is None or p_WO_now[name][2] - z0 > min_rise
         if near and rose:
             held.append(name)
     return held
+
+
+def came_to_rest(delivered: dict, p_GO_now: dict, p_WO_now: dict, on_table: list[str], *,
+                 held_distance: float) -> tuple[list[str], list[str]]:
+    """Where the objects of a delivery came to rest: ``(removed, stuck)``.
+
+    ``delivered``: name -> (p_GO, z) at the close, of the objects that left the table at the
+    drop. ``stuck``: those on the table again, or still in the open hand (no farther from G than
+    at the close, plus ``held_distance``); ``removed``: the others."""
+    def in_hand(n):
+        return np.linalg.norm(p_GO_now[n]) < np.linalg.norm(delivered[n][0]) + held_distance
+
+    stuck = [n for n in delivered if n in on_table or in_hand(n)]
+    return [n for n in delivered if n not in stuck], stuck
 
 
 def target_of(X_WG: np.ndarray, label: str | None, p_WO: dict) -> str:

@@ -20,8 +20,9 @@ def test_table_and_plot(tmp_path, capsys):
     out = capsys.readouterr().out
     lines = [line for line in out.splitlines() if line.startswith("| dense_clutter")]
     assert len(lines) == 2
+    # failures: missed, collision_on_approach, knocked_off, slipped, stuck_in_hand, motion_error
     assert ("| qd | 1 | 10 | 10 | 8 | 80.0 % | 9 (1) | 90.0 % | 0.40 / 0.90 "
-            "| 1 | 0 | 0 | 1 | 0 | 0 | 0 | 2 |") in lines[0]
+            "| 1 | 0 | 0 | 1 | 0 | 0 | 0 | 0 | 2 |") in lines[0]
     assert "| 50.0 %" in lines[1] and "| odd 1 | 3 | 0 |" in lines[1]
     assert (tmp_path / "p.png").stat().st_size > 1000
     rows = report_rows(load_runs([b]))

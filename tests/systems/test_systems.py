@@ -174,6 +174,37 @@ def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed(arm_che
     assert paths is None and reason.startswith("unreachable: the lift"), reason
 
 
+def test_the_carry_keeps_the_last_wrist_joint_still(arm_checker, q_view):
+    """The carry ends with tool0 pointing down at the drop point, turned about its axis as the lift
+    left it: the held object is not spun by the last wrist joint (stack.motion.moves.drop_turned_as)."""
+    from stack.motion import ik as motion
+    from stack.motion import moves
+    from stack.motion import ur5 as kin
+    from stack.selection.ranking import GraspPlan
+
+    drop = [0.05, -0.55, 0.30]
+    q_drop = moves.drop_configuration(drop, q_view)
+    for yaw in (-1.2, 0.4, 1.4):  # grasps turned about the vertical
+        X_WG = np.eye(4)
+        X_WG[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [-np.sin(yaw), -np.cos(yaw), 0], [0, 0, -1]]
+        X_WG[:3, 3] = [0.5, 0.05, 0.05]
+        X_tool0 = X_WG @ np.linalg.inv(HAND.X_tool0_G())
+        q_grasp = motion.solve_ik(X_tool0, q_view, "grasp")
+        back = np.eye(4)
+        back[2, 3] = -0.1
+        q_pre = motion.solve_ik(X_WG @ back @ np.linalg.inv(HAND.X_tool0_G()), q_grasp, "pre-grasp")
+        plan = GraspPlan(X_WG=X_WG, width=0.05, score=0.9, index=0, q_pregrasp=q_pre, q_grasp=q_grasp,
+                         rank_key=0.0)
+        paths = moves.pick_paths(q_view, plan, X_tool0_G=HAND.X_tool0_G(), lift_height=0.2, q_view=q_view,
+                                 q_drop=q_drop, path_ok=arm_checker.path_ok, config_ok=arm_checker.config_ok)
+        carry = paths.carry.waypoints
+        assert paths.carry.error == "", paths.carry.error
+        assert abs(carry[-1][5] - carry[0][5]) < 1e-9, "the last wrist joint turned in the carry"
+        X_end = kin.fk(carry[-1])
+        np.testing.assert_allclose(X_end[:3, 3], drop, atol=1e-6)
+        np.testing.assert_allclose(X_end[:3, 2], [0.0, 0.0, -1.0], atol=1e-6)
+
+
 def test_a_move_that_cannot_go_direct_reorients_the_hand_first(arm_checker, q_view):
     """After a missed tilted grasp (a pile round), the straight joint move from the lift to the
     viewpoint swings the tilted wrist into the arm; the move turns the hand to look down in
