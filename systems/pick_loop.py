@@ -150,12 +150,14 @@ def build_round(scenario: Scenario, objects, X_WO, detector, *, recorder=None, r
 
 
 def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None, progress=None,
-              time_offset: float = 0.0, objects=None, X_WO=None) -> dict:
+              time_offset: float = 0.0, objects=None, X_WO=None, watch=None) -> dict:
     """One round with the scenario's detector; returns its record.
 
     ``time_offset`` places the round on the recording's timeline (after earlier rounds).
     ``objects`` and ``X_WO`` (their poses, 4x4 each) replace the box dump with a scene of the
-    caller's (the isolated-object protocol places one object)."""
+    caller's (the isolated-object protocol places one object). ``watch``, a callable with a
+    ``period`` (s), is called as ``watch(station, context, mode)`` every ``period`` of
+    simulated time (``tools/probe_attempt.py`` follows an object in the hand with it)."""
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
     top = table_top(scenario)
@@ -202,7 +204,13 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
             error = f"stopped at the round's time limit of {scenario.max_sim_time} s simulated"
             break
         try:
-            simulator.AdvanceTo(t + chunk)
+            if watch is None:
+                simulator.AdvanceTo(t + chunk)
+            else:
+                steps = max(1, int(round(chunk / watch.period)))
+                for k in range(1, steps + 1):
+                    simulator.AdvanceTo(t + chunk * k / steps)
+                    watch(station, context, status_port.Eval(loop.planner.GetMyContextFromRoot(context)).mode)
         except Exception as e:  # a diverging simulation ends the round, counted and reported
             error = f"simulation failed at t = {t:.2f} s: {type(e).__name__}: {e}"
             break
