@@ -6,7 +6,9 @@ Two kinds of object cost the simulation every step and cannot change the round:
   floor cannot come back: the table top is 0.75 m above the floor and nothing moves objects
   there. As the floor has point contact, a box there rocks on its corners for good (1-2
   rad/s), so it never even comes to rest. Frozen for the rest of the round once it has moved
-  slower than 0.1 m/s at two checks in a row (the top of a bounce is slow only for a moment).
+  slower than 0.1 m/s at two checks in a row (the top of a bounce is slow only for a moment),
+  or after a second below the table however it moves (a capsule rolling there spun up until
+  the simulation diverged).
 * **Objects at rest away from the hand.** An object lying still on the table, farther than
   ``hand_clearance`` from the hand and the wrist, stays still while nothing moves near it.
   Frozen until the hand or the wrist comes within that distance of a frozen object, or a live
@@ -53,6 +55,9 @@ class ObjectFreezer:
       drop_below: an object has fallen when its origin is this far below the table top, m,
       landed_speed: ... and it has landed: its origin moves slower than this (rocking on the
         floor moves it a few cm/s; a fall from the table reaches 3.8 m/s), m/s.
+      fallen_checks: ... or it has been below the table at this many checks in a row, however
+        fast it moves (a capsule dropped at the drop point rolled on the point-contact floor
+        and spun up to 100 rad/s, then diverged at 2000: a round ended by a NaN pose).
       rest_speed, rest_rate: an object on the table is at rest below these, m/s and rad/s;
         a live object above the table faster than ``2 * rest_speed`` wakes the frozen ones.
       hand_clearance: an object whose origin is nearer than this to the origin of one of
@@ -63,13 +68,15 @@ class ObjectFreezer:
     """
 
     def __init__(self, station, *, resting: bool = True, drop_below: float = 0.3, landed_speed: float = 0.1,
-                 rest_speed: float = 0.005, rest_rate: float = 0.05, hand_clearance: float = 0.3):
+                 fallen_checks: int = 10, rest_speed: float = 0.005, rest_rate: float = 0.05,
+                 hand_clearance: float = 0.3):
         self._plant = station.plant
         self._scene_graph = station.scene_graph
         self._table = (station.table.center_xy, station.table.size_xy)
         self._z_fallen = station.table.z - drop_below
         self._resting = resting
         self._landed_speed = landed_speed
+        self._fallen_checks = int(fallen_checks)
         self._rest_speed, self._rest_rate = rest_speed, rest_rate
         self._hand_clearance = hand_clearance
         instances = {"gripper": station.gripper, "ur5": station.ur5}
@@ -88,6 +95,7 @@ class ObjectFreezer:
                        for g in self._plant.GetCollisionGeometriesForBody(b)]
         self._fallen: list = []              # bodies frozen for good, in the order they landed
         self._slow_below: set = set()        # indices of bodies below the table slow at the last check
+        self._checks_below: dict = {}        # index -> checks in a row below the table
         self._resting_frozen: list = []      # bodies frozen at rest on the table (until woken)
         self._filters: list = []             # the transient filter declarations of those
         self.freezes = 0                     # objects frozen at rest, counted over the round
@@ -112,7 +120,7 @@ class ObjectFreezer:
         fallen = {b.index() for b in self._fallen}
         resting = {b.index() for b in self._resting_frozen}
         landed, at_rest, moving_above_table, hand_near_frozen = [], [], False, False
-        slow_below = set()
+        slow_below, checks_below = set(), {}
         for body in self._bodies:
             if body.index() not in self._joints or body.index() in fallen:
                 continue
@@ -128,11 +136,15 @@ class ObjectFreezer:
             V = self._plant.EvalBodySpatialVelocityInWorld(plant_context, body)
             speed, rate = np.linalg.norm(V.translational()), np.linalg.norm(V.rotational())
             if p[2] < self._z_fallen:
-                # slow at two checks in a row: landed (the top of a bounce is slow only for a moment)
+                # slow at two checks in a row: landed (the top of a bounce is slow only for a moment);
+                # below for fallen_checks checks in a row: frozen however it moves
+                checks_below[body.index()] = self._checks_below.get(body.index(), 0) + 1
                 if speed < self._landed_speed:
                     if body.index() in self._slow_below:
                         landed.append(body)
                     slow_below.add(body.index())
+                if checks_below[body.index()] >= self._fallen_checks and body not in landed:
+                    landed.append(body)
             elif object_on_table(X, *self._table):
                 if speed < self._rest_speed and rate < self._rest_rate:
                     if clear:
@@ -141,7 +153,7 @@ class ObjectFreezer:
                     moving_above_table = True
         if self._resting_frozen and (not may_rest or moving_above_table or hand_near_frozen):
             self._wake(plant_context, manager, early=may_rest and moving_above_table)
-        self._slow_below = slow_below
+        self._slow_below, self._checks_below = slow_below, checks_below
         for body in landed:  # for good: its filter (against the fixed scene and the fallen) stays
             self._lock(plant_context, manager, body, self._fallen)
             self._fallen.append(body)

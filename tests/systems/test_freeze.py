@@ -62,6 +62,26 @@ def test_only_objects_landed_below_the_table_are_frozen(scenario):
     assert freezer.frozen() == ["on_floor", "falling"] == freezer.fallen
 
 
+def test_an_object_that_keeps_moving_below_the_table_is_frozen_after_a_while(scenario):
+    """A capsule dropped off the table rolled on the point-contact floor and spun up until the
+    simulation diverged: below the table for fallen_checks checks, it is frozen however fast."""
+    objects = [make_object("capsule", 0, name="rolling")]
+    rest = -float(objects[0].mesh.bounds[0, 2]) + 0.001
+    station, simulator = _station_holding_still(scenario, objects, [_pose([0.5, -0.7, -0.75 + rest])])
+    freezer = ObjectFreezer(station, resting=False, fallen_checks=3)
+    plant, context = station.plant, simulator.get_mutable_context()
+    for k in range(3):
+        simulator.AdvanceTo(0.1 * (k + 1))
+        plant_context = plant.GetMyMutableContextFromRoot(context)
+        plant.SetFreeBodySpatialVelocity(plant_context, station.object_bodies[0],
+                                         _spatial_velocity([1.0, 0.0, 0.0], w=[0.0, 80.0, 0.0]))
+        freezer.update(context, Mode.CARRY)
+        assert freezer.frozen() == ([] if k < 2 else ["rolling"]), k
+    before = station.object_poses(context)[0]
+    simulator.AdvanceTo(0.6)
+    np.testing.assert_array_equal(station.object_poses(context)[0], before)
+
+
 def test_objects_at_rest_away_from_the_hand_freeze_and_wake_when_something_moves(scenario):
     objects = [make_object("box", 0, name="a"), make_object("box", 1, name="b")]
     rest = [-float(o.mesh.bounds[0, 2]) + 0.001 for o in objects]
@@ -104,7 +124,7 @@ def test_objects_at_rest_away_from_the_hand_freeze_and_wake_when_something_moves
     assert near.frozen() == ["a"]
 
 
-def _spatial_velocity(v):
-    from pydrake.multibody.math import SpatialVelocity  # only this test needs it
+def _spatial_velocity(v, w=(0.0, 0.0, 0.0)):
+    from pydrake.multibody.math import SpatialVelocity  # only these tests need it
 
-    return SpatialVelocity(np.zeros(3), np.asarray(v, float))
+    return SpatialVelocity(np.asarray(w, float), np.asarray(v, float))
