@@ -7,8 +7,8 @@ Two kinds of object cost the simulation every step and cannot change the round:
   there. As the floor has point contact, a box there rocks on its corners for good (1-2
   rad/s), so it never even comes to rest. Frozen for the rest of the round once it has moved
   slower than 0.1 m/s at two checks in a row (the top of a bounce is slow only for a moment),
-  or after a second below the table however it moves (a capsule rolling there spun up until
-  the simulation diverged).
+  or 0.3 s after it went below the table however it moves (a capsule that hit the floor
+  spinning made the simulation diverge).
 * **Objects at rest away from the hand.** An object lying still on the table, farther than
   ``hand_clearance`` from the hand and the wrist, stays still while nothing moves near it.
   Frozen until the hand or the wrist comes within that distance of a frozen object, or a live
@@ -55,9 +55,10 @@ class ObjectFreezer:
       drop_below: an object has fallen when its origin is this far below the table top, m,
       landed_speed: ... and it has landed: its origin moves slower than this (rocking on the
         floor moves it a few cm/s; a fall from the table reaches 3.8 m/s), m/s.
-      fallen_checks: ... or it has been below the table at this many checks in a row, however
-        fast it moves (a capsule dropped at the drop point rolled on the point-contact floor
-        and spun up to 100 rad/s, then diverged at 2000: a round ended by a NaN pose).
+      fallen_checks: ... or it has been below the table at this many checks in a row (0.3 s:
+        by then a fall from there has reached the floor), however it moves: a capsule dropped
+        at the drop point hit the point-contact floor at 4 m/s, came off it spinning at 110
+        rad/s, and its spin grew threefold a step until the pose was NaN and the round ended.
       rest_speed, rest_rate: an object on the table is at rest below these, m/s and rad/s;
         a live object above the table faster than ``2 * rest_speed`` wakes the frozen ones.
       hand_clearance: an object whose origin is nearer than this to the origin of one of
@@ -68,7 +69,7 @@ class ObjectFreezer:
     """
 
     def __init__(self, station, *, resting: bool = True, drop_below: float = 0.3, landed_speed: float = 0.1,
-                 fallen_checks: int = 10, rest_speed: float = 0.005, rest_rate: float = 0.05,
+                 fallen_checks: int = 3, rest_speed: float = 0.005, rest_rate: float = 0.05,
                  hand_clearance: float = 0.3):
         self._plant = station.plant
         self._scene_graph = station.scene_graph

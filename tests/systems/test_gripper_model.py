@@ -179,16 +179,28 @@ def test_joints_actuator_and_mass(model):
 
 
 def test_pads_are_compliant_hydroelastic(model):
+    """Compliant pads, as stiff at the surface as a 4 mm rubber pad at 2e6 Pa, whose pressure keeps
+    growing across the whole finger: a compliant box's pressure stops growing at its mid-plane,
+    and a 4 mm box let held objects pivot out once an edge reached 2 mm (README.md, "Contact")."""
     _, plant, scene_graph, instance = model
     inspector = scene_graph.model_inspector()
     pads = [g for g in inspector.GetAllGeometryIds(Role.kProximity)
             if inspector.GetName(g).endswith("_pad_collision")]
     assert len(pads) == 2
+    boxes = _boxes_in_base(plant, scene_graph, instance, 0.0)
     for gid in pads:
         props = inspector.GetProximityProperties(gid)
         assert props.HasProperty("hydroelastic", "compliance_type")
         modulus = props.GetProperty("hydroelastic", "hydroelastic_modulus")
-        assert 1e6 <= modulus <= 5e6, f"pad hydroelastic modulus {modulus} Pa"
+        name = inspector.GetName(gid).split("::")[-1]
+        pad = boxes[name]
+        finger = boxes[name.replace("_pad_", "_finger_")]
+        thickness = pad[1, 1] - pad[0, 1]
+        span = max(pad[1, 1], finger[1, 1]) - min(pad[0, 1], finger[0, 1])
+        np.testing.assert_allclose(thickness, span, atol=TOL,
+                                   err_msg=f"{name}'s compliant box does not span the finger")
+        stiffness = modulus / (0.5 * thickness)
+        assert 5e8 <= stiffness <= 2e9, f"{name}: surface stiffness {stiffness:.3g} Pa/m (modulus {modulus} Pa)"
         friction = props.GetProperty("material", "coulomb_friction")
         np.testing.assert_allclose([friction.static_friction(), friction.dynamic_friction()],
                                    [1.0, 1.0], err_msg="pad friction")
