@@ -200,7 +200,7 @@ def test_pads_are_compliant_hydroelastic(model):
         np.testing.assert_allclose(thickness, span, atol=TOL,
                                    err_msg=f"{name}'s compliant box does not span the finger")
         stiffness = modulus / (0.5 * thickness)
-        assert 5e8 <= stiffness <= 2e9, f"{name}: surface stiffness {stiffness:.3g} Pa/m (modulus {modulus} Pa)"
+        assert 5e8 <= stiffness <= 2e9, f"{name}: surface stiffness {stiffness:.3g} Pa/m ({modulus} Pa)"
         friction = props.GetProperty("material", "coulomb_friction")
         np.testing.assert_allclose([friction.static_friction(), friction.dynamic_friction()],
                                    [1.0, 1.0], err_msg="pad friction")
