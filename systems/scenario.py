@@ -37,11 +37,16 @@ def _default_plant_config() -> MultibodyPlantConfig:
     # SAP with hydroelastic contact: point contact lets boxes rock and fingers sink (docs/DESIGN.md),
     # and the PD-controlled actuators of the arm and gripper need SAP.
     # 4 ms: at 5 ms the oracle's grasps slipped more often (docs/RESULTS.md, "A faster simulation").
+    # SAP's near-rigid threshold 0.1 (Drake's default 1.0): SAP regularises contacts stiffer than
+    # the step can resolve, and at 1.0 that let light objects held off their centre of mass turn
+    # in the fingers by several degrees a second until they fell out (docs/RESULTS.md, "Why
+    # objects slipped"); at 0.1 the oracle held all 92 of its grasps over seeds 0-9.
     return MultibodyPlantConfig(
         time_step=0.004,
         discrete_contact_approximation="sap",
         contact_model="hydroelastic_with_fallback",
         penetration_allowance=0.001,
+        sap_near_rigid_threshold=0.1,
     )
 
 

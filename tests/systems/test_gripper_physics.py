@@ -57,11 +57,16 @@ class GraspOutcome:
     rtf: float                  # simulated seconds per wall-clock second
 
 
-def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP) -> GraspOutcome:
+def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *, mass: float = OBJECT_MASS,
+               offset_x: float = 0.0, near_rigid_threshold: float = 1.0,
+               t_end: float = T_END) -> GraspOutcome:
+    """Closes on ``shape`` (its centre ``offset_x`` from the pads' middle along x_G) with its weight
+    cancelled until T_CLOSE, then holds it under gravity until ``t_end``."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap",
-                             contact_model="hydroelastic_with_fallback"), builder)
+                             contact_model="hydroelastic_with_fallback",
+                             sap_near_rigid_threshold=near_rigid_threshold), builder)
     parser = Parser(plant)
     add_to_package_map(parser.package_map())
     gripper, = parser.AddModels(str(SDF_PATH))
@@ -71,9 +76,10 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP) -> GraspO
 
     obj_instance = plant.AddModelInstance("object")
     obj = plant.AddRigidBody("object", obj_instance,
-                             SpatialInertia.SolidBoxWithMass(OBJECT_MASS, 0.05, 0.05, 0.05)
+                             SpatialInertia.SolidBoxWithMass(mass, shape.width(), shape.depth(),
+                                                             shape.height())
                              if isinstance(shape, Box) else
-                             SpatialInertia.SolidCylinderWithMass(OBJECT_MASS, shape.radius(),
+                             SpatialInertia.SolidCylinderWithMass(mass, shape.radius(),
                                                                   shape.length(), [0, 0, 1]))
     props = ProximityProperties()
     AddRigidHydroelasticProperties(0.005, props)
@@ -91,9 +97,9 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP) -> GraspO
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    X_WO0 = RigidTransform([0.0, 0.0, Z_GRASP_W])
+    X_WO0 = RigidTransform([offset_x, 0.0, Z_GRASP_W])
     plant.SetFreeBodyPose(plant_context, obj, X_WO0)
-    weight = OBJECT_MASS * 9.81
+    weight = mass * 9.81
     antigravity = ExternallyAppliedSpatialForce()
     antigravity.body_index = obj.index()
     antigravity.p_BoBq_B = np.zeros(3)
@@ -106,7 +112,7 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP) -> GraspO
     X_WO_closed = plant.EvalBodyPoseInWorld(plant_context, obj)
     antigravity.F_Bq_W = SpatialForce(np.zeros(3), np.zeros(3))  # gravity on
     force_port.FixValue(plant_context, AbstractValue.Make([antigravity]))
-    simulator.AdvanceTo(T_END)
+    simulator.AdvanceTo(t_end)
     wall = time.perf_counter() - wall0
 
     X_WO = plant.EvalBodyPoseInWorld(plant_context, obj)
@@ -141,7 +147,7 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP) -> GraspO
     return GraspOutcome(slip_z=-dp[2], drift=float(np.linalg.norm(dp)), tilt_rad=tilt,
                         q_left=q_left, q_right=q_right, penetration=penetration,
                         pad_force_left=forces["left"], pad_force_right=forces["right"],
-                        rtf=T_END / wall)
+                        rtf=t_end / wall)
 
 
 OBJECTS = {
@@ -150,11 +156,22 @@ OBJECTS = {
 }
 
 
-@pytest.mark.parametrize("time_step", TIME_STEPS)
+def _loop_plant():
+    from systems.scenario import Scenario  # the loop's own plant settings (step, SAP's threshold)
+
+    c = Scenario().plant_config
+    return c.time_step, c.sap_near_rigid_threshold
+
+
+# (time step, SAP's near-rigid threshold): Drake's default threshold at each step, and the loop's
+PLANTS = [(ts, 1.0) for ts in TIME_STEPS] + [_loop_plant()]
+
+
+@pytest.mark.parametrize("time_step,near_rigid", PLANTS)
 @pytest.mark.parametrize("name", sorted(OBJECTS))
-def test_closed_gripper_holds_half_kilo_object(name, time_step):
+def test_closed_gripper_holds_half_kilo_object(name, time_step, near_rigid):
     shape, half_width = OBJECTS[name]
-    out = _run_grasp(shape, half_width, time_step)
+    out = _run_grasp(shape, half_width, time_step, near_rigid_threshold=near_rigid)
     print(f"\n{name}: slip {out.drift * 1e3:.3f} mm, tilt {np.degrees(out.tilt_rad):.3f} deg, "
           f"q {out.q_left:.5f}/{out.q_right:.5f} m, penetration {out.penetration * 1e3:.2f} mm, "
           f"pad force {out.pad_force_left:.1f}/{out.pad_force_right:.1f} N, "
