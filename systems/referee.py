@@ -50,7 +50,9 @@ class Referee(LeafSystem):
     that tick and the true poses at that time: which object an attempt aims at, how far the
     target was pushed before the close, which objects the hand held after the lift and at the
     drop point, which ones it carried off the table and which it knocked off, and why an
-    attempt failed. ``verdict`` (:class:`stack.pick.cycle.Verdict`) is what the planner is told
+    attempt failed; a success is confirmed where its objects came to rest, at the next attempt's
+    start or the round's end (``stuck_in_hand`` otherwise, :func:`stack.pick.judge.came_to_rest`).
+    ``verdict`` (:class:`stack.pick.cycle.Verdict`) is what the planner is told
     (held after the lift, delivered, table clear), computed from the poses at the time it is
     evaluated; ``judgements`` is the :class:`RefereeMemory` (``judged``: one dict per finished
     attempt, the fields :func:`stack.pick.judge.merge_attempt` merges into the attempt records).
