@@ -123,8 +123,9 @@ def drop_turned_as(q_drop: np.ndarray, q_lift_end: np.ndarray) -> np.ndarray:
 
     At the drop, tool0 has only to point down at the drop point: its turn about its own axis
     (the last joint) is free. Keeping that joint still spares the held object the wrist's spin
-    during the carry (up to 1.6 rad/s on top of the arm's turn), which made grasps far from an
-    object's centre of mass slip in simulation (docs/RESULTS.md, "Why objects slipped")."""
+    during the carry (up to 1.6 rad/s on top of the arm's turn, a load on grasps far from the
+    object's centre of mass) and shortens the carry: over 10 oracle rounds 15 % less simulated
+    time, the same outcomes (docs/RESULTS.md, "Why objects slipped")."""
     q = np.array(q_drop, float)
     q[5] = float(q_lift_end[5])
     return q
