@@ -134,10 +134,11 @@ class Referee(LeafSystem):
             self._judge(m, e, poses)
         state.get_mutable_abstract_state(self._memory_index).set_value(m)
 
-    def _confirm(self, m: RefereeMemory, poses) -> None:
-        """Judges the pending success where its objects came to rest (:func:`judge.came_to_rest`)."""
+    def _confirm(self, m: RefereeMemory, poses) -> list[str]:
+        """Judges the pending success where its objects came to rest (:func:`judge.came_to_rest`);
+        returns the objects that did not leave (on the table again or in the open hand)."""
         if m.pending is None:
-            return
+            return []
         k, delivered = m.pending
         m.pending = None
         removed, stuck = judge.came_to_rest(delivered, self._p_GO(poses), self._p_WO(poses),
@@ -147,6 +148,7 @@ class Referee(LeafSystem):
             if not removed:
                 a.update(success=False, failure_reason="stuck_in_hand")
             m.judged[k] = a
+        return stuck
 
     def _judge(self, m: RefereeMemory, e, poses) -> None:
         if e.kind == "attempt_started":
@@ -188,9 +190,6 @@ class Referee(LeafSystem):
                 m.pending = (len(m.judged) - 1, {n: m.at_close[n] for n in removed})
             m.attempt, m.target_start, m.at_close, m.held_at_drop = None, None, {}, []
         elif e.kind == "round_ended":
-            pending = {} if m.pending is None else m.pending[1]
-            self._confirm(m, poses)
-            k = len(m.judged) - 1
-            m.in_hand_at_end = list(m.judged[k].get("stuck_in_hand", [])) if pending and k >= 0 else []
-            m.in_hand_at_end = [n for n in m.in_hand_at_end if n not in self._on_table(poses)]
+            on_table = self._on_table(poses)
+            m.in_hand_at_end = [n for n in self._confirm(m, poses) if n not in on_table]
             m.round_end = e.data["reason"]

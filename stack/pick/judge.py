@@ -86,10 +86,9 @@ def came_to_rest(delivered: dict, p_GO_now: dict, p_WO_now: dict, on_table: list
     ``delivered``: name -> (p_GO, z) at the close, of the objects that left the table at the
     drop. ``stuck``: those on the table again, or still in the open hand (no farther from G than
     at the close, plus ``held_distance``); ``removed``: the others."""
-    def in_hand(n):
-        return np.linalg.norm(p_GO_now[n]) < np.linalg.norm(delivered[n][0]) + held_distance
-
-    stuck = [n for n in delivered if n in on_table or in_hand(n)]
+    in_hand = held_objects({n: p_GO_now[n] for n in delivered}, p_WO_now, delivered,
+                           held_distance=held_distance, min_rise=None)
+    stuck = [n for n in delivered if n in on_table or n in in_hand]
     return [n for n in delivered if n not in stuck], stuck
 
 

@@ -57,11 +57,10 @@ class GraspOutcome:
     rtf: float                  # simulated seconds per wall-clock second
 
 
-def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *, mass: float = OBJECT_MASS,
-               offset_x: float = 0.0, near_rigid_threshold: float = 1.0,
-               t_end: float = T_END) -> GraspOutcome:
-    """Closes on ``shape`` (its centre ``offset_x`` from the pads' middle along x_G) with its weight
-    cancelled until T_CLOSE, then holds it under gravity until ``t_end``."""
+def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *,
+               near_rigid_threshold: float = 1.0) -> GraspOutcome:
+    """Closes on ``shape`` with its weight cancelled until T_CLOSE, then holds it under gravity
+    until T_END (SAP's ``near_rigid_threshold``: Drake's default, or the loop's)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap",
@@ -76,10 +75,9 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *, mass: 
 
     obj_instance = plant.AddModelInstance("object")
     obj = plant.AddRigidBody("object", obj_instance,
-                             SpatialInertia.SolidBoxWithMass(mass, shape.width(), shape.depth(),
-                                                             shape.height())
+                             SpatialInertia.SolidBoxWithMass(OBJECT_MASS, 0.05, 0.05, 0.05)
                              if isinstance(shape, Box) else
-                             SpatialInertia.SolidCylinderWithMass(mass, shape.radius(),
+                             SpatialInertia.SolidCylinderWithMass(OBJECT_MASS, shape.radius(),
                                                                   shape.length(), [0, 0, 1]))
     props = ProximityProperties()
     AddRigidHydroelasticProperties(0.005, props)
@@ -97,9 +95,9 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *, mass: 
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    X_WO0 = RigidTransform([offset_x, 0.0, Z_GRASP_W])
+    X_WO0 = RigidTransform([0.0, 0.0, Z_GRASP_W])
     plant.SetFreeBodyPose(plant_context, obj, X_WO0)
-    weight = mass * 9.81
+    weight = OBJECT_MASS * 9.81
     antigravity = ExternallyAppliedSpatialForce()
     antigravity.body_index = obj.index()
     antigravity.p_BoBq_B = np.zeros(3)
@@ -112,7 +110,7 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *, mass: 
     X_WO_closed = plant.EvalBodyPoseInWorld(plant_context, obj)
     antigravity.F_Bq_W = SpatialForce(np.zeros(3), np.zeros(3))  # gravity on
     force_port.FixValue(plant_context, AbstractValue.Make([antigravity]))
-    simulator.AdvanceTo(t_end)
+    simulator.AdvanceTo(T_END)
     wall = time.perf_counter() - wall0
 
     X_WO = plant.EvalBodyPoseInWorld(plant_context, obj)
@@ -147,7 +145,7 @@ def _run_grasp(shape, half_width: float, time_step: float = TIME_STEP, *, mass: 
     return GraspOutcome(slip_z=-dp[2], drift=float(np.linalg.norm(dp)), tilt_rad=tilt,
                         q_left=q_left, q_right=q_right, penetration=penetration,
                         pad_force_left=forces["left"], pad_force_right=forces["right"],
-                        rtf=t_end / wall)
+                        rtf=T_END / wall)
 
 
 OBJECTS = {
