@@ -12,7 +12,10 @@ classified, 150 kept) on the shipped weights, by these paths:
 - ``new``: ``QDParams()``, the default: the fast kernels, each network's precision chosen for
   this CPU (:func:`stack.detection.networks.choose_precision`);
 - ``new fp32`` (``fast=True, bf16=False``) and ``new bf16`` (``fast=True, bf16=True``), so
-  that what the kernels buy and what the precision buys can be told apart.
+  that what the kernels buy and what the precision buys can be told apart;
+- ``new, no body``: the default path with the hand's fingers and palm only
+  (``HandGeometry.without_body()``), so that what testing the 2F-85's chassis and camera in the
+  push costs can be read off beside ``new``.
 
 The paths alternate call by call (``--repeats`` rounds after a warm-up each), so a machine
 shared with other work slows them alike; reported are the medians of the wall time of
@@ -151,6 +154,7 @@ def main():
 
     from stack.detection.networks import choose_precision, cpu_flags, usable_bf16_flags
     from stack.detection.qd import QDDetector, QDParams
+    from stack.geometry.hand import default_hand
 
     torch.set_num_threads(2)
     flags = cpu_flags()
@@ -162,7 +166,8 @@ def main():
     dets = {"old": QDDetector.load(params=QDParams(fast=False, bf16=False)),
             "new": QDDetector.load(params=QDParams()),
             "new fp32": QDDetector.load(params=QDParams(fast=True, bf16=False)),
-            "new bf16": QDDetector.load(params=QDParams(fast=True, bf16=True))}
+            "new bf16": QDDetector.load(params=QDParams(fast=True, bf16=True)),
+            "new, no body": QDDetector.load(params=QDParams(), hand=default_hand().without_body())}
     res["detection"] = side_by_side(dets, cloud, X_WC, args.repeats)
     det = dets["new"]
     res["precision_choice"] = {

@@ -139,7 +139,7 @@ def fit_to_hand(points_C: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry, 
                                    grid=grid)
         moved = np.einsum("ij,ij->i", pushed[:, :3, 3] - poses_CG[hit, :3, 3], poses_CG[hit, :3, 2])
         # a colliding pose backs off (moved < 0); one that moved forward had a free centre after
-        # all (the push's own collision test agrees with hand_collides, so this is the no-offset case)
+        # all, or only its body collides (pushed forward or BODY_COLLISION): either is not a fit
         good = valid & (moved <= 1e-9)
         out[hit] = pushed
         offsets[hit] = moved

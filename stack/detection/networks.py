@@ -387,8 +387,8 @@ def load_network(path, kind: str, *, hand=None, input_config=None,
     if hand is not None:
         theirs = meta.get("hand", {})
         for k, v in hand.to_dict().items():
-            if k == "name":
-                continue
+            if k in ("name", "body"):   # the body changes which grasps collide, not what a
+                continue                # network sees (the crops are of the closing region)
             t = theirs.get(k)
             if t is None or not np.isclose(float(t), float(v), rtol=0, atol=1e-6):
                 raise WeightsError(f"{path} was trained for a hand with {k} = {t}, this hand has "

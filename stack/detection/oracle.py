@@ -17,12 +17,12 @@ For each object (mesh in its frame O, pose X_WO):
      angles of -60..60 deg (step ``approach_step_deg``) about d from the most downward one, kept
      if ``z_G . (0, 0, -1) >= cos(approach_cone_deg)``; the contacts at depths
      z_c in {0, +-1/2, +-1} x pad_half_depth along the fingers (G's z of the contacts);
-  4. table: if any corner of the hand's boxes (fingers fully open, palm) would be below
-     ``table_z + table_clearance``, the hand is backed off along -z_G until none is; the
-     contacts move towards the fingertips, and the candidate is dropped if they would leave the
-     pads (``|z_c| > pad_half_depth``);
-  5. collisions: the hand (fingers fully open, palm; boxes inflated by half the sample spacing)
-     against the samples of ALL objects; candidates whose closing region holds another object's
+  4. table: if any corner of the whole hand (fingers fully open, palm, body: the chassis and
+     the wrist camera) would be below ``table_z + table_clearance``, the hand is backed off
+     along -z_G until none is; the contacts move towards the fingertips, and the candidate is
+     dropped if they would leave the pads (``|z_c| > pad_half_depth``);
+  5. collisions: the whole hand (fingers fully open, palm, body; inflated by half the sample
+     spacing) against the samples of ALL objects; candidates whose closing region holds another object's
      points are dropped too (they would grasp two objects);
   6. consistency: :func:`stack.groundtruth.antipodal.antipodal_check` on the object's samples must label
      the grasp positive;

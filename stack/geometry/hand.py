@@ -16,6 +16,13 @@ In G, with the hand fully open:
     |z| <= finger_depth/2;
   - the palm is the box |x| <= hand_height/2, |y| <= outer_diameter/2,
     -finger_depth/2 - palm_depth <= z <= -finger_depth/2.
+
+Behind the palm, a hand file may list the rest of the hand as ``body`` parts (:class:`HandPart`):
+boxes and cylinders along z_G, fixed in G (the 2F-85's chassis, camera bracket and wrist camera;
+``tests/systems/test_gripper_model.py`` checks them against the simulated model's collision
+geometry). They collide like the fingers and the palm in every check that asks for the whole hand
+(:func:`stack.geometry.hand_collision.hand_collides`, ``lowest_height``, the labels, the push's
+check); they never hold anything.
 """
 from __future__ import annotations
 
@@ -39,6 +46,71 @@ class HandFileError(ValueError):
     """A hand file (or dict) that is not a usable hand; the message names the file and the field."""
 
 
+#: Shapes of a body part: an axis-aligned box in G, or a cylinder whose axis is parallel to z_G.
+PART_SHAPES = ("box", "cylinder")
+
+
+@dataclasses.dataclass(frozen=True)
+class HandPart:
+    """A solid of the hand behind the palm, fixed in G (metres).
+
+    Attributes:
+      name: what it is (``chassis``, ``camera``); names the part in messages and results.
+      shape: ``box`` (edges along G's axes) or ``cylinder`` (axis parallel to z_G).
+      center: its centre in G, (x, y, z).
+      size: full extents along x_G, y_G, z_G; a cylinder's are (diameter, diameter, length).
+    """
+
+    name: str
+    shape: str
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+
+    @property
+    def half_extents(self) -> np.ndarray:
+        """Half sizes along x_G, y_G, z_G (a cylinder's first two are its radius)."""
+        return 0.5 * np.asarray(self.size, float)
+
+    @classmethod
+    def from_dict(cls, d, where: str) -> HandPart:
+        """Builds from ``{name, shape, center: [x, y, z], size: [sx, sy, sz]}``.
+
+        Raises:
+          HandFileError: a missing or unknown key, an unknown shape, a centre or size that is
+            not three finite numbers, a size that is not > 0, or a cylinder whose first two
+            sizes differ; the message starts with ``where`` (the part's place in the file).
+        """
+        keys = ("name", "shape", "center", "size")
+        if not isinstance(d, dict):
+            raise HandFileError(f"{where} must be a mapping with the keys {list(keys)}, got {d!r}")
+        if sorted(d) != sorted(keys):
+            raise HandFileError(f"{where} must have exactly the keys {list(keys)}, got {sorted(d)}")
+        name, shape = d["name"], d["shape"]
+        if not isinstance(name, str) or not _NAME.fullmatch(name):
+            raise HandFileError(f"{where}: name must be a plain name, got {name!r}")
+        if shape not in PART_SHAPES:
+            raise HandFileError(f"{where} ({name}): shape must be one of {list(PART_SHAPES)}, got {shape!r}")
+        vec = {}
+        for k in ("center", "size"):
+            v = d[k]
+            if (not isinstance(v, (list, tuple)) or len(v) != 3
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                           for x in v)):
+                raise HandFileError(f"{where} ({name}): {k} must be three finite numbers (metres), got {v!r}")
+            vec[k] = tuple(float(x) for x in v)
+        if not all(x > 0 for x in vec["size"]):
+            raise HandFileError(f"{where} ({name}): every size must be > 0, got {list(vec['size'])}")
+        if shape == "cylinder" and vec["size"][0] != vec["size"][1]:
+            raise HandFileError(f"{where} ({name}): a cylinder's size is [diameter, diameter, length], "
+                                f"got {list(vec['size'])}")
+        return cls(name, shape, vec["center"], vec["size"])
+
+    def to_dict(self) -> dict:
+        """The hand file's form (lists, not tuples)."""
+        return {"name": self.name, "shape": self.shape, "center": list(self.center),
+                "size": list(self.size)}
+
+
 @dataclasses.dataclass(frozen=True)
 class HandGeometry:
     """Dimensions of a parallel-jaw hand, metres.
@@ -53,6 +125,8 @@ class HandGeometry:
       min_aperture: smallest distance between the pads (fully closed).
       z_tool0_to_G: distance along the flange z axis from ``tool0`` to the grasp frame origin.
       name: the hand this describes.
+      body: the hand's other solids (:class:`HandPart`), which collide but never hold; empty:
+        the hand is its fingers and palm (an older hand file, or a hand described no further).
     """
 
     finger_width: float
@@ -63,6 +137,13 @@ class HandGeometry:
     min_aperture: float
     z_tool0_to_G: float
     name: str = "robotiq_2f85"
+    body: tuple[HandPart, ...] = ()
+
+    def __post_init__(self):
+        # HandGeometry(**hand.to_dict()) gives the parts as dicts: make them HandParts.
+        object.__setattr__(self, "body", tuple(
+            p if isinstance(p, HandPart) else HandPart.from_dict(p, f"body[{i}]")
+            for i, p in enumerate(self.body)))
 
     @property
     def max_aperture(self) -> float:
@@ -80,29 +161,45 @@ class HandGeometry:
         return X
 
     def to_dict(self) -> dict:
-        """Plain dict, for storing with trained weights and results."""
-        return dataclasses.asdict(self)
+        """Plain dict, for storing with trained weights and results (``body`` as a list of the
+        parts' dicts)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["body"] = [p.to_dict() for p in self.body]
+        return d
+
+    def without_body(self) -> HandGeometry:
+        """The same hand without its body parts: fingers and palm only."""
+        return dataclasses.replace(self, body=())
 
     @classmethod
     def from_dict(cls, d: dict) -> HandGeometry:
-        """Builds from a dict of every field (``name`` included) and validates it.
+        """Builds from a dict of every field (``name`` included; ``body`` may be left out, as in
+        the records of older datasets and weights: no parts) and validates it.
 
         Raises:
           HandFileError: an unknown or missing field, a value that is not a number (or, for
-            ``name``, not a plain name), or dimensions that are not a hand (:meth:`validate`);
-            the message names the field.
+            ``name``, not a plain name), a bad body part (:meth:`HandPart.from_dict`), or
+            dimensions that are not a hand (:meth:`validate`); the message names the field.
         """
         fields = [f.name for f in dataclasses.fields(cls)]
         unknown = sorted(set(d) - set(fields))
         if unknown:
             raise HandFileError(f"unknown field(s) {unknown}; a hand has exactly the fields {fields}")
-        missing = [k for k in fields if k not in d]
+        missing = [k for k in fields if k not in d and k != "body"]
         if missing:
             raise HandFileError(f"missing field(s) {missing}; a hand has exactly the fields {fields}")
         values = {}
         for k in fields:
-            v = d[k]
-            if k == "name":
+            v = d.get(k, [])
+            if k == "body":
+                if not isinstance(v, (list, tuple)):
+                    raise HandFileError(f"field body must be a list of parts, got {v!r}")
+                parts = tuple(HandPart.from_dict(p, f"body[{i}]") for i, p in enumerate(v))
+                names = [p.name for p in parts]
+                if len(set(names)) != len(names):
+                    raise HandFileError(f"field body: part names must differ, got {names}")
+                values[k] = parts
+            elif k == "name":
                 if not isinstance(v, str) or not _NAME.fullmatch(v):
                     raise HandFileError(f"field name must be a plain name (letters, digits, '_', '.', '-'), "
                                         f"got {v!r}")
@@ -143,7 +240,7 @@ class HandGeometry:
         max_aperture``, and the palm box in front of the flange (``z_tool0_to_G >=
         finger_depth / 2 + palm_depth``)."""
         for f in dataclasses.fields(self):
-            if f.name != "name" and not math.isfinite(getattr(self, f.name)):
+            if f.name not in ("name", "body") and not math.isfinite(getattr(self, f.name)):
                 raise HandFileError(f"field {f.name} must be finite, got {getattr(self, f.name)}")
         for name in ("finger_width", "outer_diameter", "finger_depth", "hand_height", "palm_depth"):
             if not getattr(self, name) > 0:
@@ -152,18 +249,39 @@ class HandGeometry:
             raise HandFileError(
                 f"field min_aperture must satisfy 0 <= min_aperture < max_aperture (= outer_diameter - "
                 f"2 finger_width = {self.max_aperture:g}), got {self.min_aperture}")
+        a, hh, fd = 0.5 * self.max_aperture, 0.5 * self.hand_height, 0.5 * self.finger_depth
+        for p in self.body:
+            lo = np.asarray(p.center) - p.half_extents
+            hi = np.asarray(p.center) + p.half_extents
+            if (lo < [hh, a, fd]).all() and (hi > [-hh, -a, -fd]).all():
+                raise HandFileError(f"body part {p.name} reaches into the closing region (|x| <= {hh:g}, "
+                                    f"|y| <= {a:g}, |z| <= {fd:g} in G): every grasp would collide "
+                                    "with what it holds")
         if not self.z_tool0_to_G >= 0.5 * self.finger_depth + self.palm_depth:
             raise HandFileError(
                 f"field z_tool0_to_G must be >= finger_depth / 2 + palm_depth (= "
                 f"{0.5 * self.finger_depth + self.palm_depth:g}: the palm box would reach behind the "
                 f"flange), got {self.z_tool0_to_G}")
 
-    def differences(self, other: HandGeometry, atol: float = 1e-6) -> list[str]:
+    def differences(self, other: HandGeometry, atol: float = 1e-6, *, body: bool = True) -> list[str]:
         """The dimensions (not the name) in which ``other`` differs from this hand by more than
-        ``atol``, as ``"field: mine vs theirs"`` lines (empty: the same hand)."""
-        return [f"{f.name} = {getattr(self, f.name)} vs {getattr(other, f.name)}"
-                for f in dataclasses.fields(self) if f.name != "name"
-                and not abs(getattr(self, f.name) - getattr(other, f.name)) <= atol]
+        ``atol``, as ``"field: mine vs theirs"`` lines (empty: the same hand); ``body=False``
+        compares the fingers and the palm only."""
+        out = [f"{f.name} = {getattr(self, f.name)} vs {getattr(other, f.name)}"
+               for f in dataclasses.fields(self) if f.name not in ("name", "body")
+               and not abs(getattr(self, f.name) - getattr(other, f.name)) <= atol]
+        if body and not _same_body(self.body, other.body, atol):
+            out.append(f"body = {[p.name for p in self.body]} vs {[p.name for p in other.body]} "
+                       "(parts, or their shapes, centres or sizes, differ)")
+        return out
+
+
+def _same_body(a: tuple[HandPart, ...], b: tuple[HandPart, ...], atol: float) -> bool:
+    """Whether two bodies have the same parts in the same order, to ``atol``."""
+    return len(a) == len(b) and all(
+        p.name == q.name and p.shape == q.shape
+        and np.allclose(p.center, q.center, rtol=0, atol=atol)
+        and np.allclose(p.size, q.size, rtol=0, atol=atol) for p, q in zip(a, b))
 
 
 def default_hand() -> HandGeometry:

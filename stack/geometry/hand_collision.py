@@ -13,6 +13,14 @@ inner (pad) faces of the fingers at ``|y| = a`` (``a = max_aperture / 2`` fully 
 All boxes are closed; a point exactly on a pad face counts both as in the closing region and
 in the finger (a set of measure zero for sampled surfaces).
 
+The hand's body (:attr:`HandGeometry.body`: the 2F-85's chassis, camera bracket and camera,
+behind the palm) collides as well, in :func:`hand_collides` (unless ``body=False``),
+:func:`points_in_hand`'s ``body`` mask and :func:`hand_corners_G` / :func:`lowest_height`:
+each part a closed box ``|x - cx| <= sx/2, |y - cy| <= sy/2, |z - cz| <= sz/2`` or a cylinder
+``(x - cx)^2 + (y - cy)^2 <= (sx/2)^2, |z - cz| <= sz/2`` (:func:`body_collides`: one more
+pass, over the grid cells each part's own bounds meet, for the grasps the fingers and palm
+left free).
+
 Batch tests take points in some frame F and grasp poses X_FG. They do not test every point
 against every grasp: the points are bucketed once into a uniform grid (:class:`PointGrid`, a
 CSR layout in cell order), and each grasp visits only the cells overlapping the F-frame
@@ -48,17 +56,44 @@ _MAX_CELLS = 4_000_000
 
 
 class HandMasks(NamedTuple):
-    """Membership of points (in G) in the hand's boxes; each an (M,) bool array."""
+    """Membership of points (in G) in the hand's boxes; each an (M,) bool array (``body``: in
+    any of the hand's body parts; all False for a hand without them)."""
 
     closing: np.ndarray
     left_finger: np.ndarray
     right_finger: np.ndarray
     palm: np.ndarray
+    body: np.ndarray
 
     @property
     def collision(self) -> np.ndarray:
-        """(M,) True where a point is inside a finger or the palm."""
-        return self.left_finger | self.right_finger | self.palm
+        """(M,) True where a point is inside a finger, the palm or the body."""
+        return self.left_finger | self.right_finger | self.palm | self.body
+
+
+def body_parts_array(hand: HandGeometry, inflate: float = 0.0) -> np.ndarray:
+    """(P, 7) the hand's body parts as the kernels take them: ``[shape, cx, cy, cz, hx, hy,
+    hz]`` in G, shape 0 a box (half sizes h), 1 a cylinder along z_G (radius hx), each grown by
+    ``inflate`` on every side."""
+    out = np.zeros((len(hand.body), 7))
+    for i, p in enumerate(hand.body):
+        out[i, 0] = 0.0 if p.shape == "box" else 1.0
+        out[i, 1:4] = p.center
+        out[i, 4:7] = p.half_extents + float(inflate)
+    return out
+
+
+def _in_body(p: np.ndarray, parts: np.ndarray) -> np.ndarray:
+    """(M,) whether each point (in G) lies in any part of ``parts`` (:func:`body_parts_array`)."""
+    inside = np.zeros(len(p), bool)
+    for shape, cx, cy, cz, hx, hy, hz in parts:
+        d = p - [cx, cy, cz]
+        in_z = np.abs(d[:, 2]) <= hz
+        if shape == 0.0:
+            inside |= in_z & (np.abs(d[:, 0]) <= hx) & (np.abs(d[:, 1]) <= hy)
+        else:
+            inside |= in_z & (d[:, 0] ** 2 + d[:, 1] ** 2 <= hx * hx)
+    return inside
 
 
 def finger_inner_half_width(hand: HandGeometry, width=None, margin: float = 0.0) -> np.ndarray | float:
@@ -85,7 +120,8 @@ def points_in_hand(points_G: np.ndarray, hand: HandGeometry, width: float | None
         region shrinks with them.
       margin: added to each side of ``width / 2``; ignored when ``width`` is None.
     Returns:
-      HandMasks with (M,) bool arrays: closing, left_finger (-y), right_finger (+y), palm.
+      HandMasks with (M,) bool arrays: closing, left_finger (-y), right_finger (+y), palm,
+      body.
     """
     p = np.asarray(points_G, dtype=float).reshape(-1, 3)
     a = float(finger_inner_half_width(hand, width, margin))
@@ -97,7 +133,7 @@ def points_in_hand(points_G: np.ndarray, hand: HandGeometry, width: float | None
     left = in_depth & (y <= -a) & (y >= -a - hand.finger_width)
     right = in_depth & (y >= a) & (y <= a + hand.finger_width)
     palm = in_x & (np.abs(y) <= 0.5 * hand.outer_diameter) & (z <= -fd) & (z >= -fd - hand.palm_depth)
-    return HandMasks(closing, left, right, palm)
+    return HandMasks(closing, left, right, palm, _in_body(p, body_parts_array(hand)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,9 +341,83 @@ def _collides_kernel(pts, origin, cs, dims, cell_start, poses, a_arr, fw, hh, fd
     return out
 
 
+@njit(cache=True, parallel=True)
+def _body_kernel(pts, origin, cs, dims, cell_start, poses, parts, todo):
+    """Per grasp n with ``todo[n]``: whether any point lies in one of ``parts``
+    (:func:`body_parts_array`), visiting for each part the grid cells its own F-frame bounds
+    meet."""
+    n_grasps = poses.shape[0]
+    out = np.zeros(n_grasps, np.bool_)
+    ny, nz = dims[1], dims[2]
+    for n in prange(n_grasps):
+        if not todo[n]:
+            continue
+        R = poses[n, :3, :3]
+        t = poses[n, :3, 3]
+        hit = False
+        for q in range(parts.shape[0]):
+            if hit:
+                break
+            cyl = parts[q, 0] > 0.5
+            cx, cy, cz = parts[q, 1], parts[q, 2], parts[q, 3]
+            hx, hy, hz = parts[q, 4], parts[q, 5], parts[q, 6]
+            rg = _cell_ranges(R, t, cx, cy, cz, hx, hy, hz, origin, cs, dims)
+            for ix in range(rg[0], rg[1] + 1):
+                if hit:
+                    break
+                for iy in range(rg[2], rg[3] + 1):
+                    if hit:
+                        break
+                    base = (ix * ny + iy) * nz
+                    for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
+                        dx = pts[k, 0] - t[0]
+                        dy = pts[k, 1] - t[1]
+                        dz = pts[k, 2] - t[2]
+                        z = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz - cz
+                        if abs(z) > hz:
+                            continue
+                        x = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz - cx
+                        y = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz - cy
+                        if cyl:
+                            inside = x * x + y * y <= hx * hx
+                        else:
+                            inside = abs(x) <= hx and abs(y) <= hy
+                        if inside:
+                            hit = True
+                            break
+        out[n] = hit
+    return out
+
+
+def body_collides(points_F, poses_FG: np.ndarray, hand: HandGeometry, *, inflate: float = 0.0,
+                  todo: np.ndarray | None = None) -> np.ndarray:
+    """Whether any point lies inside one of the hand's body parts, for each of N grasps.
+
+    Args:
+      points_F: (M, 3) points in frame F (metres), or a :class:`PointGrid` of them.
+      poses_FG: (N, 4, 4) or (4, 4) grasp poses X_FG.
+      hand: the hand geometry; without body parts nothing collides.
+      inflate: grows every part by this much on every side (metres).
+      todo: (N,) bool, the grasps to test (the others come back False); None: all.
+    Returns:
+      (N,) bool.
+    """
+    poses = as_poses(poses_FG)
+    n = len(poses)
+    todo = np.ones(n, bool) if todo is None else np.ascontiguousarray(np.asarray(todo, bool).reshape(n))
+    if n == 0 or not hand.body or not todo.any():
+        return np.zeros(n, bool)
+    grid = as_grid(points_F)
+    if len(grid) == 0:
+        return np.zeros(n, bool)
+    return _body_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
+                        body_parts_array(hand, inflate), todo)
+
+
 def hand_collides(points_F, poses_FG: np.ndarray, hand: HandGeometry, widths=None,
-                  margin: float = 0.0, *, inflate: float = 0.0) -> np.ndarray:
-    """Whether any point lies inside a finger or the palm, for each of N grasps.
+                  margin: float = 0.0, *, inflate: float = 0.0, body: bool = True) -> np.ndarray:
+    """Whether any point lies inside a finger, the palm or (with ``body``) a body part, for
+    each of N grasps.
 
     Args:
       points_F: (M, 3) points in frame F (metres), or a :class:`PointGrid` of them.
@@ -319,7 +429,9 @@ def hand_collides(points_F, poses_FG: np.ndarray, hand: HandGeometry, widths=Non
       margin: see ``widths``; ignored when ``widths`` is None.
       inflate: grows every finger and palm box by this much on every side (metres), for
         instance half the spacing of a sampled surface so that a box cannot slip between
-        samples. The closing region's outer limits are unchanged.
+        samples. The closing region's outer limits are unchanged. The body parts grow too.
+      body: also test the hand's body parts (:func:`body_collides`, on the grasps the fingers
+        and the palm leave free); False: the fingers and the palm only.
     Returns:
       (N,) bool, True where the hand at that pose collides with the points.
     """
@@ -332,10 +444,13 @@ def hand_collides(points_F, poses_FG: np.ndarray, hand: HandGeometry, widths=Non
         a = np.broadcast_to(finger_inner_half_width(hand, widths, margin), (n,)).astype(float)
     if n == 0 or len(grid) == 0:
         return np.zeros(n, bool)
-    return _collides_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
-                            poses, np.ascontiguousarray(a), hand.finger_width,
-                            0.5 * hand.hand_height, 0.5 * hand.finger_depth, hand.palm_depth,
-                            0.5 * hand.outer_diameter, float(inflate))
+    hit = _collides_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
+                           poses, np.ascontiguousarray(a), hand.finger_width,
+                           0.5 * hand.hand_height, 0.5 * hand.finger_depth, hand.palm_depth,
+                           0.5 * hand.outer_diameter, float(inflate))
+    if body and hand.body:
+        hit |= body_collides(grid, poses, hand, inflate=inflate, todo=~hit)
+    return hit
 
 
 @njit(cache=True, parallel=True)
@@ -472,27 +587,45 @@ def closing_region_any(points_F, poses_FG: np.ndarray, hand: HandGeometry,
                                0.5 * hand.hand_height, 0.5 * hand.finger_depth)
 
 
-def hand_corners_G(hand: HandGeometry) -> np.ndarray:
-    """(16, 3) corners in G of the fully open fingers' box span and the palm box, metres.
+#: Sides of the polygon that stands in for a cylindrical body part's circles in
+#: :func:`hand_corners_G`; circumscribed, so it reaches at most r (1 / cos(pi / n) - 1) further
+#: out than the circle (0.7 mm for the 2F-85's 37.5 mm chassis).
+CYLINDER_SIDES = 16
+
+
+def hand_corners_G(hand: HandGeometry, *, body: bool = True) -> np.ndarray:
+    """(K, 3) corners in G of the fully open hand's solids, metres.
 
     The lowest of these in the world bounds the hand from below (used for table checks):
-    8 corners of the box |x| <= h/2, |y| <= D/2, |z| <= d/2 covering both fingers, and 8 of
-    the palm.
+    8 corners of the box |x| <= h/2, |y| <= D/2, |z| <= d/2 covering both fingers, 8 of the
+    palm, and with ``body`` 8 of each body box and the vertices of a prism circumscribing each
+    body cylinder (:data:`CYLINDER_SIDES` sides; K = 16 without body parts).
     """
     hh, od, fd = 0.5 * hand.hand_height, 0.5 * hand.outer_diameter, 0.5 * hand.finger_depth
     s = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
-    fingers = s * [hh, od, fd]
-    palm = s * [hh, od, 0.5 * hand.palm_depth] + [0.0, 0.0, -fd - 0.5 * hand.palm_depth]
-    return np.concatenate([fingers, palm])
+    out = [s * [hh, od, fd], s * [hh, od, 0.5 * hand.palm_depth] + [0.0, 0.0, -fd - 0.5 * hand.palm_depth]]
+    for p in hand.body if body else ():
+        h = p.half_extents
+        if p.shape == "box":
+            out.append(s * h + p.center)
+            continue
+        angle = 2.0 * np.pi * np.arange(CYLINDER_SIDES) / CYLINDER_SIDES
+        r = h[0] / np.cos(np.pi / CYLINDER_SIDES)
+        ring = np.stack([r * np.cos(angle), r * np.sin(angle), np.zeros_like(angle)], axis=1)
+        out += [ring + p.center + [0.0, 0.0, -h[2]], ring + p.center + [0.0, 0.0, h[2]]]
+    return np.concatenate(out)
 
 
-def lowest_height(poses_FG: np.ndarray, hand: HandGeometry, up_F=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """(N,) height along ``up_F`` of the lowest corner of each open hand (fingers and palm,
-    :func:`hand_corners_G`): the selection's and ``stack.detect``'s table checks."""
+def lowest_height(poses_FG: np.ndarray, hand: HandGeometry, up_F=(0.0, 0.0, 1.0), *,
+                  body: bool = True) -> np.ndarray:
+    """(N,) height along ``up_F`` of the lowest corner of each open hand (fingers, palm and,
+    with ``body``, the body parts: :func:`hand_corners_G`): the selection's and
+    ``stack.detect``'s table checks."""
     P = np.asarray(poses_FG, float).reshape(-1, 4, 4)
-    pts = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand)) + P[:, None, :3, 3]
+    pts = np.einsum("nij,kj->nki", P[:, :3, :3], hand_corners_G(hand, body=body)) + P[:, None, :3, 3]
     return (pts @ np.asarray(up_F, float)).min(axis=1)
 
 
-__all__ = ["HandMasks", "PointGrid", "as_grid", "closing_region_any", "closing_region_points",
+__all__ = ["CYLINDER_SIDES", "HandMasks", "PointGrid", "as_grid", "body_collides", "body_parts_array",
+           "closing_region_any", "closing_region_points",
            "finger_inner_half_width", "hand_collides", "hand_corners_G", "lowest_height", "points_in_hand"]

@@ -88,8 +88,17 @@ Options of :func:`push_offsets` the other callers need
   - the hand's boxes are those of ``hand``: a caller that searches with a longer palm (GPD's
     ``palm_clearance``) passes ``dataclasses.replace(hand, palm_depth=...)``.
 
-Status codes (one per hand): VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET
-(:data:`STATUS_NAMES`).
+The hand's body (:attr:`HandGeometry.body`: the 2F-85's chassis and wrist camera, 50 mm and
+more behind G) is not swept: :func:`push_offsets` tests it at the pushed pose of every VALID
+hand (:func:`stack.geometry.hand_collision.body_collides`), and a hand whose body meets the
+cloud there is BODY_COLLISION, not pushed less. The push moves a hand at most ``finger_depth /
+2 + step`` (24.5 mm) either way, so a body in the cloud at the pushed pose stays there at every
+offset the push could choose instead, save near the range's ends; sweeping it would make every
+hand visit the cells of the body's much larger bounds (GPD's search kernel, which has its own
+push, does not test the body: its hands meet the whole hand in the selection's check).
+
+Status codes (one per hand): VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET,
+BODY_COLLISION (:data:`STATUS_NAMES`).
 
 Units: metres.
 """
@@ -99,16 +108,18 @@ import numpy as np
 from numba import njit, prange
 
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_grid
+from stack.geometry.hand_collision import PointGrid, _cell_ranges, as_grid, body_collides
 
 # push_offsets status codes, one per hand.
 VALID = 0
 EMPTY_CLOSING_REGION = 1   # the pushed hand's closing region holds no cloud point
 NO_CONTACT = 2             # centred pose free and nothing touched within max_forward
 NO_FREE_OFFSET = 3         # centred pose in collision and still so at every offset back to max_back
+BODY_COLLISION = 4         # pushed by the fingers and palm, but the hand's body meets the cloud there
 STATUS_NAMES = {VALID: "valid", EMPTY_CLOSING_REGION: "empty closing region",
                 NO_CONTACT: "no contact within max_forward",
-                NO_FREE_OFFSET: "no free offset within max_back"}
+                NO_FREE_OFFSET: "no free offset within max_back",
+                BODY_COLLISION: "the hand's body collides at the pushed pose"}
 
 #: Values of push_offsets' ``no_contact``.
 NO_CONTACT_MODES = ("invalid", "farthest")
@@ -363,8 +374,8 @@ def _lattice_count(distance: float, step: float) -> int:
 def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: HandGeometry, *,
                  step: float = 0.002, max_back: float | None = None,
                  max_forward: float | None = None, grid: PointGrid | None = None,
-                 paired: bool = False, no_contact: str = "invalid", inflate: float = 0.0
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 paired: bool = False, no_contact: str = "invalid", inflate: float = 0.0,
+                 body: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The push of :func:`push_to_contact`, as offsets along the approach and a reason.
 
     Arguments as for :func:`push_to_contact`, and:
@@ -377,12 +388,15 @@ def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: H
         :func:`stack.geometry.hand_collision.hand_collides` does; the closing region is unchanged.
       hand: its boxes are the ones pushed (pass ``dataclasses.replace(hand, palm_depth=...)``
         for a longer palm).
+      body: test the hand's body parts at each VALID hand's pushed pose (module docstring);
+        False: the fingers and the palm only.
 
     Returns:
       ``(offsets, status)``: (K, R) float offsets s (metres, multiples of ``step``) of G's
       origin from the centre along z_G (the pose is ``c + s z_G``; s < 0 backed off); (K, R)
-      int8 status: VALID, EMPTY_CLOSING_REGION, NO_CONTACT or NO_FREE_OFFSET. The offset is
-      that of the pushed pose whenever the push found one (VALID, EMPTY_CLOSING_REGION), else 0.
+      int8 status: VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET or
+      BODY_COLLISION. The offset is that of the pushed pose whenever the push found one
+      (VALID, EMPTY_CLOSING_REGION, BODY_COLLISION), else 0.
     """
     step = float(step)
     if not step > 0:
@@ -432,6 +446,16 @@ def push_offsets(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: H
         _push_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start,
                      centers, rots, *push_boxes(hand, inflate), step, k_back, k_fwd, farthest,
                      out_k, out_status, bool(paired))
+        if body and hand.body:
+            valid = np.flatnonzero(out_status == VALID)
+            if len(valid):
+                i, r = (valid, valid) if paired else np.divmod(valid, n_r)
+                poses = np.zeros((len(valid), 4, 4))
+                poses[:, :3, :3] = rots[r]
+                poses[:, :3, 3] = centers[i] + (out_k[valid] * step)[:, None] * rots[r, :, 2]
+                poses[:, 3, 3] = 1.0
+                hit = body_collides(grid, poses, hand, inflate=inflate)
+                out_status[valid[hit]] = BODY_COLLISION
     return (out_k * step).reshape(shape), out_status.reshape(shape)
 
 
@@ -500,5 +524,5 @@ def push_pairs(points_C, centers_C: np.ndarray, rotations: np.ndarray, hand: Han
     return poses, status == VALID
 
 
-__all__ = ["EMPTY_CLOSING_REGION", "NO_CONTACT", "NO_CONTACT_MODES", "NO_FREE_OFFSET", "STATUS_NAMES",
-           "VALID", "push_offsets", "push_pairs", "push_to_contact"]
+__all__ = ["BODY_COLLISION", "EMPTY_CLOSING_REGION", "NO_CONTACT", "NO_CONTACT_MODES", "NO_FREE_OFFSET",
+           "STATUS_NAMES", "VALID", "push_offsets", "push_pairs", "push_to_contact"]

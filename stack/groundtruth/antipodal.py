@@ -5,7 +5,8 @@ collision-free and the grasp is antipodal under soft contacts. Here, for a grasp
 (frames and boxes of :mod:`stack.geometry.hand` / :mod:`stack.geometry.hand_collision`; +z_G approach, +y_G
 closing, left finger on the -y side):
 
-  1. collision-free: no point inside either finger (fully open) or the palm;
+  1. collision-free: no point inside either finger (fully open), the palm or a part of the
+     hand's body (:attr:`HandGeometry.body`, :func:`stack.geometry.hand_collision.body_collides`);
   2. the closing region (fully open) holds at least ``min_points`` points;
   3. closing the fingers, each stops at the outermost closing-region point on its side: the
      left finger at ``y_min``, the right finger at ``y_max`` (in G). The needed width
@@ -33,7 +34,7 @@ import trimesh
 from numba import njit, prange
 
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, as_poses
+from stack.geometry.hand_collision import PointGrid, as_poses, body_collides
 
 DEFAULT_FRICTION_COEFFICIENT = 0.5
 DEFAULT_CONTACT_DISTANCE = 0.003   # m
@@ -47,7 +48,7 @@ class AntipodalResult:
 
     Attributes:
       labels: bool, the ground-truth label (all of the conditions below).
-      collision: bool, a point lies inside a finger (fully open) or the palm.
+      collision: bool, a point lies inside a finger (fully open), the palm or the body.
       num_closing: int, number of points in the closing region.
       width: float, needed opening ``y_max - y_min`` (m) over the closing-region points
         (0 where there are none).
@@ -275,6 +276,8 @@ def antipodal_check(points_F, normals_F: np.ndarray, poses_FG: np.ndarray,
                           int(min_points), bool(unoriented_normals), bool(check_collision),
                           out_f, out_i)
     collision = out_i[:, 0].astype(bool)
+    if check_collision and hand.body and n and len(grid):
+        collision |= body_collides(grid, poses, hand, todo=~collision)
     num_closing = out_i[:, 1]
     left_ok = out_i[:, 2].astype(bool)
     right_ok = out_i[:, 3].astype(bool)

@@ -4,7 +4,8 @@ The label (docs/DESIGN.md, "Ground truth"; the paper's Sec. "Ground Truth Grasps
 positive iff
 
   1. the hand, fingers fully open, is collision-free with the object: no surface sample lies
-     inside either finger box or the palm box (:mod:`stack.geometry.hand`);
+     inside either finger box, the palm box or a part of the hand's body (the 2F-85's chassis
+     and wrist camera; :mod:`stack.geometry.hand`);
   2. the closing region holds at least ``min_points`` (2) samples;
   3. it is antipodal under soft contacts: closing, each finger stops at the outermost
      closing-region sample on its side (``y_min`` on the left, -y_G; ``y_max`` on the right);
@@ -47,7 +48,7 @@ import numpy as np
 import trimesh
 
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, as_poses
+from stack.geometry.hand_collision import PointGrid, as_poses, points_in_hand
 from stack.geometry.push import push_offsets
 from stack.groundtruth.antipodal import (
     DEFAULT_CONTACT_DISTANCE,
@@ -183,7 +184,7 @@ def label_grasps(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometr
                  min_points: int = DEFAULT_MIN_POINTS, seed: int = 0) -> np.ndarray:
     """(N,) bool ground-truth labels of grasps on a mesh (see the module docstring).
 
-    Positive iff the hand (fingers fully open, palm) is collision-free with the object's
+    Positive iff the hand (fingers fully open, palm, body) is collision-free with the object's
     surface samples, the closing region holds >= ``min_points`` samples, and both fingers have
     a soft-contact candidate (a sample within ``contact_distance`` of the finger's outermost
     closing-region sample, along y_G) whose outward normal is inside the friction cone of
@@ -246,7 +247,7 @@ def label_grasps_reference(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: H
         in_fingers = along_fingers & (np.abs(y) >= pad) & (np.abs(y) <= outer)
         in_palm = in_slab & (np.abs(y) <= 0.5 * hand.outer_diameter) & (z <= -half_depth) \
             & (z >= palm_back)
-        if in_fingers.any() or in_palm.any():
+        if in_fingers.any() or in_palm.any() or points_in_hand(p, hand).body.any():
             continue
         closing = along_fingers & (np.abs(y) <= pad)
         if closing.sum() < min_points:

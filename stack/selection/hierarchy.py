@@ -22,8 +22,9 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    confident grasps in a first clutter run and were missed). Its centre
    grasp has the members' mean position, their mean approach, their mean closing axis made
    orthogonal to it, the widest member's width and the mean score.
-4. **Check** (:func:`collision_free`): every grasp and centre against the cloud (fingers opened
-   to the grasp's width plus a margin) and the table plane (the hand's lowest corner at least
+4. **Check** (:func:`collision_free`): every grasp and centre against the cloud (the whole hand:
+   fingers opened to the grasp's width plus a margin, the palm and the body, the 2F-85's chassis
+   and wrist camera) and the table plane (the whole hand's lowest corner at least
    ``table_clearance`` above it).
 5. **Choose** (:func:`select_hierarchical`): groups in order "cluster centers, cluster
    inliers, grasps with a score above 0.5, and grasps with a score below 0.5"; in each, IK for

@@ -11,7 +11,7 @@ import itertools
 import numpy as np
 import pytest
 import yaml
-from pydrake.geometry import Box, Role
+from pydrake.geometry import Box, Cylinder, Role
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
@@ -148,6 +148,40 @@ def test_grasp_frame_is_the_centre_of_the_closing_region(model, hand):
         centre = [(lp[0, 0] + lp[1, 0]) / 2, (lp[0, 1] + rp[1, 1]) / 2, (lp[0, 2] + lp[1, 2]) / 2]
         np.testing.assert_allclose(centre, X_BG.translation(), atol=TOL,
                                    err_msg=f"grasp_frame is not midway between the pads at q={q}")
+
+
+def test_body_parts_are_the_models_other_solids(model, hand):
+    # Every proximity geometry of robotiq_base other than the palm (the chassis, the camera
+    # bracket, the camera) is one of hand_geometry.yaml's body parts, with its shape, its
+    # centre in G and its size, and the yaml lists no part the model lacks.
+    _, plant, scene_graph, instance = model
+    context = plant.CreateDefaultContext()
+    inspector = scene_graph.model_inspector()
+    base = plant.GetBodyByName("robotiq_base", instance)
+    X_GBase = plant.CalcRelativeTransform(context, plant.GetFrameByName("grasp_frame", instance),
+                                          base.body_frame())
+    solids = {}
+    for gid in inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(base.index()), Role.kProximity):
+        name = inspector.GetName(gid).split("::")[-1]
+        if name == "palm_collision":
+            continue
+        X_GGeom = X_GBase @ inspector.GetPoseInFrame(gid)
+        np.testing.assert_allclose(X_GGeom.rotation().matrix(), np.eye(3), atol=TOL,
+                                   err_msg=f"{name} is turned in G: a body part's edges lie along G's axes")
+        shape = inspector.GetShape(gid)
+        if isinstance(shape, Box):
+            solids[name] = ("box", X_GGeom.translation(), [shape.width(), shape.depth(), shape.height()])
+        elif isinstance(shape, Cylinder):
+            d = 2 * shape.radius()
+            solids[name] = ("cylinder", X_GGeom.translation(), [d, d, shape.length()])
+        else:
+            pytest.fail(f"{name} is a {type(shape).__name__}: a body part is a box or a cylinder")
+    assert len(solids) == 3 and len(hand.body) == len(solids), (sorted(solids), [p.name for p in hand.body])
+    for name, (shape, centre, size) in solids.items():
+        match = [p for p in hand.body if p.shape == shape and np.allclose(p.center, centre, atol=TOL)
+                 and np.allclose(p.size, size, atol=TOL)]
+        assert len(match) == 1, (f"{name}: no body part in hand_geometry.yaml is {shape} at {centre}, "
+                                 f"size {size}")
 
 
 def test_joints_actuator_and_mass(model):

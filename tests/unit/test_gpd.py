@@ -282,7 +282,7 @@ def test_the_deepening_is_push_offsets(case):
         cloud, start, got.poses[:, :3, :3],
         dataclasses.replace(HAND, palm_depth=HAND.palm_depth + gen.palm_clearance),
         step=gen.deepen_step, max_back=0.0, max_forward=n_steps * gen.deepen_step, paired=True,
-        no_contact="farthest", inflate=1e-9)
+        no_contact="farthest", inflate=1e-9, body=False)   # GPD's own push has no body
     assert np.all(status == VALID)
     np.testing.assert_array_equal(gen.init_bite + offsets, got.info["bite"])
     assert len(np.unique(got.info["bite"])) >= 3, "the push should end at several depths"

@@ -1,7 +1,8 @@
 """Hand-box tests against point sets (stack.geometry.hand_collision): known points, brute-force agreement.
 
 The reference below re-derives every box from the hand's dimensions (docs/DESIGN.md / stack.geometry.hand)
-and tests each point against each grasp with plain numpy, independently of the grid kernels.
+and its body parts (the 2F-85's chassis, camera bracket and camera) and tests each point against
+each grasp with plain numpy, independently of the grid kernels.
 """
 
 import numpy as np
@@ -12,11 +13,14 @@ from scipy.spatial.transform import Rotation
 from stack.geometry.grasp import make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import (
+    CYLINDER_SIDES,
     PointGrid,
+    body_collides,
     closing_region_any,
     closing_region_points,
     hand_collides,
     hand_corners_G,
+    lowest_height,
     points_in_hand,
 )
 
@@ -36,10 +40,25 @@ def reference_boxes(hand, a, inflate=0.0):
     ]
 
 
-def reference_collides(points_F, poses, hand, widths=None, margin=0.0, inflate=0.0):
+def reference_in_body(p_G, hand, inflate=0.0):
+    """(M,) whether points in G lie in one of the hand's body parts, each grown by ``inflate``."""
+    inside = np.zeros(len(p_G), bool)
+    for part in hand.body:
+        d = p_G - np.asarray(part.center)
+        h = np.asarray(part.size) / 2 + inflate
+        if part.shape == "box":
+            inside |= np.all(np.abs(d) <= h, axis=1)
+        else:
+            inside |= (np.abs(d[:, 2]) <= h[2]) & (np.hypot(d[:, 0], d[:, 1]) <= h[0])
+    return inside
+
+
+def reference_collides(points_F, poses, hand, widths=None, margin=0.0, inflate=0.0, body=True):
     out = np.zeros(len(poses), bool)
     for n, X in enumerate(poses):
         p_G = (points_F - X[:3, 3]) @ X[:3, :3]
+        if body and reference_in_body(p_G, hand, inflate).any():
+            out[n] = True
         if widths is None:
             a = hand.max_aperture / 2
         else:
@@ -111,10 +130,58 @@ def test_points_in_hand_known_points():
 
 
 def test_hand_corners():
-    c = hand_corners_G(HAND)
+    c = hand_corners_G(HAND, body=False)
     assert c.shape == (16, 3)
     np.testing.assert_allclose(c.max(axis=0), [0.011, 0.0525, 0.0225], atol=1e-12)
     np.testing.assert_allclose(c.min(axis=0), [-0.011, -0.0525, -0.0225 - HAND.palm_depth], atol=1e-12)
+    # With the body: the camera reaches x 0.085 + 0.014 = 0.099 and |y| 0.0595; the chassis
+    # goes back to the flange, z_G = -0.150, and its 16-sided prism reaches 0.0375 / cos(pi/16)
+    # = 38.2 mm from the axis (x_G -0.0382).
+    c = hand_corners_G(HAND)
+    assert c.shape == (16 + 8 + 8 + 2 * CYLINDER_SIDES, 3)
+    np.testing.assert_allclose(c.max(axis=0), [0.099, 0.0595, 0.0225], atol=1e-12)
+    np.testing.assert_allclose(c.min(axis=0), [-0.0375 / np.cos(np.pi / 16), -0.0595, -0.150], atol=1e-12)
+    # The prism circumscribes the chassis: every rim point of the cylinder is inside it.
+    angle = np.linspace(0, 2 * np.pi, 1000)
+    ring = c[16:16 + CYLINDER_SIDES, :2]
+    for a in angle:
+        u = np.array([np.cos(a), np.sin(a)])
+        assert (ring @ u).max() >= 0.0375 - 1e-12
+
+
+def test_lowest_height_sees_the_camera():
+    # A grasp from the side (approach +x_W, closing axis y_W, so x_G = -z_W: the camera, at
+    # +0.085 along x_G, hangs below G): the lowest point of the whole hand is the camera's
+    # far face, 0.099 below G; the fingers and palm alone reach 0.011 below it.
+    X = make_pose([1.0, 0.0, 0.0], [0, 1, 0], [0, 0, 0.2])
+    assert np.isclose(X[:3, 0] @ [0, 0, 1], -1.0), "x_G should point down"
+    np.testing.assert_allclose(lowest_height(X, HAND), 0.2 - 0.099, atol=1e-12)
+    np.testing.assert_allclose(lowest_height(X, HAND, body=False), 0.2 - 0.011, atol=1e-12)
+    np.testing.assert_allclose(lowest_height(X, HAND.without_body()), 0.2 - 0.011, atol=1e-12)
+
+
+def test_body_known_points():
+    # Points in G, one grasp at the identity: the chassis' axis and rim, the camera's middle,
+    # a point between the chassis and the camera above the bracket, and one beside the camera.
+    pts = np.array([[0.0, 0.0, -0.10],            # chassis axis
+                    [0.0374, 0.0, -0.10],         # just inside the chassis rim
+                    [0.0270, 0.0270, -0.10],      # 38.2 mm from the axis: outside the round chassis
+                    [0.085, 0.0, -0.12],          # camera
+                    [0.050, 0.0, -0.110],         # above the bracket (its top at z_G -0.120)
+                    [0.085, 0.061, -0.12]])       # beside the camera (|y| <= 0.0595)
+    want = [True, True, False, True, False, False]
+    for i, w in enumerate(want):
+        assert body_collides(pts[i:i + 1], np.eye(4), HAND)[0] == w, f"point {i}"
+        assert hand_collides(pts[i:i + 1], np.eye(4), HAND)[0] == w, f"point {i}"
+        assert not hand_collides(pts[i:i + 1], np.eye(4), HAND, body=False)[0], f"point {i}"
+    np.testing.assert_array_equal(points_in_hand(pts, HAND).body, want)
+    assert not points_in_hand(pts, HAND.without_body()).body.any()
+    assert not body_collides(pts, np.eye(4), HAND.without_body()).any()
+    # Inflated by 1 mm, the point 0.8 mm outside the rim is in.
+    assert body_collides(pts[2:3], np.eye(4), HAND, inflate=0.001)[0]
+    # todo leaves the other grasps False.
+    np.testing.assert_array_equal(body_collides(pts[:1], np.stack([np.eye(4)] * 2), HAND,
+                                                todo=[False, True]), [False, True])
 
 
 def test_cube_known_collisions():
@@ -143,6 +210,10 @@ def test_hand_collides_agrees_with_brute_force(with_widths):
     want = reference_collides(cloud, poses, HAND, widths, margin=0.004 if with_widths else 0.0)
     assert 0.1 < want.mean() < 0.9, f"test grasps should mix outcomes, got {want.mean():.2f} colliding"
     np.testing.assert_array_equal(got, want, err_msg=f"{np.sum(got != want)} grasps disagree")
+    margin = 0.004 if with_widths else 0.0
+    bare = reference_collides(cloud, poses, HAND, widths, margin=margin, body=False)
+    assert (want & ~bare).sum() >= 10, "the body should add collisions here"
+    np.testing.assert_array_equal(hand_collides(cloud, poses, HAND, widths, margin=margin, body=False), bare)
 
 
 def test_hand_collides_inflate_agrees_with_brute_force():

@@ -37,10 +37,21 @@ def test_the_two_shipped_hands_load_and_differ():
     # G is the published TCP, and the pads (finger_depth long) end 0.1127 m from the flange
     assert franka.z_tool0_to_G + franka.finger_depth / 2 == pytest.approx(0.1034 + 0.0185 / 2)
     assert {line.split(" ")[0] for line in robotiq.differences(franka)} == {
-        "finger_width", "outer_diameter", "finger_depth", "hand_height", "palm_depth", "z_tool0_to_G"}
+        "finger_width", "outer_diameter", "finger_depth", "hand_height", "palm_depth", "z_tool0_to_G",
+        "body"}
     assert robotiq.differences(robotiq) == []
-    # a dict round trip keeps every field
+    # the 2F-85's body: the chassis, the camera bracket and the camera (the Franka Hand's file
+    # describes fingers and palm only)
+    assert [p.name for p in robotiq.body] == ["chassis", "camera_bracket", "camera"] and franka.body == ()
+    assert robotiq.differences(robotiq.without_body(), body=False) == []
+    assert [line.split(" ")[0] for line in robotiq.differences(robotiq.without_body())] == ["body"]
+    # a dict round trip keeps every field, the body's parts included
     assert HandGeometry.from_dict(franka.to_dict()) == franka
+    assert HandGeometry.from_dict(robotiq.to_dict()) == robotiq
+    # the records of older datasets and weights have no body: none
+    old = robotiq.to_dict()
+    del old["body"]
+    assert HandGeometry.from_dict(old) == robotiq.without_body()
 
 
 def test_a_missing_file_is_named(tmp_path):
@@ -97,6 +108,35 @@ def test_invalid_values_are_named(tmp_path, field, value, named, why):
     with pytest.raises(HandFileError, match=why) as e:
         HandGeometry.load(path)
     assert str(e.value).startswith(f"hand file {path}: field {named} "), str(e.value)
+
+
+CHASSIS = {"name": "chassis", "shape": "cylinder", "center": [0.0, 0.0, -0.1], "size": [0.075, 0.075, 0.1]}
+
+
+@pytest.mark.parametrize("part, why", [
+    ({**CHASSIS, "shape": "sphere"}, r"body\[0\] \(chassis\): shape must be one of \['box', 'cylinder'\]"),
+    ({**CHASSIS, "size": [0.075, 0.07, 0.1]}, r"a cylinder's size is \[diameter, diameter, length\]"),
+    ({**CHASSIS, "size": [0.075, 0.075]}, r"size must be three finite numbers"),
+    ({**CHASSIS, "center": [0, 0, math.nan]}, r"center must be three finite numbers"),
+    ({**CHASSIS, "size": [0.075, 0.075, 0.0]}, r"every size must be > 0"),
+    ({k: v for k, v in CHASSIS.items() if k != "shape"}, r"body\[0\] must have exactly the keys"),
+    ({**CHASSIS, "centre": [0, 0, 0]}, r"body\[0\] must have exactly the keys"),
+    ("chassis", r"body\[0\] must be a mapping"),
+    ({**CHASSIS, "center": [0.0, 0.0, -0.05]}, r"body part chassis reaches into the closing region"),
+])
+def test_a_bad_body_part_is_named(tmp_path, part, why):
+    path = write(tmp_path, {**good(), "body": [part]})
+    with pytest.raises(HandFileError, match=why) as e:
+        HandGeometry.load(path)
+    assert str(e.value).startswith(f"hand file {path}: "), str(e.value)
+    ok = HandGeometry.load(write(tmp_path, {**good(), "body": [CHASSIS]}, "ok.yaml"))
+    assert ok.body[0].name == "chassis"
+
+
+def test_body_part_names_differ(tmp_path):
+    path = write(tmp_path, {**good(), "body": [CHASSIS, CHASSIS]})
+    with pytest.raises(HandFileError, match=r"part names must differ"):
+        HandGeometry.load(path)
 
 
 def test_the_command_line_flag(tmp_path, capsys):

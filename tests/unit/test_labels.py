@@ -98,6 +98,27 @@ def test_palm_inside_the_box_is_negative():
     assert check_grasps(cube, X_CO, in_C(X), HAND).collision[0]
 
 
+def test_the_wrist_camera_meeting_the_object_is_negative():
+    # The cube of the first test, with a 20 cm post joined to it (one object): at x 0.07-0.10,
+    # |y| <= 0.02, z -0.02 to 0.18 (world up = -z_G). Approaching down with x_G = +x (the
+    # camera on the +x side, at x_G 0.071-0.099, 105-134 mm above G, the bracket at x_G
+    # 0.030-0.071, 120-134 mm above G), the camera and the bracket are inside the post: a
+    # collision, though the fingers and palm are free. Turned by pi about the approach (the
+    # camera over -x), the grasp is positive.
+    cube = trimesh.creation.box((0.04, 0.04, 0.04))
+    post = trimesh.creation.box((0.03, 0.04, 0.20))
+    post.apply_translation([0.085, 0.0, 0.08])
+    obj = trimesh.util.concatenate([cube, post])
+    X = make_pose(DOWN, [0, -1, 0], [0, 0, 0])
+    assert np.allclose(X[:3, 0], [1, 0, 0]), "x_G = y_G x z_G should be +x here"
+    turned = make_pose(DOWN, [0, 1, 0], [0, 0, 0])
+    np.testing.assert_array_equal(both(obj, np.stack([X, turned])), [False, True])
+    r = check_grasps(obj, X_CO, in_C(X), HAND)
+    assert r.collision[0]
+    r = check_grasps(obj, X_CO, in_C(X), HAND.without_body())
+    assert not r.collision[0] and r.labels[0], "the fingers and palm alone are free"
+
+
 @pytest.mark.parametrize("offset, mu, expected", [
     # 5 cm sphere whose centre sits 5 mm beyond the grasp origin (its top at z_G = -2 cm clears
     # the palm). Off-centre by d along x_G, the closing-region slab |x_G| <= 11 mm keeps the

@@ -158,7 +158,15 @@ def reference_antipodal(points, normals, X_WG, mu, contact_distance=0.003, min_p
     finger = in_x & (np.abs(p[:, 2]) <= d) & (np.abs(p[:, 1]) >= a) & (np.abs(p[:, 1]) <= a + f)
     palm = (in_x & (np.abs(p[:, 1]) <= HAND.outer_diameter / 2) & (p[:, 2] <= -d)
             & (p[:, 2] >= -d - HAND.palm_depth))
-    if np.any(finger | palm):
+    body = np.zeros(len(p), bool)   # the chassis, camera bracket and camera
+    for part in HAND.body:
+        q = p - np.asarray(part.center)
+        half = np.asarray(part.size) / 2
+        if part.shape == "box":
+            body |= np.all(np.abs(q) <= half, axis=1)
+        else:
+            body |= (np.abs(q[:, 2]) <= half[2]) & (q[:, 0] ** 2 + q[:, 1] ** 2 <= half[0] ** 2)
+    if np.any(finger | palm | body):
         return False
     closing = in_x & (np.abs(p[:, 2]) <= d) & (np.abs(p[:, 1]) <= a)
     if closing.sum() < min_points:

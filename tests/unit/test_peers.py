@@ -122,8 +122,8 @@ def test_gpg_candidates_are_free_hands_on_the_box(box_scene, hand):
     # GPG keeps hands whose fingers and palm are free of its voxelised cloud: ours agrees, with
     # the fully open hand, to within its voxels' snapping (3 mm voxels, points moved to a corner)
     p = obs.points_C[np.isfinite(obs.points_C).all(axis=1)]
-    assert hand_collides(p, g.poses, hand, widths=None).mean() < 0.1
-    assert hand_collides(p, g.poses, hand, widths=None, inflate=-0.002).mean() < 0.01
+    assert hand_collides(p, g.poses, hand, widths=None, body=False).mean() < 0.1
+    assert hand_collides(p, g.poses, hand, widths=None, inflate=-0.002, body=False).mean() < 0.01
     assert set(np.unique(g.scores)) <= {0.0, 0.5, 1.0}
     assert np.all(np.diff(g.scores) <= 0)
     # centred on the box, and the same grasps for the same cloud (the samples are ours, seeded)

@@ -4,7 +4,9 @@ Hand-known answers use the 2F-85's geometry from models/robotiq_2f85/hand_geomet
 (finger depth d = 0.045, palm depth 0.0275, aperture 0.085, outer diameter 0.105, hand
 height 0.022); each expected number is derived in the comment beside it. The brute-force
 reference walks the lattice one step at a time with stack.geometry.hand_collision.points_in_hand, as
-the module docstring states the rule, independently of the numba kernel.
+the module docstring states the rule, independently of the numba kernel: the fingers and the
+palm pushed, then the hand's body (the 2F-85's chassis and camera) tested at the pushed pose of
+a VALID hand.
 """
 
 import dataclasses
@@ -24,6 +26,7 @@ from stack.geometry.hand_collision import (
     points_in_hand,
 )
 from stack.geometry.push import (
+    BODY_COLLISION,
     EMPTY_CLOSING_REGION,
     NO_CONTACT,
     NO_FREE_OFFSET,
@@ -203,6 +206,42 @@ def test_bad_arguments():
         push_to_contact(plane(0.5), [[0, 0, 0.5]], rotations_CG @ np.diag([1.0, 1, -1]), HAND)
 
 
+def box_surface(lo, hi, spacing=0.002):
+    """Grid samples on the six faces of the axis-aligned box [lo, hi]."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    axes = [np.arange(lo[i], hi[i] + 1e-12, spacing) for i in range(3)]
+    out = []
+    for i in range(3):
+        j, k = [a for a in range(3) if a != i]
+        u, v = (a.ravel() for a in np.meshgrid(axes[j], axes[k], indexing="ij"))
+        for side in (lo[i], hi[i]):
+            face = np.empty((u.size, 3))
+            face[:, i], face[:, j], face[:, k] = side, u, v
+            out.append(face)
+    return np.concatenate(out)
+
+
+def test_the_body_stops_a_hand_whose_camera_meets_a_neighbour():
+    # The cube of test_cube_top_face, approached head-on (R_CG = I: x_G = x_C); a 15 cm tall
+    # neighbour stands beside it at x_C 0.07..0.10. The pushed hand (the palm on the top face,
+    # G at z_C 0.482) has the camera housing at x_C 0.071..0.099, z_C 0.348..0.377 and its
+    # bracket at x_C 0.030..0.071: both inside the neighbour, which the fingers (|x| <= 0.011)
+    # and the chassis (r 0.0375) never reach. Turned by pi about the approach, the camera is on
+    # the other side, over nothing.
+    cube = cube_surface([0.0, 0.0, 0.48])
+    neighbour = box_surface([0.07, -0.02, 0.35], [0.10, 0.02, 0.5])
+    cloud = np.concatenate([cube, neighbour])
+    turned = np.diag([-1.0, -1.0, 1.0])
+    offsets, status = push_offsets(cloud, [[0.0, 0.0, 0.46]], np.stack([np.eye(3), turned]), HAND, step=STEP)
+    np.testing.assert_allclose(offsets, 0.022, atol=1e-12, err_msg="the fingers and palm push as before")
+    np.testing.assert_array_equal(status, [[BODY_COLLISION, VALID]])
+    _, status = push_offsets(cloud, [[0.0, 0.0, 0.46]], np.stack([np.eye(3), turned]), HAND, step=STEP,
+                             body=False)
+    np.testing.assert_array_equal(status, [[VALID, VALID]], err_msg="body=False: fingers and palm only")
+    _, valid = push_to_contact(cloud, [[0.0, 0.0, 0.46]], np.eye(3)[None], HAND.without_body(), step=STEP)
+    assert valid.all(), "a hand without body parts is its fingers and palm"
+
+
 # --------------------------------------------------------------------------------------------
 # Push to contact: agreement with a brute-force step search.
 
@@ -223,7 +262,8 @@ def reference_push(cloud, centre, R, hand, step, max_back, max_forward):
     ks = np.arange(-k_back, k_fwd + 1)
     shifted = (p_G[None] - np.outer(ks * step, [0, 0, 1])[:, None]).reshape(-1, 3)
     masks = points_in_hand(shifted, hand)
-    collides = dict(zip(ks, masks.collision.reshape(len(ks), -1).any(axis=1)))
+    fingers_palm = masks.left_finger | masks.right_finger | masks.palm
+    collides = dict(zip(ks, fingers_palm.reshape(len(ks), -1).any(axis=1)))
     closing = dict(zip(ks, masks.closing.reshape(len(ks), -1).any(axis=1)))
     if not collides[0]:
         k = 1
@@ -238,7 +278,11 @@ def reference_push(cloud, centre, R, hand, step, max_back, max_forward):
             k -= 1
         if k < -k_back:
             return 0.0, NO_FREE_OFFSET
-    return k * step, (VALID if closing[k] else EMPTY_CLOSING_REGION)
+    if not closing[k]:
+        return k * step, EMPTY_CLOSING_REGION
+    # The body, at the pushed pose, against every cloud point (not only those the fingers reach).
+    body = points_in_hand((cloud - centre - k * step * R[:, 2]) @ R, hand).body
+    return k * step, (BODY_COLLISION if body.any() else VALID)
 
 
 def random_scene_C(rng, spacing=0.004):
@@ -282,7 +326,8 @@ def test_agrees_with_step_search(seed, step, max_back, max_forward):
                                err_msg="offset differs from the step search")
     if max_forward is None:  # by default a centre on the cloud always meets it (the palm, at d/2)
         assert not np.any(status[:6] == NO_CONTACT), "a cloud-point centre found no contact"
-    counts = {s: int((status == s).sum()) for s in (VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET)}
+    counts = {s: int((status == s).sum())
+              for s in (VALID, EMPTY_CLOSING_REGION, NO_CONTACT, NO_FREE_OFFSET, BODY_COLLISION)}
     assert min(counts.values()) >= 1 and counts[VALID] >= 50, \
         f"the scene does not exercise every outcome: {counts}"
 
@@ -290,11 +335,13 @@ def test_agrees_with_step_search(seed, step, max_back, max_forward):
     # valid ones hold points; the same with a reused grid of another cell size.
     poses, valid = push_to_contact(cloud, centres, rotations, HAND, step=step, max_back=max_back,
                                    max_forward=max_forward)
-    pushed = poses[status <= EMPTY_CLOSING_REGION]
-    assert not hand_collides(cloud, pushed, HAND).any(), "a pushed hand collides"
+    pushed = poses[(status <= EMPTY_CLOSING_REGION) | (status == BODY_COLLISION)]
+    assert not hand_collides(cloud, pushed, HAND, body=False).any(), "a pushed hand's fingers or palm collide"
     further = pushed.copy()
     further[:, :3, 3] += step * pushed[:, :3, 2]
-    assert hand_collides(cloud, further, HAND).all(), "a pushed hand is still free one step further"
+    assert hand_collides(cloud, further, HAND, body=False).all(), "a pushed hand is free one step further"
+    assert not hand_collides(cloud, poses[valid], HAND).any(), "a valid hand's body collides"
+    assert hand_collides(cloud, poses[status == BODY_COLLISION], HAND).all()
     assert closing_region_any(cloud, poses[valid], HAND).all()
     assert not closing_region_any(cloud, poses[status == EMPTY_CLOSING_REGION], HAND).any()
     poses2, valid2 = push_to_contact(None, centres, rotations, HAND, step=step, max_back=max_back,
@@ -306,8 +353,9 @@ def test_agrees_with_step_search(seed, step, max_back, max_forward):
 def reference_push_poses(cloud, centres, rotations, hand, step, max_back, max_forward, *,
                          inflate=0.0, no_contact="invalid"):
     """The documented rule with the options, one lattice offset at a time, every offset of
-    every hand tested by stack.geometry.hand_collision.hand_collides (its own ``inflate``) and
-    closing_region_any: (offsets, status), both (K, R)."""
+    every hand tested by stack.geometry.hand_collision.hand_collides (its own ``inflate``;
+    fingers and palm, then the body at a VALID hand's pushed pose) and closing_region_any:
+    (offsets, status), both (K, R)."""
     k_back, k_fwd = int(np.floor(max_back / step + 1e-9)), int(np.floor(max_forward / step + 1e-9))
     ks = np.arange(-k_back, k_fwd + 1)
     K, R = len(centres), len(rotations)
@@ -316,7 +364,8 @@ def reference_push_poses(cloud, centres, rotations, hand, step, max_back, max_fo
     poses[..., :3, 3] = (centres[:, None, None, :]
                          + (ks * step)[None, None, :, None] * rotations[None, :, None, :, 2])
     flat = poses.reshape(-1, 4, 4)
-    collides = hand_collides(cloud, flat, hand, inflate=inflate).reshape(K, R, len(ks))
+    collides = hand_collides(cloud, flat, hand, inflate=inflate, body=False).reshape(K, R, len(ks))
+    body = hand_collides(cloud, flat, hand, inflate=inflate).reshape(K, R, len(ks)) & ~collides
     closing = closing_region_any(cloud, flat, hand).reshape(K, R, len(ks))
     offsets, status = np.zeros((K, R)), np.zeros((K, R), int)
     j0 = k_back
@@ -339,7 +388,8 @@ def reference_push_poses(cloud, centres, rotations, hand, step, max_back, max_fo
                     continue
                 j = j0 - 1 - free[0]
             offsets[i, r] = ks[j] * step
-            status[i, r] = VALID if closing[i, r, j] else EMPTY_CLOSING_REGION
+            status[i, r] = (EMPTY_CLOSING_REGION if not closing[i, r, j] else
+                            BODY_COLLISION if body[i, r, j] else VALID)
     return offsets, status
 
 
@@ -431,7 +481,7 @@ def test_building_blocks_over_every_point_give_push_offsets(seed, inflate, palm_
     rotations = Rotation.random(n, random_state=seed).as_matrix()
     offsets, status = push_offsets(cloud, centres, rotations, hand, max_back=max_back,
                                    max_forward=max_forward, paired=True, no_contact=no_contact,
-                                   inflate=inflate)
+                                   inflate=inflate, body=False)
     reach = FD + STEP
     k_back = int(np.floor((reach if max_back is None else max_back) / STEP + 1e-9))
     k_fwd = int(np.floor((reach if max_forward is None else max_forward) / STEP + 1e-9))

@@ -8,7 +8,7 @@ import pytest
 from stack.data import generate
 from stack.data.format import FORMAT, FORMAT_VERSION, orientation_checksum
 from stack.detection.hypotheses import orientation_set
-from stack.geometry.hand import default_hand
+from stack.geometry.hand import HandGeometry, default_hand
 
 REPO = Path(__file__).resolve().parents[2]
 MANIFESTS = sorted((REPO / "data_manifests").glob("*.json"))
@@ -36,6 +36,11 @@ def test_a_weight_card_names_a_shipped_manifest_and_fits_the_code(card):
     assert data["manifest_sha256"] in shas, f"{card.name}: its dataset manifest is not in data_manifests/"
     manifest = json.loads(shas[data["manifest_sha256"]].read_text())
     assert data["totals"] == manifest["totals"]
-    assert meta["hand"] == default_hand().to_dict(), "made for another hand than the shipped one"
+    # The fingers and palm: what the networks see. The shipped data were labelled before the
+    # hand's body joined the labels (models/qd/README.md), so a card may list no body.
+    card_hand = HandGeometry.from_dict(meta["hand"])
+    assert card_hand.name == default_hand().name
+    assert card_hand.differences(default_hand(), body=False) == [], "made for another hand than the shipped"
+    assert card_hand.body in ((), default_hand().body), "made for another body than the shipped hand's"
     if meta["kind"] == "rot":
         assert meta["orientation_set_sha256"] in (None, orientation_checksum(orientation_set()))
