@@ -5,7 +5,7 @@ Usage::
     python -m stack.generate_data --object-set household --views 20 --samples 100 --out data/qd300 \\
         [--objects 300] [--workers 2] [--seed 0] [--chunk-size 20] [--split 0.7,0.15,0.15] \\
         [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] [--ray-address ADDRESS] \\
-        [--hand models/franka_hand/hand_geometry.yaml]
+        [--hand models/franka_hand/hand_geometry.yaml] [--scenes N [--scene-objects 1,10]]
 
 The pipeline is :mod:`stack.data.generate`, the files it writes :mod:`stack.data.format` (both
 below the options); :class:`stack.data.dataset.Dataset` reads them.
@@ -37,6 +37,15 @@ def _split_arg(text: str) -> tuple[float, float, float]:
     return parts
 
 
+def _pair_arg(text: str) -> tuple[int, int]:
+    try:
+        lo, hi = (int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two comma-separated counts FEWEST,MOST, "
+                                         f"got {text!r}") from None
+    return lo, hi
+
+
 def _details() -> str:
     """The help's closing text: the pipeline and the files, from the library's docstrings (their
     opening paragraphs, which say where they belong, left out)."""
@@ -61,6 +70,12 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="most balanced GC poses per view (default 100)")
     p.add_argument("--max-cloud-points", type=int, default=8192, help="cap on each view's stored cloud")
     p.add_argument("--noise-std", type=float, default=0.0, help="depth noise, metres (default 0)")
+    p.add_argument("--scenes", type=int, default=0,
+                   help="make N table-top scenes of the objects instead of isolated objects (the "
+                        "wrist camera's views, labels on the whole scene; --views per scene; "
+                        "stack.data.scenes)")
+    p.add_argument("--scene-objects", type=_pair_arg, default=(1, 10), metavar="FEWEST,MOST",
+                   help="objects per scene (default 1,10)")
     add_hand_arg(p, help="hand geometry file the hypotheses are pushed and labelled with (default: "
                          "the Robotiq 2F-85's, models/robotiq_2f85/hand_geometry.yaml); recorded in "
                          "the manifest, and a resume with another hand is refused")
@@ -74,7 +89,7 @@ def config_from_args(args: argparse.Namespace) -> DataConfig:
     return make_config(args.object_set, views=args.views, samples=args.samples, objects=args.objects,
                        seed=args.seed, chunk_size=args.chunk_size, split=args.split,
                        gc_per_view=args.gc_per_view, max_cloud_points=args.max_cloud_points,
-                       noise_std=args.noise_std)
+                       noise_std=args.noise_std, scenes=args.scenes, scene_objects=args.scene_objects)
 
 
 def main(argv=None) -> int:

@@ -5,6 +5,12 @@ Output directory::
 
     DIR/manifest.json            # format, config, objects, chunks, totals, complete
     DIR/chunks/o0003_v000-019.npz # one chunk = one object x a group of ``chunk-size`` views
+    DIR/chunks/s0003_v000-009.npz # scene data (``--scenes``): one scene x a group of views
+
+In scene data (:mod:`stack.data.scenes`) ``object_index`` is the scene's index, O is the scene's
+frame (the table top at z = 0), the mesh is the scene's objects merged, and the manifest adds
+``scenes`` (index, split, the object instances drawn) and, per chunk, the objects placed
+(``scene_objects``, their ``X_WO``) and those that found no room (``scene_objects_left_out``).
 
 Chunk files are ``.npz`` archives (``np.load`` reads them) written by :func:`npz_bytes`: stored
 (uncompressed) members with fixed timestamps and a fixed key order, so equal arrays give equal

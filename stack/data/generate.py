@@ -111,7 +111,10 @@ class DataConfig:
       gc_per_view: most GC poses kept per view (half positive, half negative).
       max_cloud_points: cap on the stored (and pushed-against) cloud per view.
       noise_std: depth noise passed to ``render_view``, metres.
-      radius: camera sphere radius, metres.
+      radius: camera sphere radius, metres (isolated objects).
+      scenes: 0: isolated objects (one chunk per object and group of views); N > 0: N
+        table-top scenes of the objects instead (:mod:`stack.data.scenes`; ``views`` per scene).
+      scene_objects: (fewest, most) objects per scene.
     """
 
     object_set: str
@@ -125,6 +128,8 @@ class DataConfig:
     max_cloud_points: int = 8192
     noise_std: float = 0.0
     radius: float = 0.5
+    scenes: int = 0
+    scene_objects: tuple[int, int] = (1, 10)
 
     def validate(self) -> None:
         """Raises BadInput naming the first argument out of range."""
@@ -141,10 +146,21 @@ class DataConfig:
                            f"got {self.split}")
         if not self.noise_std >= 0 or not self.radius > 0:
             raise BadInput(f"need --noise-std >= 0 and radius > 0, got {self.noise_std}, {self.radius}")
+        if self.scenes < 0:
+            raise BadInput(f"--scenes must be >= 0 (0: isolated objects), got {self.scenes}")
+        lo, hi = self.scene_objects
+        if self.scenes and not 1 <= lo <= hi:
+            raise BadInput(f"--scene-objects needs 1 <= fewest <= most, got {lo},{hi}")
 
     def to_dict(self) -> dict:
+        """The fields as the manifest stores them; a dataset of isolated objects has no scene
+        keys (so that datasets made before scenes existed resume)."""
         d = dataclasses.asdict(self)
         d["split"] = [float(x) for x in self.split]
+        if self.scenes:
+            d["scene_objects"] = [int(x) for x in self.scene_objects]
+        else:
+            del d["scenes"], d["scene_objects"]
         return d
 
 
@@ -274,6 +290,11 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
     """
     B = load_backend()
     cfg = DataConfig(**{**spec["config"], "split": tuple(spec["config"]["split"])})
+    if cfg.scenes:
+        # here, not at the top: it loads open3d and the numba kernels (see Backend)
+        from stack.data.scenes import make_scene_chunk
+
+        return make_scene_chunk(spec)
     hand = HandGeometry.from_dict(spec["hand"])
     i = int(spec["object_index"])
     mesh = trimesh.Trimesh(spec["vertices"], spec["faces"], process=False)
@@ -515,12 +536,32 @@ def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, work
     _remove_temp_files(out_dir)
 
     specs = []
-    for i, o in enumerate(objects):
+    scenes = []
+    if cfg.scenes:   # the scenes' splits and objects (stack.data.scenes)
+        # here, not at the top: it loads open3d and the numba kernels (see Backend)
+        from stack.data.scenes import scene_members
+
+        scene_splits = assign_splits(["scene"] * cfg.scenes, cfg.split, cfg.seed)
+        for i in range(cfg.scenes):
+            pool = [j for j in range(len(objects)) if splits[j] == scene_splits[i]]
+            members = scene_members(cfg.seed, i, pool, cfg.scene_objects) if pool else []
+            scenes.append({"index": i, "split": scene_splits[i], "objects": members})
+            for first in range(0, cfg.views, cfg.chunk_size):
+                views = list(range(first, min(cfg.views, first + cfg.chunk_size)))
+                specs.append({"chunk_id": f"s{i:04d}_v{views[0]:03d}-{views[-1]:03d}", "scene_index": i,
+                              "object_indices": members,
+                              "meshes": [(np.asarray(objects[j].mesh.vertices),
+                                          np.asarray(objects[j].mesh.faces)) for j in members],
+                              "views": views, "config": cfg.to_dict(), "hand": hand.to_dict(),
+                              "entry": {"object": i, "name": f"scene{i:04d}", "category": "scene",
+                                        "split": scene_splits[i]}})
+    for i, o in enumerate(objects if not cfg.scenes else ()):
         for first in range(0, cfg.views, cfg.chunk_size):
             views = list(range(first, min(cfg.views, first + cfg.chunk_size)))
             specs.append({"chunk_id": f"o{i:04d}_v{views[0]:03d}-{views[-1]:03d}", "object_index": i,
                           "vertices": np.asarray(o.mesh.vertices), "faces": np.asarray(o.mesh.faces),
-                          "views": views, "config": cfg.to_dict(), "hand": hand.to_dict()})
+                          "views": views, "config": cfg.to_dict(), "hand": hand.to_dict(),
+                          "entry": {"object": i, "name": o.name, "category": o.category, "split": splits[i]}})
     expected = {s["chunk_id"] for s in specs}
     done = {cid: e for cid, e in done.items() if cid in expected}
     todo = [s for s in specs if s["chunk_id"] not in done]
@@ -535,7 +576,7 @@ def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, work
     def manifest(chunks: dict) -> dict:
         return {
             "format": FORMAT, "format_version": FORMAT_VERSION, "config": config, "code": code,
-            "objects": object_entries,
+            "objects": object_entries, **({"scenes": scenes} if cfg.scenes else {}),
             "rejected_meshes": [{"path": p, "reason": r} for p, r in rejected],
             "chunks": {cid: chunks[cid] for cid in sorted(chunks)},
             "totals": _totals(chunks),
@@ -555,18 +596,16 @@ def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, work
         print(f"generate_data: resuming {out_dir}: {len(done)} of {len(specs)} chunks complete, "
               f"{len(todo)} to make", file=sys.stderr)
 
-    object_of_chunk = {s["chunk_id"]: s["object_index"] for s in specs}
+    entry_of_chunk = {s["chunk_id"]: s["entry"] for s in specs}
 
     def record(cid: str, data: bytes, stats: dict) -> None:
-        spec_obj = object_of_chunk[cid]
         path = out_dir / CHUNK_DIR / f"{cid}.npz"
         try:
             atomic_write(path, data)
         except OSError as e:
             raise OSError(e.errno, f"cannot write chunk {path.name} into {out_dir}: {e.strerror or e}; "
                           "the half-written file was removed") from e
-        done[cid] = {"file": f"{CHUNK_DIR}/{cid}.npz", "object": spec_obj, "name": objects[spec_obj].name,
-                     "category": objects[spec_obj].category, "split": splits[spec_obj], **stats,
+        done[cid] = {"file": f"{CHUNK_DIR}/{cid}.npz", **entry_of_chunk[cid], **stats,
                      "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
         this_run["chunks_made"] += 1
         save_manifest()
@@ -632,7 +671,8 @@ def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, work
 
 def make_config(object_set: str, *, views: int, samples: int = 100, objects: int | None = None, seed: int = 0,
                 chunk_size: int = 20, split=(0.7, 0.15, 0.15), gc_per_view: int = 100,
-                max_cloud_points: int = 8192, noise_std: float = 0.0) -> DataConfig:
+                max_cloud_points: int = 8192, noise_std: float = 0.0, scenes: int = 0,
+                scene_objects=(1, 10)) -> DataConfig:
     """The DataConfig of these arguments: a folder of meshes made absolute, and ``objects`` by
     default 300 for a named set, one per usable mesh of a folder. BadInput for an object set
     that is neither a named set nor a folder, or a folder without usable meshes."""
@@ -653,4 +693,4 @@ def make_config(object_set: str, *, views: int, samples: int = 100, objects: int
     return DataConfig(object_set=object_set, views=views, samples=samples, objects=count,
                       seed=seed, chunk_size=chunk_size, split=tuple(split),
                       gc_per_view=gc_per_view, max_cloud_points=max_cloud_points,
-                      noise_std=noise_std)
+                      noise_std=noise_std, scenes=scenes, scene_objects=tuple(scene_objects))

@@ -48,7 +48,7 @@ import numpy as np
 import trimesh
 
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, as_poses, points_in_hand
+from stack.geometry.hand_collision import PointGrid, as_poses, lowest_height, points_in_hand
 from stack.geometry.push import push_offsets
 from stack.groundtruth.antipodal import (
     DEFAULT_CONTACT_DISTANCE,
@@ -212,6 +212,76 @@ def label_grasps(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometr
                         min_points=min_points, seed=seed).labels
 
 
+@dataclasses.dataclass
+class SceneLabels:
+    """Per-grasp outcome of :func:`label_scene_grasps`; every array has length N.
+
+    Attributes:
+      labels: bool, the scene label.
+      target: int, the object whose points the closing region holds when it holds one
+        object's only (-1: none, or more than one).
+      collision: bool, the hand (whole: fingers fully open, palm, body) meets an object or the
+        table.
+      objects_in_closing: int, how many objects have points in the closing region (among
+        those the hand does not collide with: the collision test stops at the first point it
+        finds in a finger, the palm or the body, before it counts an object's closing region).
+    """
+
+    labels: np.ndarray
+    target: np.ndarray
+    collision: np.ndarray
+    objects_in_closing: np.ndarray
+
+
+def label_scene_grasps(meshes, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry, *,
+                       table_up_C: np.ndarray | None = None, table_offset_C: float = 0.0,
+                       friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
+                       contact_distance: float = DEFAULT_CONTACT_DISTANCE,
+                       surface_spacing: float = DEFAULT_SURFACE_SPACING,
+                       min_points: int = DEFAULT_MIN_POINTS, seed: int = 0) -> SceneLabels:
+    """Labels of grasps on a table-top scene: positive iff the closing region holds the points
+    of exactly one object, the grasp is antipodal on it (:func:`label_grasps`' test on that
+    object's samples), and the open hand, its body included, is collision-free with every
+    object and the table.
+
+    Args:
+      meshes: the K objects (trimeshes or ObjectModels, each in its frame O_k).
+      X_CO: (K, 4, 4) their poses in the frame C the grasps are given in.
+      poses_CG: (N, 4, 4) or (4, 4) grasp poses X_CG.
+      hand: the hand geometry.
+      table_up_C: the table plane's unit up normal in C (None: no table); the table is the
+        half-space below ``up . p = table_offset_C``, and a hand whose lowest corner
+        (:func:`stack.geometry.hand_collision.lowest_height`) lies below it collides.
+      Others as :func:`label_grasps`.
+    """
+    poses = as_poses(poses_CG)
+    n = len(poses)
+    X_CO = np.asarray(X_CO, float).reshape(-1, 4, 4)
+    if len(X_CO) != len(meshes):
+        raise ValueError(f"label_scene_grasps: {len(meshes)} meshes but {len(X_CO)} poses")
+    collision = np.zeros(n, bool)
+    if table_up_C is not None and n:
+        collision |= lowest_height(poses, hand, np.asarray(table_up_C, float)) < table_offset_C
+    holding = np.zeros(n, np.int64)
+    target = np.full(n, -1, np.int64)
+    antipodal_on = np.zeros(n, bool)
+    for k, (mesh, X) in enumerate(zip(meshes, X_CO)):
+        samples = surface_samples(mesh, surface_spacing, seed)
+        r = antipodal_check(None, samples.normals_O, _poses_OG(X, poses), hand,
+                            friction_coefficient=friction_coefficient,
+                            contact_distance=contact_distance, min_points=min_points,
+                            grid=samples.grid)
+        collision |= r.collision
+        here = r.num_closing > 0
+        holding += here
+        target[here] = k
+        antipodal_on[here] = r.labels[here]
+    one = holding == 1
+    target = np.where(one, target, -1)
+    labels = one & antipodal_on & ~collision
+    return SceneLabels(labels, target, collision, holding)
+
+
 def label_grasps_reference(mesh, X_CO: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry, *,
                            friction_coefficient: float = DEFAULT_FRICTION_COEFFICIENT,
                            contact_distance: float = DEFAULT_CONTACT_DISTANCE,
@@ -316,6 +386,7 @@ def pushed_grasps_from_view(points_C: np.ndarray, n_points: int, orientations_pe
     return poses
 
 
-__all__ = ["SurfaceSamples", "check_grasps", "clear_sample_cache", "label_grasps",
+__all__ = ["SceneLabels", "SurfaceSamples", "check_grasps", "clear_sample_cache", "label_grasps",
+           "label_scene_grasps",
            "label_grasps_reference", "pushed_grasps_from_view",
            "random_rotations", "surface_samples"]
