@@ -4,7 +4,7 @@ Usage::
 
     python -m stack.evaluate --object-set household --objects 45 --views 10 --seed 1 \\
         --results out/eval.json --plots out/eval_plots \\
-        [--hand models/franka_hand/hand_geometry.yaml --weights DIR]
+        [--hand models/franka_hand/hand_geometry.yaml --weights DIR] [--scenes 45]
 
 The protocol (test data, methods, labels, metrics, plots): :mod:`stack.evaluation.benchmark`.
 Exit status: 0 done, 2 bad arguments, unusable weights or an object set that overlaps training.
@@ -57,13 +57,16 @@ def parse_args(argv=None) -> tuple[BenchmarkConfig, argparse.Namespace]:
     p.add_argument("--threads", type=int, default=D.threads, help="torch threads")
     p.add_argument("--results", default=None, help="results JSON to write")
     p.add_argument("--plots", default=None, help="folder for pr.png, pdps.png, per_category.png")
+    p.add_argument("--scenes", type=int, default=D.scenes,
+                   help="evaluate on N table-top scenes of the instances instead of isolated objects "
+                        "(--views per scene; labels on the whole scene; default 0)")
     p.add_argument("--quiet", action="store_true")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
     cfg = BenchmarkConfig(object_set=args.object_set, objects=args.objects, views=args.views,
                           samples=args.samples, methods=tuple(args.methods), seed=args.seed,
                           weights=args.weights, eval_data=args.eval_data, hand=args.hand,
-                          workers=args.workers, threads=args.threads, quiet=args.quiet,
+                          workers=args.workers, threads=args.threads, quiet=args.quiet, scenes=args.scenes,
                           command="python -m stack.evaluate " + " ".join(argv))
     try:
         cfg.validate()

@@ -288,7 +288,7 @@ def metadata_path(path) -> Path:
 def generate_config(config: dict) -> dict:
     """The ``generate_data`` arguments of a dataset manifest's config (for provenance)."""
     keys = ("object_set", "objects", "views", "samples", "seed", "chunk_size", "split", "gc_per_view",
-            "max_cloud_points", "noise_std")
+            "max_cloud_points", "noise_std", "scenes", "scene_objects")
     return {k: config[k] for k in keys if k in config}
 
 
@@ -300,6 +300,8 @@ def generate_command(g: dict, folder: str) -> str:
     parts = [f"{flags[k]} {g[k]}" for k in flags if k in g]
     if "split" in g:
         parts.append("--split " + ",".join(str(x) for x in g["split"]))
+    if g.get("scenes"):
+        parts.append(f"--scenes {g['scenes']} --scene-objects " + ",".join(str(x) for x in g["scene_objects"]))
     return "python -m stack.generate_data " + " ".join(parts) + f" --out {folder}"
 
 

@@ -24,6 +24,14 @@ Protocol (the paper's "Antipodal Detection Experiments"):
 3. Labels: a QD-family candidate is a (point, orientation) hypothesis pushed exactly as in
    the data, so its label is the stored one; a GPD candidate is labelled with
    :func:`stack.groundtruth.labels.label_grasps` on the true mesh, the same rule.
+**Table-top scenes** (``scenes`` > 0, ``--scenes N``): the test data are N scenes of the
+object set's instances laid on the table (:mod:`stack.data.scenes`: ``views`` wrist-camera views
+each, ``samples`` points above the table, every instance in the test split), and every label is
+the scene's (:func:`stack.groundtruth.labels.label_scene_grasps`: one object in the closing
+region, antipodal on it, the whole hand free of every object and the table): the stored ones
+for the QD family, the scene's objects rebuilt from the manifest (their instances, scales and
+poses) for GPD and the peers. The per-category rows are then by the scenes' object count.
+
 4. Metrics (:mod:`stack.evaluation.metrics`, :func:`method_metrics`): precision/recall over each
    method's candidates, average precision, precision/DPS (DPS = candidates output at a threshold
    / the method's total seconds), the DPS at precision 0.9, per category the average precision
@@ -58,7 +66,9 @@ from stack.evaluation.metrics import (
     precision_recall,
 )
 from stack.geometry.hand import HandGeometry, default_hand
-from stack.groundtruth.labels import label_grasps
+from stack.groundtruth.labels import label_grasps, label_scene_grasps
+from stack.groundtruth.render import random_scale
+from stack.objects import make_object_set
 
 METHODS = ("qd", "qd-rot", "qd-gc", "gpd")
 #: The peers (optional packages, README "Peer detectors"): asked for by name in ``--methods``.
@@ -67,6 +77,11 @@ COLORS = {"qd": "tab:blue", "qd-rot": "tab:green", "qd-gc": "tab:orange", "gpd":
           "gpg": "tab:brown", "gpg-gc": "tab:purple", "contact-graspnet": "tab:gray"}
 LABELS = {"qd": "QD", "qd-rot": "QD:ROT", "qd-gc": "QD:GC", "gpd": "GPD", "gpg": "GPG",
           "gpg-gc": "GPG+GC", "contact-graspnet": "CGN"}
+
+
+#: The cap on a scene view's stored cloud (2 mm voxels of the 50 x 50 cm around the objects:
+#: about what the detector keeps of the loop's cloud there).
+SCENE_CLOUD_POINTS = 60_000
 
 
 class BenchmarkError(ValueError):
@@ -131,6 +146,8 @@ class BenchmarkConfig:
       fast, bf16: :class:`QDParams`' path and precision for the QD methods and GC (default: the
         fast kernels, the precision chosen for this CPU); ``benchmarks/bench_qd_accuracy.py``
         sets them to compare the paths' accuracy.
+      scenes: 0: isolated objects; N > 0: N table-top scenes of ``objects`` instances
+        (``views`` per scene; module docstring).
     """
 
     object_set: str
@@ -148,11 +165,14 @@ class BenchmarkConfig:
     command: str = ""
     fast: bool = True
     bf16: bool | None = None
+    scenes: int = 0
 
     def validate(self) -> None:
-        """Raises BenchmarkError when a count is below 1."""
+        """Raises BenchmarkError when a count is below 1 (or ``scenes`` below 0)."""
         if self.objects < 1 or self.views < 1 or self.samples < 1:
             raise BenchmarkError("--objects, --views and --samples must be >= 1")
+        if self.scenes < 0:
+            raise BenchmarkError("--scenes must be >= 0 (0: isolated objects)")
 
 
 def check_new_instances(eval_ds, weights_meta: dict) -> dict:
@@ -182,7 +202,8 @@ def eval_data_folder(cfg: BenchmarkConfig) -> Path:
     if cfg.eval_data:
         return Path(cfg.eval_data)
     suffix = "" if cfg.hand is None or cfg.hand == default_hand() else f"-{cfg.hand.name}"
-    return Path("data/eval") / (f"{Path(str(cfg.object_set)).name}-o{cfg.objects}-v{cfg.views}-"
+    scenes = f"-scenes{cfg.scenes}" if cfg.scenes else ""
+    return Path("data/eval") / (f"{Path(str(cfg.object_set)).name}-o{cfg.objects}{scenes}-v{cfg.views}-"
                                 f"s{cfg.samples}-seed{cfg.seed}{suffix}")
 
 
@@ -194,7 +215,8 @@ def make_eval_data(cfg: BenchmarkConfig) -> Path:
     try:
         data_cfg = make_config(cfg.object_set, views=cfg.views, samples=cfg.samples, objects=cfg.objects,
                                seed=cfg.seed, chunk_size=cfg.views, split=(0.0, 0.0, 1.0), gc_per_view=0,
-                               max_cloud_points=8192, noise_std=0.0)
+                               max_cloud_points=SCENE_CLOUD_POINTS if cfg.scenes else 8192, noise_std=0.0,
+                               scenes=cfg.scenes)
         generate(data_cfg, folder, hand=hand, workers=cfg.workers, progress=not cfg.quiet)
     except BadInput as e:
         raise BenchmarkError(str(e)) from None
@@ -368,9 +390,19 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         if rot_meta.get("data", {}).get("folder") != meta.get("data", {}).get("folder"):
             overlap = {"gc": overlap, "rot": check_new_instances(ds, rot_meta)}
 
-    views, meshes = [], {}
+    views, meshes, scene_objects = [], {}, {}
+    if cfg.scenes:
+        instances = make_object_set(cfg.object_set, cfg.objects, cfg.seed)
     for entry in ds.chunks("test"):      # each chunk read once: its views and its mesh
         c = ds.load_chunk(entry)
+        if cfg.scenes:                   # the scene's objects, scaled and posed as in the data
+            k = int(entry["object"])
+            scene_objects[k] = ([random_scale(instances[j].mesh, np.random.default_rng([cfg.seed, 10, j]))
+                                 for j in entry["scene_objects"]], np.asarray(entry["X_WO"], float))
+            for v in ds._views_of_chunk(entry, c):
+                v["category"] = f"{len(entry['scene_objects'])} objects"
+                views.append(v)
+            continue
         views.extend(ds._views_of_chunk(entry, c))
         meshes[int(entry["object"])] = trimesh.Trimesh(c["mesh_vertices_O"], c["mesh_faces"], process=False)
     if not views:
@@ -393,8 +425,16 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
                 g = run_peer(peers[m], p, sample, v["X_OC"])
                 scores, timing = g.scores, dict(peers[m].last_timing)
             dt = time.perf_counter() - t
-            labels = (label_grasps(meshes[v["object"]], np.linalg.inv(v["X_OC"]), g.poses, hand)
-                      if len(g) else np.zeros(0, bool))
+            if not len(g):
+                labels = np.zeros(0, bool)
+            elif cfg.scenes:
+                objs, X_WO = scene_objects[v["object"]]
+                X_CW = np.linalg.inv(v["X_OC"])
+                labels = label_scene_grasps(objs, np.einsum("ij,njk->nik", X_CW, X_WO), g.poses, hand,
+                                            table_up_C=v["X_OC"][2, :3],
+                                            table_offset_C=-v["X_OC"][2, 3]).labels
+            else:
+                labels = label_grasps(meshes[v["object"]], np.linalg.inv(v["X_OC"]), g.poses, hand)
         else:
             d = dets[m]
             t = time.perf_counter()
@@ -430,7 +470,8 @@ def run_benchmark(cfg: BenchmarkConfig) -> dict:
         for key in ("scores", "labels", "category"):
             r[key] = np.concatenate(r[key]) if r[key] else np.zeros(0)
     results = {
-        "config": {"object_set": str(cfg.object_set), "objects": cfg.objects, "views_per_object": cfg.views,
+        "config": {"object_set": str(cfg.object_set), "objects": cfg.objects, "scenes": cfg.scenes,
+                   "views_per_object": cfg.views,
                    "samples": cfg.samples, "seed": cfg.seed, "weights": str(weights),
                    "eval_data": str(folder), "threads": cfg.threads, "methods": list(cfg.methods),
                    "hand": hand.to_dict(), "command": cfg.command,

@@ -150,3 +150,19 @@ def test_bad_scene_arguments_exit_2(tmp_path, capsys, extra, why):
     assert code == 2
     assert why in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_scene_benchmark_labels_every_method_on_the_whole_scene(tmp_path):
+    from stack.evaluation.benchmark import BenchmarkConfig, run_benchmark
+
+    cfg = BenchmarkConfig("household", objects=8, scenes=2, views=1, samples=20, methods=("qd", "gpd"),
+                          eval_data=str(tmp_path / "ev"), workers=1, threads=1, quiet=True)
+    r = run_benchmark(cfg)
+    assert r["config"]["scenes"] == 2 and r["views"] == 2
+    m = json.loads((tmp_path / "ev" / "manifest.json").read_text())
+    assert m["config"]["scenes"] == 2 and all(e["split"] == "test" for e in m["chunks"].values())
+    # QD's hypotheses are the data's own pushes: every one it returns has its stored label
+    assert r["label_mismatches"]["qd"] == 0
+    for name in ("qd", "gpd"):
+        assert r["methods"][name]["candidates"] > 0
+        assert set(r["methods"][name]["per_category"]) <= {f"{k} objects" for k in range(1, 11)}

@@ -82,7 +82,8 @@ def test_shipped_weights_fit_the_shipped_hand():
     for kind in ("rot", "gc"):
         meta = json.loads((DEFAULT_WEIGHTS / f"{kind}.pt.json").read_text())
         assert meta["training"]["command"].startswith("python -m stack.train")
-        assert meta["metrics"]["val"]["average_precision"] > 0.5
+        val = meta["metrics"]["val"]   # well above chance (an untrained network's AP is the positive rate)
+        assert val["average_precision"] > 2 * val["positive_rate"], val
         assert (DEFAULT_WEIGHTS / f"{kind}.pt").stat().st_size < 5_000_000
 
 
