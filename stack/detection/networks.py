@@ -301,7 +301,8 @@ def generate_command(g: dict, folder: str) -> str:
     if "split" in g:
         parts.append("--split " + ",".join(str(x) for x in g["split"]))
     if g.get("scenes"):
-        parts.append(f"--scenes {g['scenes']} --scene-objects " + ",".join(str(x) for x in g["scene_objects"]))
+        objects = ",".join(str(x) for x in g["scene_objects"])
+        parts.append(f"--scenes {g['scenes']} --scene-objects {objects}")
     return "python -m stack.generate_data " + " ".join(parts) + f" --out {folder}"
 
 

@@ -3,10 +3,10 @@
 Public API::
 
     ObjectModel                    # name, category, mesh, mass, inertia, convex_pieces, source, dimensions
-    CATEGORIES, CONCAVE_CATEGORIES, BBBCM_CATEGORIES
+    CATEGORIES, CONCAVE_CATEGORIES, BBBCM_CATEGORIES, WIDE_CATEGORIES
     make_object(category, rng, name=None, *, density=300.0, decomposition="parts") -> ObjectModel
     make_object_set(name_or_dir, count, seed) -> list[ObjectModel]
-    object_set_names() -> list[str]                       # ["household", "bbbcm"]
+    object_set_names() -> list[str]                       # ["household", "bbbcm", "wide"]
     load_mesh_file(path, *, target_max_extent=None, category=None, name=None, density=300.0)
     load_mesh_dir(directory, *, target_max_extent=None, density=300.0)
         -> (list[ObjectModel], list[(path, reason)])
@@ -55,6 +55,22 @@ banana     arc length 0.12-0.19, bend 40-80 deg, diameter 0.028-0.04 tapering to
            55 % at the pointed ends; lying in the xy plane
 =========  ========================================================================  ============
 
+The wider families (``WIDE_CATEGORIES``, the named set ``wide``; not in ``household``, so its
+instances and every result made with them stay as they were):
+
+=========  ========================================================================  ============
+category   dimensions                                                                pieces
+=========  ========================================================================  ============
+blocks     2-4 boxes and upright cylinders, sides 0.02-0.055, each centred inside    the parts
+           the one before (an irregular union of primitives)
+plate      6-15 mm thick; a rectangle 0.05-0.14 x 0.04-0.075 or a disc 0.05-0.12;    1
+           lying flat
+handle     two square-section arms 0.012-0.025 wide, 0.05-0.12 and 0.04-0.10 long,  2 arms
+           meeting at 60-150 deg; lying flat
+rock       an ellipsoid (semi-axes 0.02-0.045, 0.016-0.035, 0.014-0.03) bent by 4-8  1 (within
+           smooth bumps and dents of up to 25 %, 0.4 mm noise: a scan-like surface   3 mm)
+=========  ========================================================================  ============
+
 Graspability with the 2F-85 (85 mm aperture): every category but ``bowl`` has, in its resting
 pose, a horizontal width (``horizontal_min_width``) of at most 75 mm, and no part a finger must
 close across is thinner than 15 mm nor an object lower than 20 mm or taller than 20 cm. Bowls
@@ -92,7 +108,13 @@ from stack.objects.model import (
     mass_properties,
     mesh_digest,
 )
-from stack.objects.procedural import BBBCM_CATEGORIES, CATEGORIES, CONCAVE_CATEGORIES, make_object
+from stack.objects.procedural import (
+    BBBCM_CATEGORIES,
+    CATEGORIES,
+    CONCAVE_CATEGORIES,
+    WIDE_CATEGORIES,
+    make_object,
+)
 from stack.objects.sdf import CATEGORY_COLORS, category_color, object_sdf_string, write_sdf
 from stack.objects.sets import make_object_set, object_set_names
 from stack.objects.user_mesh import MESH_SUFFIXES, MeshError, load_mesh_dir, load_mesh_file
@@ -103,6 +125,7 @@ __all__ = [
     "CATEGORY_COLORS",
     "COACD_OPTIONS",
     "CONCAVE_CATEGORIES",
+    "WIDE_CATEGORIES",
     "DEFAULT_DENSITY",
     "GRIPPER_MAX_APERTURE",
     "MASS_RANGE",

@@ -408,10 +408,111 @@ _BUILDERS: dict[str, Callable[[np.random.Generator], _Shape]] = {
     "ellipsoid": _ellipsoid,
 }
 
+# ---------------------------------------------------------------------------------------------
+# Wider families: what real objects look like and the household categories do not. Their own
+# named set ("wide"), so that the household instances (and every result made with them) stay
+# as they are.
+
+
+def _primitive(rng, kind: int, scale_lo: float, scale_hi: float) -> trimesh.Trimesh:
+    """A box (kind 0) or an upright cylinder (kind 1) of random size, centred at the origin."""
+    if kind == 0:
+        return trimesh.creation.box(extents=[_u(rng, scale_lo, scale_hi) for _ in range(3)])
+    d, h = _u(rng, scale_lo, scale_hi), _u(rng, scale_lo, scale_hi)
+    return trimesh.creation.cylinder(radius=d / 2, height=h, sections=24)
+
+
+def _blocks(rng):
+    """An irregular union of 2-4 boxes and cylinders, each overlapping the one before it (a
+    toy built of parts, a tool, a lumpy package); its convex pieces are the parts."""
+    n = int(rng.integers(2, 5))
+    parts, centre = [], np.zeros(3)
+    for k in range(n):
+        m = _primitive(rng, int(rng.integers(0, 2)), 0.02, 0.055)
+        if k:
+            # the next part's centre inside the previous part's box, so that the union is one solid
+            half = 0.35 * np.asarray(parts[-1].extents)
+            centre = parts[-1].bounds.mean(axis=0) + rng.uniform(-half, half)
+        m.apply_translation(centre)
+        parts.append(m)
+    lift = [0.0, 0.0, -min(m.bounds[0, 2] for m in parts)]   # the lowest part on z = 0
+    for m in parts:
+        m.apply_translation(lift)
+    mesh = _union(parts)
+    if mesh.body_count != 1:
+        raise RuntimeError("blocks: the parts do not form one solid (a builder bug)")
+    return _Shape(mesh=mesh, piece_points=[np.asarray(m.vertices) for m in parts],
+                  dimensions=dict(parts=float(n)))
+
+
+def _plate(rng):
+    """A thin plate lying flat: a rectangle or a disc, 6-15 mm thick (a lid, a coaster, a tile);
+    grasped across its thickness from the side, or across its width when it is small."""
+    t = _u(rng, 0.006, 0.015)
+    if rng.random() < 0.5:
+        x, y = _u(rng, 0.05, 0.14), _u(rng, 0.04, 0.075)
+        mesh = trimesh.creation.box(extents=(x, y, t))
+        dims = dict(thickness=t, size_x=x, size_y=y)
+    else:
+        d = _u(rng, 0.05, 0.12)
+        mesh = trimesh.creation.cylinder(radius=d / 2, height=t, sections=32)
+        dims = dict(thickness=t, diameter=d)
+    return _convex(_finish(mesh), dims)
+
+
+def _handle(rng):
+    """A bent bar lying flat: two square-section arms meeting at 60-150 deg (a handle, a bracket,
+    an elbow of pipe); the arms are its convex pieces."""
+    w = _u(rng, 0.012, 0.025)
+    a1, a2 = _u(rng, 0.05, 0.12), _u(rng, 0.04, 0.10)
+    bend = _u(rng, np.radians(60), np.radians(150))
+    arm1 = _box_between((-w / 2, -w / 2, 0.0), (a1, w / 2, w))
+    arm2 = _box_between((-w / 2, -w / 2, 0.0), (a2, w / 2, w))
+    arm2.apply_transform(trimesh.transformations.rotation_matrix(np.pi - bend, [0, 0, 1]))
+    mesh = _union([arm1, arm2])
+    return _Shape(mesh=mesh, piece_points=[np.asarray(arm1.vertices), np.asarray(arm2.vertices)],
+                  dimensions=dict(width=w, arm1=a1, arm2=a2, bend=bend))
+
+
+def _rock(rng):
+    """A lumpy, dented, noisy solid (a stone, a potato, a scanned toy): an ellipsoid whose radius
+    is bent by 4-8 smooth bumps and dents of up to 25 % and roughened by 0.4 mm noise, the
+    surface a scan would give; its one piece is the hull of 64 of its vertices spread over it,
+    scaled to the mesh's volume (it is nearly convex; as the sphere's piece is)."""
+    semi = np.array([_u(rng, 0.02, 0.045), _u(rng, 0.016, 0.035), _u(rng, 0.014, 0.03)])
+    unit = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    u = np.asarray(unit.vertices)
+    factor = np.ones(len(u))
+    for _ in range(int(rng.integers(4, 9))):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        amp = _u(rng, -0.25, 0.2)                      # dents deeper than bumps
+        width = _u(rng, 0.3, 0.7)
+        factor += amp * np.exp(-(1.0 - u @ d) / width ** 2)
+    factor = np.clip(factor, 0.6, 1.4)
+    v = u * factor[:, None] * semi
+    v += rng.normal(0.0, 0.0004, v.shape) * (np.linalg.norm(v, axis=1, keepdims=True) > 0)
+    mesh = _finish(trimesh.Trimesh(vertices=v, faces=unit.faces, process=False))
+    vertices = np.asarray(mesh.vertices)
+    spread = vertices[farthest_point_indices(vertices, MAX_PIECE_VERTICES)]
+    return _Shape(mesh=mesh, piece_points=[spread], round_pieces=True,
+                  dimensions=dict(semi_x=semi[0], semi_y=semi[1], semi_z=semi[2]))
+
+
+_WIDE_BUILDERS: dict[str, Callable[[np.random.Generator], _Shape]] = {
+    "blocks": _blocks,
+    "plate": _plate,
+    "handle": _handle,
+    "rock": _rock,
+}
+
 #: Every procedural category, in a fixed order.
 CATEGORIES: tuple[str, ...] = tuple(_BUILDERS)
+#: The wider families (the named set "wide"), in a fixed order.
+WIDE_CATEGORIES: tuple[str, ...] = tuple(_WIDE_BUILDERS)
 #: Categories whose mesh is not convex (several convex pieces).
-CONCAVE_CATEGORIES: tuple[str, ...] = ("bottle", "bowl", "mug", "torus", "banana", "jar")
+CONCAVE_CATEGORIES: tuple[str, ...] = ("bottle", "bowl", "mug", "torus", "banana", "jar", "blocks",
+                                       "handle", "rock")
 #: The categories of the paper's physics grasp trials.
 BBBCM_CATEGORIES: tuple[str, ...] = ("bottle", "bowl", "box", "cylinder", "mug")
 
@@ -427,7 +528,7 @@ def make_object(
     """Draws one procedural object.
 
     Args:
-      category: one of ``CATEGORIES``.
+      category: one of ``CATEGORIES`` or ``WIDE_CATEGORIES``.
       rng: the generator that draws its dimensions (an int is taken as a seed). The same
         category and generator state give the same mesh, byte for byte.
       name: its name (default: the category); letters, digits, ``_``, ``-``.
@@ -438,13 +539,15 @@ def make_object(
     Returns:
       The object in its frame O (origin at the centre of mass, z up in its resting pose).
     """
-    if category not in _BUILDERS:
-        raise ValueError(f"unknown object category {category!r}; known: {', '.join(CATEGORIES)}")
+    builders = {**_BUILDERS, **_WIDE_BUILDERS}
+    if category not in builders:
+        raise ValueError(f"unknown object category {category!r}; known: "
+                         f"{', '.join(CATEGORIES + WIDE_CATEGORIES)}")
     if decomposition not in ("parts", "coacd"):
         raise ValueError(f"decomposition must be 'parts' or 'coacd', got {decomposition!r}")
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(rng)
-    shape = _BUILDERS[category](rng)
+    shape = builders[category](rng)
     mesh, p_MO = centered_at_com(shape.mesh)
     if decomposition == "coacd" and category in CONCAVE_CATEGORIES:
         pieces = coacd_pieces(mesh)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from stack.objects.model import ObjectModel, sanitize_name
-from stack.objects.procedural import BBBCM_CATEGORIES, CATEGORIES, make_object
+from stack.objects.procedural import BBBCM_CATEGORIES, CATEGORIES, WIDE_CATEGORIES, make_object
 from stack.objects.user_mesh import load_mesh_dir
 
 _log = logging.getLogger(__name__)
@@ -18,6 +18,7 @@ _log = logging.getLogger(__name__)
 _NAMED_SETS: dict[str, tuple[str, ...]] = {
     "household": CATEGORIES,
     "bbbcm": BBBCM_CATEGORIES,
+    "wide": WIDE_CATEGORIES,
 }
 
 

@@ -149,7 +149,7 @@ def test_unknown_category_and_decomposition_are_errors():
 
 
 def test_named_sets_are_seeded_unique_and_independent_of_count():
-    assert object_set_names() == ["household", "bbbcm"]
+    assert object_set_names() == ["household", "bbbcm", "wide"]
     household = make_object_set("household", len(CATEGORIES), seed=0)
     assert sorted(o.category for o in household) == sorted(CATEGORIES), (
         "a full household set repeats a category")
