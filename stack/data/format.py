@@ -82,7 +82,8 @@ CHUNK_KEYS = (
 #: manifest: the format, the generator and the geometry it calls.
 _SOURCE_FILES = ("data/format.py", "data/generate.py", "detection/hypotheses.py", "geometry/push.py",
                  "groundtruth/render.py", "groundtruth/labels.py", "geometry/hand.py",
-                 "geometry/hand_collision.py", "groundtruth/antipodal.py")
+                 "geometry/hand_collision.py", "groundtruth/antipodal.py", "data/scenes.py",
+                 "groundtruth/table_scene.py")
 
 
 def orientation_checksum(rotations: np.ndarray) -> str:
@@ -123,3 +124,77 @@ def npz_bytes(arrays: list[tuple[str, np.ndarray]]) -> bytes:
             with zf.open(info, "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
     return buf.getvalue()
+
+
+def view_record(view: int, X_OC: np.ndarray, points: np.ndarray, normals: np.ndarray, sample: np.ndarray,
+                labels: np.ndarray, valid: np.ndarray, poses: np.ndarray, rng_gc: np.random.Generator,
+                gc_per_view: int) -> dict:
+    """One kept view as a chunk stores it, with its GC set: a balanced subset of the valid
+    hypotheses, ``k = min(#positives, #negatives, gc_per_view // 2)`` of each, drawn without
+    replacement from ``rng_gc`` (none when either kind is missing).
+
+    ``labels`` and ``valid`` are (K, R) over the sampled points and the orientations; ``poses``
+    the (K, R, 4, 4) pushed poses X_CG (a label counts only where the push was valid)."""
+    K, R = valid.shape
+    labels = labels & valid
+    pos = np.flatnonzero(labels.ravel())
+    neg = np.flatnonzero((valid & ~labels).ravel())
+    k = min(len(pos), len(neg), gc_per_view // 2)
+    gc_flat = (np.sort(np.concatenate([rng_gc.choice(pos, k, replace=False),
+                                       rng_gc.choice(neg, k, replace=False)]))
+               if k else np.zeros(0, np.int64))
+    return dict(view=int(view), X_OC=X_OC, points=points, normals=normals, sample=sample, labels=labels,
+                valid=valid, gc_poses=poses.reshape(K * R, 4, 4)[gc_flat].astype(np.float32),
+                gc_labels=labels.ravel()[gc_flat], gc_sample=(gc_flat // R).astype(np.int32),
+                gc_orientation=(gc_flat % R).astype(np.int32))
+
+
+def chunk_arrays(index: int, mesh_vertices, mesh_faces, kept: list[dict], samples: int,
+                 orientations: int) -> dict[str, np.ndarray]:
+    """The arrays of a chunk (keys :data:`CHUNK_KEYS`, in order) from its kept views
+    (:func:`view_record`), ``samples`` points and ``orientations`` per view."""
+    n, K, R = len(kept), samples, orientations
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([len(d["points"]) for d in kept])
+
+    def cat(key, shape, dtype):
+        return np.concatenate([d[key] for d in kept]).astype(dtype) if kept else np.zeros(shape, dtype)
+
+    arrays = {
+        "object_index": np.asarray(index, dtype=np.int32),
+        "mesh_vertices_O": np.asarray(mesh_vertices, dtype=np.float64).reshape(-1, 3),
+        "mesh_faces": np.asarray(mesh_faces, dtype=np.int32).reshape(-1, 3),
+        "view_index": np.asarray([d["view"] for d in kept], dtype=np.int32),
+        "X_OC": np.asarray([d["X_OC"] for d in kept], dtype=np.float64).reshape(n, 4, 4),
+        "cloud_offsets": offsets,
+        "points_C": cat("points", (0, 3), np.float32),
+        "normals_C": cat("normals", (0, 3), np.float32),
+        "sample_indices": np.asarray([d["sample"] for d in kept], dtype=np.int32).reshape(n, K),
+        "rot_labels": np.asarray([d["labels"] for d in kept], dtype=bool).reshape(n, K, R),
+        "rot_valid": np.asarray([d["valid"] for d in kept], dtype=bool).reshape(n, K, R),
+        "gc_poses_CG": cat("gc_poses", (0, 4, 4), np.float32),
+        "gc_labels": cat("gc_labels", (0,), bool),
+        "gc_view": (np.concatenate([np.full(len(d["gc_labels"]), d["view"], np.int32) for d in kept])
+                    if kept else np.zeros(0, np.int32)),
+        "gc_sample": cat("gc_sample", (0,), np.int32),
+        "gc_orientation": cat("gc_orientation", (0,), np.int32),
+    }
+    assert tuple(arrays) == CHUNK_KEYS
+    return arrays
+
+
+def chunk_counts(arrays: dict[str, np.ndarray], skipped: list[dict], nan_dropped: int) -> dict:
+    """The counts a chunk's manifest entry holds (``views``, ``skipped_views``, points, ROT
+    labels / valid / positives, GC poses / positives) from its arrays."""
+    n, K, R = arrays["rot_labels"].shape
+    return {
+        "views": [int(v) for v in arrays["view_index"]],
+        "skipped_views": skipped,
+        "nan_points_dropped": nan_dropped,
+        "points": int(arrays["cloud_offsets"][-1]),
+        "rot_labels": int(n * K * R),
+        "rot_valid": int(arrays["rot_valid"].sum()),
+        "rot_positives": int(arrays["rot_labels"].sum()),
+        "gc_poses": len(arrays["gc_labels"]),
+        "gc_positives": int(arrays["gc_labels"].sum()),
+    }

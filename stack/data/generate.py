@@ -66,13 +66,15 @@ from tqdm import tqdm
 
 from stack.data.format import (
     CHUNK_DIR,
-    CHUNK_KEYS,
     FORMAT,
     FORMAT_VERSION,
     MANIFEST_NAME,
+    chunk_arrays,
+    chunk_counts,
     code_version,
     npz_bytes,
     orientation_checksum,
+    view_record,
 )
 from stack.executor.tasks import run_tasks
 from stack.geometry.hand import HandGeometry, default_hand
@@ -346,58 +348,12 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
         if valid.any():
             X_CO = np.linalg.inv(X_OC)
             labels[valid] = np.asarray(B.label_grasps(mesh, X_CO, poses[valid], hand), dtype=bool)
-        labels &= valid
-        pos = np.flatnonzero(labels.ravel())
-        neg = np.flatnonzero((valid & ~labels).ravel())
-        k = min(len(pos), len(neg), cfg.gc_per_view // 2)
-        gc_flat = (np.sort(np.concatenate([rng_gc.choice(pos, k, replace=False),
-                                           rng_gc.choice(neg, k, replace=False)]))
-                   if k else np.zeros(0, np.int64))
-        kept.append(dict(
-            view=int(v), X_OC=X_OC, points=points, normals=normals, sample=sample, labels=labels,
-            valid=valid, gc_poses=poses.reshape(K * R, 4, 4)[gc_flat].astype(np.float32),
-            gc_labels=labels.ravel()[gc_flat], gc_sample=(gc_flat // R).astype(np.int32),
-            gc_orientation=(gc_flat % R).astype(np.int32)))
+        kept.append(view_record(v, X_OC, points, normals, sample, labels, valid, poses, rng_gc,
+                                cfg.gc_per_view))
 
-    n = len(kept)
-    offsets = np.zeros(n + 1, dtype=np.int64)
-    offsets[1:] = np.cumsum([len(d["points"]) for d in kept])
-
-    def cat(key, shape, dtype):
-        return np.concatenate([d[key] for d in kept]).astype(dtype) if kept else np.zeros(shape, dtype)
-
-    arrays = {
-        "object_index": np.asarray(i, dtype=np.int32),
-        "mesh_vertices_O": np.asarray(mesh.vertices, dtype=np.float64),
-        "mesh_faces": np.asarray(mesh.faces, dtype=np.int32),
-        "view_index": np.asarray([d["view"] for d in kept], dtype=np.int32),
-        "X_OC": np.asarray([d["X_OC"] for d in kept], dtype=np.float64).reshape(n, 4, 4),
-        "cloud_offsets": offsets,
-        "points_C": cat("points", (0, 3), np.float32),
-        "normals_C": cat("normals", (0, 3), np.float32),
-        "sample_indices": np.asarray([d["sample"] for d in kept], dtype=np.int32).reshape(n, K),
-        "rot_labels": np.asarray([d["labels"] for d in kept], dtype=bool).reshape(n, K, R),
-        "rot_valid": np.asarray([d["valid"] for d in kept], dtype=bool).reshape(n, K, R),
-        "gc_poses_CG": cat("gc_poses", (0, 4, 4), np.float32),
-        "gc_labels": cat("gc_labels", (0,), bool),
-        "gc_view": (np.concatenate([np.full(len(d["gc_labels"]), d["view"], np.int32) for d in kept])
-                    if kept else np.zeros(0, np.int32)),
-        "gc_sample": cat("gc_sample", (0,), np.int32),
-        "gc_orientation": cat("gc_orientation", (0,), np.int32),
-    }
-    assert tuple(arrays) == CHUNK_KEYS
-    stats = {
-        "scale": float(mesh.metadata.get("scale", float("nan"))),
-        "views": [d["view"] for d in kept],
-        "skipped_views": skipped,
-        "nan_points_dropped": nan_dropped,
-        "points": int(offsets[-1]),
-        "rot_labels": int(n * K * R),
-        "rot_valid": int(arrays["rot_valid"].sum()),
-        "rot_positives": int(arrays["rot_labels"].sum()),
-        "gc_poses": len(arrays["gc_labels"]),
-        "gc_positives": int(arrays["gc_labels"].sum()),
-    }
+    arrays = chunk_arrays(i, mesh.vertices, mesh.faces, kept, K, R)
+    stats = {"scale": float(mesh.metadata.get("scale", float("nan"))),
+             **chunk_counts(arrays, skipped, nan_dropped)}
     return spec["chunk_id"], npz_bytes(list(arrays.items())), stats
 
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from stack.data.format import CHUNK_KEYS, npz_bytes
+from stack.data.format import chunk_arrays, chunk_counts, npz_bytes, view_record
 from stack.detection.hypotheses import orientation_set
 from stack.geometry.hand import HandGeometry
 from stack.geometry.push import push_to_contact
@@ -157,61 +157,18 @@ def make_scene_chunk(spec: dict) -> tuple[str, bytes, dict]:
             res = label_scene_grasps([m for _, m in members], X_CO, poses[valid], hand,
                                      table_up_C=X_WC[2, :3], table_offset_C=-X_WC[2, 3])
             labels[valid] = res.labels
-        pos = np.flatnonzero(labels.ravel())
-        neg = np.flatnonzero((valid & ~labels).ravel())
-        k = min(len(pos), len(neg), int(cfg["gc_per_view"]) // 2)
-        gc_flat = (np.sort(np.concatenate([rng_gc.choice(pos, k, replace=False),
-                                           rng_gc.choice(neg, k, replace=False)]))
-                   if k else np.zeros(0, np.int64))
-        kept.append(dict(
-            view=int(v), X_OC=X_WC, points=points, normals=normals, sample=sample, labels=labels,
-            valid=valid, gc_poses=poses.reshape(K * R, 4, 4)[gc_flat].astype(np.float32),
-            gc_labels=labels.ravel()[gc_flat], gc_sample=(gc_flat // R).astype(np.int32),
-            gc_orientation=(gc_flat % R).astype(np.int32)))
-
-    n = len(kept)
-    offsets = np.zeros(n + 1, dtype=np.int64)
-    offsets[1:] = np.cumsum([len(d["points"]) for d in kept])
-
-    def cat(key, shape, dtype):
-        return np.concatenate([d[key] for d in kept]).astype(dtype) if kept else np.zeros(shape, dtype)
+        kept.append(view_record(v, X_WC, points, normals, sample, labels, valid, poses, rng_gc,
+                                int(cfg["gc_per_view"])))
 
     objects_mesh = scene.mesh_W(table=False) if members else trimesh.Trimesh()
-    arrays = {
-        "object_index": np.asarray(i, dtype=np.int32),
-        "mesh_vertices_O": np.asarray(objects_mesh.vertices, dtype=np.float64).reshape(-1, 3),
-        "mesh_faces": np.asarray(objects_mesh.faces, dtype=np.int32).reshape(-1, 3),
-        "view_index": np.asarray([d["view"] for d in kept], dtype=np.int32),
-        "X_OC": np.asarray([d["X_OC"] for d in kept], dtype=np.float64).reshape(n, 4, 4),
-        "cloud_offsets": offsets,
-        "points_C": cat("points", (0, 3), np.float32),
-        "normals_C": cat("normals", (0, 3), np.float32),
-        "sample_indices": np.asarray([d["sample"] for d in kept], dtype=np.int32).reshape(n, K),
-        "rot_labels": np.asarray([d["labels"] for d in kept], dtype=bool).reshape(n, K, R),
-        "rot_valid": np.asarray([d["valid"] for d in kept], dtype=bool).reshape(n, K, R),
-        "gc_poses_CG": cat("gc_poses", (0, 4, 4), np.float32),
-        "gc_labels": cat("gc_labels", (0,), bool),
-        "gc_view": (np.concatenate([np.full(len(d["gc_labels"]), d["view"], np.int32) for d in kept])
-                    if kept else np.zeros(0, np.int32)),
-        "gc_sample": cat("gc_sample", (0,), np.int32),
-        "gc_orientation": cat("gc_orientation", (0,), np.int32),
-    }
-    assert tuple(arrays) == CHUNK_KEYS
+    arrays = chunk_arrays(i, objects_mesh.vertices, objects_mesh.faces, kept, K, R)
     stats = {
         "scene_objects": [j for j, _ in members],
         "scene_objects_left_out": left_out,
         "scene_objects_bad": bad,
         "X_WO": np.asarray(X_WO).round(9).tolist(),
         "scale": float(np.mean(scales)) if scales else float("nan"),
-        "views": [d["view"] for d in kept],
-        "skipped_views": skipped,
-        "nan_points_dropped": nan_dropped,
-        "points": int(offsets[-1]),
-        "rot_labels": int(n * K * R),
-        "rot_valid": int(arrays["rot_valid"].sum()),
-        "rot_positives": int(arrays["rot_labels"].sum()),
-        "gc_poses": len(arrays["gc_labels"]),
-        "gc_positives": int(arrays["gc_labels"].sum()),
+        **chunk_counts(arrays, skipped, nan_dropped),
     }
     return spec["chunk_id"], npz_bytes(list(arrays.items())), stats
 
