@@ -6,6 +6,7 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
 from stack.detection.interface import Detection
+from stack.pick.cycle import CycleMemory
 from stack.selection.hierarchy import HierarchyConfig
 from stack.selection.ranking import RankingWeights
 from stack.selection.selector import Selection, select
@@ -19,6 +20,7 @@ class GraspSelector(LeafSystem):
         input_ports:
         - detection
         - ur5.state
+        - cycle_status (optional)
         output_ports:
         - selection
 
@@ -28,22 +30,32 @@ class GraspSelector(LeafSystem):
     :class:`systems.arm_collision.ArmCollisionChecker`'s) rejects configurations that hit the
     table, pedestal or floor. With ``hierarchy`` (a :class:`stack.selection.hierarchy.HierarchyConfig`)
     the grasps are first centred, pushed, clustered and checked against the detection's cloud and
-    the table, and chosen group by group; without, all are ranked at once.
+    the table, and chosen group by group; without, all are ranked at once. ``cycle_status``
+    (optional: a :class:`stack.pick.cycle.CycleMemory`, the task planner's) says which grasps
+    failed earlier in the round; grasps near them are tried last (``failed_W`` of
+    :func:`stack.selection.selector.select`) when the hierarchy's ``retry_distance``, or without
+    a hierarchy ``retry``'s, is above 0 (by default it is 0: off).
     """
 
     def __init__(self, hand, *, X_WB=None, table_z=0.0, pregrasp_distance=0.1,
                  config_ok=None, weights: RankingWeights | None = None,
-                 hierarchy: HierarchyConfig | None = None):
+                 hierarchy: HierarchyConfig | None = None, retry: HierarchyConfig | None = None):
         super().__init__()
         X_WB = np.eye(4) if X_WB is None else np.asarray(X_WB, float)
         weights = RankingWeights() if weights is None else weights
         self._kwargs = dict(hand=hand, hierarchy=hierarchy, weights=weights, X_WB=X_WB,
-                            table_z=table_z, pregrasp_distance=pregrasp_distance, config_ok=config_ok)
+                            table_z=table_z, pregrasp_distance=pregrasp_distance, config_ok=config_ok,
+                            retry=retry if retry is not None else hierarchy)
         self._detection = self.DeclareAbstractInputPort("detection", Value(Detection.empty()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)
+        self._status = self.DeclareAbstractInputPort("cycle_status", Value(CycleMemory()))
         self.DeclareAbstractOutputPort("selection", lambda: Value(Selection.empty()), self._calc,
                                        prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, output):
+        failed = None
+        if self._status.HasValue(context):
+            failed = np.array([a["X_WG"] for a in self._status.Eval(context).attempts if not a["success"]],
+                              float).reshape(-1, 4, 4)
         output.set_value(select(self._detection.Eval(context), q_seed=self._state.Eval(context)[:6],
-                                **self._kwargs))
+                                failed_W=failed, **self._kwargs))

@@ -32,6 +32,7 @@ from systems.clutter_scene import make_clutter
 from systems.freeze import FREEZE_CHECK_PERIOD, ObjectFreezer
 from systems.grasp_detector import GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
+from systems.lifetime import release_diagram, return_memory
 from systems.pick_ik import PickIK
 from systems.referee import Referee
 from systems.rerun_logger import RerunLogger
@@ -93,7 +94,7 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
         object_names=[o.name for o in station.objects], table=station.table, period=P.period))
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         hand, table_z=station.table.z, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok,
-        hierarchy=hierarchy,
+        hierarchy=hierarchy, retry=scenario.selection,
         weights=scenario.selection.ranking))
     ik = builder.AddNamedSystem("pick_ik", PickIK(
         hand, X_tool0_C=station.X_tool0_C, view_position=P.view_position, drop_position=P.drop_position,
@@ -115,7 +116,8 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
             (st, "ur5.state", planner, "ur5.state"), (st, "gripper.width", planner, "gripper.width"),
             (planner, "ur5.desired_state", st, "ur5.desired_state"),
             (planner, "gripper.command", st, "gripper.command"),
-            (planner, "cycle_events", det, "cycle_events")):
+            (planner, "cycle_events", det, "cycle_events"),
+            (planner, "cycle_status", sel, "cycle_status")):
         builder.Connect(src.GetOutputPort(out), dst.GetInputPort(into))
     loop = PickLoop(det, sel, ik, timer, planner)
     if referee:
@@ -185,6 +187,21 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
                           f"table, {len(objects) - len(objects_on_table)} fell off while dumping")
     diagram, station, loop = build_round(scenario, objects_on_table, X_on_table, detector, recorder=recorder,
                                          round_index=round_index, time_offset=time_offset)
+    try:
+        return _simulate_round(scenario, round_index, seed, diagram, station, loop, objects=objects,
+                               placed=placed, objects_on_table=objects_on_table, table=table,
+                               clutter_s=clutter_s, t_wall=t_wall, recorder=recorder, progress=progress,
+                               watch=watch)
+    finally:
+        release_diagram(diagram)    # pydrake would keep the round's diagram for ever (systems.lifetime)
+        del diagram, station, loop
+        return_memory()
+
+
+def _simulate_round(scenario: Scenario, round_index: int, seed: int, diagram, station, loop, *, objects,
+                    placed, objects_on_table, table, clutter_s: float, t_wall: float, recorder, progress,
+                    watch) -> dict:
+    """:func:`run_round` from its built diagram to the round's record."""
     simulator = Simulator(diagram)
     simulator.Initialize()
     context = simulator.get_context()

@@ -31,6 +31,15 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    every grasp and the ranking heuristics of :func:`stack.selection.ranking.select_grasp` (height,
    verticality, width); the next group only when none of a group is reachable.
 
+Ours, not the paper's, and off by default (``retry_distance`` 0; on validation rounds it changed
+nothing measurable): **grasps that failed are not tried first again** (:func:`near_failed`).
+A grasp (or cluster centre) within ``retry_distance`` of a grasp that failed earlier in the
+round, with its approach and closing axis within ``retry_angle_deg`` of that one's, leaves its
+group for a last group, "retry" (the grasps only; a centre is dropped, its inliers stay). After
+a miss the object has mostly not moved (a median of 5 mm over the 14 misses of two validation
+runs, clutter seeds 100-109), and in QD's runs the same object was missed again and again from
+nearly the same pose while other grasps were there.
+
 Everything works in one frame F (the world, for the selector) with the cloud in F.
 Units: metres, radians.
 """
@@ -47,7 +56,7 @@ from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, low
 from stack.geometry.push import VALID, push_offsets
 from stack.selection.ranking import RankingWeights, select_grasp
 
-GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below")
+GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below", "retry")
 
 
 @dataclasses.dataclass
@@ -79,6 +88,12 @@ class HierarchyConfig:
     # corner must stay table_clearance above the table plane.
     width_margin: float = 0.005
     table_clearance: float = 0.005
+    # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
+    # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
+    # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
+    # failed grasp first again"; turn it on with 0.02).
+    retry_distance: float = 0.0
+    retry_angle_deg: float = 30.0
 
 
 def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: float = 0.005,
@@ -193,6 +208,20 @@ def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: flo
     return ok
 
 
+def near_failed(grasps: Grasps, failed_F, *, distance: float = 0.02, angle_deg: float = 30.0) -> np.ndarray:
+    """(N,) True where a grasp lies within ``distance`` of one of the poses ``failed_F``
+    ((K, 4, 4), the same frame) with its approach, and its closing axis up to sign, within
+    ``angle_deg`` of that pose's (the same grasp, as the clustering's alignment)."""
+    failed = np.asarray(failed_F, float).reshape(-1, 4, 4)
+    if len(grasps) == 0 or len(failed) == 0 or distance <= 0:
+        return np.zeros(len(grasps), bool)
+    cos = np.cos(np.deg2rad(angle_deg))
+    close = np.linalg.norm(grasps.positions[:, None] - failed[None, :, :3, 3], axis=2) <= distance
+    aligned = ((grasps.approaches @ failed[:, :3, 2].T >= cos)
+               & (np.abs(grasps.closing_axes @ failed[:, :3, 1].T) >= cos))
+    return (close & aligned).any(axis=1)
+
+
 @dataclasses.dataclass
 class Refined:
     """What the hierarchy made of a detection (all in the detection's frame).
@@ -203,6 +232,7 @@ class Refined:
       centers: the cluster centres.
       free: (N,) and free_centers: (C,) collision-free flags.
       pushed: (N,) forward offsets applied, metres.
+      tried: (N,) and tried_centers: (C,): near a grasp that failed (:func:`near_failed`).
     """
 
     grasps: Grasps
@@ -211,22 +241,33 @@ class Refined:
     free: np.ndarray
     free_centers: np.ndarray
     pushed: np.ndarray
+    tried: np.ndarray = None
+    tried_centers: np.ndarray = None
+
+    def __post_init__(self):
+        if self.tried is None:
+            self.tried = np.zeros(len(self.grasps), bool)
+        if self.tried_centers is None:
+            self.tried_centers = np.zeros(len(self.centers), bool)
 
     def groups(self, score_threshold: float = 0.5) -> dict[str, np.ndarray]:
         """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
         collision-free only."""
         g = self.grasps
-        inl = (self.labels >= 0) & self.free
-        above = (self.labels < 0) & self.free & (g.scores > score_threshold)
-        below = (self.labels < 0) & self.free & (g.scores <= score_threshold)
-        return {"cluster_centers": np.flatnonzero(self.free_centers), "cluster_inliers": np.flatnonzero(inl),
-                "score_above": np.flatnonzero(above), "score_below": np.flatnonzero(below)}
+        fresh = self.free & ~self.tried
+        inl = (self.labels >= 0) & fresh
+        above = (self.labels < 0) & fresh & (g.scores > score_threshold)
+        below = (self.labels < 0) & fresh & (g.scores <= score_threshold)
+        return {"cluster_centers": np.flatnonzero(self.free_centers & ~self.tried_centers),
+                "cluster_inliers": np.flatnonzero(inl), "score_above": np.flatnonzero(above),
+                "score_below": np.flatnonzero(below), "retry": np.flatnonzero(self.free & self.tried)}
 
 
 def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig | None = None,
-           *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0)) -> Refined:
+           *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0), failed_F=None) -> Refined:
     """Steps 1-4 of the module docstring on one detection (``config`` None: the default
-    :class:`HierarchyConfig`)."""
+    :class:`HierarchyConfig`); ``failed_F``: (K, 4, 4) poses of the round's failed grasps, in F
+    (marks ``Refined.tried``)."""
     config = HierarchyConfig() if config is None else config
     pts = np.asarray(points_F, float).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
@@ -243,8 +284,11 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
     labels[confident] = sub_labels
     kw = {"table_z": table_z, "up_F": up_F, "margin": config.width_margin,
           "table_clearance": config.table_clearance, "grid": grid}
+    near = {"distance": config.retry_distance, "angle_deg": config.retry_angle_deg}
+    failed_F = np.zeros((0, 4, 4)) if failed_F is None else failed_F
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
-                   collision_free(grid, centers, hand, **kw), pushed)
+                   collision_free(grid, centers, hand, **kw), pushed,
+                   near_failed(g, failed_F, **near), near_failed(centers, failed_F, **near))
 
 
 def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
@@ -278,4 +322,4 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
 
 
 __all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
-           "push_forward", "refine", "select_hierarchical"]
+           "near_failed", "push_forward", "refine", "select_hierarchical"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from stack.geometry.hand import HandGeometry
 from stack.io.shared import SharedValue
-from stack.selection.hierarchy import HierarchyConfig, refine, select_hierarchical
+from stack.selection.hierarchy import HierarchyConfig, near_failed, refine, select_hierarchical
 from stack.selection.ranking import GraspPlan, RankingWeights, select_grasp
 
 
@@ -49,10 +49,15 @@ class Selection(SharedValue):
 def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: HierarchyConfig | None,
            weights: RankingWeights | None = None, X_WB: np.ndarray | None = None, table_z: float = 0.0,
            pregrasp_distance: float = 0.1,
-           config_ok: Callable[[np.ndarray], bool] | None = None) -> Selection:
+           config_ok: Callable[[np.ndarray], bool] | None = None, failed_W=None,
+           retry: HierarchyConfig | None = None) -> Selection:
     """The reachable plans of ``detection`` (a :class:`stack.detection.interface.Detection`).
 
-    ``weights`` None: the default :class:`RankingWeights`; ``X_WB`` None: the identity."""
+    ``weights`` None: the default :class:`RankingWeights`; ``X_WB`` None: the identity.
+    ``failed_W``: (K, 4, 4) poses of grasps that failed earlier in the round; grasps near them
+    are tried last (:func:`stack.selection.hierarchy.near_failed`, with the hierarchy's
+    ``retry_distance`` and ``retry_angle_deg``; without a hierarchy, ``retry`` gives them, by
+    default the hierarchy's defaults: off)."""
     t0 = time.perf_counter()
     weights = RankingWeights() if weights is None else weights
     X_WB = np.eye(4) if X_WB is None else X_WB
@@ -62,11 +67,13 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
     if detection.error:
         plans, reason = [], "detector_error"
     elif hierarchy is not None and len(detection.grasps_W):
-        refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z)
+        refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z,
+                         failed_F=failed_W)
         plans, reason = select_hierarchical(refined, hand=hand, q_seed=q_seed, table_z=table_z,
                                             score_threshold=hierarchy.score_threshold, **kwargs)
     else:
-        plans, reason = select_grasp(detection.grasps_W, hand=hand, q_seed=q_seed, table_z=table_z, **kwargs)
+        plans, reason = _untried_first(detection.grasps_W, failed_W, retry or HierarchyConfig(),
+                                       hand=hand, q_seed=q_seed, table_z=table_z, **kwargs)
     detail = ""
     if not plans:
         n = len(detection.grasps_W)
@@ -83,3 +90,21 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
         else:
             detail = f"{n} detected, none reachable"
     return Selection(plans, reason, detection, time.perf_counter() - t0, refined, detail)
+
+
+def _untried_first(grasps_W, failed_W, retry: HierarchyConfig, **kwargs):
+    """:func:`select_grasp` on the grasps away from ``failed_W`` first, then on the others."""
+    tried = near_failed(grasps_W, np.zeros((0, 4, 4)) if failed_W is None else failed_W,
+                        distance=retry.retry_distance, angle_deg=retry.retry_angle_deg)
+    if not tried.any():
+        return select_grasp(grasps_W, **kwargs)
+    reason = "no_grasp"
+    for idx in (np.flatnonzero(~tried), np.flatnonzero(tried)):
+        if len(idx) == 0:
+            continue
+        plans, reason = select_grasp(grasps_W.subset(idx), **kwargs)
+        if plans:
+            for p in plans:
+                p.index = int(idx[p.index])
+            return plans, ""
+    return [], reason

@@ -258,3 +258,101 @@ def test_the_loop_has_no_algebraic_loop_and_steps_only_at_ticks():
     between = context.Clone()
     between.SetTime(0.5 + 0.5 * planner.period)
     assert events.Eval(planner.GetMyContextFromRoot(between)) == [], "the cycle stepped between ticks"
+
+
+def test_grasp_selector_tries_a_grasp_that_failed_last():
+    """With the planner's memory on ``cycle_status``, a grasp near one that failed earlier in the
+    round comes after the others (here without the hierarchy: the untried ranked, else the tried)."""
+    from stack.pick.cycle import CycleMemory
+    from stack.selection.hierarchy import HierarchyConfig
+
+    selector = GraspSelector(HAND, pregrasp_distance=0.1, retry=HierarchyConfig(retry_distance=0.02))
+    context = selector.CreateDefaultContext()
+    poses = np.array([make_pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.05]),
+                      make_pose([0, 0, -1], [1, 0, 0], [0.5, 0.1, 0.05])])
+    grasps = Grasps(poses, [0.04, 0.04], [0.9, 0.5])
+    detection = Detection(grasps_W=grasps, points_W=np.zeros((0, 3)), X_WC=np.eye(4),
+                          visible_objects=[], detect_s=0.0)
+    selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    assert selector.GetOutputPort("selection").Eval(context).plans[0].index == 0   # the best score
+    missed = CycleMemory(attempts=[{"X_WG": poses[0].tolist(), "success": False},
+                                   {"X_WG": poses[1].tolist(), "success": True}])
+    selector.GetInputPort("cycle_status").FixValue(context, AbstractValue.Make(missed))
+    plans = selector.GetOutputPort("selection").Eval(context).plans
+    assert [p.index for p in plans] == [1]                 # the other grasp, as the hierarchy's groups
+    both_missed = CycleMemory(attempts=[{"X_WG": p.tolist(), "success": False} for p in poses])
+    selector.GetInputPort("cycle_status").FixValue(context, AbstractValue.Make(both_missed))
+    plans = selector.GetOutputPort("selection").Eval(context).plans
+    assert [p.index for p in plans] == [0, 1]              # all tried: ranked again, as before
+    default = GraspSelector(HAND, pregrasp_distance=0.1)    # the default: off
+    context = default.CreateDefaultContext()
+    default.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+    default.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+    default.GetInputPort("cycle_status").FixValue(context, AbstractValue.Make(missed))
+    assert default.GetOutputPort("selection").Eval(context).plans[0].index == 0
+
+
+def test_cloud_source_applies_the_cameras_noise_model():
+    from pydrake.math import RigidTransform
+    from pydrake.systems.sensors import ImageDepth32F
+
+    from stack.geometry.cloud import Intrinsics
+    from stack.geometry.depth_noise import NAMED
+    from systems.cloud_source import DepthToPointCloud
+
+    K = Intrinsics.from_fov(64, 48, 58.0)
+    image = ImageDepth32F(K.width, K.height)
+    image.mutable_data[:] = 0.55
+    image.mutable_data[10:30, 10:30] = 0.50                  # a step: its edges may drop out
+
+    def cloud(model):
+        system = DepthToPointCloud(K, 0.1, 2.0, seed=3, noise_model=model)
+        context = system.CreateDefaultContext()
+        system.GetInputPort("depth_image").FixValue(context, image)
+        system.GetInputPort("X_WC").FixValue(context, RigidTransform())
+        return system.get_output_port().Eval(context).xyzs().T
+
+    exact, noisy = cloud(None), cloud(NAMED["structured_light"])
+    assert len(exact) == K.width * K.height
+    np.testing.assert_allclose(np.unique(exact[:, 2]), [0.5, 0.55], rtol=1e-6)
+    assert len(noisy) < len(exact) and np.abs(noisy[:, 2] - 0.525).max() < 0.04
+    assert len(np.unique(noisy[:, 2])) > 2                   # no longer two flat planes
+    np.testing.assert_array_equal(noisy, cloud(NAMED["structured_light"]))   # seeded
+
+
+def test_a_released_diagram_is_freed():
+    """pydrake keeps a diagram with Python systems alive for ever; release_diagram lets it go
+    (systems/lifetime.py), with what its systems held."""
+    import gc
+    import weakref
+
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.lifetime import release_diagram
+
+    class Payload:
+        pass
+
+    def build():
+        builder = DiagramBuilder()
+        selector = builder.AddSystem(GraspSelector(HAND))
+        selector.payload = Payload()
+        sub = DiagramBuilder()
+        sub.AddSystem(GripperCommandToDesiredState(HAND.max_aperture))
+        builder.AddSystem(sub.Build())
+        diagram = builder.Build()
+        diagram.CreateDefaultContext()
+        return diagram, weakref.ref(selector.payload)
+
+    kept, kept_payload = build()
+    ref = weakref.ref(kept)
+    del kept
+    gc.collect()
+    assert ref() is not None and kept_payload() is not None      # the leak this guards against
+    diagram, payload = build()
+    ref = weakref.ref(diagram)
+    assert release_diagram(diagram) == 2                          # the selector, and the driver inside
+    del diagram
+    gc.collect()
+    assert ref() is None and payload() is None

@@ -10,6 +10,7 @@ from stack.selection.hierarchy import (
     center_on_points,
     cluster_grasps,
     collision_free,
+    near_failed,
     push_forward,
     refine,
     select_hierarchical,
@@ -136,3 +137,42 @@ def test_hierarchy_prefers_cluster_centres_then_falls_through():
     inside = grasps([[0.5, 0.0, 0.03]], width=0.02)
     ref4 = refine(pts, inside, HAND, HierarchyConfig(center=False), table_z=0.0)
     assert select_hierarchical(ref4, hand=HAND, q_seed=Q_VIEW) == ([], "no_grasp")
+
+
+def test_near_failed_matches_position_and_approach():
+    X = [1.0, 0, 0]
+    g = grasps([[0.5, 0.0, 0.05], [0.515, 0.0, 0.05], [0.5, 0.0, 0.05], [0.56, 0.0, 0.05], [0.5, 0.0, 0.05],
+                [0.5, 0.0, 0.05]],
+               approaches=[DOWN, DOWN, X, DOWN, DOWN, DOWN], closings=[Y, Y, Y, Y, X, -np.asarray(Y)])
+    failed = g.poses[:1]
+    # 15 mm away: the same grasp; approach or closing axis turned 90 deg, or 6 cm away: new;
+    # the closing axis reversed: the same grasp
+    np.testing.assert_array_equal(near_failed(g, failed, distance=0.02, angle_deg=30),
+                                  [True, True, False, False, False, True])
+    assert not near_failed(g, failed, distance=0.0).any()              # off
+    assert not near_failed(g, np.zeros((0, 4, 4))).any()
+
+
+def test_a_grasp_that_failed_is_tried_after_the_others():
+    pts = block()
+    rng = np.random.default_rng(1)
+    top = [[0.5, 0.0, 0.06 + 0.0225 - 0.01]] * 4
+    pos = np.asarray(top) + rng.uniform(-0.003, 0.003, (4, 3)) * [1, 1, 0]
+    lone = [[0.5, 0.0, 0.0825 - 0.01]]
+    g = grasps(list(pos) + lone, closings=[Y] * 4 + [[1.0, 0, 0]], scores=[0.6, 0.6, 0.6, 0.6, 0.3])
+    cfg = HierarchyConfig(cluster_min_inliers=3, retry_distance=0.02)
+    first = refine(pts, g, HAND, cfg, table_z=0.0)
+    plans, _ = select_hierarchical(first, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert plans[0].group == "cluster_centers"
+    failed = first.centers.poses[:1]                   # that grasp missed: the next look avoids it
+    again = refine(pts, g, HAND, cfg, table_z=0.0, failed_F=failed)
+    assert again.tried_centers.all() and again.tried[:4].all() and not again.tried[4]
+    plans, _ = select_hierarchical(again, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert plans[0].group == "score_below" and plans[0].index == 4      # the other axis, though scored lower
+    # when only grasps near the failure are left, they are tried again, last
+    only = refine(pts, g.subset(np.arange(4)), HAND, cfg, table_z=0.0, failed_F=failed)
+    plans, reason = select_hierarchical(only, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert reason == "" and plans[0].group == "retry"
+    # off (the default): the hierarchy as before
+    off = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0, failed_F=failed)
+    assert select_hierarchical(off, hand=HAND, q_seed=Q_VIEW, table_z=0.0)[0][0].group == "cluster_centers"
