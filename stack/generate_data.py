@@ -4,7 +4,8 @@ Usage::
 
     python -m stack.generate_data --object-set household --views 20 --samples 100 --out data/qd300 \\
         [--objects 300] [--workers 2] [--seed 0] [--chunk-size 20] [--split 0.7,0.15,0.15] \\
-        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] [--ray-address ADDRESS] \\
+        [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] \\
+        [--depth-noise none|structured_light] [--ray-address ADDRESS] \\
         [--hand models/franka_hand/hand_geometry.yaml] [--scenes N [--scene-objects 1,10]]
 
 The pipeline is :mod:`stack.data.generate`, the files it writes :mod:`stack.data.format` (both
@@ -24,6 +25,7 @@ from stack.data import format as data_format
 from stack.data import generate as data_generate
 from stack.data.generate import BadInput, ChunkFailed, DataConfig, generate, make_config
 from stack.executor.options import add_executor_args, available_cpus, check_executor_args
+from stack.geometry.depth_noise import NAMED as NAMED_NOISE
 from stack.geometry.hand import add_hand_arg
 
 
@@ -69,7 +71,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--gc-per-view", type=int, default=100,
                    help="most balanced GC poses per view (default 100)")
     p.add_argument("--max-cloud-points", type=int, default=8192, help="cap on each view's stored cloud")
-    p.add_argument("--noise-std", type=float, default=0.0, help="depth noise, metres (default 0)")
+    p.add_argument("--noise-std", type=float, default=0.0, help="Gaussian depth noise, metres (default 0)")
+    p.add_argument("--depth-noise", default="none", choices=sorted(NAMED_NOISE),
+                   help="the camera's noise model (stack.geometry.depth_noise): axial noise growing "
+                        "with depth, disparity steps, dropout at depth edges (default none)")
     p.add_argument("--scenes", type=int, default=0,
                    help="make N table-top scenes of the objects instead of isolated objects (the "
                         "wrist camera's views, labels on the whole scene; --views per scene; "
@@ -89,7 +94,8 @@ def config_from_args(args: argparse.Namespace) -> DataConfig:
     return make_config(args.object_set, views=args.views, samples=args.samples, objects=args.objects,
                        seed=args.seed, chunk_size=args.chunk_size, split=args.split,
                        gc_per_view=args.gc_per_view, max_cloud_points=args.max_cloud_points,
-                       noise_std=args.noise_std, scenes=args.scenes, scene_objects=args.scene_objects)
+                       noise_std=args.noise_std, scenes=args.scenes, scene_objects=args.scene_objects,
+                       depth_noise=args.depth_noise)
 
 
 def main(argv=None) -> int:

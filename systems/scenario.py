@@ -26,6 +26,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from models import MODELS_DIR
 from stack.detection.factory import PRECISIONS
 from stack.detection.interface import DETECTORS
+from stack.geometry.depth_noise import NAMED as NAMED_NOISE
 from stack.selection.hierarchy import HierarchyConfig
 from systems.scene import resolve_url, table_top
 
@@ -160,6 +161,9 @@ class CameraConfig:
     depth_max: float = float(_CAMERA["depth_max"])
     # Standard deviation of additive depth noise, metres (0: none).
     depth_noise: float = 0.0
+    # The camera's noise model (stack.geometry.depth_noise.NAMED: none, structured_light),
+    # applied to the depth image before depth_noise.
+    noise_model: str = "none"
 
 
 @dc.dataclass
@@ -375,6 +379,11 @@ def validate_scenario(s: Scenario) -> None:
         need(v is None or v >= 0, f"selection.{name}", f"must be >= 0 or null, got {v}")
     need(h.width_margin >= 0 and h.table_clearance >= 0, "selection",
          "width_margin and table_clearance must be >= 0")
+    need(h.retry_distance >= 0 and 0 <= h.retry_angle_deg <= 180, "selection",
+         "retry_distance must be >= 0 (0: off) and retry_angle_deg in [0, 180]")
+    need(s.camera.depth_noise >= 0, "camera.depth_noise", f"must be >= 0, got {s.camera.depth_noise}")
+    need(s.camera.noise_model in NAMED_NOISE, "camera.noise_model",
+         f"unknown model {s.camera.noise_model!r}; available: {', '.join(NAMED_NOISE)}")
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
     need(s.detector.precision in PRECISIONS, "detector.precision",

@@ -55,6 +55,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from stack.geometry.cloud import Intrinsics
+from stack.geometry.depth_noise import depth_noise
 from stack.geometry.hand import HandGeometry, default_hand
 from systems.cloud_source import DepthToPointCloud
 from systems.drivers import (
@@ -211,7 +212,7 @@ def MakeStation(scenario: Scenario, objects=(), X_WO=None, *, q_ur5=None) -> Sta
     builder.ExportOutput(sensor.body_pose_in_world_output_port(), "camera.X_WC")
     to_cloud = builder.AddNamedSystem(
         "depth_to_cloud", DepthToPointCloud(K, cam.depth_min, cam.depth_max, cam.depth_noise,
-                                            scenario.random_seed))
+                                            scenario.random_seed, noise_model=depth_noise(cam.noise_model)))
     builder.Connect(sensor.depth_image_32F_output_port(), to_cloud.GetInputPort("depth_image"))
     builder.Connect(sensor.body_pose_in_world_output_port(), to_cloud.GetInputPort("X_WC"))
     builder.ExportOutput(to_cloud.get_output_port(), "camera.point_cloud_W")

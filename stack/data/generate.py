@@ -77,6 +77,8 @@ from stack.data.format import (
     view_record,
 )
 from stack.executor.tasks import run_tasks
+from stack.geometry.depth_noise import NAMED as NAMED_NOISE
+from stack.geometry.depth_noise import depth_noise
 from stack.geometry.hand import HandGeometry, default_hand
 from stack.io.files import atomic_write, file_sha256
 from stack.objects import load_mesh_dir, make_object_set, mesh_digest, object_set_names
@@ -112,7 +114,9 @@ class DataConfig:
       split: (train, val, test) fractions, summing to 1.
       gc_per_view: most GC poses kept per view (half positive, half negative).
       max_cloud_points: cap on the stored (and pushed-against) cloud per view.
-      noise_std: depth noise passed to ``render_view``, metres.
+      noise_std: Gaussian depth noise passed to ``render_view``, metres.
+      depth_noise: the camera's noise model passed to ``render_view``, a name of
+        :data:`stack.geometry.depth_noise.NAMED` ("none": exact depth).
       radius: camera sphere radius, metres (isolated objects).
       scenes: 0: isolated objects (one chunk per object and group of views); N > 0: N
         table-top scenes of the objects instead (:mod:`stack.data.scenes`; ``views`` per scene).
@@ -132,6 +136,7 @@ class DataConfig:
     radius: float = 0.5
     scenes: int = 0
     scene_objects: tuple[int, int] = (1, 10)
+    depth_noise: str = "none"
 
     def validate(self) -> None:
         """Raises BadInput naming the first argument out of range."""
@@ -153,11 +158,17 @@ class DataConfig:
         lo, hi = self.scene_objects
         if self.scenes and not 1 <= lo <= hi:
             raise BadInput(f"--scene-objects needs 1 <= fewest <= most, got {lo},{hi}")
+        if self.depth_noise not in NAMED_NOISE:
+            raise BadInput(f"--depth-noise: unknown model {self.depth_noise!r}; "
+                           f"use one of {sorted(NAMED_NOISE)}")
 
     def to_dict(self) -> dict:
         """The fields as the manifest stores them; a dataset of isolated objects has no scene
-        keys (so that datasets made before scenes existed resume)."""
+        keys, and one with exact depth no ``depth_noise`` (so that datasets made before those
+        existed resume)."""
         d = dataclasses.asdict(self)
+        if self.depth_noise == "none":
+            del d["depth_noise"]
         d["split"] = [float(x) for x in self.split]
         if self.scenes:
             d["scene_objects"] = [int(x) for x in self.scene_objects]
@@ -299,6 +310,8 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
         return make_scene_chunk(spec)
     hand = HandGeometry.from_dict(spec["hand"])
     i = int(spec["object_index"])
+    # a stand-in backend (the tests') need not know the keyword when the depth is exact
+    noise_model = {} if cfg.depth_noise == "none" else {"depth_noise": depth_noise(cfg.depth_noise)}
     mesh = trimesh.Trimesh(spec["vertices"], spec["faces"], process=False)
     try:
         mesh = B.random_scale(mesh, np.random.default_rng([cfg.seed, 10, i]))
@@ -319,7 +332,7 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
             skipped.append({"view": int(v), "kind": "bad_mesh", "reason": bad_mesh})
             continue
         try:
-            view = B.render_view(mesh, X_OC, noise_std=cfg.noise_std, rng=rng_noise)
+            view = B.render_view(mesh, X_OC, noise_std=cfg.noise_std, rng=rng_noise, **noise_model)
         except B.RenderError as e:
             skipped.append({"view": int(v), "kind": "out_of_frame", "reason": str(e)})
             continue
@@ -628,7 +641,7 @@ def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, work
 def make_config(object_set: str, *, views: int, samples: int = 100, objects: int | None = None, seed: int = 0,
                 chunk_size: int = 20, split=(0.7, 0.15, 0.15), gc_per_view: int = 100,
                 max_cloud_points: int = 8192, noise_std: float = 0.0, scenes: int = 0,
-                scene_objects=(1, 10)) -> DataConfig:
+                scene_objects=(1, 10), depth_noise: str = "none") -> DataConfig:
     """The DataConfig of these arguments: a folder of meshes made absolute, and ``objects`` by
     default 300 for a named set, one per usable mesh of a folder. BadInput for an object set
     that is neither a named set nor a folder, or a folder without usable meshes."""
@@ -649,4 +662,5 @@ def make_config(object_set: str, *, views: int, samples: int = 100, objects: int
     return DataConfig(object_set=object_set, views=views, samples=samples, objects=count,
                       seed=seed, chunk_size=chunk_size, split=tuple(split),
                       gc_per_view=gc_per_view, max_cloud_points=max_cloud_points,
-                      noise_std=noise_std, scenes=scenes, scene_objects=tuple(scene_objects))
+                      noise_std=noise_std, scenes=scenes, scene_objects=tuple(scene_objects),
+                      depth_noise=depth_noise)

@@ -20,7 +20,8 @@ Per scene i:
 - **Views.** :func:`stack.groundtruth.table_scene.scene_view_poses` (``default_rng([seed, 22,
   i])``): the loop's look (the wrist camera 0.55 m above the table, straight down) and views
   around it, 0.40-0.70 m up, tilted up to 30 deg, rolled at random; the loop camera's 640 x 480
-  intrinsics (:func:`stack.groundtruth.render.default_intrinsics`), depth noise ``noise_std``.
+  intrinsics (:func:`stack.groundtruth.render.default_intrinsics`), depth noise ``noise_std``
+  and the camera's noise model ``depth_noise`` (:mod:`stack.geometry.depth_noise`).
 - **The cloud** of view v (every draw from ``SeedSequence([seed, 23, i, v])``): the table and
   every object rendered, non-finite returns dropped, cropped to 10 cm around the square, one point
   per 2 mm voxel (the detector's own downsampling, ``QDParams.voxel``), at most
@@ -40,6 +41,7 @@ import trimesh
 
 from stack.data.format import chunk_arrays, chunk_counts, npz_bytes, view_record
 from stack.detection.hypotheses import orientation_set
+from stack.geometry.depth_noise import depth_noise
 from stack.geometry.hand import HandGeometry
 from stack.geometry.push import push_to_contact
 from stack.groundtruth.labels import label_scene_grasps
@@ -120,7 +122,7 @@ def make_scene_chunk(spec: dict) -> tuple[str, bytes, dict]:
             continue
         try:
             view = render_view(scene_mesh, X_WC, default_intrinsics(), noise_std=float(cfg["noise_std"]),
-                               rng=rng_noise)
+                               rng=rng_noise, depth_noise=depth_noise(cfg.get("depth_noise", "none")))
         except RenderError as e:
             skipped.append({"view": int(v), "kind": "out_of_frame", "reason": str(e)})
             continue

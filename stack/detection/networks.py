@@ -288,7 +288,7 @@ def metadata_path(path) -> Path:
 def generate_config(config: dict) -> dict:
     """The ``generate_data`` arguments of a dataset manifest's config (for provenance)."""
     keys = ("object_set", "objects", "views", "samples", "seed", "chunk_size", "split", "gc_per_view",
-            "max_cloud_points", "noise_std", "scenes", "scene_objects")
+            "max_cloud_points", "noise_std", "scenes", "scene_objects", "depth_noise")
     return {k: config[k] for k in keys if k in config}
 
 
@@ -296,7 +296,8 @@ def generate_command(g: dict, folder: str) -> str:
     """The ``python -m stack.generate_data`` command that makes the dataset of :func:`generate_config`."""
     flags = {"object_set": "--object-set", "objects": "--objects", "views": "--views", "samples": "--samples",
              "seed": "--seed", "chunk_size": "--chunk-size", "gc_per_view": "--gc-per-view",
-             "max_cloud_points": "--max-cloud-points", "noise_std": "--noise-std"}
+             "max_cloud_points": "--max-cloud-points", "noise_std": "--noise-std",
+             "depth_noise": "--depth-noise"}
     parts = [f"{flags[k]} {g[k]}" for k in flags if k in g]
     if "split" in g:
         parts.append("--split " + ",".join(str(x) for x in g["split"]))

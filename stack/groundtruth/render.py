@@ -40,6 +40,7 @@ import open3d as o3d
 import trimesh
 
 from stack.geometry.cloud import Intrinsics
+from stack.geometry.depth_noise import DepthNoise
 
 DEFAULT_RADIUS = 0.5                       # m, camera distance from the object's origin
 DEFAULT_ELEVATION_RANGE_DEG = (-90.0, 90.0)  # the whole sphere (the paper's floating objects)
@@ -246,7 +247,7 @@ def _candidate_pixels(bounds_O: np.ndarray, X_OC: np.ndarray, K: Intrinsics) -> 
 
 
 def render_view(mesh: trimesh.Trimesh, X_OC: np.ndarray, intrinsics: Intrinsics | None = None, *,
-                noise_std: float = 0.0, rng=None,
+                noise_std: float = 0.0, rng=None, depth_noise: DepthNoise | None = None,
                 min_points: int = DEFAULT_MIN_POINTS) -> View:
     """Renders the depth view of a mesh (in its frame O) from a camera at X_OC.
 
@@ -257,7 +258,11 @@ def render_view(mesh: trimesh.Trimesh, X_OC: np.ndarray, intrinsics: Intrinsics 
       noise_std: standard deviation (m) of zero-mean Gaussian noise added to each return's
         depth; the point moves along its pixel ray (so it stays on the pixel) and keeps its
         triangle's normal. 0: exact.
-      rng: Generator or int seed for the noise (required when ``noise_std > 0``).
+      rng: Generator or int seed for the noise (required when ``noise_std > 0`` or with a
+        ``depth_noise`` that is not exact).
+      depth_noise: a camera's noise model (:class:`stack.geometry.depth_noise.DepthNoise`),
+        applied to the depth image after ``noise_std``; its lost returns are dropped, and the
+        points stay on their pixels' rays with their triangles' normals.
       min_points: a view with fewer returns raises RenderError.
     Returns:
       A :class:`View` (depth ``inf`` where nothing is hit).
@@ -274,8 +279,9 @@ def render_view(mesh: trimesh.Trimesh, X_OC: np.ndarray, intrinsics: Intrinsics 
     R = X_OC[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise ValueError("render_view: X_OC's rotation is not a proper rotation")
-    if noise_std > 0 and rng is None:
-        raise ValueError("render_view: noise_std > 0 needs an rng (a Generator or a seed)")
+    noisy = depth_noise is not None and not depth_noise.is_exact
+    if (noise_std > 0 or noisy) and rng is None:
+        raise ValueError("render_view: depth noise needs an rng (a Generator or a seed)")
 
     rays_C = pixel_rays_C(K)
     x_ray, y_ray = _ray_xy_f32(K)
@@ -306,9 +312,19 @@ def render_view(mesh: trimesh.Trimesh, X_OC: np.ndarray, intrinsics: Intrinsics 
     hit_local = np.flatnonzero(hit)
     index = candidates[hit_local]                # flat pixel indices, row-major order
     depth_hit = t_hit[hit_local].astype(np.float64)
+    rng = _as_rng(rng) if (noise_std > 0 or noisy) else None
     if noise_std > 0:
-        depth_hit = depth_hit + _as_rng(rng).normal(0.0, noise_std, n_hit)
+        depth_hit = depth_hit + rng.normal(0.0, noise_std, n_hit)
         depth_hit = np.maximum(depth_hit, 1e-6)
+    if noisy:
+        image = np.full(K.height * K.width, np.inf)
+        image[index] = depth_hit
+        depth_hit = depth_noise.apply(image.reshape(K.height, K.width), K.fx, rng).ravel()[index]
+        kept = np.isfinite(depth_hit)
+        if int(kept.sum()) < min_points:
+            raise RenderError(f"the view holds {int(kept.sum())} returns after the depth noise's dropout "
+                              f"(fewer than {min_points})")
+        hit_local, index, depth_hit = hit_local[kept], index[kept], depth_hit[kept]
     points_C = rays_C[index] * depth_hit[:, None]
     normals_C = hits["primitive_normals"].numpy()[hit_local].astype(np.float64) @ R  # R^T n_O
     normals_C /= np.maximum(np.linalg.norm(normals_C, axis=1, keepdims=True), 1e-12)

@@ -135,6 +135,26 @@ def test_a_small_scene_run_resumes_to_the_byte(tmp_path, monkeypatch):
     gen._BACKEND = None
 
 
+def test_the_cameras_noise_model_reaches_the_data(tmp_path, monkeypatch):
+    """``--depth-noise structured_light``: the same scenes and views with noisy clouds (fewer
+    returns, depth off the exact surface), in scene and isolated data alike; the manifest says so."""
+    monkeypatch.delenv(gen.BACKEND_ENV, raising=False)
+    monkeypatch.setattr(gen, "_BACKEND", None)
+    for scenes in (1, 0):
+        kw = dict(object_set="household", views=1, samples=8, objects=2, seed=4, chunk_size=1,
+                  split=(1.0, 0.0, 0.0), scenes=scenes, scene_objects=(2, 2), max_cloud_points=60000)
+        exact = gen.generate(gen.DataConfig(**kw), tmp_path / f"exact{scenes}", progress=False)
+        noisy = gen.generate(gen.DataConfig(**kw, depth_noise="structured_light"),
+                             tmp_path / f"noisy{scenes}",
+                             progress=False)
+        assert "depth_noise" not in exact["config"] and noisy["config"]["depth_noise"] == "structured_light"
+        a = next(Dataset(tmp_path / f"exact{scenes}").rot_views())
+        b = next(Dataset(tmp_path / f"noisy{scenes}").rot_views())
+        np.testing.assert_array_equal(a["X_OC"], b["X_OC"])
+        assert len(b["points_C"]) != len(a["points_C"]) or not np.array_equal(a["points_C"], b["points_C"])
+    gen._BACKEND = None
+
+
 def test_an_isolated_dataset_keeps_its_old_config_keys():
     d = gen.DataConfig(object_set="household", views=2, samples=10, objects=2).to_dict()
     assert "scenes" not in d and "scene_objects" not in d

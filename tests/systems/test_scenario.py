@@ -57,6 +57,10 @@ def test_missing_file_and_name(tmp_path):
 def test_bad_values_are_named():
     with pytest.raises(ScenarioError, match="gripper.force_limit"):
         load_scenario(scenario_text="{gripper: {force_limit: 500.0}}")
+    with pytest.raises(ScenarioError, match="camera.noise_model.*structured_light"):
+        load_scenario(scenario_text="{camera: {noise_model: kinect}}")
+    with pytest.raises(ScenarioError, match="retry_distance"):
+        load_scenario(scenario_text="{selection: {retry_distance: -0.01}}")
     with pytest.raises(ScenarioError, match="discrete_contact_approximation"):
         load_scenario(scenario_text="{plant_config: {discrete_contact_approximation: tamsi}}")
     with pytest.raises(ScenarioError, match="detector.name"):
