@@ -4,6 +4,7 @@ Usage::
 
     python -m stack.train rot --data data/household300 --out models/qd/rot.pt --epochs 8 --seed 0
     python -m stack.train gc  --data data/household300 --out models/qd/gc.pt  --epochs 8 --seed 0
+    python -m stack.train gc  --data data/scenes300 --data data/household300 --out gc_mixed.pt
 
 The hand is the dataset's (``stack.generate_data --hand``), recorded in the weights; ``--hand
 FILE`` only checks that it is that one (a dataset made for another hand is refused).
@@ -28,7 +29,9 @@ def parse_args(argv=None) -> TrainConfig:
     p = argparse.ArgumentParser(prog="python -m stack.train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("kind", choices=("rot", "gc"), help="which network")
-    p.add_argument("--data", required=True, help="a dataset folder written by stack.generate_data")
+    p.add_argument("--data", required=True, action="append",
+                   help="a dataset folder written by stack.generate_data; give it again to train on "
+                        "the union of several (one hand)")
     p.add_argument("--out", required=True,
                    help="weights file to write (.pt; its .pt.json and a .ckpt go beside it)")
     p.add_argument("--epochs", type=int, default=D.epochs)
@@ -50,6 +53,7 @@ def parse_args(argv=None) -> TrainConfig:
     p.add_argument("--quiet", action="store_true")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = vars(p.parse_args(argv))
+    args["data"] = args["data"][0] if len(args["data"]) == 1 else tuple(args["data"])
     cfg = TrainConfig(**args, command="python -m stack.train " + " ".join(shlex.quote(a) for a in argv))
     try:
         cfg.validate()

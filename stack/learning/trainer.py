@@ -29,6 +29,13 @@ The hand is the dataset's (its manifest's ``config.hand``, the hand ``stack.gene
 :func:`stack.detection.networks.load_network` refuses them for any other hand. ``TrainConfig.hand``
 (``--hand``) only checks: a dataset made for another hand is a TrainError naming the fields.
 
+Several datasets (``--data A --data B``, ``TrainConfig.data`` a tuple) train one network on
+their union: each split's inputs are those of every dataset, concatenated in the given order
+(each cached in its own folder), so the validation metrics are over the union; the datasets must
+share the hand and, for ROT, the orientation set. The weights' ``data`` record then describes the
+first dataset, with the union's sample counts, and lists every dataset in ``data.parts`` with
+its own counts and validation metrics at the end.
+
 The same seed gives the same weights (bit for bit on the same machine and thread count).
 """
 from __future__ import annotations
@@ -239,7 +246,8 @@ class TrainConfig:
 
     Attributes:
       kind: ``rot`` or ``gc``.
-      data: a dataset folder of ``stack.generate_data``.
+      data: a dataset folder of ``stack.generate_data``, or a tuple of several (trained on their
+        union).
       out: the weights file to write (.pt; its .pt.json and a .ckpt go beside it).
       epochs, seed, batch, lr, momentum: the SGD recipe; lr_decay: the learning-rate factor per epoch.
       max_train: train on at most this many samples (0: all).
@@ -253,7 +261,7 @@ class TrainConfig:
     """
 
     kind: str
-    data: str
+    data: str | tuple[str, ...]
     out: str
     epochs: int = 8
     seed: int = 0
@@ -269,22 +277,73 @@ class TrainConfig:
     quiet: bool = False
     command: str = ""
 
+    @property
+    def datasets(self) -> tuple[str, ...]:
+        """The dataset folders, in order."""
+        return (self.data,) if isinstance(self.data, str) else tuple(self.data)
+
     def validate(self) -> None:
-        """Raises TrainError when a number is out of range."""
+        """Raises TrainError when a number is out of range or no dataset is given."""
+        if not self.datasets or len(set(map(str, self.datasets))) != len(self.datasets):
+            raise TrainError(f"--data needs one or more different dataset folders, got {list(self.datasets)}")
         if (self.epochs < 1 or self.batch < 1 or not self.lr > 0 or self.threads < 1 or self.max_train < 0
                 or self.gc_extra_per_view < 0):
             raise TrainError("--epochs, --batch and --threads must be >= 1, --lr > 0, --max-train and "
                              "--gc-extra-per-view >= 0")
 
 
-def _config(cfg: TrainConfig, ds: Dataset, input_cfg) -> dict:
-    """What a checkpoint must have been made with to be resumed."""
-    return {"kind": cfg.kind, "data": str(Path(cfg.data).resolve()),
-            "manifest_sha256": hashlib.sha256((ds.directory / MANIFEST_NAME).read_bytes()).hexdigest(),
+def _manifest_sha256(ds: Dataset) -> str:
+    return hashlib.sha256((ds.directory / MANIFEST_NAME).read_bytes()).hexdigest()
+
+
+def _config(cfg: TrainConfig, datasets: list[Dataset], input_cfg) -> dict:
+    """What a checkpoint must have been made with to be resumed (one dataset: as before
+    several existed, so older checkpoints resume)."""
+    folders = [str(Path(d).resolve()) for d in cfg.datasets]
+    sums = [_manifest_sha256(ds) for ds in datasets]
+    return {"kind": cfg.kind, "data": folders[0] if len(folders) == 1 else folders,
+            "manifest_sha256": sums[0] if len(sums) == 1 else sums,
             "seed": cfg.seed, "batch": cfg.batch, "lr": cfg.lr, "momentum": cfg.momentum,
             "lr_decay": cfg.lr_decay, "max_train": cfg.max_train, "input": input_cfg.to_dict(),
             "threads": cfg.threads, "inputs_code_sha256": inputs_code_sha256(),
             **({"gc_extra_per_view": cfg.gc_extra_per_view} if cfg.kind == "gc" else {})}
+
+
+def _open_dataset(cfg: TrainConfig, folder: str) -> Dataset:
+    """A dataset of the run, checked: readable, its hand usable and the one of ``--hand``, and
+    for ROT labelled with the code's orientation set."""
+    try:
+        ds = Dataset(folder)
+    except DatasetError as e:
+        raise TrainError(str(e)) from None
+    try:
+        data_hand = ds.hand
+    except ValueError as e:
+        raise TrainError(f"{folder}: the manifest's hand is not usable ({e})") from None
+    if cfg.hand is not None and (diff := cfg.hand.differences(data_hand)):
+        raise TrainError(f"--hand {cfg.hand.name!r} is not the hand {folder} was made with "
+                         f"({data_hand.name!r}): {'; '.join(diff)} (this hand vs the data's); make a "
+                         "dataset with python -m stack.generate_data --hand FILE, or leave --hand out")
+    if cfg.kind == "rot" and not ds.check_orientation_set(orientation_set()):
+        raise TrainError(f"{folder} was labelled with another orientation set than the code's; "
+                         "regenerate it with this version of stack.generate_data")
+    return ds
+
+
+def _concatenated(arrays: list[dict]) -> dict:
+    """The inputs of several datasets, one after another (one dataset: unchanged)."""
+    if len(arrays) == 1:
+        return arrays[0]
+    return {k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}
+
+
+def _data_record(ds: Dataset, folder: str, arrays: dict) -> dict:
+    """What the weights' metadata says of one dataset."""
+    return {"folder": str(folder), "manifest_sha256": _manifest_sha256(ds),
+            "object_set": ds.config.get("object_set"),
+            "objects": {s: len(ds.objects(s)) for s in ("train", "val", "test")},
+            "train_samples": len(arrays["train"]["x"]), "val_samples": len(arrays["val"]["x"]),
+            "totals": ds.totals, "generate_config": generate_config(ds.config)}
 
 
 def train(cfg: TrainConfig) -> dict:
@@ -295,36 +354,32 @@ def train(cfg: TrainConfig) -> dict:
     """
     torch.set_num_threads(cfg.threads)
     torch.use_deterministic_algorithms(True)
-    try:
-        ds = Dataset(cfg.data)
-    except DatasetError as e:
-        raise TrainError(str(e)) from None
-    try:
-        data_hand = ds.hand
-    except ValueError as e:
-        raise TrainError(f"{cfg.data}: the manifest's hand is not usable ({e})") from None
-    if cfg.hand is not None and (diff := cfg.hand.differences(data_hand)):
-        raise TrainError(f"--hand {cfg.hand.name!r} is not the hand {cfg.data} was made with "
-                         f"({data_hand.name!r}): {'; '.join(diff)} (this hand vs the data's); make a "
-                         "dataset with python -m stack.generate_data --hand FILE, or leave --hand out")
+    cfg.validate()
+    datasets = [_open_dataset(cfg, folder) for folder in cfg.datasets]
+    ds, data_hand = datasets[0], datasets[0].hand
+    for other, folder in zip(datasets[1:], cfg.datasets[1:]):
+        if diff := other.hand.differences(data_hand):
+            raise TrainError(f"{folder} was made with another hand than {cfg.datasets[0]}: "
+                             f"{'; '.join(diff)}; train on datasets of one hand")
     rotations = orientation_set()
-    if cfg.kind == "rot" and not ds.check_orientation_set(rotations):
-        raise TrainError(f"{cfg.data} was labelled with another orientation set than the code's; "
-                         "regenerate it with this version of stack.generate_data")
     input_cfg = RotInput() if cfg.kind == "rot" else GCInput()
     out = Path(cfg.out)
     ckpt_path = out.with_suffix(".ckpt")
-    config = _config(cfg, ds, input_cfg)
+    config = _config(cfg, datasets, input_cfg)
     progress = not cfg.quiet
 
     t0 = time.perf_counter()
     extra = cfg.gc_extra_per_view if cfg.kind == "gc" else 0
-    train_a = cached_arrays(ds, cfg.kind, "train", input_cfg, cache_dir=cfg.cache, progress=progress,
-                            gc_extra_per_view=extra)
-    val_a = cached_arrays(ds, cfg.kind, "val", input_cfg, cache_dir=cfg.cache, progress=progress,
-                          gc_extra_per_view=extra)
+    parts = []
+    for d in datasets:
+        parts.append({split: cached_arrays(d, cfg.kind, split, input_cfg, cache_dir=cfg.cache,
+                                           progress=progress, gc_extra_per_view=extra)
+                      for split in ("train", "val")})
+    train_a = _concatenated([p["train"] for p in parts])
+    val_a = _concatenated([p["val"] for p in parts])
     if len(train_a["x"]) == 0:
-        raise TrainError(f"{cfg.data} has no {cfg.kind.upper()} training samples in its train split")
+        raise TrainError(f"{', '.join(map(str, cfg.datasets))}: no {cfg.kind.upper()} training samples in "
+                         "the train split")
     if cfg.max_train and len(train_a["x"]) > cfg.max_train:
         keep = np.sort(np.random.default_rng([cfg.seed, 5]).choice(len(train_a["x"]), cfg.max_train,
                                                                     replace=False))
@@ -394,17 +449,19 @@ def train(cfg: TrainConfig) -> dict:
                       "history": history}
         atomic_write(ckpt_path, functools.partial(torch.save, checkpoint))
 
-    objects = {s: len(ds.objects(s)) for s in ("train", "val", "test")}
+    data_meta = _data_record(ds, cfg.datasets[0], parts[0])
+    data_meta.update(train_samples=len(x_all), val_samples=len(val_a["x"]))
+    if len(datasets) > 1:
+        data_meta["parts"] = [{**_data_record(d, folder, p),
+                               "val_metrics": evaluate_split(net, cfg.kind, p["val"])}
+                              for d, folder, p in zip(datasets, cfg.datasets, parts)]
     meta = {
         "kind": cfg.kind,
         "input": input_cfg.to_dict(),
         "hand": data_hand.to_dict(),
         "orientation_set_sha256": orientation_checksum(rotations) if cfg.kind == "rot" else None,
         "outputs": len(rotations) if cfg.kind == "rot" else 1,
-        "data": {"folder": str(cfg.data), "manifest_sha256": config["manifest_sha256"],
-                 "object_set": ds.config.get("object_set"), "objects": objects,
-                 "train_samples": len(x_all), "val_samples": len(val_a["x"]),
-                 "totals": ds.totals, "generate_config": generate_config(ds.config)},
+        "data": data_meta,
         "training": {"command": cfg.command,
                      "seed": cfg.seed, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
                      "momentum": cfg.momentum, "lr_decay": cfg.lr_decay, "threads": cfg.threads,

@@ -59,3 +59,28 @@ def test_refusals(tiny_data, tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         train_main(["rot", "--data", str(tiny_data), "--out", "x.pt", "--epochs", "0"])
+
+
+def test_training_on_two_datasets_uses_their_union(tiny_data, tmp_path_factory, tmp_path, capsys):
+    other = tmp_path_factory.mktemp("data") / "other"
+    generate(DataConfig(object_set="household", views=2, samples=20, objects=6, seed=9,
+                        split=(0.5, 0.5, 0.0)), other, workers=1, progress=False)
+    base = ["gc", "--seed", "4", "--threads", "1", "--quiet", "--cache", str(tmp_path / "cache"),
+            "--epochs", "1"]
+    assert train_main(base + ["--data", str(tiny_data), "--out", str(tmp_path / "one.pt")]) == 0
+    assert train_main(base + ["--data", str(other), "--out", str(tmp_path / "two.pt")]) == 0
+    assert train_main(base + ["--data", str(tiny_data), "--data", str(other),
+                              "--out", str(tmp_path / "both.pt")]) == 0
+    one, two, both = (json.loads((tmp_path / f"{n}.pt.json").read_text())["data"]
+                      for n in ("one", "two", "both"))
+    assert "parts" not in one                                          # one dataset: the record as before
+    assert both["train_samples"] == one["train_samples"] + two["train_samples"]
+    assert both["val_samples"] == one["val_samples"] + two["val_samples"]
+    assert [p["folder"] for p in both["parts"]] == [str(tiny_data), str(other)]
+    assert [p["train_samples"] for p in both["parts"]] == [one["train_samples"], two["train_samples"]]
+    assert all("average_precision" in p["val_metrics"] for p in both["parts"])
+    assert not same(weights(tmp_path / "one.pt"), weights(tmp_path / "both.pt"))
+    # the same folder twice is refused, as a bad argument
+    with pytest.raises(SystemExit) as e:
+        train_main(base + ["--data", str(other), "--data", str(other), "--out", str(tmp_path / "x.pt")])
+    assert e.value.code == 2 and "different dataset folders" in capsys.readouterr().err
