@@ -198,7 +198,10 @@ def test_fast_detection_equals_the_reference_detection(scene, networks, monkeypa
     a = QDDetector.load(params=QDParams(bf16=False)).detect_cloud(p, sample_indices=sample)
     b = QDDetector.load(params=QDParams(fast=False, bf16=False)).detect_cloud(p, sample_indices=sample)
     np.testing.assert_array_equal(a.poses, b.poses)
-    np.testing.assert_array_equal(a.scores, b.scores)
+    if SAME_FP32_BITS:
+        np.testing.assert_array_equal(a.scores, b.scores)
+    else:  # the two paths batch GC's images differently, and torch's AVX2 kernels round by batch
+        np.testing.assert_allclose(a.scores, b.scores, atol=2e-3)   # (5e-4 seen on an AVX2 EPYC)
 
 
 def test_precision_is_chosen_from_the_cpu(monkeypatch):

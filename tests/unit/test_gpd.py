@@ -245,7 +245,10 @@ def test_candidates_equal_the_stored_reference(case):
     # tests/unit/data/gpd_candidates.npz holds the candidates of the code before GPD's
     # deepening moved to the shared push (stack.geometry.push), made by
     # tests/unit/data/make_gpd_candidates.py on its stored clouds: the same clouds must give
-    # the same candidates, bit for bit (poses, widths, every info array).
+    # the same candidates, bit for bit (poses, widths, every info array) on the CPU that made
+    # them; elsewhere the floating-point arrays may differ in their last bits (2.5e-14 on an
+    # AVX2 EPYC: numpy's kernels sum in another order), while every count, index and flag
+    # must still be the same.
     with np.load(REFERENCE) as z:
         kwargs = json.loads(str(z[f"{case}/kwargs"]))
         cloud = z[f"{kwargs.pop('cloud')}/cloud"].astype(np.float64)
@@ -255,12 +258,14 @@ def test_candidates_equal_the_stored_reference(case):
     assert len(got) == len(want["widths"]) and len(got) > 100, \
         f"{len(got)} candidates, want {len(want['widths'])}"
     assert sorted(f"info/{k}" for k in got.info) == sorted(k for k in want if k.startswith("info/"))
-    np.testing.assert_array_equal(got.poses, want["poses"])
-    np.testing.assert_array_equal(got.widths, want["widths"])
-    np.testing.assert_array_equal(got.scores, want["scores"])
-    for k, v in got.info.items():
-        assert v.dtype == want[f"info/{k}"].dtype, k
-        np.testing.assert_array_equal(v, want[f"info/{k}"], err_msg=f"info[{k!r}]")
+    same = {"poses": got.poses, "widths": got.widths, "scores": got.scores,
+            **{f"info/{k}": v for k, v in got.info.items()}}
+    for k, v in same.items():
+        assert v.dtype == want[k].dtype, k
+        if np.issubdtype(v.dtype, np.floating):
+            np.testing.assert_allclose(v, want[k], rtol=0, atol=1e-12, err_msg=k)
+        else:
+            np.testing.assert_array_equal(v, want[k], err_msg=k)
 
 
 @pytest.mark.parametrize("case", reference_cases())
