@@ -230,6 +230,10 @@ class DetectorConfig:
     # the two differ in their last bits, so a round's attempts can differ between CPUs; "fp32"
     # gives the same grasps on every CPU that runs fp32 alike.
     precision: str = "auto"
+    # QD / GPD: each chosen hand backed off this far along its approach from the pushed pose,
+    # metres (QDParams.standoff; 0: the pushed pose; 0.003 was the most precise in physics trials,
+    # docs/RESULTS.md "Physics precision on BBBCM"; not chosen on the loop's validation rounds).
+    standoff: float = 0.0
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0
@@ -386,6 +390,8 @@ def validate_scenario(s: Scenario) -> None:
          f"unknown model {s.camera.noise_model!r}; available: {', '.join(NAMED_NOISE)}")
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
+    need(0.0 <= s.detector.standoff <= 0.02, "detector.standoff",
+         f"must be in [0, 0.02] m, got {s.detector.standoff}")
     need(s.detector.precision in PRECISIONS, "detector.precision",
          f"must be one of {', '.join(PRECISIONS)}, got {s.detector.precision!r}")
     _validate_scene(s)

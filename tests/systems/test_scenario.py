@@ -68,3 +68,14 @@ def test_bad_values_are_named():
     with pytest.raises(ScenarioError, match="detector.precision.*fp16"):
         load_scenario(scenario_text="{detector: {precision: fp16}}")
     assert load_scenario(scenario_text="{detector: {precision: fp32}}").detector.precision == "fp32"
+
+
+def test_the_detectors_standoff_comes_from_the_scenario():
+    from stack.detection.factory import make_detector
+    from stack.geometry.hand import default_hand
+
+    s = load_scenario(scenario_text="{detector: {standoff: 0.003}}")
+    assert make_detector(s.detector, default_hand()).params.standoff == 0.003
+    assert make_detector(load_scenario().detector, default_hand()).params.standoff == 0.0
+    with pytest.raises(ScenarioError, match="detector.standoff"):
+        load_scenario(scenario_text="{detector: {standoff: 0.05}}")
