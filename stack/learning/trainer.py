@@ -34,7 +34,8 @@ their union: each split's inputs are those of every dataset, concatenated in the
 (each cached in its own folder), so the validation metrics are over the union; the datasets must
 share the hand and, for ROT, the orientation set. The weights' ``data`` record then describes the
 first dataset, with the union's sample counts, and lists every dataset in ``data.parts`` with
-its own counts and validation metrics at the end.
+its own counts and validation metrics at the end. The union is a copy of the parts, so it
+needs their memory twice while it trains.
 
 The same seed gives the same weights (bit for bit on the same machine and thread count).
 """
