@@ -232,7 +232,8 @@ class DetectorConfig:
     precision: str = "auto"
     # QD / GPD: each chosen hand backed off this far along its approach from the pushed pose,
     # metres (QDParams.standoff; 0: the pushed pose; 0.003 was the most precise in physics trials,
-    # docs/RESULTS.md "Physics precision on BBBCM"; not chosen on the loop's validation rounds).
+    # docs/RESULTS.md "Physics precision on BBBCM"; on the loop's validation rounds it lowered
+    # grasp success, "The 3 mm standoff in the loop").
     standoff: float = 0.0
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
