@@ -293,15 +293,11 @@ class TrainConfig:
                              "--gc-extra-per-view >= 0")
 
 
-def _manifest_sha256(ds: Dataset) -> str:
-    return hashlib.sha256((ds.directory / MANIFEST_NAME).read_bytes()).hexdigest()
-
-
 def _config(cfg: TrainConfig, datasets: list[Dataset], input_cfg) -> dict:
     """What a checkpoint must have been made with to be resumed (one dataset: as before
     several existed, so older checkpoints resume)."""
     folders = [str(Path(d).resolve()) for d in cfg.datasets]
-    sums = [_manifest_sha256(ds) for ds in datasets]
+    sums = [hashlib.sha256((ds.directory / MANIFEST_NAME).read_bytes()).hexdigest() for ds in datasets]
     return {"kind": cfg.kind, "data": folders[0] if len(folders) == 1 else folders,
             "manifest_sha256": sums[0] if len(sums) == 1 else sums,
             "seed": cfg.seed, "batch": cfg.batch, "lr": cfg.lr, "momentum": cfg.momentum,
@@ -338,9 +334,9 @@ def _concatenated(arrays: list[dict]) -> dict:
     return {k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}
 
 
-def _data_record(ds: Dataset, folder: str, arrays: dict) -> dict:
+def _data_record(ds: Dataset, folder: str, manifest_sha256: str, arrays: dict) -> dict:
     """What the weights' metadata says of one dataset."""
-    return {"folder": str(folder), "manifest_sha256": _manifest_sha256(ds),
+    return {"folder": str(folder), "manifest_sha256": manifest_sha256,
             "object_set": ds.config.get("object_set"),
             "objects": {s: len(ds.objects(s)) for s in ("train", "val", "test")},
             "train_samples": len(arrays["train"]["x"]), "val_samples": len(arrays["val"]["x"]),
@@ -450,12 +446,13 @@ def train(cfg: TrainConfig) -> dict:
                       "history": history}
         atomic_write(ckpt_path, functools.partial(torch.save, checkpoint))
 
-    data_meta = _data_record(ds, cfg.datasets[0], parts[0])
+    sums = config["manifest_sha256"] if len(datasets) > 1 else [config["manifest_sha256"]]
+    data_meta = _data_record(ds, cfg.datasets[0], sums[0], parts[0])
     data_meta.update(train_samples=len(x_all), val_samples=len(val_a["x"]))
     if len(datasets) > 1:
-        data_meta["parts"] = [{**_data_record(d, folder, p),
+        data_meta["parts"] = [{**_data_record(d, folder, sha, p),
                                "val_metrics": evaluate_split(net, cfg.kind, p["val"])}
-                              for d, folder, p in zip(datasets, cfg.datasets, parts)]
+                              for d, folder, sha, p in zip(datasets, cfg.datasets, sums, parts)]
     meta = {
         "kind": cfg.kind,
         "input": input_cfg.to_dict(),

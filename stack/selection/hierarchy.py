@@ -161,7 +161,7 @@ def cluster_grasps(grasps: Grasps, *, distance: float = 0.02, angle_deg: float =
     p, a, c = grasps.positions, grasps.approaches, grasps.closing_axes
     cos = np.cos(np.deg2rad(angle_deg))
     near = np.linalg.norm(p[:, None] - p[None], axis=2) <= distance
-    aligned = near & (a @ a.T >= cos) & (np.abs(c @ c.T) >= cos)
+    aligned = near & _aligned(a, c, a, c, cos)
     centers = []
     for i in np.argsort(-grasps.scores, kind="stable"):
         if labels[i] >= 0:
@@ -190,6 +190,12 @@ def cluster_grasps(grasps: Grasps, *, distance: float = 0.02, angle_deg: float =
                           {"cluster": np.array(k, np.int64), "inliers": np.array(m, np.int64)})
 
 
+def _aligned(a1, c1, a2, c2, cos: float) -> np.ndarray:
+    """(N, M) True where approach a1[i] is within acos(cos) of a2[j] and closing axis c1[i]
+    within it of c2[j] up to sign (a parallel-jaw grasp equals its turn by pi)."""
+    return (a1 @ a2.T >= cos) & (np.abs(c1 @ c2.T) >= cos)
+
+
 def _with_info(g: Grasps, **info) -> Grasps:
     g.info.update(info)
     return g
@@ -215,10 +221,9 @@ def near_failed(grasps: Grasps, failed_F, *, distance: float = 0.02, angle_deg: 
     failed = np.asarray(failed_F, float).reshape(-1, 4, 4)
     if len(grasps) == 0 or len(failed) == 0 or distance <= 0:
         return np.zeros(len(grasps), bool)
-    cos = np.cos(np.deg2rad(angle_deg))
     close = np.linalg.norm(grasps.positions[:, None] - failed[None, :, :3, 3], axis=2) <= distance
-    aligned = ((grasps.approaches @ failed[:, :3, 2].T >= cos)
-               & (np.abs(grasps.closing_axes @ failed[:, :3, 1].T) >= cos))
+    aligned = _aligned(grasps.approaches, grasps.closing_axes, failed[:, :3, 2], failed[:, :3, 1],
+                       np.cos(np.deg2rad(angle_deg)))
     return (close & aligned).any(axis=1)
 
 

@@ -23,6 +23,7 @@ from stack.detection.gpd import (
     placement_offsets,
 )
 from stack.detection.interface import DetectorError, Observation
+from stack.detection.networks import cpu_flags
 from stack.geometry.hand import default_hand
 from stack.geometry.normals import estimate_normals
 from stack.geometry.push import VALID, push_offsets
@@ -240,17 +241,8 @@ def reference_cases():
         return sorted({k.rsplit("/", 1)[0] for k in z.files if k.endswith("/kwargs")})
 
 
-def _cpu_flags() -> set[str]:
-    try:
-        text = open("/proc/cpuinfo").read()
-    except OSError:
-        return set()
-    line = next((ln for ln in text.splitlines() if ln.startswith("flags")), "")
-    return set(line.split(":", 1)[-1].split())
-
-
 #: The stored references were made on a CPU with AVX-512 (numpy's LAPACK kernels follow it).
-REFERENCE_CPU = "avx512f" in _cpu_flags()
+REFERENCE_CPU = "avx512f" in cpu_flags()
 
 
 @pytest.mark.parametrize("case", reference_cases())

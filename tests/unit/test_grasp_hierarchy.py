@@ -109,13 +109,19 @@ def test_collision_and_table_checks():
     np.testing.assert_array_equal(collision_free(pts, g, HAND), [False, True, True])
 
 
-def test_hierarchy_prefers_cluster_centres_then_falls_through():
-    pts = block()
+def four_aligned_and_a_lone_grasp(lone_score: float) -> Grasps:
+    """Four top-down grasps over the block's top closing along y, within 3 mm of each other
+    (score 0.6: a cluster), and one at the same place closing along x."""
     rng = np.random.default_rng(1)
     top = [[0.5, 0.0, 0.06 + 0.0225 - 0.01]] * 4
     pos = np.asarray(top) + rng.uniform(-0.003, 0.003, (4, 3)) * [1, 1, 0]
     lone = [[0.5, 0.0, 0.0825 - 0.01]]
-    g = grasps(list(pos) + lone, closings=[Y] * 4 + [[1.0, 0, 0]], scores=[0.6, 0.6, 0.6, 0.6, 0.99])
+    return grasps(list(pos) + lone, closings=[Y] * 4 + [[1.0, 0, 0]], scores=[0.6, 0.6, 0.6, 0.6, lone_score])
+
+
+def test_hierarchy_prefers_cluster_centres_then_falls_through():
+    pts = block()
+    g = four_aligned_and_a_lone_grasp(lone_score=0.99)
     ref = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0)
     assert len(ref.centers) == 1 and ref.free_centers.all()
     plans, reason = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
@@ -155,11 +161,7 @@ def test_near_failed_matches_position_and_approach():
 
 def test_a_grasp_that_failed_is_tried_after_the_others():
     pts = block()
-    rng = np.random.default_rng(1)
-    top = [[0.5, 0.0, 0.06 + 0.0225 - 0.01]] * 4
-    pos = np.asarray(top) + rng.uniform(-0.003, 0.003, (4, 3)) * [1, 1, 0]
-    lone = [[0.5, 0.0, 0.0825 - 0.01]]
-    g = grasps(list(pos) + lone, closings=[Y] * 4 + [[1.0, 0, 0]], scores=[0.6, 0.6, 0.6, 0.6, 0.3])
+    g = four_aligned_and_a_lone_grasp(lone_score=0.3)
     cfg = HierarchyConfig(cluster_min_inliers=3, retry_distance=0.02)
     first = refine(pts, g, HAND, cfg, table_z=0.0)
     plans, _ = select_hierarchical(first, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
