@@ -8,13 +8,14 @@ rate, objects removed (of which knocked off), object removal rate, planning time
 (median / worst), and the failure breakdown: failed attempts by reason (missed,
 collision_on_approach, knocked_off, slipped, stuck_in_hand, motion_error) and observations without an
 executable grasp (no_grasp, unreachable). ``--plot`` draws the rates and the breakdown side by side.
+A warning goes to stderr when the runs were not all made from one committed tree (their ``code``).
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from stack.evaluation.loop import format_report, load_runs, plot_report, report_rows
+from stack.evaluation.loop import format_report, load_runs, plot_report, report_rows, tree_warning
 
 
 def main(argv=None) -> int:
@@ -25,10 +26,13 @@ def main(argv=None) -> int:
     parser.add_argument("--markdown", action="store_true", help="print the table as markdown")
     args = parser.parse_args(argv)
     try:
-        table = report_rows(load_runs(args.results))
+        runs = load_runs(args.results)
+        table = report_rows(runs)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if warning := tree_warning(runs):
+        print(warning, file=sys.stderr)
     print(format_report(table, markdown=args.markdown))
     if args.plot:
         plot_report(table, args.plot)

@@ -22,6 +22,7 @@ from stack.evaluation.isolated import configurations, place, summarize_isolated
 from stack.evaluation.loop import resumed_rounds, summarize
 from stack.evaluation.sweep import RecordingFile, SharedRecording, run_sweep
 from stack.geometry.hand import default_hand
+from stack.io.files import git_state
 from stack.io.recording import Recorder
 from stack.objects import make_object_set
 from stack.objects.sets import LOOP_STREAM
@@ -338,6 +339,7 @@ def clutter_rounds(scenario: Scenario, *, rounds: int = 1, seed: int | None = No
     ``rrd`` is compact, or with ``rrd_full`` full (:class:`stack.io.recording.Recorder`)."""
     seed0 = scenario.random_seed if seed is None else seed
     run = _run_description(scenario)
+    code = git_state()
     kept = []
     if resume:
         kept, rrd = resumed_rounds(results_path, [seed0 + r for r in range(rounds)], rrd,
@@ -350,7 +352,8 @@ def clutter_rounds(scenario: Scenario, *, rounds: int = 1, seed: int | None = No
                      workers=workers, ray_address=ray_address, quiet=quiet, desc="clutter rounds",
                      rrd_detail="full" if rrd_full else "compact",
                      to_worker=scenario_to_text,
-                     summarize_fn=lambda rs, wall: summarize(rs, wall, protocol=scenario.protocol, **run))
+                     summarize_fn=lambda rs, wall: summarize(rs, wall, protocol=scenario.protocol, code=code,
+                                                             **run))
 
 
 def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max_lying: int = 3,
@@ -364,6 +367,7 @@ def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max
     models = make_object_set(scenario.objects.object_set, objects, seed, stream=LOOP_STREAM)
     configs = [(o, label, R) for o in models for label, R in configurations(o.mesh, max_lying=max_lying)]
     run = _run_description(scenario)
+    code = git_state()
     kept: list[dict] = []
     if resume:
         kept, rrd = resumed_rounds(results_path, [seed] * len(configs), rrd, protocol="isolated", **run)
@@ -378,4 +382,4 @@ def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max
                      workers=workers, ray_address=ray_address, quiet=quiet, desc="isolated configurations",
                      rrd_detail="full" if rrd_full else "compact",
                      to_worker=scenario_to_text,
-                     summarize_fn=lambda rounds, wall: summarize_isolated(rounds, wall, **run))
+                     summarize_fn=lambda rounds, wall: summarize_isolated(rounds, wall, code=code, **run))

@@ -62,11 +62,12 @@ from __future__ import annotations
 
 import hashlib
 import io
-import subprocess
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from stack.io.files import git_state
 
 FORMAT = "qd-grasp-dataset"
 FORMAT_VERSION = 1
@@ -100,12 +101,7 @@ def code_version() -> dict:
         p = here / name
         if p.is_file():
             h.update(name.encode() + b"\0" + p.read_bytes())
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                                text=True, timeout=10, check=False).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        commit = "unknown"
-    return {"git_commit": commit, "sources_sha256": h.hexdigest()}
+    return {"git_commit": git_state(here)["git_commit"], "sources_sha256": h.hexdigest()}
 
 
 def npz_bytes(arrays: list[tuple[str, np.ndarray]]) -> bytes:

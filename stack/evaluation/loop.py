@@ -36,8 +36,9 @@ def end_reason_class(reason: str) -> str:
 
 
 def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: str, object_set: str,
-              protocol: str = "dense_clutter") -> dict:
-    """The results JSON of a run of rounds (``fingerprint``: the scenario's sha256)."""
+              protocol: str = "dense_clutter", code: dict | None = None) -> dict:
+    """The results JSON of a run of rounds (``fingerprint``: the scenario's sha256; ``code``: the
+    tree it ran from, :func:`stack.io.files.git_state`, kept as ``code`` when given)."""
     attempts = sum(len(r["attempts"]) for r in rounds)
     successes = sum(r["successes"] for r in rounds)
     objects = sum(r["objects"] for r in rounds)
@@ -82,6 +83,7 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         "per_category": per_category,
         "rounds": rounds,
         "wall_s": wall_s,
+        **({"code": code} if code is not None else {}),
     }
 
 
@@ -215,6 +217,27 @@ def load_runs(paths) -> list[dict]:
         r["_path"] = str(p)
         out.append(r)
     return out
+
+
+def tree_warning(results: list[dict]) -> str:
+    """A warning when the runs were not all made from one clean tree (their ``code``: another
+    commit, uncommitted changes, or not recorded), else "". Seeds alone do not make two runs
+    comparable: a change of code can send the same round another way."""
+    def tree(r):
+        c = r.get("code")
+        if c is None:
+            return "not recorded"
+        return c.get("git_commit", "unknown")[:10] + (" (uncommitted changes)" if c.get("dirty") else "")
+
+    def clean(r):
+        c = r.get("code") or {}
+        return c.get("git_commit", "unknown") != "unknown" and c.get("dirty") is False
+
+    trees = [tree(r) for r in results]
+    if len(set(trees)) <= 1 and all(clean(r) for r in results):
+        return ""
+    return "warning: these runs were not all made from one committed tree:\n" + "\n".join(
+        f"  {r.get('_path', r['detector'])}: {t}" for r, t in zip(results, trees))
 
 
 def report_rows(results: list[dict]) -> list[dict]:

@@ -12,6 +12,7 @@ import contextlib
 import hashlib
 import json
 import os
+import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO
@@ -89,3 +90,23 @@ def file_sha256(path: str | Path) -> str | None:
     except OSError:
         return None
     return h.hexdigest()
+
+
+def git_state(path: str | Path | None = None) -> dict:
+    """The git commit of the checkout holding ``path`` (default: this package) and whether its
+    tracked files differ from it: ``{"git_commit": sha or "unknown", "dirty": bool or None}``
+    (``unknown`` / None outside git). Results record it so that two runs from different trees
+    are never compared unknowingly."""
+    here = Path(path) if path is not None else Path(__file__).resolve().parent
+
+    def git(*args):
+        try:
+            r = subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10,
+                               check=False)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout if r.returncode == 0 else None
+
+    commit = (git("rev-parse", "HEAD") or "").strip() or "unknown"
+    status = None if commit == "unknown" else git("status", "--porcelain", "--untracked-files=no")
+    return {"git_commit": commit, "dirty": None if status is None else bool(status.strip())}

@@ -35,3 +35,37 @@ def test_bad_files_are_clear_errors(tmp_path, capsys):
     (tmp_path / "x.json").write_text("{}")
     assert loop_report.main([str(tmp_path / "x.json")]) == 2
     assert "protocol" in capsys.readouterr().err
+
+
+def test_runs_from_other_trees_are_flagged(tmp_path, capsys):
+    clean = {"git_commit": "a" * 40, "dirty": False}
+    paths = []
+    for name, code in (("one", clean), ("two", clean), ("three", {**clean, "dirty": True}), ("four", None)):
+        r = _results(name, 10, 8, {}, {})
+        if code is not None:
+            r["code"] = code
+        paths.append(tmp_path / f"{name}.json")
+        paths[-1].write_text(json.dumps(r))
+    assert loop_report.main([str(p) for p in paths[:2]]) == 0
+    assert "warning" not in capsys.readouterr().err        # one committed tree: nothing to say
+    assert loop_report.main([str(p) for p in paths]) == 0
+    err = capsys.readouterr().err
+    assert "not all made from one committed tree" in err
+    assert "three.json: aaaaaaaaaa (uncommitted changes)" in err and "four.json: not recorded" in err
+
+
+def test_git_state_names_the_commit_and_changes(tmp_path):
+    import subprocess
+
+    from stack.io.files import git_state
+
+    assert git_state(tmp_path) == {"git_commit": "unknown", "dirty": None}
+    run = lambda *a: subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True)  # noqa: E731
+    run("init", "-q")
+    (tmp_path / "f").write_text("1")
+    run("add", "f")
+    run("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    state = git_state(tmp_path)
+    assert len(state["git_commit"]) == 40 and state["dirty"] is False
+    (tmp_path / "f").write_text("2")
+    assert git_state(tmp_path)["dirty"] is True

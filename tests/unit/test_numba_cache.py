@@ -135,3 +135,17 @@ def test_venv_run_warms_up_once_per_version_of_the_kernels(tmp_path):
     (tmp_path / "fail").unlink()
     assert len(run()[0]) == 1
     assert run()[0] == []
+
+
+def test_venv_run_passes_the_commands_output_through(tmp_path):
+    """The command's stdout and stderr (its progress bars, its error messages) reach the caller,
+    warm-up or not, and its exit status is venv-run's."""
+    ldconfig = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True)
+    if "libusb-1.0.so.0" not in ldconfig.stdout:
+        pytest.skip("venv-run would install libusb-1.0-0 first")
+    project, venv, _ = _fake_project(tmp_path)
+    env = dict(os.environ, QD_VENV=str(venv), QD_PEERS="")
+    for _ in range(2):    # the first run warms up, the second does not
+        r = subprocess.run([str(project / "venv-run"), "bash", "-c", "echo out; echo err >&2; exit 3"],
+                           env=env, capture_output=True, text=True, timeout=60)
+        assert (r.returncode, r.stdout, r.stderr.splitlines()[-1:]) == (3, "out\n", ["err"]), r.stderr
