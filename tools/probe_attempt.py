@@ -9,8 +9,10 @@ base frame (mm) and how far it has turned there since ``--start`` (deg), the ope
 each pad touching the object: its squeeze (N), the contact area (mm^2), the number of contact
 polygons, the deepest pressure as a fraction of the pad's hydroelastic modulus (1 = pressed to the
 pad's mid-plane, where a compliant box's pressure stops growing) and the moment about the patch's
-centroid (N m). The samples go to ``--out`` (npz). The object's name and the attempt's times are in
-the round's results JSON (``run_clutter --results``: ``object``, ``t_start``, ``t_end``).
+centroid (N m); then ("also:") every other geometry the object touches, with its force (N): the
+table, a neighbour, a finger's link, the gripper's body. The samples go to ``--out`` (npz). The
+object's name and the attempt's times are in the round's results JSON (``run_clutter --results``:
+``object``, ``t_start``, ``t_end``).
 """
 from __future__ import annotations
 
@@ -26,8 +28,10 @@ from systems.scenario import ScenarioError, load_scenario
 class PadProbe:
     """The ``watch`` of :func:`run_round`: samples the object and its pad contacts."""
 
-    def __init__(self, target: str, start: float, period: float, print_every: int):
+    def __init__(self, target: str, start: float, period: float, print_every: int,
+                 show_vectors: bool = False):
         self.target, self.start, self.period, self.print_every = target, start, period, print_every
+        self.show_vectors = show_vectors
         self.rows, self._R0, self._n = [], None, 0
 
     def __call__(self, station, context, mode) -> None:
@@ -48,21 +52,35 @@ class PadProbe:
         width = station.hand.max_aperture - 2 * plant.GetPositions(pc, station.gripper)[0]
         inspector = sg.model_inspector()
         contacts = plant.get_contact_results_output_port().Eval(pc)
-        pads = {}
+        pads, touching, self.vectors = {}, {}, {}
+        X_BW = plant.CalcRelativeTransform(pc, base.body_frame(), plant.world_frame())
         for i in range(contacts.num_hydroelastic_contacts()):
             info = contacts.hydroelastic_contact_info(i)
             s = info.contact_surface()
             ids = (s.id_M(), s.id_N())
             pad = [g for g in ids if inspector.GetName(g).endswith("_pad_collision")]
             other = [g for g in ids if inspector.GetName(g).startswith(self.target + "::")]
+            if other and not pad:   # the target against anything but a pad (a finger's link, the body)
+                name = inspector.GetName(next(g for g in ids if g not in other))
+                touching[name] = touching.get(name, 0.0) + np.linalg.norm(info.F_Ac_W().translational())
             if not pad or not other:
                 continue
             E = inspector.GetProximityProperties(pad[0]).GetProperty("hydroelastic", "hydroelastic_modulus")
             p_max = max(s.poly_e_MN().EvaluateAtVertex(v) for v in range(s.poly_mesh_W().num_vertices()))
             side = inspector.GetName(pad[0]).split("::")[-1].split("_")[0]
             F = info.F_Ac_W()
+            # the force on the object, in B (F_Ac_W acts on the body of geometry M)
+            f_B = X_BW.rotation().matrix() @ (F.translational() * (1.0 if s.id_M() in other else -1.0))
+            self.vectors[side] = (f_B, X_BW.multiply(s.centroid()))
             pads[side] = (np.linalg.norm(F.translational()), s.total_area() * 1e6, s.num_faces(), p_max / E,
                           np.linalg.norm(F.rotational()))
+        for i in range(contacts.num_point_pair_contacts()):
+            info = contacts.point_pair_contact_info(i)
+            names = [inspector.GetName(g) for g in (info.point_pair().id_A, info.point_pair().id_B)]
+            mine = [n.startswith(self.target + "::") for n in names]
+            if any(mine) and not all(mine):
+                name = names[mine.index(False)]
+                touching[name] = touching.get(name, 0.0) + np.linalg.norm(info.contact_force())
         row = [t, *(X_BO.translation() * 1e3), turned, width * 1e3]
         for side in ("left", "right"):
             row += list(pads.get(side, (0.0, 0.0, 0, 0.0, 0.0)))
@@ -70,6 +88,14 @@ class PadProbe:
         if self._n % self.print_every == 0:
             pad_text = "  ".join(f"{side}: {f:5.1f} N {a:6.1f} mm2 {n:3d} faces p/E {p:4.2f} M {m:5.3f}"
                                  for side, (f, a, n, p, m) in sorted(pads.items())) or "no pad contact"
+            if self.show_vectors:
+                g_B = X_BW.rotation().matrix() @ np.array([0.0, 0.0, -1.0])
+                pad_text += f"  gravity_B {np.round(g_B, 2)}" + "".join(
+                    f"  {side}: f_B {np.round(f, 2)} N at {np.round(c * 1e3, 1)} mm"
+                    for side, (f, c) in sorted(self.vectors.items()))
+            if touching:
+                pad_text += "  also: " + ", ".join(f"{n.split('::')[-1]} {f:.1f} N"
+                                                   for n, f in sorted(touching.items()))
             print(f"{t:7.2f} {str(mode).split('.')[-1]:13s} p_BO {np.round(X_BO.translation() * 1e3, 1)} mm "
                   f"turned {turned:5.2f} deg  width {width * 1e3:5.2f} mm  {pad_text}", flush=True)
         self._n += 1
@@ -87,6 +113,8 @@ def main(argv=None) -> int:
     parser.add_argument("--period", type=float, default=0.02, help="sampling period, s (default 0.02)")
     parser.add_argument("--print-every", type=int, default=5, help="print every Nth sample (default 5)")
     parser.add_argument("--out", default=None, help="npz file for the samples")
+    parser.add_argument("--vectors", action="store_true",
+                        help="also print gravity and each pad's force on the object, and where it acts, in B")
     args = parser.parse_args(argv)
     if not 0 <= args.start < args.end:
         parser.error("need 0 <= --start < --end")
@@ -98,7 +126,7 @@ def main(argv=None) -> int:
     scenario.detector.name = args.detector
     scenario.random_seed = args.seed
     scenario.max_sim_time = args.end
-    probe = PadProbe(args.object, args.start, args.period, args.print_every)
+    probe = PadProbe(args.object, args.start, args.period, args.print_every, args.vectors)
     record = run_round(scenario, 0, args.seed, watch=probe)
     for a in record["attempts"]:
         print(f"attempt {a['attempt']}: {a['object']} t {a['t_start']:.2f}-{a['t_end']:.2f} s: "

@@ -84,9 +84,12 @@ class HierarchyConfig:
     # used without the hierarchy).
     score_threshold: float = 0.5
     ranking: RankingWeights = dataclasses.field(default_factory=RankingWeights)
-    # 1 and 4. The hand opens to the visible extent plus width_margin a side; its lowest
-    # corner must stay table_clearance above the table plane.
-    width_margin: float = 0.005
+    # 1 and 4. The hand opens to the visible extent plus width_margin a side (and is checked
+    # against the cloud with width_margin more); its lowest corner must stay table_clearance
+    # above the table plane. 10 mm, chosen on validation rounds over 5 mm: a single view hides
+    # an object's far side, and with 5 mm a pad grazed it on the approach (docs/RESULTS.md,
+    # "The fingers' margin").
+    width_margin: float = 0.01
     table_clearance: float = 0.005
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
