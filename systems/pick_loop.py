@@ -18,6 +18,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from stack.detection.factory import make_detector
+from stack.detection.networks import machine_state
 from stack.evaluation.isolated import configurations, place, summarize_isolated
 from stack.evaluation.loop import resumed_rounds, summarize
 from stack.evaluation.sweep import RecordingFile, SharedRecording, run_sweep
@@ -339,7 +340,7 @@ def clutter_rounds(scenario: Scenario, *, rounds: int = 1, seed: int | None = No
     ``rrd`` is compact, or with ``rrd_full`` full (:class:`stack.io.recording.Recorder`)."""
     seed0 = scenario.random_seed if seed is None else seed
     run = _run_description(scenario)
-    code = git_state()
+    code = {**git_state(), "machine": machine_state()}
     kept = []
     if resume:
         kept, rrd = resumed_rounds(results_path, [seed0 + r for r in range(rounds)], rrd,
@@ -367,7 +368,7 @@ def isolated_rounds(scenario: Scenario, *, objects: int = 15, seed: int = 0, max
     models = make_object_set(scenario.objects.object_set, objects, seed, stream=LOOP_STREAM)
     configs = [(o, label, R) for o in models for label, R in configurations(o.mesh, max_lying=max_lying)]
     run = _run_description(scenario)
-    code = git_state()
+    code = {**git_state(), "machine": machine_state()}
     kept: list[dict] = []
     if resume:
         kept, rrd = resumed_rounds(results_path, [seed] * len(configs), rrd, protocol="isolated", **run)

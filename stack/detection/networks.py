@@ -183,6 +183,20 @@ def cpu_flags() -> frozenset[str]:
     return frozenset()
 
 
+def machine_state() -> dict:
+    """What of this machine can change a run's course: the CPU's model name and the bfloat16
+    flags QD's precision is chosen by (:func:`choose_precision`: bf16 with AMX, fp32 without),
+    ``{"cpu": str, "bf16_flags": [...]}``. The same round on two CPUs can go two ways."""
+    model = "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")),
+                         "unknown")
+    except OSError:
+        pass
+    return {"cpu": model, "bf16_flags": sorted(usable_bf16_flags())}
+
+
 #: the flags of a CPU that runs bfloat16 matrix work in hardware: AMX tiles, AVX-512 BF16.
 BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 _CHOICES: dict = {}

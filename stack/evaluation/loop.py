@@ -38,7 +38,8 @@ def end_reason_class(reason: str) -> str:
 def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: str, object_set: str,
               protocol: str = "dense_clutter", code: dict | None = None) -> dict:
     """The results JSON of a run of rounds (``fingerprint``: the scenario's sha256; ``code``: the
-    tree it ran from, :func:`stack.io.files.git_state`, kept as ``code`` when given)."""
+    tree and machine it ran on, :func:`stack.io.files.git_state` and
+    :func:`stack.detection.networks.machine_state`, kept as ``code`` when given)."""
     attempts = sum(len(r["attempts"]) for r in rounds)
     successes = sum(r["successes"] for r in rounds)
     objects = sum(r["objects"] for r in rounds)
@@ -220,14 +221,18 @@ def load_runs(paths) -> list[dict]:
 
 
 def tree_warning(results: list[dict]) -> str:
-    """A warning when the runs were not all made from one clean tree (their ``code``: another
-    commit, uncommitted changes, or not recorded), else "". Seeds alone do not make two runs
-    comparable: a change of code can send the same round another way."""
+    """A warning when the runs were not all made from one clean tree on one kind of CPU (their
+    ``code``: another commit, uncommitted changes, another CPU or bfloat16 support, or not
+    recorded), else "". Seeds alone do not make two runs comparable: a change of code, or a CPU
+    on which QD's networks run in another precision, can send the same round another way."""
     def tree(r):
         c = r.get("code")
         if c is None:
             return "not recorded"
-        return c.get("git_commit", "unknown")[:10] + (" (uncommitted changes)" if c.get("dirty") else "")
+        m = c.get("machine") or {}
+        where = f", {m.get('cpu', 'CPU not recorded')}, bf16 {'/'.join(m.get('bf16_flags', [])) or 'none'}"
+        return (c.get("git_commit", "unknown")[:10] + (" (uncommitted changes)" if c.get("dirty") else "")
+                + (where if m else ""))
 
     def clean(r):
         c = r.get("code") or {}
@@ -236,7 +241,7 @@ def tree_warning(results: list[dict]) -> str:
     trees = [tree(r) for r in results]
     if len(set(trees)) <= 1 and all(clean(r) for r in results):
         return ""
-    return "warning: these runs were not all made from one committed tree:\n" + "\n".join(
+    return "warning: these runs were not all made from one committed tree on one kind of CPU:\n" + "\n".join(
         f"  {r.get('_path', r['detector'])}: {t}" for r, t in zip(results, trees))
 
 

@@ -52,6 +52,14 @@ def test_runs_from_other_trees_are_flagged(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "not all made from one committed tree" in err
     assert "three.json: aaaaaaaaaa (uncommitted changes)" in err and "four.json: not recorded" in err
+    # one commit on two kinds of CPU (bf16 on one): QD's networks ran in two precisions
+    for name, flags in (("one", ["amx_bf16"]), ("two", [])):
+        r = json.loads((tmp_path / f"{name}.json").read_text())
+        r["code"]["machine"] = {"cpu": "X", "bf16_flags": flags}
+        (tmp_path / f"{name}.json").write_text(json.dumps(r))
+    assert loop_report.main([str(p) for p in paths[:2]]) == 0
+    err = capsys.readouterr().err
+    assert "bf16 amx_bf16" in err and "bf16 none" in err
 
 
 def test_git_state_names_the_commit_and_changes(tmp_path):
