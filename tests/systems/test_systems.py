@@ -76,8 +76,11 @@ def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
     selection = _select_on_cube_top(0.5, [0.5, 0.01, 0.05])
     assert selection.reason == "" and selection.plans[0].group == "score_above"
     plan = selection.plans[0]
+    from stack.selection.hierarchy import HierarchyConfig
+
     assert abs(plan.X_WG[1, 3]) < 1e-6                     # centred on the visible points
-    assert plan.width == pytest.approx(0.04 + 0.01, abs=1e-6)
+    margin = HierarchyConfig().width_margin
+    assert plan.width == pytest.approx(0.04 + 2 * margin, abs=1e-6)   # the points' extent + a margin a side
     assert selection.refined is not None and selection.refined.pushed[0] > 0   # pushed down
 
 
