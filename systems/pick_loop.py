@@ -161,7 +161,9 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     ``objects`` and ``X_WO`` (their poses, 4x4 each) replace the box dump with a scene of the
     caller's (the isolated-object protocol places one object). ``watch``, a callable with a
     ``period`` (s), is called as ``watch(station, context, mode)`` every ``period`` of
-    simulated time (``tools/probe_attempt.py`` follows an object in the hand with it)."""
+    simulated time (``tools/probe_attempt.py`` follows an object in the hand with it).
+    ``progress(attempt, t)`` is called with each attempt the cycle ends (its record so far,
+    what the robot sensed) and the simulated time (:class:`AttemptLog`)."""
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
     top = table_top(scenario)
@@ -237,10 +239,13 @@ def _simulate_round(scenario: Scenario, round_index: int, seed: int, diagram, st
             freezer.update(simulator.get_mutable_context(),
                            status_port.Eval(loop.planner.GetMyContextFromRoot(context)).mode)
         if progress is not None and len(memory.attempts) != n_seen:
+            for a in memory.attempts[n_seen:]:
+                progress(a, context.get_time())
             n_seen = len(memory.attempts)
-            progress.set_postfix_str(f"round {round_index}: {n_seen} attempts")
     sim_wall = time.perf_counter() - t_sim0
     memory = status_port.Eval(loop.planner.GetMyContextFromRoot(context))
+    for a in memory.attempts[n_seen:] if progress is not None else ():
+        progress(a, context.get_time())
     judgements = loop.referee.GetOutputPort("judgements").Eval(loop.referee.GetMyContextFromRoot(context))
     judged = judgements.judged
     if recorder is not None:
@@ -292,20 +297,39 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
             "freeze": None}
 
 
-def round_task(scenario, round_index: int, seed: int, recording=None, placement=None, extra=None) -> dict:
+class AttemptLog:
+    """The ``progress`` of :func:`run_round` that a command shows: one line on stderr per
+    attempt as the cycle ends it (what the gripper sensed; the referee's verdict is in the
+    results), through ``tqdm.write`` so that the rounds' bar stays below the lines."""
+
+    def __init__(self, round_index: int, seed: int):
+        self.prefix = f"round {round_index} (seed {seed})"
+
+    def __call__(self, attempt: dict, t: float) -> None:
+        from tqdm import tqdm
+
+        sensed = "held to the drop" if attempt.get("success") else attempt.get("failure_reason") or "failed"
+        tqdm.write(f"{self.prefix}: attempt {attempt['attempt']}, {sensed}, {t:.0f} s simulated",
+                   file=sys.stderr)
+
+
+def round_task(scenario, round_index: int, seed: int, recording=None, placement=None, extra=None,
+               report: bool = False) -> dict:
     """One round as a task of :func:`stack.executor.tasks.run_tasks`: :func:`run_round`, with
-    ``extra`` merged into its record. ``scenario``: a Scenario, or its typed yaml text (what a
-    worker gets). ``recording``: None, a :class:`stack.evaluation.sweep.SharedRecording` (in this
-    process, rounds one after another), or this round's own ``.rrd`` (in a worker): a
+    ``extra`` merged into its record; ``report``: a line on stderr per attempt
+    (:class:`AttemptLog`). ``scenario``: a Scenario, or its typed yaml text (what a worker gets).
+    ``recording``: None, a :class:`stack.evaluation.sweep.SharedRecording` (in this process,
+    rounds one after another), or this round's own ``.rrd`` (in a worker): a
     :class:`stack.evaluation.sweep.RecordingFile`, or its path (a compact recording).
     ``placement``: ``(objects, X_WO)`` for a scene of the caller's, else the box dump."""
     if isinstance(scenario, str):  # a worker gets the scenario as its typed yaml
         scenario = scenario_from_text(scenario)
     objects, X_WO = placement if placement is not None else (None, None)
+    log = AttemptLog(round_index, seed) if report else None
     if isinstance(recording, SharedRecording):
         try:
             r = run_round(scenario, round_index, seed, recorder=recording.recorder,
-                          time_offset=recording.offset, objects=objects, X_WO=X_WO)
+                          time_offset=recording.offset, objects=objects, X_WO=X_WO, progress=log)
         except BaseException:  # the next round must not be drawn over this one's partial recording
             recording.offset += scenario.max_sim_time + 1.0
             raise
@@ -314,11 +338,12 @@ def round_task(scenario, round_index: int, seed: int, recording=None, placement=
         recorder = (Recorder(recording.path, detail=recording.detail) if isinstance(recording, RecordingFile)
                     else Recorder(recording))
         try:
-            r = run_round(scenario, round_index, seed, recorder=recorder, objects=objects, X_WO=X_WO)
+            r = run_round(scenario, round_index, seed, recorder=recorder, objects=objects, X_WO=X_WO,
+                          progress=log)
         finally:
             recorder.close()
     else:
-        r = run_round(scenario, round_index, seed, objects=objects, X_WO=X_WO)
+        r = run_round(scenario, round_index, seed, objects=objects, X_WO=X_WO, progress=log)
     r.update(extra or {})
     return r
 

@@ -36,9 +36,10 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
               quiet: bool = False, desc: str = "rounds", rrd_detail: str = RECORDING_DETAILS[0]) -> dict:
     """Runs rounds as tasks through :func:`stack.executor.tasks.run_tasks` and returns the results.
 
-    ``task_fn(scenario, round_index, seed, recording, placement, extra) -> dict`` runs one
-    round (``systems.pick_loop.round_task``); ``to_worker(scenario)`` is what a worker gets in
-    place of the scenario (the typed yaml text: Drake's configs do not pickle).
+    ``task_fn(scenario, round_index, seed, recording, placement, extra, report) -> dict`` runs
+    one round (``systems.pick_loop.round_task``; ``report``: not ``quiet``, a line per
+    attempt); ``to_worker(scenario)`` is what a worker gets in place of the scenario (the typed
+    yaml text: Drake's configs do not pickle).
     ``jobs``: ``(round_index, seed, placement, extra)`` per round;
     ``kept``: records of rounds already done (a resumed run), not run again. In this process
     (``workers == 1``, no Ray) the rounds share the recording ``rrd``, one after another; on a
@@ -90,7 +91,7 @@ def run_sweep(task_fn, scenario, jobs, *, kept: list[dict], rrd: str | None, res
         return RecordingFile(round_recording(rrd, k), rrd_detail) if rrd else None
 
     try:
-        tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra))
+        tasks = [(f"round {k}", (sent, k, seed, recording(k), placement, extra, not quiet))
                  for k, seed, placement, extra in jobs]
         run_tasks(task_fn, tasks, Sink(), workers=workers, ray_address=ray_address, progress=not quiet,
                   desc=desc, unit="round")

@@ -245,3 +245,17 @@ def test_end_reasons_are_classed():
     assert c("stopped at the round's time limit of 240.0 s simulated") == "time_limit"
     assert c("motion_error: the viewpoint move would hit ...") == "motion_error"
     assert c("clutter failed: RuntimeError: x") == "clutter_failed"
+
+
+@pytest.mark.slow
+def test_each_attempt_is_shown_as_it_ends(tmp_path, capsys):
+    """Without --quiet a round shows its attempts one by one (stderr), not only a bar of rounds."""
+    results = tmp_path / "r.json"
+    assert run_clutter.main(["--scenario-name", "smoke", "--detector", "oracle", "--objects", "1",
+                             "--rounds", "1", "--results", str(results), "--rrd", ""]) == 0
+    err = capsys.readouterr().err
+    attempts = json.loads(results.read_text())["rounds"][0]["attempts"]
+    assert attempts
+    lines = [line for line in err.splitlines() if line.startswith("round 0 (seed 0): attempt ")]
+    assert len(lines) == len(attempts), err
+    assert all("s simulated" in line for line in lines)
