@@ -8,7 +8,8 @@ rate, objects removed (of which knocked off), object removal rate, planning time
 (median / worst), and the failure breakdown: failed attempts by reason (missed,
 collision_on_approach, knocked_off, slipped, stuck_in_hand, motion_error) and observations without an
 executable grasp (no_grasp, unreachable). ``--plot`` draws the rates and the breakdown side by side.
-A warning goes to stderr when the runs were not all made from one committed tree (their ``code``).
+A warning goes to stderr when the runs were not all made from one committed tree on one kind of
+CPU (their ``code``: commit, uncommitted changes, CPU and bfloat16 flags).
 """
 from __future__ import annotations
 

@@ -16,6 +16,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from tqdm import tqdm
 
 from stack.detection.factory import make_detector
 from stack.detection.networks import machine_state
@@ -306,8 +307,6 @@ class AttemptLog:
         self.prefix = f"round {round_index} (seed {seed})"
 
     def __call__(self, attempt: dict, t: float) -> None:
-        from tqdm import tqdm
-
         sensed = "held to the drop" if attempt.get("success") else attempt.get("failure_reason") or "failed"
         tqdm.write(f"{self.prefix}: attempt {attempt['attempt']}, {sensed}, {t:.0f} s simulated",
                    file=sys.stderr)

@@ -88,7 +88,7 @@ class HierarchyConfig:
     # against the cloud with width_margin more); its lowest corner must stay table_clearance
     # above the table plane. 10 mm, chosen on validation rounds over 5 mm: a single view hides
     # an object's far side, and with 5 mm a pad grazed it on the approach (docs/RESULTS.md,
-    # "The fingers' margin").
+    # "One machine for every validation run, and the fingers' margin").
     width_margin: float = 0.01
     table_clearance: float = 0.005
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
