@@ -171,30 +171,28 @@ def predict(net: QDNet, images: np.ndarray, *, batch: int = 1024, bf16: bool = F
     return torch.cat(out).numpy()
 
 
-def cpu_flags() -> frozenset[str]:
-    """The CPU's feature flags (``/proc/cpuinfo``; empty where there is none to read)."""
+def _cpuinfo(field: str) -> str | None:
+    """The value of the first ``field`` line of ``/proc/cpuinfo`` (None where there is none)."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
-                if line.startswith("flags"):
-                    return frozenset(line.split(":", 1)[1].split())
+                if line.startswith(field):
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return frozenset()
+    return None
+
+
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags (``/proc/cpuinfo``; empty where there is none to read)."""
+    return frozenset((_cpuinfo("flags") or "").split())
 
 
 def machine_state() -> dict:
     """What of this machine can change a run's course: the CPU's model name and the bfloat16
     flags QD's precision is chosen by (:func:`choose_precision`: bf16 with AMX, fp32 without),
     ``{"cpu": str, "bf16_flags": [...]}``. The same round on two CPUs can go two ways."""
-    model = "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")),
-                         "unknown")
-    except OSError:
-        pass
-    return {"cpu": model, "bf16_flags": sorted(usable_bf16_flags())}
+    return {"cpu": _cpuinfo("model name") or "unknown", "bf16_flags": sorted(usable_bf16_flags())}
 
 
 #: the flags of a CPU that runs bfloat16 matrix work in hardware: AMX tiles, AVX-512 BF16.

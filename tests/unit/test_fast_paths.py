@@ -245,3 +245,13 @@ def test_a_onednn_cap_takes_away_the_bf16_it_excludes(monkeypatch):
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX2")
     c = choose_precision(arch, batch=16)
     assert c["choice"] == "fp32" and "ONEDNN_MAX_CPU_ISA" in c["reason"] and "fp32_ms" not in c
+
+
+def test_machine_state_names_the_cpu_and_the_flags_that_choose_the_precision(monkeypatch):
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    monkeypatch.delenv("DNNL_MAX_CPU_ISA", raising=False)
+    monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx512f", "avx512_bf16", "amx_bf16"}))
+    state = networks.machine_state()
+    assert state["bf16_flags"] == ["amx_bf16", "avx512_bf16"] and state["cpu"]
+    monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx2", "fma"}))
+    assert networks.machine_state()["bf16_flags"] == []
