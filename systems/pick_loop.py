@@ -239,14 +239,10 @@ def _simulate_round(scenario: Scenario, round_index: int, seed: int, diagram, st
         if freezer is not None:
             freezer.update(simulator.get_mutable_context(),
                            status_port.Eval(loop.planner.GetMyContextFromRoot(context)).mode)
-        if progress is not None and len(memory.attempts) != n_seen:
-            for a in memory.attempts[n_seen:]:
-                progress(a, context.get_time())
-            n_seen = len(memory.attempts)
+        n_seen = _report(progress, memory.attempts, n_seen, context.get_time())
     sim_wall = time.perf_counter() - t_sim0
     memory = status_port.Eval(loop.planner.GetMyContextFromRoot(context))
-    for a in memory.attempts[n_seen:] if progress is not None else ():
-        progress(a, context.get_time())
+    _report(progress, memory.attempts, n_seen, context.get_time())
     judgements = loop.referee.GetOutputPort("judgements").Eval(loop.referee.GetMyContextFromRoot(context))
     judged = judgements.judged
     if recorder is not None:
@@ -296,6 +292,13 @@ def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
             "sim_time_s": 0.0,
             "wall_s": wall_s, "clutter_wall_s": wall_s, "sim_wall_s": 0.0, "real_time_factor": None,
             "freeze": None}
+
+
+def _report(progress, attempts: list, n_seen: int, t: float) -> int:
+    """Calls ``progress`` (if any) with the attempts after the first ``n_seen``; their count."""
+    for a in attempts[n_seen:] if progress is not None else ():
+        progress(a, t)
+    return len(attempts)
 
 
 class AttemptLog:

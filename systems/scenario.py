@@ -26,6 +26,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from models import MODELS_DIR
 from stack.detection.factory import PRECISIONS
 from stack.detection.interface import DETECTORS
+from stack.detection.qd import MAX_STANDOFF
 from stack.geometry.depth_noise import NAMED as NAMED_NOISE
 from stack.selection.hierarchy import HierarchyConfig
 from systems.scene import resolve_url, table_top
@@ -391,8 +392,8 @@ def validate_scenario(s: Scenario) -> None:
          f"unknown model {s.camera.noise_model!r}; available: {', '.join(NAMED_NOISE)}")
     need(s.detector.name in DETECTORS, "detector.name",
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
-    need(0.0 <= s.detector.standoff <= 0.02, "detector.standoff",
-         f"must be in [0, 0.02] m, got {s.detector.standoff}")
+    need(0.0 <= s.detector.standoff <= MAX_STANDOFF, "detector.standoff",
+         f"must be in [0, {MAX_STANDOFF}] m, got {s.detector.standoff}")
     need(s.detector.precision in PRECISIONS, "detector.precision",
          f"must be one of {', '.join(PRECISIONS)}, got {s.detector.precision!r}")
     _validate_scene(s)

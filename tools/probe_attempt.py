@@ -52,7 +52,7 @@ class PadProbe:
         width = station.hand.max_aperture - 2 * plant.GetPositions(pc, station.gripper)[0]
         inspector = sg.model_inspector()
         contacts = plant.get_contact_results_output_port().Eval(pc)
-        pads, touching, self.vectors = {}, {}, {}
+        pads, touching, vectors = {}, {}, {}
         X_BW = plant.CalcRelativeTransform(pc, base.body_frame(), plant.world_frame())
         for i in range(contacts.num_hydroelastic_contacts()):
             info = contacts.hydroelastic_contact_info(i)
@@ -71,7 +71,7 @@ class PadProbe:
             F = info.F_Ac_W()
             # the force on the object, in B (F_Ac_W acts on the body of geometry M)
             f_B = X_BW.rotation().matrix() @ (F.translational() * (1.0 if s.id_M() in other else -1.0))
-            self.vectors[side] = (f_B, X_BW.multiply(s.centroid()))
+            vectors[side] = (f_B, X_BW.multiply(s.centroid()))
             pads[side] = (np.linalg.norm(F.translational()), s.total_area() * 1e6, s.num_faces(), p_max / E,
                           np.linalg.norm(F.rotational()))
         for i in range(contacts.num_point_pair_contacts()):
@@ -92,7 +92,7 @@ class PadProbe:
                 g_B = X_BW.rotation().matrix() @ np.array([0.0, 0.0, -1.0])
                 pad_text += f"  gravity_B {np.round(g_B, 2)}" + "".join(
                     f"  {side}: f_B {np.round(f, 2)} N at {np.round(c * 1e3, 1)} mm"
-                    for side, (f, c) in sorted(self.vectors.items()))
+                    for side, (f, c) in sorted(vectors.items()))
             if touching:
                 pad_text += "  also: " + ", ".join(f"{n.split('::')[-1]} {f:.1f} N"
                                                    for n, f in sorted(touching.items()))

@@ -78,6 +78,10 @@ MODES = ("qd", "qd-rot", "qd-gc")
 MIN_POINTS = 20
 
 
+#: The largest standoff QD takes (m): a hand backed off farther has left its closing region.
+MAX_STANDOFF = 0.02
+
+
 @dataclasses.dataclass
 class QDParams:
     """The detector's numbers (the paper's robot pipeline by default)."""
@@ -115,8 +119,8 @@ class QDParams:
             raise ValueError("QDParams: n_keep must be >= 1 or None (all)")
         if not (self.max_depth > 0 and self.voxel > 0 and self.max_points > 0):
             raise ValueError("QDParams: max_depth, voxel and max_points must be > 0")
-        if not 0.0 <= self.standoff <= 0.02:
-            raise ValueError(f"QDParams: standoff must be in [0, 0.02] m, got {self.standoff}")
+        if not 0.0 <= self.standoff <= MAX_STANDOFF:
+            raise ValueError(f"QDParams: standoff must be in [0, {MAX_STANDOFF}] m, got {self.standoff}")
 
 
 @njit(cache=True)

@@ -293,11 +293,10 @@ class TrainConfig:
                              "--gc-extra-per-view >= 0")
 
 
-def _config(cfg: TrainConfig, datasets: list[Dataset], input_cfg) -> dict:
-    """What a checkpoint must have been made with to be resumed (one dataset: as before
-    several existed, so older checkpoints resume)."""
+def _config(cfg: TrainConfig, sums: list[str], input_cfg) -> dict:
+    """What a checkpoint must have been made with to be resumed (``sums``: each dataset's
+    manifest sha256; one dataset: as before several existed, so older checkpoints resume)."""
     folders = [str(Path(d).resolve()) for d in cfg.datasets]
-    sums = [hashlib.sha256((ds.directory / MANIFEST_NAME).read_bytes()).hexdigest() for ds in datasets]
     return {"kind": cfg.kind, "data": folders[0] if len(folders) == 1 else folders,
             "manifest_sha256": sums[0] if len(sums) == 1 else sums,
             "seed": cfg.seed, "batch": cfg.batch, "lr": cfg.lr, "momentum": cfg.momentum,
@@ -362,7 +361,8 @@ def train(cfg: TrainConfig) -> dict:
     input_cfg = RotInput() if cfg.kind == "rot" else GCInput()
     out = Path(cfg.out)
     ckpt_path = out.with_suffix(".ckpt")
-    config = _config(cfg, datasets, input_cfg)
+    sums = [hashlib.sha256((ds.directory / MANIFEST_NAME).read_bytes()).hexdigest() for ds in datasets]
+    config = _config(cfg, sums, input_cfg)
     progress = not cfg.quiet
 
     t0 = time.perf_counter()
@@ -446,7 +446,6 @@ def train(cfg: TrainConfig) -> dict:
                       "history": history}
         atomic_write(ckpt_path, functools.partial(torch.save, checkpoint))
 
-    sums = config["manifest_sha256"] if len(datasets) > 1 else [config["manifest_sha256"]]
     data_meta = _data_record(ds, cfg.datasets[0], sums[0], parts[0])
     data_meta.update(train_samples=len(x_all), val_samples=len(val_a["x"]))
     if len(datasets) > 1:
