@@ -1,7 +1,8 @@
 """Follow one object in the hand through a stretch of a clutter round: why did it slip?
 
     ./venv-run python tools/probe_attempt.py --seed 1 --object obj09_book --start 13 --end 22.5 \\
-        [--detector oracle] [--scenario-text YAML] [--period 0.02] [--out out/probe.npz]
+        [--detector oracle] [--scenario-name pile] [--scenario-text YAML] [--period 0.02] \\
+        [--out out/probe.npz]
 
 Runs the round of ``--seed`` (``systems.pick_loop.run_round``, stopped at ``--end`` s) and, every
 ``--period`` s from ``--start`` on, prints the cycle's mode, the object's position in the gripper's
@@ -109,7 +110,9 @@ def main(argv=None) -> int:
     parser.add_argument("--start", type=float, required=True, help="simulated time to start sampling, s")
     parser.add_argument("--end", type=float, required=True, help="simulated time to stop the round, s")
     parser.add_argument("--detector", default="oracle")
-    parser.add_argument("--scenario-text", default="{}", help="yaml overrides of the default scenario")
+    parser.add_argument("--scenario-name", default=None,
+                        help="a scenario of the default file other than 'default', e.g. pile")
+    parser.add_argument("--scenario-text", default="{}", help="yaml overrides of the scenario")
     parser.add_argument("--period", type=float, default=0.02, help="sampling period, s (default 0.02)")
     parser.add_argument("--print-every", type=int, default=5, help="print every Nth sample (default 5)")
     parser.add_argument("--out", default=None, help="npz file for the samples")
@@ -119,7 +122,7 @@ def main(argv=None) -> int:
     if not 0 <= args.start < args.end:
         parser.error("need 0 <= --start < --end")
     try:
-        scenario = load_scenario(scenario_text=args.scenario_text)
+        scenario = load_scenario(scenario_name=args.scenario_name, scenario_text=args.scenario_text)
     except ScenarioError as e:
         print(f"probe: {e}", file=sys.stderr)
         return 2

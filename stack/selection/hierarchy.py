@@ -13,6 +13,9 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    from the palm (``z_G + finger_depth / 2``); the push is :func:`stack.geometry.push.push_offsets`
    from the current pose (forward only), stopping less than one step short of contact, and
    never taking the hand below the table plane (the table may be missing from the cloud).
+   A pushed grasp is then centred again and its width taken where it now is (ours: deeper,
+   the closing region may hold a wider part of the object, as on a cone pushed onto from its
+   tip, and a hand opened to the width from before the push landed a finger on it).
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
@@ -199,6 +202,16 @@ def _aligned(a1, c1, a2, c2, cos: float) -> np.ndarray:
     return (a1 @ a2.T >= cos) & (np.abs(c1 @ c2.T) >= cos)
 
 
+def _center_again(grid, g: Grasps, idx: np.ndarray, hand: HandGeometry, margin: float) -> Grasps:
+    """``g`` with grasps ``idx`` centred again where the push left them: deeper, the closing
+    region may hold a wider part of the object (a cone pushed onto from its tip), and a hand
+    opened to the width measured before the push lands a finger on it."""
+    again = center_on_points(grid, g.subset(idx), hand, margin=margin)
+    poses, widths = g.poses.copy(), g.widths.copy()
+    poses[idx], widths[idx] = again.poses, again.widths
+    return Grasps(poses, widths, g.scores.copy(), g.frame, dict(g.info))
+
+
 def _with_info(g: Grasps, **info) -> Grasps:
     g.info.update(info)
     return g
@@ -284,6 +297,8 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
     g, pushed = push_forward(grid, g, hand, threshold=config.push_threshold, step=config.push_step,
                              max_forward=config.push_max, table_z=table_z, up_F=up_F,
                              table_clearance=config.table_clearance)
+    if config.center and (pushed > 0).any():
+        g = _center_again(grid, g, np.flatnonzero(pushed > 0), hand, config.width_margin)
     confident = np.flatnonzero(g.scores > config.cluster_min_score)
     sub_labels, centers = cluster_grasps(g.subset(confident), distance=config.cluster_distance,
                                          angle_deg=config.cluster_angle_deg,

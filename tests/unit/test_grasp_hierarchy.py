@@ -78,6 +78,38 @@ def test_push_forward_only_when_the_points_are_far_from_the_palm():
     assert off[0] == 0.0
 
 
+def upright_cone(radius=0.03, height=0.08, n=20000):
+    """Points on the side of a cone standing on its base at the origin, tip up (all of the side
+    is seen from above)."""
+    rng = np.random.default_rng(0)
+    h = height * (1 - np.sqrt(rng.random(n)))          # uniform over the side's area
+    r, th = radius * (1 - h / height), rng.random(n) * 2 * np.pi
+    return np.c_[r * np.cos(th), r * np.sin(th), h]
+
+
+def test_a_pushed_grasp_opens_to_the_width_where_the_push_left_it():
+    """A top-down grasp 3 cm above a cone's tip sees only the tip in its closing region; the push
+    takes the fingers 3 cm deeper, where the cone is wider than that: the width must be the
+    one there (pile seed 15: a finger landed on the cone, 37 mm open over a wider cone)."""
+    R, H = 0.03, 0.08
+    pts = upright_cone(R, H)
+    palm_above_tip = 0.03
+    g = grasps([[0.0, 0.0, H + palm_above_tip - HAND.finger_depth / 2]], closings=[[1.0, 0, 0]])
+    before = center_on_points(pts, g, HAND, margin=0.01)
+    ref = refine(pts, g, HAND, HierarchyConfig(width_margin=0.01), table_z=0.0)
+    assert ref.pushed[0] > 0.02
+    tips_z = ref.grasps.poses[0, 2, 3] - HAND.finger_depth / 2
+    cone_there = 2 * R * (1 - tips_z / H)               # the cone's diameter at the fingertips
+    assert before.widths[0] < cone_there                # the width from before the push: too narrow
+    assert ref.grasps.widths[0] >= cone_there + 2 * 0.01 - 0.002
+    assert ref.free[0]
+    # a grasp that is not pushed keeps the width of its first centring
+    level = grasps([[0.0, 0.0, H - HAND.finger_depth / 2]], closings=[[1.0, 0, 0]])
+    ref2 = refine(pts, level, HAND, HierarchyConfig(width_margin=0.01), table_z=0.0)
+    assert ref2.pushed[0] == 0.0
+    assert ref2.grasps.widths[0] == pytest.approx(center_on_points(pts, level, HAND, margin=0.01).widths[0])
+
+
 def test_clusters_of_aligned_grasps_and_their_centres():
     rng = np.random.default_rng(0)
     base = np.array([0.5, 0.0, 0.05])
