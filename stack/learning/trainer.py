@@ -34,8 +34,8 @@ their union: each split's inputs are those of every dataset, concatenated in the
 (each cached in its own folder), so the validation metrics are over the union; the datasets must
 share the hand and, for ROT, the orientation set. The weights' ``data`` record then describes the
 first dataset, with the union's sample counts, and lists every dataset in ``data.parts`` with
-its own counts and validation metrics at the end. The union is a copy of the parts, so it
-needs their memory twice while it trains.
+its own counts and validation metrics at the end. The union is built by copying one dataset's
+inputs at a time and freeing them, so it needs about their memory once, plus one dataset's.
 
 The same seed gives the same weights (bit for bit on the same machine and thread count).
 """
@@ -327,18 +327,31 @@ def _open_dataset(cfg: TrainConfig, folder: str) -> Dataset:
 
 
 def _concatenated(arrays: list[dict]) -> dict:
-    """The inputs of several datasets, one after another (one dataset: unchanged)."""
+    """The inputs of several datasets, one after another (one dataset: unchanged), copied into
+    one array per field; ``arrays`` is emptied as it goes, so that each dataset's inputs are
+    freed once copied (GC's train split of three datasets is 10 GB of float16: a plain
+    concatenation held it twice)."""
     if len(arrays) == 1:
-        return arrays[0]
-    return {k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}
+        return arrays.pop()
+    total = sum(len(a["x"]) for a in arrays)
+    out = {k: np.empty((total,) + v.shape[1:], v.dtype) for k, v in arrays[0].items()}
+    n = 0
+    while arrays:
+        a = arrays.pop(0)
+        m = len(a["x"])
+        for k in out:
+            out[k][n:n + m] = a[k]
+        n += m
+        del a
+    return out
 
 
-def _data_record(ds: Dataset, folder: str, manifest_sha256: str, arrays: dict) -> dict:
-    """What the weights' metadata says of one dataset."""
+def _data_record(ds: Dataset, folder: str, manifest_sha256: str, counts: dict) -> dict:
+    """What the weights' metadata says of one dataset (``counts``: its samples per split)."""
     return {"folder": str(folder), "manifest_sha256": manifest_sha256,
             "object_set": ds.config.get("object_set"),
             "objects": {s: len(ds.objects(s)) for s in ("train", "val", "test")},
-            "train_samples": len(arrays["train"]["x"]), "val_samples": len(arrays["val"]["x"]),
+            "train_samples": counts["train"], "val_samples": counts["val"],
             "totals": ds.totals, "generate_config": generate_config(ds.config)}
 
 
@@ -367,13 +380,16 @@ def train(cfg: TrainConfig) -> dict:
 
     t0 = time.perf_counter()
     extra = cfg.gc_extra_per_view if cfg.kind == "gc" else 0
-    parts = []
+    train_parts, val_parts = [], []
     for d in datasets:
-        parts.append({split: cached_arrays(d, cfg.kind, split, input_cfg, cache_dir=cfg.cache,
-                                           progress=progress, gc_extra_per_view=extra)
-                      for split in ("train", "val")})
-    train_a = _concatenated([p["train"] for p in parts])
-    val_a = _concatenated([p["val"] for p in parts])
+        for split, parts in (("train", train_parts), ("val", val_parts)):
+            parts.append(cached_arrays(d, cfg.kind, split, input_cfg, cache_dir=cfg.cache,
+                                       progress=progress, gc_extra_per_view=extra))
+    # each dataset's sample counts, and where its validation samples lie in the union
+    counts = [{"train": len(t["x"]), "val": len(v["x"])} for t, v in zip(train_parts, val_parts)]
+    val_ends = np.cumsum([c["val"] for c in counts])
+    train_a = _concatenated(train_parts)
+    val_a = _concatenated(val_parts)
     if len(train_a["x"]) == 0:
         raise TrainError(f"{', '.join(map(str, cfg.datasets))}: no {cfg.kind.upper()} training samples in "
                          "the train split")
@@ -446,12 +462,14 @@ def train(cfg: TrainConfig) -> dict:
                       "history": history}
         atomic_write(ckpt_path, functools.partial(torch.save, checkpoint))
 
-    data_meta = _data_record(ds, cfg.datasets[0], sums[0], parts[0])
+    data_meta = _data_record(ds, cfg.datasets[0], sums[0], counts[0])
     data_meta.update(train_samples=len(x_all), val_samples=len(val_a["x"]))
     if len(datasets) > 1:
-        data_meta["parts"] = [{**_data_record(d, folder, sha, p),
-                               "val_metrics": evaluate_split(net, cfg.kind, p["val"])}
-                              for d, folder, sha, p in zip(datasets, cfg.datasets, sums, parts)]
+        data_meta["parts"] = [
+            {**_data_record(d, folder, sha, c),
+             "val_metrics": evaluate_split(net, cfg.kind,
+                                           {k: v[end - c["val"]:end] for k, v in val_a.items()})}
+            for d, folder, sha, c, end in zip(datasets, cfg.datasets, sums, counts, val_ends)]
     meta = {
         "kind": cfg.kind,
         "input": input_cfg.to_dict(),

@@ -1,10 +1,15 @@
 """stack.train: reproducible, resumable, refuses mismatched checkpoints; shipped provenance."""
 import json
 
+import numpy as np
 import pytest
 import torch
 
+from stack.data.dataset import Dataset
 from stack.data.generate import DataConfig, generate
+from stack.detection.descriptors import GCInput
+from stack.detection.networks import load_network
+from stack.learning.trainer import _concatenated, cached_arrays, evaluate_split
 from stack.train import main as train_main
 
 
@@ -79,8 +84,25 @@ def test_training_on_two_datasets_uses_their_union(tiny_data, tmp_path_factory, 
     assert [p["folder"] for p in both["parts"]] == [str(tiny_data), str(other)]
     assert [p["train_samples"] for p in both["parts"]] == [one["train_samples"], two["train_samples"]]
     assert all("average_precision" in p["val_metrics"] for p in both["parts"])
+    # each part's metrics are the trained network's on that dataset's own validation inputs
+    net, _ = load_network(tmp_path / "both.pt", "gc")
+    for folder, part in zip((tiny_data, other), both["parts"]):
+        val = cached_arrays(Dataset(folder), "gc", "val", GCInput(), cache_dir=str(tmp_path / "cache"),
+                            gc_extra_per_view=150)
+        assert evaluate_split(net, "gc", val) == pytest.approx(part["val_metrics"])
     assert not same(weights(tmp_path / "one.pt"), weights(tmp_path / "both.pt"))
     # the same folder twice is refused, as a bad argument
     with pytest.raises(SystemExit) as e:
         train_main(base + ["--data", str(other), "--data", str(other), "--out", str(tmp_path / "x.pt")])
     assert e.value.code == 2 and "different dataset folders" in capsys.readouterr().err
+
+
+def test_the_union_is_copied_one_dataset_at_a_time():
+    a = {"x": np.arange(6.0).reshape(3, 2), "y": np.array([True, False, True])}
+    b = {"x": np.arange(4.0).reshape(2, 2) + 10, "y": np.array([False, False])}
+    parts = [a, b]
+    u = _concatenated(parts)
+    assert parts == []                                   # each dataset's arrays let go
+    np.testing.assert_array_equal(u["x"], np.concatenate([a["x"], b["x"]]))
+    np.testing.assert_array_equal(u["y"], [True, False, True, False, False])
+    assert u["x"].dtype == a["x"].dtype
