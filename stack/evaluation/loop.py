@@ -263,6 +263,38 @@ def report_rows(results: list[dict]) -> list[dict]:
     return table
 
 
+def round_rows(results: list[dict]) -> list[dict]:
+    """Seed by seed, each run's round (successes / attempts, removed / objects, how it ended) and
+    whether it took the first run's course (the same grasp poses, in order). Seeds one run lacks
+    are left blank in it."""
+    by_seed = [{r["seed"]: r for r in run["rounds"]} for run in results]
+    rows = []
+    for seed in sorted(set().union(*by_seed)):
+        first = by_seed[0].get(seed)
+        cells, same = [], []
+        for rounds in by_seed:
+            r = rounds.get(seed)
+            cells.append(None if r is None else f"{r['successes']}/{len(r['attempts'])}, "
+                                                f"{r['removed']}/{r['objects']}, {r['end_reason']}")
+            same.append(r is not None and first is not None
+                        and [a["X_WG"] for a in r["attempts"]] == [a["X_WG"] for a in first["attempts"]])
+        rows.append({"seed": seed, "cells": cells, "same_course": same})
+    return rows
+
+
+def format_rounds(results: list[dict], markdown: bool = False) -> str:
+    """:func:`round_rows` as a table: one column per run, "=" where a run took the first's course."""
+    head = ["seed"] + [Path(r.get("_path", r["detector"])).stem for r in results]
+    body = [[str(row["seed"])] + ["-" if c is None else c + (" =" if k and same else "")
+                                  for k, (c, same) in enumerate(zip(row["cells"], row["same_course"]))]
+            for row in round_rows(results)]
+    if markdown:
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+                         + ["| " + " | ".join(b) + " |" for b in body])
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip() for cells in [head] + body)
+
+
 def _pct(x):
     return "n/a" if x is None else f"{100 * x:.1f} %"
 

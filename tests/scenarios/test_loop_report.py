@@ -77,3 +77,24 @@ def test_git_state_names_the_commit_and_changes(tmp_path):
     assert len(state["git_commit"]) == 40 and state["dirty"] is False
     (tmp_path / "f").write_text("2")
     assert git_state(tmp_path)["dirty"] is True
+
+
+def test_rounds_table_marks_the_rounds_that_took_the_first_runs_course(tmp_path, capsys):
+    def round_(seed, poses, successes, end="cleared"):
+        return {"seed": seed, "successes": successes, "removed": successes, "objects": 3, "end_reason": end,
+                "attempts": [{"X_WG": p} for p in poses]}
+
+    a, b = _results("qd", 5, 4, {}, {}), _results("qd", 5, 3, {}, {})
+    a["rounds"] = [round_(0, [[1], [2]], 2), round_(1, [[3], [4], [5]], 2)]
+    b["rounds"] = [round_(0, [[1], [2]], 2), round_(1, [[3], [6], [7]], 1, "3_failures_in_a_row"),
+                   round_(2, [[8]], 1)]
+    pa, pb = tmp_path / "base.json", tmp_path / "change.json"
+    pa.write_text(json.dumps(a))
+    pb.write_text(json.dumps(b))
+    assert loop_report.main([str(pa), str(pb), "--rounds"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    at = lines.index(next(line for line in lines if line.startswith("seed")))
+    assert lines[at].split() == ["seed", "base", "change"]
+    assert lines[at + 1].endswith("2/2, 2/3, cleared =")                  # seed 0: the same grasps
+    assert lines[at + 2].split()[-3:] == ["1/3,", "1/3,", "3_failures_in_a_row"]   # seed 1: another course
+    assert lines[at + 3].split()[:2] == ["2", "-"]                        # seed 2: only in the second run
