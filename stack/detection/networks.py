@@ -332,13 +332,25 @@ def provenance_card(name: str, meta: dict) -> str:
              f"Seed {t.get('seed')}, {t.get('threads')} thread(s), torch {t.get('torch')}; "
              f"{t.get('optimizer')} lr {t.get('lr')} x {t.get('lr_decay')} per epoch, "
              f"momentum {t.get('momentum')}, batch {t.get('batch')}, {t.get('epochs')} epochs.", "",
-             "## Data", "",
-             f"`{d.get('folder')}` (object set {d.get('object_set')}, objects per split {d.get('objects')}, "
-             f"manifest sha256 `{d.get('manifest_sha256')}`): {d.get('train_samples')} training and "
-             f"{d.get('val_samples')} validation samples."]
-    if d.get("generate_config"):
-        lines += ["", "Made with:", "", "```bash",
-                  f"./venv-run {generate_command(d['generate_config'], d.get('folder', 'DATA'))}", "```"]
+             "## Data", ""]
+    parts = d.get("parts") or [d]
+    if len(parts) > 1:
+        lines += [f"The union of {len(parts)} datasets: {d.get('train_samples')} training and "
+                  f"{d.get('val_samples')} validation samples.", ""]
+    for k, part in enumerate(parts):
+        lines += [f"`{part.get('folder')}` (object set {part.get('object_set')}, objects per split "
+                  f"{part.get('objects')}, manifest sha256 `{part.get('manifest_sha256')}`): "
+                  f"{part.get('train_samples')} training and {part.get('val_samples')} validation samples."]
+        if len(parts) > 1 and part.get("val_metrics"):
+            metrics = sorted((key, v) for key, v in part["val_metrics"].items() if isinstance(v, float))
+            lines += ["", "Its validation metrics: "
+                      + ", ".join(f"{key} {v:.4f}" for key, v in metrics) + "."]
+        if part.get("generate_config"):
+            lines += ["", "Made with:", "", "```bash",
+                      f"./venv-run {generate_command(part['generate_config'], part.get('folder', 'DATA'))}",
+                      "```"]
+        if k < len(parts) - 1:
+            lines += [""]
     if t.get("finetuned_from"):
         f = t["finetuned_from"]
         lines += ["", f"Fine-tuned from `{f.get('path')}` "
@@ -349,7 +361,7 @@ def provenance_card(name: str, meta: dict) -> str:
                   "in parallel; the labels are the same):", ""]
         for r in d.get("physics", []):
             lines += ["```bash", f"./venv-run {r.get('command') or r.get('results')}", "```"]
-    lines += ["", "## Validation metrics reached", ""]
+    lines += ["", "## Validation metrics reached" + (" (over the union)" if len(parts) > 1 else ""), ""]
     lines += [f"- {k}: {v:.4f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in sorted(m.items())]
     return "\n".join(lines) + "\n"
 

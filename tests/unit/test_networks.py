@@ -104,3 +104,22 @@ def test_the_card_s_data_command_parses_back_to_the_dataset_s_config():
     card = provenance_card("gc.pt", {"kind": "gc",
                                      "data": {"folder": "data/household300", "generate_config": g}})
     assert cmd in card
+
+
+def test_the_card_of_weights_trained_on_several_datasets_lists_each():
+    from stack.detection.networks import generate_command, provenance_card
+
+    def part(folder, n, ap):
+        return {"folder": folder, "object_set": "household", "manifest_sha256": folder[-1] * 64,
+                "train_samples": n, "val_samples": n // 5, "val_metrics": {"average_precision": ap},
+                "generate_config": {"object_set": "household", "views": 10, "samples": 100, "objects": 30}}
+
+    parts = [part("data/a", 100, 0.5), part("data/b", 50, 0.75)]
+    card = provenance_card("rot.pt", {"kind": "rot", "data": {**parts[0], "train_samples": 150,
+                                                              "val_samples": 30, "parts": parts}})
+    assert "The union of 2 datasets: 150 training and 30 validation samples." in card
+    for p, ap in zip(parts, ("0.5000", "0.7500")):
+        assert f"`{p['folder']}`" in card and f"{p['train_samples']} training" in card
+        assert generate_command(p["generate_config"], p["folder"]) in card
+        assert f"average_precision {ap}" in card
+    assert "## Validation metrics reached (over the union)" in card
