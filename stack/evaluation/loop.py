@@ -264,28 +264,31 @@ def report_rows(results: list[dict]) -> list[dict]:
 
 
 def round_rows(results: list[dict]) -> list[dict]:
-    """Seed by seed, each run's round (successes / attempts, removed / objects, how it ended) and
-    whether it took the first run's course (the same grasp poses, in order). Seeds one run lacks
-    are left blank in it."""
-    by_seed = [{r["seed"]: r for r in run["rounds"]} for run in results]
+    """Round by round (seed and round index: the isolated protocol's 50 configurations share one
+    seed), each run's round (successes / attempts, removed / objects, how it ended) and whether it
+    took the first run's course (the same grasp poses, in order). Rounds one run lacks are left
+    blank in it."""
+    by_key = [{(r.get("seed"), r.get("round")): r for r in run["rounds"]} for run in results]
+    one_seed_each = all(len({k[0] for k in keys}) == len(keys) for keys in by_key)
     rows = []
-    for seed in sorted(set().union(*by_seed)):
-        first = by_seed[0].get(seed)
+    for key in sorted(set().union(*by_key), key=lambda k: (k[0] or 0, k[1] or 0)):
+        first = by_key[0].get(key)
         cells, same = [], []
-        for rounds in by_seed:
-            r = rounds.get(seed)
+        for rounds in by_key:
+            r = rounds.get(key)
             cells.append(None if r is None else f"{r['successes']}/{len(r['attempts'])}, "
                                                 f"{r['removed']}/{r['objects']}, {r['end_reason']}")
             same.append(r is not None and first is not None
                         and [a["X_WG"] for a in r["attempts"]] == [a["X_WG"] for a in first["attempts"]])
-        rows.append({"seed": seed, "cells": cells, "same_course": same})
+        label = str(key[0]) if one_seed_each else f"{key[1]} (seed {key[0]})"
+        rows.append({"seed": key[0], "round": key[1], "label": label, "cells": cells, "same_course": same})
     return rows
 
 
 def format_rounds(results: list[dict], markdown: bool = False) -> str:
     """:func:`round_rows` as a table: one column per run, "=" where a run took the first's course."""
     head = ["seed"] + [Path(r.get("_path", r["detector"])).stem for r in results]
-    body = [[str(row["seed"])] + ["-" if c is None else c + (" =" if k and same else "")
+    body = [[row["label"]] + ["-" if c is None else c + (" =" if k and same else "")
                                   for k, (c, same) in enumerate(zip(row["cells"], row["same_course"]))]
             for row in round_rows(results)]
     if markdown:

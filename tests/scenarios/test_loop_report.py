@@ -98,3 +98,16 @@ def test_rounds_table_marks_the_rounds_that_took_the_first_runs_course(tmp_path,
     assert lines[at + 1].endswith("2/2, 2/3, cleared =")                  # seed 0: the same grasps
     assert lines[at + 2].split()[-3:] == ["1/3,", "1/3,", "3_failures_in_a_row"]   # seed 1: another course
     assert lines[at + 3].split()[:2] == ["2", "-"]                        # seed 2: only in the second run
+
+
+def test_rounds_that_share_a_seed_are_told_apart_by_their_index(tmp_path, capsys):
+    run = _results("qd", 2, 1, {}, {})
+    # the isolated protocol: its configurations share one seed
+    run["rounds"] = [{"seed": 0, "round": k, "successes": k, "removed": k, "objects": 1, "end_reason": "x",
+                      "attempts": [{"X_WG": [k]}]} for k in range(2)]
+    p = tmp_path / "iso.json"
+    p.write_text(json.dumps(run))
+    assert loop_report.main([str(p), str(p), "--rounds"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = [line.split()[:4] for line in lines if "(seed 0)" in line]
+    assert rows == [["0", "(seed", "0)", "0/1,"], ["1", "(seed", "0)", "1/1,"]]
