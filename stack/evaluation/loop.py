@@ -291,11 +291,7 @@ def format_rounds(results: list[dict], markdown: bool = False) -> str:
     body = [[row["label"]] + ["-" if c is None else c + (" =" if k and same else "")
                                   for k, (c, same) in enumerate(zip(row["cells"], row["same_course"]))]
             for row in round_rows(results)]
-    if markdown:
-        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-                         + ["| " + " | ".join(b) + " |" for b in body])
-    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip() for cells in [head] + body)
+    return _table(head, body, markdown, right=False)
 
 
 def _pct(x):
@@ -316,13 +312,17 @@ def format_report(table: list[dict], markdown: bool = False) -> str:
              f"{_s(t['plan_median'])} / {_s(t['plan_max'])}"] + [str(t[f]) for f in ATTEMPT_FAILURES] +
             [", ".join(f"{k} {v}" for k, v in sorted(t["other_failures"].items())) or "0"] +
             [str(t[e]) for e in EMPTY_LOOKS] for t in table]
+    return _table(head, body, markdown, right=True)
+
+
+def _table(head: list[str], body: list[list[str]], markdown: bool, right: bool) -> str:
+    """A markdown table, or columns padded to their widest cell (right- or left-aligned)."""
     if markdown:
-        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        lines += ["| " + " | ".join(b) + " |" for b in body]
-        return "\n".join(lines)
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+                         + ["| " + " | ".join(b) + " |" for b in body])
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    fmt = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))  # noqa: E731
-    return "\n".join([fmt(head)] + [fmt(b) for b in body])
+    pad = str.rjust if right else str.ljust
+    return "\n".join("  ".join(pad(c, w) for c, w in zip(cells, widths)).rstrip() for cells in [head] + body)
 
 
 def plot_report(table: list[dict], path: str | Path) -> None:
