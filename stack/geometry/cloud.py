@@ -72,6 +72,21 @@ def transform_points(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:
     return p_B @ X_AB[:3, :3].T + X_AB[:3, 3]
 
 
+def view_bounds(points_C: np.ndarray) -> np.ndarray:
+    """(4,) ``[x_lo, x_hi, y_lo, y_hi]``: the extent of a cloud as its camera saw it, the least
+    and greatest x/z and y/z over its finite points in front of the camera (C's frame).
+
+    For the cloud of one depth image that the scene fills (the loop's: the table and the floor
+    beyond it), these are the image's borders, so nothing is known of the space outside them.
+    All NaN when no point lies in front of the camera."""
+    p = np.asarray(points_C, dtype=np.float64).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1) & (p[:, 2] > 1e-9)]
+    if len(p) == 0:
+        return np.full(4, np.nan)
+    t = p[:, :2] / p[:, 2:3]
+    return np.array([t[:, 0].min(), t[:, 0].max(), t[:, 1].min(), t[:, 1].max()])
+
+
 def check_cloud(points: np.ndarray, *, min_points: int = 1) -> np.ndarray:
     """Returns the finite rows of an (M, 3) cloud; raises CloudError when too few remain."""
     p = np.asarray(points, dtype=np.float64)

@@ -34,6 +34,16 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    every grasp and the ranking heuristics of :func:`stack.selection.ranking.select_grasp` (height,
    verticality, width); the next group only when none of a group is reachable.
 
+Ours, not the paper's, on by default (``view_check``): **grasps that reach out of the camera's
+view are tried after every grasp inside it** (:func:`in_view`). The cloud says nothing of the
+space beyond the image's borders, so there the check of step 4 is blind: an object cut by the
+border looks narrower than it is, and its hidden part lies where a finger goes. A grasp whose
+closing region, opened to its width plus the margin a side, leaves the view (seen from the
+camera pose ``X_FC``; :func:`stack.geometry.cloud.view_bounds`) leaves its group for the group
+"out_of_view", after "score_below" (the grasps only; a centre out of view is dropped, its
+inliers stay where they are). In the runs before it, QD's grasps in view held 94-97 % of the
+time and those reaching out of it 41-64 % (docs/RESULTS.md, "Grasps beyond the camera's view").
+
 Ours, not the paper's, and off by default (``retry_distance`` 0; on validation rounds it changed
 nothing measurable): **grasps that failed are not tried first again** (:func:`near_failed`).
 A grasp (or cluster centre) within ``retry_distance`` of a grasp that failed earlier in the
@@ -55,11 +65,13 @@ import numpy as np
 from stack.detection.descriptors import closing_extents
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
-from stack.geometry.hand_collision import PointGrid, as_grid, hand_collides, lowest_height
+from stack.geometry.cloud import transform_points, view_bounds
+from stack.geometry.hand_collision import (PointGrid, as_grid, finger_inner_half_width, hand_collides,
+                                           lowest_height)
 from stack.geometry.push import VALID, push_offsets
 from stack.selection.ranking import RankingWeights, select_grasp
 
-GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below", "retry")
+GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below", "out_of_view", "retry")
 
 
 @dataclasses.dataclass
@@ -100,6 +112,10 @@ class HierarchyConfig:
     # failed grasp first again"; turn it on with 0.02).
     retry_distance: float = 0.0
     retry_angle_deg: float = 30.0
+    # 7. Grasps whose closing region (opened to the width plus width_margin a side) leaves the
+    # camera's view are tried after all the others but "retry" (group "out_of_view"; needs the
+    # camera pose, which the loop's selector passes). False: the paper's order.
+    view_check: bool = True
 
 
 def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: float = 0.005,
@@ -217,6 +233,33 @@ def _with_info(g: Grasps, **info) -> Grasps:
     return g
 
 
+def in_view(grasps: Grasps, hand: HandGeometry, X_FC: np.ndarray, bounds: np.ndarray, *,
+            margin: float = 0.01) -> np.ndarray:
+    """(N,) True where each grasp's closing region, opened to its width + ``margin`` a side
+    (at most the aperture), lies in the view of the camera at ``X_FC`` (4x4, in F): all 8 of its
+    corners in front of the camera with x/z and y/z inside ``bounds``
+    (:func:`stack.geometry.cloud.view_bounds`). A box seen through a pinhole projects inside its
+    corners' hull, so the corners decide. NaN bounds (a camera that saw nothing): all False."""
+    n = len(grasps)
+    if n == 0:
+        return np.zeros(0, bool)
+    a = finger_inner_half_width(hand, grasps.widths, margin)
+    hh, fd = 0.5 * hand.hand_height, 0.5 * hand.finger_depth
+    s = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+    corners_G = s[None] * np.stack([np.full(n, hh), a, np.full(n, fd)], axis=1)[:, None, :]   # (N, 8, 3)
+    X_CF = np.linalg.inv(np.asarray(X_FC, float))
+    P = np.einsum("ij,njk->nik", X_CF, grasps.poses)                                            # X_CG
+    q = np.einsum("nij,nkj->nki", P[:, :3, :3], corners_G) + P[:, None, :3, 3]
+    z = q[..., 2]
+    front = z > 1e-9
+    t = q[..., :2] / np.where(front, z, 1.0)[..., None]
+    b = np.asarray(bounds, float)
+    with np.errstate(invalid="ignore"):
+        inside = (front & (t[..., 0] >= b[0]) & (t[..., 0] <= b[1]) & (t[..., 1] >= b[2])
+                  & (t[..., 1] <= b[3]))
+    return inside.all(axis=1)
+
+
 def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: float | None = None,
                    up_F=(0.0, 0.0, 1.0), margin: float = 0.005, table_clearance: float = 0.005,
                    grid: PointGrid | None = None) -> np.ndarray:
@@ -254,6 +297,8 @@ class Refined:
       free: (N,) and free_centers: (C,) collision-free flags.
       pushed: (N,) forward offsets applied, metres.
       tried: (N,) and tried_centers: (C,): near a grasp that failed (:func:`near_failed`).
+      seen: (N,) and seen_centers: (C,): inside the camera's view (:func:`in_view`; all True
+        without a camera pose or with ``view_check`` off).
     """
 
     grasps: Grasps
@@ -264,31 +309,42 @@ class Refined:
     pushed: np.ndarray
     tried: np.ndarray = None
     tried_centers: np.ndarray = None
+    seen: np.ndarray = None
+    seen_centers: np.ndarray = None
 
     def __post_init__(self):
         if self.tried is None:
             self.tried = np.zeros(len(self.grasps), bool)
         if self.tried_centers is None:
             self.tried_centers = np.zeros(len(self.centers), bool)
+        if self.seen is None:
+            self.seen = np.ones(len(self.grasps), bool)
+        if self.seen_centers is None:
+            self.seen_centers = np.ones(len(self.centers), bool)
 
     def groups(self, score_threshold: float = 0.5) -> dict[str, np.ndarray]:
         """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
         collision-free only."""
         g = self.grasps
-        fresh = self.free & ~self.tried
+        fresh = self.free & ~self.tried & self.seen
         inl = (self.labels >= 0) & fresh
         above = (self.labels < 0) & fresh & (g.scores > score_threshold)
         below = (self.labels < 0) & fresh & (g.scores <= score_threshold)
-        return {"cluster_centers": np.flatnonzero(self.free_centers & ~self.tried_centers),
+        centers = self.free_centers & ~self.tried_centers & self.seen_centers
+        return {"cluster_centers": np.flatnonzero(centers),
                 "cluster_inliers": np.flatnonzero(inl), "score_above": np.flatnonzero(above),
-                "score_below": np.flatnonzero(below), "retry": np.flatnonzero(self.free & self.tried)}
+                "score_below": np.flatnonzero(below),
+                "out_of_view": np.flatnonzero(self.free & ~self.tried & ~self.seen),
+                "retry": np.flatnonzero(self.free & self.tried)}
 
 
 def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig | None = None,
-           *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0), failed_F=None) -> Refined:
+           *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0), failed_F=None,
+           X_FC: np.ndarray | None = None) -> Refined:
     """Steps 1-4 of the module docstring on one detection (``config`` None: the default
     :class:`HierarchyConfig`); ``failed_F``: (K, 4, 4) poses of the round's failed grasps, in F
-    (marks ``Refined.tried``)."""
+    (marks ``Refined.tried``); ``X_FC``: the pose of the camera that took the cloud (marks
+    ``Refined.seen``, with ``config.view_check``; None: every grasp counts as seen)."""
     config = HierarchyConfig() if config is None else config
     pts = np.asarray(points_F, float).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
@@ -309,9 +365,15 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
           "table_clearance": config.table_clearance, "grid": grid}
     near = {"distance": config.retry_distance, "angle_deg": config.retry_angle_deg}
     failed_F = np.zeros((0, 4, 4)) if failed_F is None else failed_F
+    seen = seen_centers = None
+    if config.view_check and X_FC is not None:
+        bounds = view_bounds(transform_points(np.linalg.inv(np.asarray(X_FC, float)), pts))
+        seen = in_view(g, hand, X_FC, bounds, margin=config.width_margin)
+        seen_centers = in_view(centers, hand, X_FC, bounds, margin=config.width_margin)
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
                    collision_free(grid, centers, hand, **kw), pushed,
-                   near_failed(g, failed_F, **near), near_failed(centers, failed_F, **near))
+                   near_failed(g, failed_F, **near), near_failed(centers, failed_F, **near),
+                   seen, seen_centers)
 
 
 def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
@@ -345,4 +407,4 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
 
 
 __all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
-           "near_failed", "push_forward", "refine", "select_hierarchical"]
+           "in_view", "near_failed", "push_forward", "refine", "select_hierarchical"]

@@ -8,6 +8,7 @@ from stack.geometry.cloud import (
     check_cloud,
     depth_to_points,
     transform_points,
+    view_bounds,
     voxel_downsample,
 )
 
@@ -22,6 +23,17 @@ def test_plane_back_projects_to_its_depth_and_field_of_view():
     assert abs(p[:, 0].max() - half_width * (63 - K.cx) / (0.5 * 64)) < 1e-9
     # the principal point projects on the optical axis
     np.testing.assert_allclose(np.median(p[:, :2], axis=0), [0, 0], atol=1e-3)
+
+
+def test_view_bounds_are_the_image_borders_whatever_the_depth():
+    K = Intrinsics.from_fov(64, 48, 58.0)
+    depth = np.random.default_rng(0).uniform(0.3, 1.5, (48, 64))
+    b = view_bounds(depth_to_points(depth, K))
+    np.testing.assert_allclose(b, [-K.cx / K.fx, (63 - K.cx) / K.fx, -K.cy / K.fy, (47 - K.cy) / K.fy])
+    # points behind the camera or not finite do not count; nothing in front: NaN
+    p = np.array([[0.1, 0.0, 1.0], [5.0, 5.0, -1.0], [np.nan, 0.0, 1.0], [-0.2, 0.1, 0.5]])
+    np.testing.assert_allclose(view_bounds(p), [-0.4, 0.1, 0.0, 0.2])
+    assert np.isnan(view_bounds(p[1:3])).all()
 
 
 def test_invalid_pixels_are_dropped_and_noise_is_seeded():

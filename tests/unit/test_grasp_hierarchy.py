@@ -10,6 +10,7 @@ from stack.selection.hierarchy import (
     center_on_points,
     cluster_grasps,
     collision_free,
+    in_view,
     near_failed,
     push_forward,
     refine,
@@ -210,3 +211,59 @@ def test_a_grasp_that_failed_is_tried_after_the_others():
     # off (the default): the hierarchy as before
     off = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0, failed_F=failed)
     assert select_hierarchical(off, hand=HAND, q_seed=Q_VIEW, table_z=0.0)[0][0].group == "cluster_centers"
+
+
+# A camera 0.55 m above the block looking straight down (x_C = x_W, y_C = -y_W), whose image
+# ends at y_W = -1 cm on the table: the block (y from -2 to +2 cm) is cut by the border.
+X_WC_DOWN = np.array([[1.0, 0, 0, 0.5], [0, -1, 0, 0.0], [0, 0, -1, 0.55], [0, 0, 0, 1]])
+
+
+def cut_view(points_W):
+    """The points the camera X_WC_DOWN sees: those whose y_C / z_C is at most 0.01 / 0.55."""
+    y_C, z_C = -points_W[:, 1], 0.55 - points_W[:, 2]
+    return points_W[y_C / z_C <= 0.01 / 0.55 + 1e-12]
+
+
+def table(step=0.005):
+    x, y = np.meshgrid(np.arange(0.3, 0.7, step), np.arange(-0.1, 0.1, step), indexing="ij")
+    return np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+
+
+def test_in_view_asks_for_the_whole_opened_closing_region_inside_the_image():
+    g = grasps([[0.5, 0.03, 0.05], [0.5, 0.0, 0.05], [0.5, 0.03, 0.05]], closings=[Y, Y, [1.0, 0, 0]],
+               width=0.02)
+    bounds = np.array([-0.5, 0.5, -0.5, 0.01 / 0.55])     # the image of X_WC_DOWN, cut at y_W = -1 cm
+    # pads 2 cm from the centre: from y = +1 cm on in view; from y = -2 cm, out; turned so that
+    # the closing region is 22 mm across y: in view
+    np.testing.assert_array_equal(in_view(g, HAND, X_WC_DOWN, bounds, margin=0.01), [True, False, True])
+    # opened wider, the first leaves the view too
+    wide = Grasps(g.poses, np.full(3, 0.06), g.scores)
+    np.testing.assert_array_equal(in_view(wide, HAND, X_WC_DOWN, bounds, margin=0.01), [False, False, True])
+    # a camera that saw nothing sees no grasp
+    assert not in_view(g, HAND, X_WC_DOWN, np.full(4, np.nan)).any()
+    assert in_view(g.subset(np.zeros(0, int)), HAND, X_WC_DOWN, bounds).shape == (0,)
+
+
+def test_grasps_reaching_out_of_the_view_are_tried_after_those_inside_it():
+    pts = cut_view(np.concatenate([block(), table()]))
+    g = four_aligned_and_a_lone_grasp(lone_score=0.3)     # the lone one closes along x_W
+    g.poses[4, 1, 3] = 0.008                              # ... on the block's visible half
+    cfg = HierarchyConfig(cluster_min_inliers=3)
+    ref = refine(pts, g, HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN)
+    # centred on the visible 27 mm of the 40 mm block, the four grasps open to 47 mm: their pads
+    # close from y = -1.7 cm, beyond the border (-0.9 cm at the block's top), where the block
+    # goes on to -2 cm: out of the view
+    assert not ref.seen[:4].any() and ref.seen[4] and not ref.seen_centers.any()
+    assert ref.free.all()                                 # the cloud alone does not see the danger
+    plans, _ = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert plans[0].group == "score_below" and plans[0].index == 4
+    # demoted, not dropped: alone, they are tried last
+    only = refine(pts, g.subset(np.arange(4)), HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN)
+    plans, reason = select_hierarchical(only, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert reason == "" and plans[0].group == "out_of_view"
+    # without the camera's pose, or with view_check off: the paper's order
+    for r in (refine(pts, g, HAND, cfg, table_z=0.0),
+              refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3, view_check=False), table_z=0.0,
+                     X_FC=X_WC_DOWN)):
+        assert r.seen.all() and select_hierarchical(r, hand=HAND, q_seed=Q_VIEW, table_z=0.0)[0][0].group \
+            == "cluster_centers"
