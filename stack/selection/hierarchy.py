@@ -63,11 +63,16 @@ import dataclasses
 import numpy as np
 
 from stack.detection.descriptors import closing_extents
+from stack.geometry.cloud import transform_points, view_bounds
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
-from stack.geometry.cloud import transform_points, view_bounds
-from stack.geometry.hand_collision import (PointGrid, as_grid, finger_inner_half_width, hand_collides,
-                                           lowest_height)
+from stack.geometry.hand_collision import (
+    PointGrid,
+    as_grid,
+    finger_inner_half_width,
+    hand_collides,
+    lowest_height,
+)
 from stack.geometry.push import VALID, push_offsets
 from stack.selection.ranking import RankingWeights, select_grasp
 
