@@ -1,7 +1,7 @@
 """One table and one picture from several loop runs' results JSONs (run_clutter, run_isolated).
 
     python -m stack.loop_report out/clutter_qd.json out/clutter_gpd.json out/clutter_qd-rot.json \\
-        [--plot docs/loop.png] [--markdown] [--rounds]
+        [--plot docs/loop.png] [--markdown] [--rounds] [--by-view [--scenario-name pile]]
 
 Prints, one row per run: protocol, detector, rounds, objects, attempts, successes, grasp success
 rate, objects removed (of which knocked off), object removal rate, planning time per attempt
@@ -10,6 +10,10 @@ collision_on_approach, knocked_off, slipped, stuck_in_hand, motion_error) and ob
 executable grasp (no_grasp, unreachable). ``--plot`` draws the rates and the breakdown side by side;
 ``--rounds`` adds a table of each seed's round in every run, marking those that took the first
 run's course (the same grasps in the same order), to see which rounds a change touched.
+``--by-view`` adds, per run, the grasp success of the attempts whose closing region (opened to
+the grasp's width plus the selection's margin a side) lay inside the wrist camera's view from the
+viewpoint and of those that reached out of it (the scenario's camera, viewpoint and
+``selection.width_margin``: ``--scenario-name`` / ``--scenario-text``, as run_clutter's).
 A warning goes to stderr when the runs were not all made from one committed tree on one kind of
 CPU (their ``code``: commit, uncommitted changes, CPU and bfloat16 flags).
 """
@@ -21,11 +25,32 @@ import sys
 from stack.evaluation.loop import (
     format_report,
     format_rounds,
+    format_view,
     load_runs,
     plot_report,
     report_rows,
     tree_warning,
+    view_rows,
 )
+
+
+def scenario_view(scenario):
+    """``in_view_fn`` for :func:`stack.evaluation.loop.view_rows`: the closing region inside the
+    view of the scenario's wrist camera at its viewpoint."""
+    import numpy as np
+
+    from stack.geometry.cloud import Intrinsics
+    from stack.geometry.grasp import Grasps
+    from stack.geometry.hand import default_hand
+    from stack.motion.ik import look_down_camera_pose
+    from stack.selection.hierarchy import in_view
+
+    cam = scenario.camera
+    bounds = Intrinsics.from_fov(cam.width, cam.height, cam.fov_x_deg).view_bounds()
+    X_WC = look_down_camera_pose(np.asarray(scenario.planner.view_position, float))
+    hand, margin = default_hand(), scenario.selection.width_margin
+    return lambda X_WG, widths: in_view(Grasps(X_WG, widths, np.zeros(len(widths)), "W"), hand, X_WC, bounds,
+                                        margin=margin)
 
 
 def main(argv=None) -> int:
@@ -37,6 +62,10 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", action="store_true",
                         help="also print each seed's round in every run (successes/attempts, "
                              "removed/objects, end), '=' where it took the first run's course")
+    parser.add_argument("--by-view", action="store_true",
+                        help="also print each run's grasp success inside and out of the camera's view")
+    parser.add_argument("--scenario-name", help="the scenario whose camera --by-view uses (default: default)")
+    parser.add_argument("--scenario-text", default="{}", help="yaml overrides of that scenario")
     args = parser.parse_args(argv)
     try:
         runs = load_runs(args.results)
@@ -50,6 +79,15 @@ def main(argv=None) -> int:
     if args.rounds:
         print()
         print(format_rounds(runs, markdown=args.markdown))
+    if args.by_view:
+        from systems.scenario import ScenarioError, load_scenario
+        try:
+            scenario = load_scenario(scenario_name=args.scenario_name, scenario_text=args.scenario_text)
+        except ScenarioError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print()
+        print(format_view(view_rows(runs, scenario_view(scenario)), markdown=args.markdown))
     if args.plot:
         plot_report(table, args.plot)
         print(f"plot: {args.plot}")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -283,6 +284,45 @@ def round_rows(results: list[dict]) -> list[dict]:
         label = str(key[0]) if one_seed_each else f"{key[1]} (seed {key[0]})"
         rows.append({"seed": key[0], "round": key[1], "label": label, "cells": cells, "same_course": same})
     return rows
+
+
+def view_rows(results: list[dict], in_view_fn) -> list[dict]:
+    """Per run, the grasp success of the attempts whose grasp lay inside the camera's view and of
+    those that reached out of it; ``in_view_fn(X_WG (N, 4, 4), widths (N,))`` says which (the
+    command builds it from the scenario's camera, viewpoint and margin:
+    :func:`stack.selection.hierarchy.in_view`)."""
+    rows = []
+    for r in results:
+        attempts = [a for rd in r["rounds"] for a in rd["attempts"] if a.get("X_WG") is not None]
+        if attempts:
+            seen = np.asarray(in_view_fn(np.array([a["X_WG"] for a in attempts], float),
+                                         np.array([a["width"] for a in attempts], float)), bool)
+        else:
+            seen = np.zeros(0, bool)
+        ok = np.array([bool(a["success"]) for a in attempts], bool)
+        row = {"run": Path(r.get("_path", r["detector"])).stem, "detector": r["detector"]}
+        for name, m in (("in_view", seen), ("out_of_view", ~seen)):
+            n = int(m.sum())
+            row[name] = {"attempts": n, "successes": int(ok[m].sum()),
+                         "rate": float(ok[m].mean()) if n else None,
+                         "failures": dict(Counter(a["failure_reason"] for a, s in zip(attempts, m)
+                                                  if s and not a["success"]))}
+        rows.append(row)
+    return rows
+
+
+def format_view(rows: list[dict], markdown: bool = False) -> str:
+    """:func:`view_rows` as a table."""
+    def cell(v):
+        return f"{v['successes']}/{v['attempts']} ({_pct(v['rate'])})"
+
+    def fails(v):
+        return ", ".join(f"{k} {n}" for k, n in sorted(v["failures"].items())) or "-"
+
+    head = ["run", "detector", "in view: held", "out of view: held", "out of view: failures"]
+    body = [[r["run"], r["detector"], cell(r["in_view"]), cell(r["out_of_view"]), fails(r["out_of_view"])]
+            for r in rows]
+    return _table(head, body, markdown, right=False)
 
 
 def format_rounds(results: list[dict], markdown: bool = False) -> str:

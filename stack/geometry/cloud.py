@@ -27,6 +27,12 @@ class Intrinsics:
         fx = 0.5 * width / np.tan(0.5 * np.deg2rad(fov_x_deg))
         return cls(width, height, fx, fx, 0.5 * (width - 1), 0.5 * (height - 1))
 
+    def view_bounds(self) -> np.ndarray:
+        """(4,) ``[x_lo, x_hi, y_lo, y_hi]``: x/z and y/z of the image's outermost pixel centres,
+        what :func:`view_bounds` finds in the cloud of a depth image with a return at every pixel."""
+        return np.array([-self.cx / self.fx, (self.width - 1 - self.cx) / self.fx,
+                         -self.cy / self.fy, (self.height - 1 - self.cy) / self.fy])
+
 
 class CloudError(ValueError):
     """A cloud that a detector cannot use; the message says why."""

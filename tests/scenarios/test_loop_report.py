@@ -111,3 +111,30 @@ def test_rounds_that_share_a_seed_are_told_apart_by_their_index(tmp_path, capsys
     lines = capsys.readouterr().out.splitlines()
     rows = [line.split()[:4] for line in lines if "(seed 0)" in line]
     assert rows == [["0", "(seed", "0)", "0/1,"], ["1", "(seed", "0)", "1/1,"]]
+def test_by_view_splits_the_attempts_at_the_border_of_the_cameras_view(tmp_path, capsys):
+    import numpy as np
+
+    def top_down(x, y):
+        X = np.eye(4)
+        X[:3, :3] = [[-1.0, 0, 0], [0, 1, 0], [0, 0, -1]]        # approach -z_W, closing along y_W
+        X[:3, 3] = [x, y, 0.05]
+        return X.tolist()
+
+    # the default camera, 0.55 m above (0.5, 0) looking down, sees the table to about
+    # y = +-0.21 m at the grasps' height (45 deg across its 480 rows): one grasp under the
+    # camera, one reaching past that border, one beyond it
+    attempts = [{"X_WG": top_down(0.5, 0.0), "width": 0.04, "success": True, "failure_reason": ""},
+                {"X_WG": top_down(0.5, 0.19), "width": 0.04, "success": False,
+                 "failure_reason": "collision_on_approach"},
+                {"X_WG": top_down(0.5, -0.25), "width": 0.04, "success": True, "failure_reason": ""}]
+    r = _results("qd", 3, 2, {"collision_on_approach": 1}, {})
+    r["rounds"] = [{"seed": 0, "attempts": attempts}]
+    p = tmp_path / "qd.json"
+    p.write_text(json.dumps(r))
+    assert loop_report.main([str(p), "--by-view"]) == 0
+    line = capsys.readouterr().out.splitlines()[-1].split()
+    assert line[:6] == ["qd", "qd", "1/1", "(100.0", "%)", "1/2"]
+    assert line[-2:] == ["collision_on_approach", "1"]
+    # a misspelt scenario key is a clear error
+    assert loop_report.main([str(p), "--by-view", "--scenario-text", "{camera: {fov: 3}}"]) == 2
+    assert "fov" in capsys.readouterr().err

@@ -30,6 +30,7 @@ def test_view_bounds_are_the_image_borders_whatever_the_depth():
     depth = np.random.default_rng(0).uniform(0.3, 1.5, (48, 64))
     b = view_bounds(depth_to_points(depth, K))
     np.testing.assert_allclose(b, [-K.cx / K.fx, (63 - K.cx) / K.fx, -K.cy / K.fy, (47 - K.cy) / K.fy])
+    np.testing.assert_allclose(K.view_bounds(), b)
     # points behind the camera or not finite do not count; nothing in front: NaN
     p = np.array([[0.1, 0.0, 1.0], [5.0, 5.0, -1.0], [np.nan, 0.0, 1.0], [-0.2, 0.1, 0.5]])
     np.testing.assert_allclose(view_bounds(p), [-0.4, 0.1, 0.0, 0.2])
