@@ -41,8 +41,9 @@ border looks narrower than it is, and its hidden part lies where a finger goes. 
 closing region, opened to its width plus the margin a side, leaves the view (seen from the
 camera pose ``X_FC``; :func:`stack.geometry.cloud.view_bounds`) leaves its group for the group
 "out_of_view", after "score_below" (the grasps only; a centre out of view is dropped, its
-inliers stay where they are). In the runs before it, QD's grasps in view held 94-97 % of the
-time and those reaching out of it 41-64 % (docs/RESULTS.md, "Grasps beyond the camera's view").
+inliers stay where they are). In five validation runs of dense clutter before it, QD's grasps
+in view held 92-97 % of the time and those reaching out of it 41-58 % (docs/RESULTS.md, "Grasps
+beyond the camera's view").
 
 Ours, not the paper's, and off by default (``retry_distance`` 0; on validation rounds it changed
 nothing measurable): **grasps that failed are not tried first again** (:func:`near_failed`).
