@@ -34,18 +34,23 @@ class GraspSelector(LeafSystem):
     (optional: a :class:`stack.pick.cycle.CycleMemory`, the task planner's) says which grasps
     failed earlier in the round; grasps near them are tried last (``failed_W`` of
     :func:`stack.selection.selector.select`) when the hierarchy's ``retry_distance``, or without
-    a hierarchy ``retry``'s, is above 0 (by default it is 0: off).
+    a hierarchy ``retry``'s, is above 0 (by default it is 0: off). With ``look_closer`` (the
+    planner's closer look, :mod:`stack.pick.cycle`) a look from the viewpoint keeps the grasps
+    out of the camera's view in their groups (the cycle looks closer when the best is one of
+    them); a closer look, and every look without ``look_closer``, tries them last.
     """
 
     def __init__(self, hand, *, X_WB=None, table_z=0.0, pregrasp_distance=0.1,
                  config_ok=None, weights: RankingWeights | None = None,
-                 hierarchy: HierarchyConfig | None = None, retry: HierarchyConfig | None = None):
+                 hierarchy: HierarchyConfig | None = None, retry: HierarchyConfig | None = None,
+                 look_closer: bool = False):
         super().__init__()
         X_WB = np.eye(4) if X_WB is None else np.asarray(X_WB, float)
         weights = RankingWeights() if weights is None else weights
         self._kwargs = dict(hand=hand, hierarchy=hierarchy, weights=weights, X_WB=X_WB,
                             table_z=table_z, pregrasp_distance=pregrasp_distance, config_ok=config_ok,
                             retry=retry if retry is not None else hierarchy)
+        self._look_closer = bool(look_closer)
         self._detection = self.DeclareAbstractInputPort("detection", Value(Detection.empty()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)
         self._status = self.DeclareAbstractInputPort("cycle_status", Value(CycleMemory()))
@@ -53,9 +58,12 @@ class GraspSelector(LeafSystem):
                                        prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, output):
-        failed = None
+        failed, closer = None, False
         if self._status.HasValue(context):
-            failed = np.array([a["X_WG"] for a in self._status.Eval(context).attempts if not a["success"]],
+            status = self._status.Eval(context)
+            failed = np.array([a["X_WG"] for a in status.attempts if not a["success"]],
                               float).reshape(-1, 4, 4)
+            closer = status.closer
         output.set_value(select(self._detection.Eval(context), q_seed=self._state.Eval(context)[:6],
-                                failed_W=failed, **self._kwargs))
+                                failed_W=failed, demote_unseen=not self._look_closer or closer,
+                                **self._kwargs))

@@ -7,6 +7,7 @@ from pydrake.systems.framework import LeafSystem
 
 from stack.motion import moves
 from stack.motion.ik import MotionError
+from stack.pick.cycle import CycleMemory
 from stack.selection.selector import Selection
 
 
@@ -18,14 +19,18 @@ class PickIK(LeafSystem):
         input_ports:
         - selection
         - ur5.state
+        - cycle_status (optional)
         output_ports:
         - view_path
         - pick_paths
 
     ``view_path`` (:class:`stack.motion.moves.JointPath`): from the measured arm configuration to
-    the viewpoint. ``pick_paths`` (:class:`stack.motion.moves.PickChoice`): the paths of the
-    first plan of ``selection`` that can be executed (to the pre-grasp, the straight approach and
-    lift, the carry to the drop point and the moves back to the viewpoint;
+    the viewpoint or, when the planner's ``cycle_status`` (:class:`stack.pick.cycle.CycleMemory`)
+    has a ``look_at``, to the viewpoint above it at the viewpoint's height (a closer look; the
+    error of the path says when it cannot be reached). ``pick_paths``
+    (:class:`stack.motion.moves.PickChoice`): the paths of the first plan of ``selection`` that
+    can be executed (to the pre-grasp, the straight approach and lift, the carry to the drop
+    point and the moves back to the viewpoint;
     :func:`stack.motion.moves.pick_paths`), or none with the reason. Both are computed when
     evaluated (the task planner asks for ``pick_paths`` when it looks).
 
@@ -47,6 +52,7 @@ class PickIK(LeafSystem):
                  lift_height: float, checker=None):
         super().__init__()
         self.q_view = moves.viewpoint_configuration(view_position, X_tool0_C, q_home)
+        self._X_tool0_C, self._view_z = np.asarray(X_tool0_C, float), float(view_position[2])
         self.q_drop = moves.drop_configuration(drop_position, self.q_view)
         if checker is not None and not checker.config_ok(self.q_drop):
             raise MotionError(f"the drop point {np.asarray(drop_position).tolist()} puts the arm in "
@@ -56,7 +62,8 @@ class PickIK(LeafSystem):
                             config_ok=None if checker is None else checker.config_ok)
         self._selection = self.DeclareAbstractInputPort("selection", Value(Selection.empty()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)
-        state = {self.input_port_ticket(self._state.get_index())}
+        self._status = self.DeclareAbstractInputPort("cycle_status", Value(CycleMemory()))
+        state = {self.input_port_ticket(p.get_index()) for p in (self._state, self._status)}
         self.DeclareAbstractOutputPort("view_path", lambda: Value(moves.JointPath("view", None)),
                                        self._calc_view, prerequisites_of_calc=state)
         self.DeclareAbstractOutputPort("pick_paths", lambda: Value(moves.PickChoice(Selection.empty(), None)),
@@ -64,9 +71,18 @@ class PickIK(LeafSystem):
 
     def _calc_view(self, context, output):
         q = self._state.Eval(context)[:6]
+        look_at = self._status.Eval(context).look_at if self._status.HasValue(context) else None
         try:
-            waypoints = moves.joint_move(q, self.q_view, q_view=self.q_view, path_ok=self._kwargs["path_ok"],
-                                         what="viewpoint")
+            q_to, what = self.q_view, "viewpoint"
+            if look_at is not None:
+                q_to = moves.viewpoint_configuration([look_at[0], look_at[1], self._view_z], self._X_tool0_C,
+                                                     self.q_view)
+                what = "closer viewpoint"
+                if self._kwargs["config_ok"] is not None and not self._kwargs["config_ok"](q_to):
+                    raise MotionError(f"the closer viewpoint above {np.round(look_at[:2], 3).tolist()} "
+                                      "puts the arm in collision")
+            waypoints = moves.joint_move(q, q_to, q_view=self.q_view, path_ok=self._kwargs["path_ok"],
+                                         what=what)
             path = moves.JointPath("view", waypoints)
         except MotionError as e:
             path = moves.JointPath("view", None, error=str(e))

@@ -66,7 +66,7 @@ def cycle_config(scenario: Scenario, hand, n_objects: int, round_index: int = 0)
                        max_consecutive_failures=p.max_consecutive_failures,
                        max_empty_observations=p.max_empty_observations,
                        max_attempts=p.max_attempts_factor * n_objects, max_aperture=hand.max_aperture,
-                       holding_width=p.holding_width, round_index=round_index)
+                       holding_width=p.holding_width, round_index=round_index, look_closer=p.look_closer)
 
 
 def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Scenario, detector, *,
@@ -98,7 +98,7 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         hand, table_z=station.table.z, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok,
         hierarchy=hierarchy, retry=scenario.selection,
-        weights=scenario.selection.ranking))
+        weights=scenario.selection.ranking, look_closer=P.look_closer))
     ik = builder.AddNamedSystem("pick_ik", PickIK(
         hand, X_tool0_C=station.X_tool0_C, view_position=P.view_position, drop_position=P.drop_position,
         q_home=scenario.arm.q_home, lift_height=P.lift_height, checker=checker))
@@ -120,7 +120,7 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
             (planner, "ur5.desired_state", st, "ur5.desired_state"),
             (planner, "gripper.command", st, "gripper.command"),
             (planner, "cycle_events", det, "cycle_events"),
-            (planner, "cycle_status", sel, "cycle_status")):
+            (planner, "cycle_status", sel, "cycle_status"), (planner, "cycle_status", ik, "cycle_status")):
         builder.Connect(src.GetOutputPort(out), dst.GetInputPort(into))
     loop = PickLoop(det, sel, ik, timer, planner)
     if referee:

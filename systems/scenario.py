@@ -185,6 +185,9 @@ class PlannerConfig:
     open_time: float = 0.4
     # Time the arm rests at the viewpoint before the picture, seconds.
     settle_time: float = 0.3
+    # When the best executable grasp reaches out of the camera's view (selection group
+    # "out_of_view"), look again from above it first (stack.pick.cycle, "A closer look").
+    look_closer: bool = False
     # Planner update period, seconds.
     period: float = 0.02
     # A round ends after this many failed attempts in a row.

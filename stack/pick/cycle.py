@@ -1,7 +1,8 @@
 """The pick cycle: the state machine that a task planner runs, from what a robot can sense.
 
 Modes: MOVE_TO_VIEW -> OBSERVE -> DETECT -> PREGRASP -> APPROACH -> CLOSE -> LIFT -> CARRY
--> RELEASE -> (MOVE_TO_VIEW ...) -> DONE. :func:`step` advances the cycle by one planner tick:
+-> RELEASE -> (MOVE_TO_VIEW ...) -> DONE, with CHANGE_VIEW (a closer look, below) between DETECT
+and MOVE_TO_VIEW. :func:`step` advances the cycle by one planner tick:
 it takes the memory of the last tick, the time and what the robot senses now (:class:`Senses`:
 the arm's joint angles, the gripper's opening, the view move and, when the arm looks, the timed
 pick of the best executable grasp), and returns the new memory and the :class:`Event` s of the
@@ -16,6 +17,16 @@ succeeded when the hand still held it at the drop point; the table is never know
 A look of the camera that yields no executable grasp is not an attempt: it is recorded in
 ``empty_observations`` as ``no_grasp`` (none found, or none collision-free) or ``unreachable``
 (none with an IK solution and a path), with the detail, and the arm looks again.
+
+**A closer look** (``CycleConfig.look_closer``): when the best executable grasp of a look from
+the viewpoint reaches out of the camera's view (its plan's ``seen`` is False: the cloud is blind
+there, see :mod:`stack.selection.hierarchy`), the cycle does not execute it at once: it sets
+``CycleMemory.look_at`` to the grasp's position and goes to CHANGE_VIEW, where the view move
+(``Senses.view_move``) now leads to a viewpoint above that position, at the viewpoint's height.
+From there it observes and detects again, and executes what that look finds (out of view or not:
+it looks closer once). When the closer viewpoint cannot be reached, the grasp of the first look is
+executed. A closer look that finds nothing executable is an empty observation, after which the
+arm goes back to the viewpoint. Attempts record ``looked_closer``.
 
 The round ends when the table is clear, after ``max_empty_observations`` looks in a row
 without an executable grasp (the end reason is the last one's: ``no_grasp`` or
@@ -47,6 +58,7 @@ class Mode(enum.Enum):
     MOVE_TO_VIEW = "move_to_view"
     OBSERVE = "observe"
     DETECT = "detect"
+    CHANGE_VIEW = "change_view"
     PREGRASP = "pregrasp"
     APPROACH = "approach"
     CLOSE = "close"
@@ -84,6 +96,7 @@ class CycleConfig:
     max_aperture: float = 0.085
     holding_width: float = 0.002
     round_index: int = 0
+    look_closer: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,6 +157,11 @@ class CycleMemory(SharedValue):
     empty_observations: list = dataclasses.field(default_factory=list)
     consecutive_empty: int = 0
     last_look: Look | None = None
+    # a closer look (module docstring): the position (W, m) the next view move looks down at
+    # (None: the viewpoint), whether the arm is at such a view, and the pick held meanwhile
+    look_at: np.ndarray | None = None
+    closer: bool = False
+    pending: tuple | None = None
 
     def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The arm's desired joint positions and velocities at time t."""
@@ -166,7 +184,7 @@ class Senses(Protocol):
 
     def view_move(self):
         """The timed move (``stack.motion.moves.TimedMove``) from the measured arm state to the
-        viewpoint."""
+        viewpoint, or, when the memory's ``look_at`` is set, to the viewpoint above it."""
 
     def look(self):
         """The ``stack.motion.moves.TimedPick`` of what the camera sees now."""
@@ -280,6 +298,8 @@ def _step(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: li
             _start(m, Mode.DETECT, t)
     elif mode == Mode.DETECT:
         _detect(m, t, senses, cfg, events)
+    elif mode == Mode.CHANGE_VIEW:
+        _change_view(m, t, senses, cfg, events)
     elif mode in (Mode.PREGRASP, Mode.APPROACH):
         if _traj_done(m, t):
             _hold_at_end(m)
@@ -340,25 +360,13 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
         plan_error = f"unreachable: {untimed.error}" if untimed else ""
     if choice.paths is not None and untimed is None:
         plan = choice.paths.plan
-        trajs = [pick.moves[k].trajectory for k in ("to_pregrasp", "approach", "lift")]
-        labels = detection.grasps_W.info.get("object_name")
-        m.pick = pick
-        m.attempt = {
-            "round": cfg.round_index, "attempt": len(m.attempts),
-            "X_WG": np.round(plan.X_WG, 6).tolist(), "width": plan.width, "score": plan.score,
-            "group": plan.group, "t_start": t, "detect_s": detection.detect_s,
-            "select_s": selection.select_s, "plan_s": time.perf_counter() - t0,
-            "candidates": len(detection.grasps_W), "q_grasp": np.round(plan.q_grasp, 6).tolist(),
-            "trajectory_s": float(sum(tr.duration for tr in trajs)),
-            "empty_observations_before": m.consecutive_empty,
-        }
-        m.consecutive_empty = 0
-        m.last_look = Look(t, pick, True)
-        events.append(Event("attempt_started", t, m.attempt["attempt"], {
-            "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
-        # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).
-        m.gripper_width = float(np.clip(plan.width, 0.0, cfg.max_aperture))
-        return _start(m, Mode.PREGRASP, t, trajs[0])
+        if cfg.look_closer and not plan.seen and not m.closer:
+            m.look_at = np.asarray(plan.X_WG, float)[:3, 3].copy()
+            m.pending = (pick, time.perf_counter() - t0)
+            m.last_look = Look(t, pick, False, "out_of_view: looking closer")
+            events.append(Event("look_closer", t, -1, {"at": m.look_at.copy()}))
+            return _start(m, Mode.CHANGE_VIEW, t)
+        return _begin_attempt(m, t, pick, time.perf_counter() - t0, cfg, events)
     if detection.error:  # a detector that cannot run will not run on a second look either
         m.last_look = Look(t, pick, False, plan_error)
         return _end_round(m, t, f"detector_error: {detection.error}", events)
@@ -373,4 +381,51 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
     m.consecutive_empty += 1
     if m.consecutive_empty >= cfg.max_empty_observations:
         return _end_round(m, t, reason, events)
+    if m.closer:  # nothing from up close: back to the viewpoint to look again
+        m.look_at = None
+        return _start(m, Mode.CHANGE_VIEW, t)
     _start(m, Mode.OBSERVE, t)  # look again (a detector that samples may find another grasp)
+
+
+def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConfig,
+                   events: list[Event], closer_error: str = "") -> None:
+    """Starts the attempt at the plan of ``pick`` (its first three moves timed)."""
+    selection = pick.choice.selection
+    detection = selection.detection
+    plan = pick.choice.paths.plan
+    trajs = [pick.moves[k].trajectory for k in ("to_pregrasp", "approach", "lift")]
+    labels = detection.grasps_W.info.get("object_name")
+    m.pick = pick
+    m.attempt = {
+        "round": cfg.round_index, "attempt": len(m.attempts),
+        "X_WG": np.round(plan.X_WG, 6).tolist(), "width": plan.width, "score": plan.score,
+        "group": plan.group, "t_start": t, "detect_s": detection.detect_s,
+        "select_s": selection.select_s, "plan_s": plan_s,
+        "candidates": len(detection.grasps_W), "q_grasp": np.round(plan.q_grasp, 6).tolist(),
+        "trajectory_s": float(sum(tr.duration for tr in trajs)),
+        "empty_observations_before": m.consecutive_empty,
+        "in_view": bool(getattr(plan, "seen", True)), "looked_closer": m.closer,
+    }
+    if closer_error:
+        m.attempt["closer_look_error"] = closer_error
+    m.consecutive_empty = 0
+    m.look_at, m.closer, m.pending = None, False, None   # every attempt returns to the viewpoint
+    m.last_look = Look(t, pick, True)
+    events.append(Event("attempt_started", t, m.attempt["attempt"], {
+        "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
+    # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).
+    m.gripper_width = float(np.clip(plan.width, 0.0, cfg.max_aperture))
+    _start(m, Mode.PREGRASP, t, trajs[0])
+
+
+def _change_view(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: list[Event]) -> None:
+    """CHANGE_VIEW: the view move planned for the memory's ``look_at`` (set on the last tick),
+    to the viewpoint above it or back to the viewpoint. A closer view that cannot be reached
+    executes the grasp the cycle held for it instead (the arm has not moved)."""
+    move = senses.view_move()
+    if move.trajectory is None and m.pending is not None:
+        pick, plan_s = m.pending
+        m.look_at, m.pending = None, None
+        return _begin_attempt(m, t, pick, plan_s, cfg, events, closer_error=move.error)
+    m.closer, m.pending = m.look_at is not None, None
+    _start(m, Mode.MOVE_TO_VIEW, t, _trajectory(move))

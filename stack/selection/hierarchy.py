@@ -328,19 +328,22 @@ class Refined:
         if self.seen_centers is None:
             self.seen_centers = np.ones(len(self.centers), bool)
 
-    def groups(self, score_threshold: float = 0.5) -> dict[str, np.ndarray]:
+    def groups(self, score_threshold: float = 0.5, demote_unseen: bool = True) -> dict[str, np.ndarray]:
         """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
-        collision-free only."""
+        collision-free only; ``demote_unseen`` False: the grasps out of view stay in their groups
+        ("out_of_view" is empty)."""
         g = self.grasps
-        fresh = self.free & ~self.tried & self.seen
+        seen = self.seen if demote_unseen else np.ones(len(g), bool)
+        seen_centers = self.seen_centers if demote_unseen else np.ones(len(self.centers), bool)
+        fresh = self.free & ~self.tried & seen
         inl = (self.labels >= 0) & fresh
         above = (self.labels < 0) & fresh & (g.scores > score_threshold)
         below = (self.labels < 0) & fresh & (g.scores <= score_threshold)
-        centers = self.free_centers & ~self.tried_centers & self.seen_centers
+        centers = self.free_centers & ~self.tried_centers & seen_centers
         return {"cluster_centers": np.flatnonzero(centers),
                 "cluster_inliers": np.flatnonzero(inl), "score_above": np.flatnonzero(above),
                 "score_below": np.flatnonzero(below),
-                "out_of_view": np.flatnonzero(self.free & ~self.tried & ~self.seen),
+                "out_of_view": np.flatnonzero(self.free & ~self.tried & ~seen),
                 "retry": np.flatnonzero(self.free & self.tried)}
 
 
@@ -383,18 +386,20 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
 
 
 def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
-                        score_threshold: float = 0.5, **select_kwargs):
+                        score_threshold: float = 0.5, demote_unseen: bool = True, **select_kwargs):
     """Step 5: the plans of the first group with a reachable grasp, best first.
 
     ``select_kwargs`` go to :func:`stack.selection.ranking.select_grasp` (``X_WB``,
     ``pregrasp_distance``, ``config_ok``, ``weights``). Each plan's ``group`` names its group and
-    its ``index`` points into ``refined.centers`` (cluster_centers) or ``refined.grasps``.
+    its ``index`` points into ``refined.centers`` (cluster_centers) or ``refined.grasps``, and its
+    ``seen`` says whether it lies in the camera's view. ``demote_unseen`` False keeps the grasps
+    out of view in their groups (the pick cycle's closer look then takes another view instead).
 
     Returns:
       ``(plans, reason)``: reason "" when a plan was found, else "no_grasp" (nothing
       collision-free in any group) or "unreachable".
     """
-    groups = refined.groups(score_threshold)
+    groups = refined.groups(score_threshold, demote_unseen)
     if not any(len(v) for v in groups.values()):
         return [], "no_grasp"
     for name in GROUPS:
@@ -405,9 +410,11 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
         plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z,
                                 **select_kwargs)
         if plans:
+            seen = refined.seen_centers if name == "cluster_centers" else refined.seen
             for p in plans:
                 p.index = int(idx[p.index])
                 p.group = name
+                p.seen = bool(seen[p.index])
             return plans, ""
     return [], "unreachable"
 

@@ -47,6 +47,8 @@ class GraspPlan:
       q_pregrasp, q_grasp: (6,) UR5 joint angles, radians.
       rank_key: the ranking key it won with.
       group: the selection group it came from ("all" here; the hierarchy adds others).
+      seen: whether its closing region lies inside the camera's view (the hierarchy's view
+        check, :func:`stack.selection.hierarchy.in_view`; True without it).
     """
 
     X_WG: np.ndarray
@@ -57,6 +59,7 @@ class GraspPlan:
     q_grasp: np.ndarray
     rank_key: float
     group: str = "all"
+    seen: bool = True
 
 
 def nearest_branch_solutions(solutions: np.ndarray, q_seed: np.ndarray,

@@ -50,14 +50,15 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
            weights: RankingWeights | None = None, X_WB: np.ndarray | None = None, table_z: float = 0.0,
            pregrasp_distance: float = 0.1,
            config_ok: Callable[[np.ndarray], bool] | None = None, failed_W=None,
-           retry: HierarchyConfig | None = None) -> Selection:
+           retry: HierarchyConfig | None = None, demote_unseen: bool = True) -> Selection:
     """The reachable plans of ``detection`` (a :class:`stack.detection.interface.Detection`).
 
     ``weights`` None: the default :class:`RankingWeights`; ``X_WB`` None: the identity.
     ``failed_W``: (K, 4, 4) poses of grasps that failed earlier in the round; grasps near them
     are tried last (:func:`stack.selection.hierarchy.near_failed`, with the hierarchy's
     ``retry_distance`` and ``retry_angle_deg``; without a hierarchy, ``retry`` gives them, by
-    default the hierarchy's defaults: off)."""
+    default the hierarchy's defaults: off). ``demote_unseen``: see
+    :func:`stack.selection.hierarchy.select_hierarchical`."""
     t0 = time.perf_counter()
     weights = RankingWeights() if weights is None else weights
     X_WB = np.eye(4) if X_WB is None else X_WB
@@ -70,7 +71,8 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
         refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z,
                          failed_F=failed_W, X_FC=detection.X_WC)
         plans, reason = select_hierarchical(refined, hand=hand, q_seed=q_seed, table_z=table_z,
-                                            score_threshold=hierarchy.score_threshold, **kwargs)
+                                            score_threshold=hierarchy.score_threshold,
+                                            demote_unseen=demote_unseen, **kwargs)
     else:
         plans, reason = _untried_first(detection.grasps_W, failed_W, retry or HierarchyConfig(),
                                        hand=hand, q_seed=q_seed, table_z=table_z, **kwargs)

@@ -256,7 +256,10 @@ def test_grasps_reaching_out_of_the_view_are_tried_after_those_inside_it():
     assert not ref.seen[:4].any() and ref.seen[4] and not ref.seen_centers.any()
     assert ref.free.all()                                 # the cloud alone does not see the danger
     plans, _ = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
-    assert plans[0].group == "score_below" and plans[0].index == 4
+    assert plans[0].group == "score_below" and plans[0].index == 4 and plans[0].seen
+    # kept in their groups (for a closer look), the centre comes first, marked as unseen
+    plans, _ = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0, demote_unseen=False)
+    assert plans[0].group == "cluster_centers" and not plans[0].seen
     # demoted, not dropped: alone, they are tried last
     only = refine(pts, g.subset(np.arange(4)), HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN)
     plans, reason = select_hierarchical(only, hand=HAND, q_seed=Q_VIEW, table_z=0.0)

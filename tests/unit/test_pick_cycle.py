@@ -269,3 +269,103 @@ def test_a_step_never_modifies_the_memory_it_was_given():
         if m.mode == Mode.DONE:
             break
     assert len(m.attempts) >= 2
+
+
+# A closer look: the best grasp of a look reaches out of the camera's view.
+Q_CLOSE = np.full(6, 0.25)
+LOOK_CLOSER = dataclasses.replace(CFG, look_closer=True)
+
+
+def _pick_in(group: str, **kw) -> moves.TimedPick:
+    """A pick whose plan came from ``group``, out of the camera's view when that is "out_of_view"."""
+    pick = _pick(**kw)
+    if pick.choice.paths is not None:
+        pick.choice.paths.plan.group = group
+        pick.choice.paths.plan.seen = group != "out_of_view"
+    return pick
+
+
+@dataclasses.dataclass
+class CloserSenses(FakeSenses):
+    """FakeSenses whose view move leads above the memory's ``look_at`` when it is set."""
+
+    memory: CycleMemory | None = None
+    closer_error: str = ""
+    later_looks: list = dataclasses.field(default_factory=list)
+
+    def view_move(self):
+        if self.memory is not None and self.memory.look_at is not None:
+            return _move("view", Q_VIEW, Q_CLOSE, self.closer_error)
+        return _move("view", Q0, Q_VIEW)
+
+    def look(self):
+        pick = self.next_look
+        if self.later_looks:
+            self.next_look = self.later_looks.pop(0)
+        self.looks += 1
+        return pick
+
+
+def run_closer(senses, cfg, *, until, max_ticks=5000):
+    m, t, seen, modes = CycleMemory(q_hold=Q0.copy()), 0.0, [], []
+    for _ in range(max_ticks):
+        senses.memory = m
+        m, events = step(m, t, senses, cfg)
+        seen += events
+        if not modes or modes[-1] != m.mode:
+            modes.append(m.mode)
+        if until(m, events):
+            return m, seen, modes
+        t = round(t + PERIOD, 10)
+    raise AssertionError(f"never reached; mode {m.mode}, events {[e.kind for e in seen]}")
+
+
+def started(m, events):
+    return any(e.kind == "attempt_started" for e in events)
+
+
+def test_a_grasp_out_of_view_is_looked_at_from_above_first():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"), later_looks=[_pick_in("cluster_centers")])
+    m, seen, modes = run_closer(senses, LOOK_CLOSER, until=started)
+    assert modes == [Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW,
+                     Mode.OBSERVE, Mode.DETECT, Mode.PREGRASP]
+    assert [e.kind for e in seen] == ["look", "look_closer", "look", "attempt_started"]
+    np.testing.assert_allclose(seen[1].data["at"], [0.5, 0.0, 0.05])       # the grasp's position
+    assert senses.looks == 2 and m.attempt["group"] == "cluster_centers" and m.attempt["looked_closer"]
+    # the attempt returns to the viewpoint: the next view move is the plain one again
+    assert m.look_at is None and not m.closer and m.pending is None
+    # the arm went to the closer view (Q_CLOSE) before the second look
+    assert np.allclose(m.q_hold, Q_CLOSE)
+
+
+def test_a_closer_look_is_taken_once_and_its_grasp_executed_even_out_of_view():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"), later_looks=[_pick_in("out_of_view")])
+    m, seen, _ = run_closer(senses, LOOK_CLOSER, until=started)
+    assert senses.looks == 2 and m.attempt["group"] == "out_of_view" and m.attempt["looked_closer"]
+    assert [e.kind for e in seen].count("look_closer") == 1
+
+
+def test_a_closer_view_out_of_reach_executes_the_first_looks_grasp():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"), closer_error="no IK for the closer viewpoint")
+    m, seen, modes = run_closer(senses, LOOK_CLOSER, until=started)
+    assert senses.looks == 1 and modes[-2:] == [Mode.CHANGE_VIEW, Mode.PREGRASP]
+    assert not m.attempt["looked_closer"]
+    assert m.attempt["closer_look_error"] == "no IK for the closer viewpoint"
+    assert m.look_at is None and m.pending is None
+
+
+def test_a_closer_look_that_finds_nothing_goes_back_to_the_viewpoint():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"),
+                          later_looks=[_pick(n_grasps=0), _pick_in("score_above")])
+    m, seen, modes = run_closer(senses, LOOK_CLOSER, until=started)
+    assert modes == [Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW,
+                     Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW, Mode.OBSERVE,
+                     Mode.DETECT, Mode.PREGRASP]
+    assert m.empty_observations[0]["reason"] == "no_grasp" and senses.looks == 3
+    assert not m.attempt["looked_closer"] and m.attempt["group"] == "score_above"
+
+
+def test_without_look_closer_a_grasp_out_of_view_is_executed_at_once():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"))
+    m, seen, _ = run_closer(senses, CFG, until=started)
+    assert senses.looks == 1 and m.attempt["group"] == "out_of_view" and not m.attempt["looked_closer"]
