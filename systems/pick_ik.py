@@ -10,6 +10,9 @@ from stack.motion.ik import MotionError
 from stack.pick.cycle import CycleMemory
 from stack.selection.selector import Selection
 
+#: How much lower than the viewpoint a closer look may take the camera, in the order tried (m).
+CLOSER_VIEW_DROPS = (0.0, 0.1, 0.2)
+
 
 class PickIK(LeafSystem):
     """The joint paths of the first executable grasp plan, and of the move to the viewpoint.
@@ -26,8 +29,9 @@ class PickIK(LeafSystem):
 
     ``view_path`` (:class:`stack.motion.moves.JointPath`): from the measured arm configuration to
     the viewpoint or, when the planner's ``cycle_status`` (:class:`stack.pick.cycle.CycleMemory`)
-    has a ``look_at``, to the viewpoint above it at the viewpoint's height (a closer look; the
-    error of the path says when it cannot be reached). ``pick_paths``
+    has a ``look_at``, to a viewpoint above it, at the viewpoint's height or lower where the arm
+    cannot reach that (a closer look, :meth:`_closer_view`; the error of the path says when
+    there is none). ``pick_paths``
     (:class:`stack.motion.moves.PickChoice`): the paths of the first plan of ``selection`` that
     can be executed (to the pre-grasp, the straight approach and lift, the carry to the drop
     point and the moves back to the viewpoint;
@@ -75,18 +79,30 @@ class PickIK(LeafSystem):
         try:
             q_to, what = self.q_view, "viewpoint"
             if look_at is not None:
-                q_to = moves.viewpoint_configuration([look_at[0], look_at[1], self._view_z], self._X_tool0_C,
-                                                     self.q_view)
-                what = "closer viewpoint"
-                if self._kwargs["config_ok"] is not None and not self._kwargs["config_ok"](q_to):
-                    raise MotionError(f"the closer viewpoint above {np.round(look_at[:2], 3).tolist()} "
-                                      "puts the arm in collision")
+                q_to, what = self._closer_view(look_at), "closer viewpoint"
             waypoints = moves.joint_move(q, q_to, q_view=self.q_view, path_ok=self._kwargs["path_ok"],
                                          what=what)
             path = moves.JointPath("view", waypoints)
         except MotionError as e:
             path = moves.JointPath("view", None, error=str(e))
         output.set_value(path)
+
+    def _closer_view(self, look_at) -> np.ndarray:
+        """The configuration that puts the camera above ``look_at`` looking down, at the
+        viewpoint's height or, out of the arm's reach there, at each of
+        :data:`CLOSER_VIEW_DROPS` lower; MotionError when none can be reached without collision."""
+        config_ok, errors = self._kwargs["config_ok"], []
+        for drop in CLOSER_VIEW_DROPS:
+            p = [float(look_at[0]), float(look_at[1]), self._view_z - drop]
+            try:
+                q = moves.viewpoint_configuration(p, self._X_tool0_C, self.q_view)
+            except MotionError as e:
+                errors.append(str(e))
+                continue
+            if config_ok is None or config_ok(q):
+                return q
+            errors.append(f"the camera at {np.round(p, 3).tolist()} puts the arm in collision")
+        raise MotionError("no closer viewpoint: " + "; ".join(errors))
 
     def _calc_pick(self, context, output):
         selection = self._selection.Eval(context)

@@ -359,3 +359,37 @@ def test_a_released_diagram_is_freed():
     del diagram
     gc.collect()
     assert ref() is None and payload() is None
+
+
+def test_pick_ik_plans_the_closer_look_above_the_memorys_look_at(default_station, arm_checker, q_view):
+    from stack.motion import ur5 as kin
+    from stack.pick.cycle import CycleMemory
+    from systems.pick_ik import PickIK
+
+    s = load_scenario()
+    ik = PickIK(default_hand(), X_tool0_C=default_station.X_tool0_C, view_position=s.planner.view_position,
+                drop_position=s.planner.drop_position, q_home=s.arm.q_home, lift_height=s.planner.lift_height,
+                checker=arm_checker)
+    ctx = ik.CreateDefaultContext()
+    ik.GetInputPort("ur5.state").FixValue(ctx, np.concatenate([q_view, np.zeros(6)]))
+
+    def camera_at(look_at):
+        ik.GetInputPort("cycle_status").FixValue(ctx, AbstractValue.Make(CycleMemory(look_at=look_at)))
+        path = ik.GetOutputPort("view_path").Eval(ctx)
+        if path.waypoints is None:
+            return path.error
+        X_WC = kin.fk(path.waypoints[-1]) @ default_station.X_tool0_C
+        assert X_WC[:3, 2] @ [0, 0, -1.0] > 0.999                         # looking straight down
+        return X_WC[:3, 3]
+
+    # no look_at: the viewpoint itself
+    np.testing.assert_allclose(camera_at(None), s.planner.view_position, atol=1e-6)
+    # above a grasp near the table's edge, at the viewpoint's height
+    np.testing.assert_allclose(camera_at(np.array([0.3, -0.2, 0.05])), [0.3, -0.2, 0.55], atol=1e-6)
+    # out of reach at that height (0.75 m out in the base frame): lower, still above it
+    far = camera_at(np.array([0.72, 0.28, 0.05]))
+    assert not isinstance(far, str), far
+    np.testing.assert_allclose(far[:2], [0.72, 0.28], atol=1e-6)
+    assert far[2] < 0.55 - 0.05
+    # nowhere to look from: the path's error says so
+    assert "no closer viewpoint" in camera_at(np.array([2.0, 0.0, 0.05]))
