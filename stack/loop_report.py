@@ -11,9 +11,11 @@ executable grasp (no_grasp, unreachable). ``--plot`` draws the rates and the bre
 ``--rounds`` adds a table of each seed's round in every run, marking those that took the first
 run's course (the same grasps in the same order), to see which rounds a change touched.
 ``--by-view`` adds, per run, the grasp success of the attempts whose closing region (opened to
-the grasp's width plus the selection's margin a side) lay inside the wrist camera's view from the
-viewpoint and of those that reached out of it (the scenario's camera, viewpoint and
-``selection.width_margin``: ``--scenario-name`` / ``--scenario-text``, as run_clutter's).
+the grasp's width plus the selection's margin a side) lay inside the wrist camera's view and of
+those that reached out of it, and of the attempts made after a closer look. Attempts record
+which (``in_view``, since the closer look); for older runs it is worked out against the camera at
+the viewpoint (the scenario's camera, viewpoint and ``selection.width_margin``:
+``--scenario-name`` / ``--scenario-text``, as run_clutter's).
 A warning goes to stderr when the runs were not all made from one committed tree on one kind of
 CPU (their ``code``: commit, uncommitted changes, CPU and bfloat16 flags).
 """

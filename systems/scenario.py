@@ -185,9 +185,10 @@ class PlannerConfig:
     open_time: float = 0.4
     # Time the arm rests at the viewpoint before the picture, seconds.
     settle_time: float = 0.3
-    # When the best executable grasp reaches out of the camera's view (selection group
-    # "out_of_view"), look again from above it first (stack.pick.cycle, "A closer look").
-    look_closer: bool = False
+    # When the best executable grasp reaches out of the camera's view (the cloud is blind beyond
+    # the image's border), look again from above it first (stack.pick.cycle, "A closer look").
+    # Chosen on validation rounds (docs/RESULTS.md, "A closer look"); false: execute it at once.
+    look_closer: bool = True
     # Planner update period, seconds.
     period: float = 0.02
     # A round ends after this many failed attempts in a row.

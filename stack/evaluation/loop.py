@@ -288,8 +288,10 @@ def round_rows(results: list[dict]) -> list[dict]:
 
 def view_rows(results: list[dict], in_view_fn) -> list[dict]:
     """Per run, the grasp success of the attempts whose grasp lay inside the camera's view and of
-    those that reached out of it; ``in_view_fn(X_WG (N, 4, 4), widths (N,))`` says which (the
-    command builds it from the scenario's camera, viewpoint and margin:
+    those that reached out of it, and of the attempts made after a closer look. An attempt's own
+    ``in_view`` (the view of the camera that chose it, recorded since the closer look) decides
+    where it has one; for the others, ``in_view_fn(X_WG (N, 4, 4), widths (N,))`` (the command
+    builds it from the scenario's camera at its viewpoint and the selection's margin:
     :func:`stack.selection.hierarchy.in_view`)."""
     rows = []
     for r in results:
@@ -297,10 +299,15 @@ def view_rows(results: list[dict], in_view_fn) -> list[dict]:
         if attempts:
             seen = np.asarray(in_view_fn(np.array([a["X_WG"] for a in attempts], float),
                                          np.array([a["width"] for a in attempts], float)), bool)
+            seen = np.array([bool(a["in_view"]) if "in_view" in a else s for a, s in zip(attempts, seen)],
+                            bool)
         else:
             seen = np.zeros(0, bool)
         ok = np.array([bool(a["success"]) for a in attempts], bool)
-        row = {"run": Path(r.get("_path", r["detector"])).stem, "detector": r["detector"]}
+        closer = np.array([bool(a.get("looked_closer", False)) for a in attempts], bool)
+        row = {"run": Path(r.get("_path", r["detector"])).stem, "detector": r["detector"],
+               "looked_closer": {"attempts": int(closer.sum()), "successes": int(ok[closer].sum()),
+                                 "rate": float(ok[closer].mean()) if closer.any() else None}}
         for name, m in (("in_view", seen), ("out_of_view", ~seen)):
             n = int(m.sum())
             row[name] = {"attempts": n, "successes": int(ok[m].sum()),
@@ -319,9 +326,10 @@ def format_view(rows: list[dict], markdown: bool = False) -> str:
     def fails(v):
         return ", ".join(f"{k} {n}" for k, n in sorted(v["failures"].items())) or "-"
 
-    head = ["run", "detector", "in view: held", "out of view: held", "out of view: failures"]
-    body = [[r["run"], r["detector"], cell(r["in_view"]), cell(r["out_of_view"]), fails(r["out_of_view"])]
-            for r in rows]
+    head = ["run", "detector", "in view: held", "out of view: held", "out of view: failures",
+            "after a closer look: held"]
+    body = [[r["run"], r["detector"], cell(r["in_view"]), cell(r["out_of_view"]), fails(r["out_of_view"]),
+             cell(r["looked_closer"])] for r in rows]
     return _table(head, body, markdown, right=False)
 
 

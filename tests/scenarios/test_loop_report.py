@@ -127,14 +127,16 @@ def test_by_view_splits_the_attempts_at_the_border_of_the_cameras_view(tmp_path,
                 {"X_WG": top_down(0.5, 0.19), "width": 0.04, "success": False,
                  "failure_reason": "collision_on_approach"},
                 {"X_WG": top_down(0.5, -0.25), "width": 0.04, "success": True, "failure_reason": ""}]
-    r = _results("qd", 3, 2, {"collision_on_approach": 1}, {})
+    # an attempt that records its own view (a closer look's, from another camera) is taken at its word
+    attempts.append({"X_WG": top_down(0.5, -0.25), "width": 0.04, "success": True, "failure_reason": "",
+                     "in_view": True, "looked_closer": True})
+    r = _results("qd", 4, 3, {"collision_on_approach": 1}, {})
     r["rounds"] = [{"seed": 0, "attempts": attempts}]
     p = tmp_path / "qd.json"
     p.write_text(json.dumps(r))
-    assert loop_report.main([str(p), "--by-view"]) == 0
-    line = capsys.readouterr().out.splitlines()[-1].split()
-    assert line[:6] == ["qd", "qd", "1/1", "(100.0", "%)", "1/2"]
-    assert line[-2:] == ["collision_on_approach", "1"]
+    assert loop_report.main([str(p), "--by-view", "--markdown"]) == 0
+    cells = [c.strip() for c in capsys.readouterr().out.splitlines()[-1].strip("|").split("|")]
+    assert cells == ["qd", "qd", "2/2 (100.0 %)", "1/2 (50.0 %)", "collision_on_approach 1", "1/1 (100.0 %)"]
     # a misspelt scenario key is a clear error
     assert loop_report.main([str(p), "--by-view", "--scenario-text", "{camera: {fov: 3}}"]) == 2
     assert "fov" in capsys.readouterr().err

@@ -55,7 +55,9 @@ def test_grasp_selector_eval():
 
 def _select_on_cube_top(x0: float, p_grasp) -> object:
     """The hierarchy selector's output for one top-down grasp at ``p_grasp`` over the top face
-    (seen from above) of a 4 cm cube centred at x = ``x0`` on the table."""
+    (seen from above) of a 4 cm cube centred at x = ``x0`` on the table, seen from 0.55 m above
+    it with the table around it (so that the grasp lies well inside the camera's view)."""
+    from stack.motion.ik import look_down_camera_pose
     from stack.selection.hierarchy import HierarchyConfig
 
     selector = GraspSelector(HAND, pregrasp_distance=0.1, hierarchy=HierarchyConfig())
@@ -63,8 +65,13 @@ def _select_on_cube_top(x0: float, p_grasp) -> object:
     u = np.arange(-0.02, 0.0201, 0.002)
     x, y = np.meshgrid(u, u)
     cloud = np.c_[x0 + x.ravel(), y.ravel(), np.full(x.size, 0.04)]
+    v = np.arange(-0.2, 0.2001, 0.01)
+    tx, ty = np.meshgrid(v, v)
+    away = (np.abs(tx) > 0.03) | (np.abs(ty) > 0.03)                       # the table around the cube
+    cloud = np.concatenate([cloud, np.c_[x0 + tx[away], ty[away], np.zeros(away.sum())]])
     grasps = Grasps(make_pose([0, 0, -1], [0, 1, 0], p_grasp)[None], [0.085], [0.8])
-    detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=np.eye(4), visible_objects=[], detect_s=0.0)
+    X_WC = look_down_camera_pose(np.array([x0, 0.0, 0.55]))
+    detection = Detection(grasps_W=grasps, points_W=cloud, X_WC=X_WC, visible_objects=[], detect_s=0.0)
     selector.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
     selector.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
     return selector.GetOutputPort("selection").Eval(context)
@@ -74,7 +81,7 @@ def test_grasp_selector_with_the_hierarchy_centres_and_names_the_group():
     # one grasp 1 cm off the face's middle and 1 cm above it (the palm 3.25 cm from the
     # nearest point: pushed forward)
     selection = _select_on_cube_top(0.5, [0.5, 0.01, 0.05])
-    assert selection.reason == "" and selection.plans[0].group == "score_above"
+    assert selection.reason == "" and selection.plans[0].group == "score_above" and selection.plans[0].seen
     plan = selection.plans[0]
     from stack.selection.hierarchy import HierarchyConfig
 
