@@ -24,6 +24,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
+
 from stack.evaluation.loop import (
     format_report,
     format_rounds,
@@ -34,19 +36,16 @@ from stack.evaluation.loop import (
     tree_warning,
     view_rows,
 )
+from stack.geometry.cloud import Intrinsics
+from stack.geometry.grasp import Grasps
+from stack.geometry.hand import default_hand
+from stack.motion.ik import look_down_camera_pose
+from stack.selection.hierarchy import in_view
 
 
 def scenario_view(scenario):
     """``in_view_fn`` for :func:`stack.evaluation.loop.view_rows`: the closing region inside the
     view of the scenario's wrist camera at its viewpoint."""
-    import numpy as np
-
-    from stack.geometry.cloud import Intrinsics
-    from stack.geometry.grasp import Grasps
-    from stack.geometry.hand import default_hand
-    from stack.motion.ik import look_down_camera_pose
-    from stack.selection.hierarchy import in_view
-
     cam = scenario.camera
     bounds = Intrinsics.from_fov(cam.width, cam.height, cam.fov_x_deg).view_bounds()
     X_WC = look_down_camera_pose(np.asarray(scenario.planner.view_position, float))
@@ -82,7 +81,7 @@ def main(argv=None) -> int:
         print()
         print(format_rounds(runs, markdown=args.markdown))
     if args.by_view:
-        from systems.scenario import ScenarioError, load_scenario
+        from systems.scenario import ScenarioError, load_scenario  # pydrake: only --by-view pays for it
         try:
             scenario = load_scenario(scenario_name=args.scenario_name, scenario_text=args.scenario_text)
         except ScenarioError as e:
