@@ -22,11 +22,13 @@ A look of the camera that yields no executable grasp is not an attempt: it is re
 the viewpoint reaches out of the camera's view (its plan's ``seen`` is False: the cloud is blind
 there, see :mod:`stack.selection.hierarchy`), the cycle does not execute it at once: it sets
 ``CycleMemory.look_at`` to the grasp's position and goes to CHANGE_VIEW, where the view move
-(``Senses.view_move``) now leads to a viewpoint above that position, at the viewpoint's height.
-From there it observes and detects again, and executes what that look finds (out of view or not:
-it looks closer once). When the closer viewpoint cannot be reached, the grasp of the first look is
+(``Senses.view_move``) now leads to a viewpoint above that position, looking down (at the
+viewpoint's height, or lower where the arm cannot reach that: ``systems.pick_ik``). From there
+it observes and detects again, and executes what that look finds (out of view or not: it looks
+closer once). When the closer viewpoint cannot be reached, the grasp of the first look is
 executed. A closer look that finds nothing executable is an empty observation, after which the
-arm goes back to the viewpoint. Attempts record ``looked_closer``.
+arm goes back to the viewpoint. Attempts record ``in_view``, ``looked_closer`` and, when the
+closer view was out of reach, ``closer_look_error``.
 
 The round ends when the table is clear, after ``max_empty_observations`` looks in a row
 without an executable grasp (the end reason is the last one's: ``no_grasp`` or

@@ -43,7 +43,10 @@ camera pose ``X_FC``; :func:`stack.geometry.cloud.view_bounds`) leaves its group
 "out_of_view", after "score_below" (the grasps only; a centre out of view is dropped, its
 inliers stay where they are). In five validation runs of dense clutter before it, QD's grasps
 in view held 92-97 % of the time and those reaching out of it 41-58 % (docs/RESULTS.md, "Grasps
-beyond the camera's view").
+beyond the camera's view"). The loop's default goes further: with the planner's closer look
+(``planner.look_closer``, :mod:`stack.pick.cycle`) a look from the viewpoint keeps them in their
+groups (``demote_unseen`` False in :func:`select_hierarchical`), and when the best one is out of
+view the cycle looks again from above it, where this demotion applies.
 
 Ours, not the paper's, and off by default (``retry_distance`` 0; on validation rounds it changed
 nothing measurable): **grasps that failed are not tried first again** (:func:`near_failed`).
