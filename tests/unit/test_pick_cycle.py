@@ -78,12 +78,12 @@ class FakeSenses:
         return self.next_look
 
 
-def run(senses, memory=None, *, until, t0=0.0, max_ticks=5000):
+def run(senses, memory=None, *, until, t0=0.0, max_ticks=5000, cfg=CFG):
     """Steps every PERIOD until ``until(memory, events)``; returns (memory, time, every event)."""
     m = memory or CycleMemory(q_hold=Q0.copy())
     t, seen = t0, []
     for _ in range(max_ticks):
-        m, events = step(m, t, senses, CFG)
+        m, events = step(m, t, senses, cfg)
         seen += events
         if until(m, events):
             return m, t, seen
@@ -306,18 +306,19 @@ class CloserSenses(FakeSenses):
         return pick
 
 
-def run_closer(senses, cfg, *, until, max_ticks=5000):
-    m, t, seen, modes = CycleMemory(q_hold=Q0.copy()), 0.0, [], []
-    for _ in range(max_ticks):
+def run_closer(senses, cfg, *, until):
+    """:func:`run`, the senses shown each tick's memory (its ``look_at``); returns (memory, every
+    event, the modes in order)."""
+    modes = []
+
+    def watch(m, events):
         senses.memory = m
-        m, events = step(m, t, senses, cfg)
-        seen += events
         if not modes or modes[-1] != m.mode:
             modes.append(m.mode)
-        if until(m, events):
-            return m, seen, modes
-        t = round(t + PERIOD, 10)
-    raise AssertionError(f"never reached; mode {m.mode}, events {[e.kind for e in seen]}")
+        return until(m, events)
+
+    m, _, seen = run(senses, until=watch, cfg=cfg)
+    return m, seen, modes
 
 
 def started(m, events):
