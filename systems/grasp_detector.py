@@ -9,6 +9,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F
 
 from stack.detection.interface import Detection, GraspDetector, GroundTruthObject, detect_in_world
+from stack.geometry.cloud import Intrinsics
 from stack.pick.judge import object_on_table
 from systems.scene import TableTop
 
@@ -43,11 +44,16 @@ class GraspDetectorSystem(LeafSystem):
       table: the table top (:class:`systems.scene.TableTop`); None: the plane z = 0, and the
         oracle is given every object.
       period: the task planner's period, s (the ticks at which ``cycle_events`` are read).
+      intrinsics: the camera's (:class:`stack.geometry.cloud.Intrinsics`): each detection keeps
+        its image's bounds (``Detection.view_bounds``), which the selection's view check reads;
+        None: the selection takes the cloud's extent.
     """
 
     def __init__(self, detector: GraspDetector, *, object_meshes=(), object_body_indices=(),
-                 object_names=(), table: TableTop | None = None, period: float = 0.02):
+                 object_names=(), table: TableTop | None = None, period: float = 0.02,
+                 intrinsics: Intrinsics | None = None):
         super().__init__()
+        self._view_bounds = None if intrinsics is None else intrinsics.view_bounds()
         self._detector = detector
         self._gt = list(zip(object_meshes, object_body_indices, object_names))
         self._table = table
@@ -83,7 +89,8 @@ class GraspDetectorSystem(LeafSystem):
         rng_state = (None if self._rng_index is None
                      else context.get_abstract_state(self._rng_index).get_value())
         output.set_value(detect_in_world(self._detector, points_W, X_WC, table_z=self._table_z,
-                                         ground_truth=ground_truth, depth=depth, rng_state=rng_state))
+                                         ground_truth=ground_truth, depth=depth, rng_state=rng_state,
+                                         view_bounds=self._view_bounds))
 
     def _advance_stream(self, context, state):
         if not self._events.HasValue(context):

@@ -94,7 +94,8 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     det = builder.AddNamedSystem("detector", GraspDetectorSystem(
         detector, object_meshes=[o.mesh for o in station.objects],
         object_body_indices=[int(b.index()) for b in station.object_bodies],
-        object_names=[o.name for o in station.objects], table=station.table, period=P.period))
+        object_names=[o.name for o in station.objects], table=station.table, period=P.period,
+        intrinsics=station.intrinsics))
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         hand, table_z=station.table.z, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok,
         hierarchy=hierarchy, retry=scenario.selection,

@@ -101,6 +101,10 @@ class Detection(SharedValue):
         nothing above the table, ...), else "".
       rng_state: the state of the random stream after the call (``random_stream`` detectors),
         else None.
+      view_bounds: (4,) the camera image's ``[x_lo, x_hi, y_lo, y_hi]`` in x/z and y/z of C
+        (:meth:`stack.geometry.cloud.Intrinsics.view_bounds`), where the caller knows the camera;
+        None: the selection takes the cloud's own extent (:func:`stack.geometry.cloud.view_bounds`),
+        which is the image's only for a cloud that fills it (not one cropped to a workspace).
     """
 
     grasps_W: Grasps
@@ -112,6 +116,7 @@ class Detection(SharedValue):
     depth: np.ndarray | None = None
     reason: str = ""
     rng_state: dict | None = None
+    view_bounds: np.ndarray | None = None
 
     @classmethod
     def empty(cls) -> Detection:
@@ -120,12 +125,14 @@ class Detection(SharedValue):
 
 def detect_in_world(detector: GraspDetector, points_W: np.ndarray, X_WC: np.ndarray, *,
                     table_z: float = 0.0, ground_truth: list[GroundTruthObject] | None = None,
-                    depth: np.ndarray | None = None, rng_state: dict | None = None) -> Detection:
+                    depth: np.ndarray | None = None, rng_state: dict | None = None,
+                    view_bounds: np.ndarray | None = None) -> Detection:
     """Runs ``detector`` on a cloud in W (seen from ``X_WC``) and returns its grasps in W.
 
     A detector that raises gives an empty detection with the error, never an exception (the
     loop reports it). ``rng_state``: the random stream's state for a ``random_stream``
-    detector (``numpy`` bit-generator state; None: a fresh stream from seed 0)."""
+    detector (``numpy`` bit-generator state; None: a fresh stream from seed 0). ``view_bounds``:
+    the camera image's bounds (:attr:`Detection.view_bounds`), kept with the detection."""
     X_WC = np.asarray(X_WC, float)
     points_C = transform_points(np.linalg.inv(X_WC), points_W)
     obs = Observation(points_C=points_C, X_WC=X_WC, table_z=table_z, ground_truth=ground_truth)
@@ -145,6 +152,7 @@ def detect_in_world(detector: GraspDetector, points_W: np.ndarray, X_WC: np.ndar
     return Detection(grasps_W=grasps_W, points_W=points_W, X_WC=X_WC,
                      visible_objects=[g.name for g in (ground_truth or [])],
                      detect_s=time.perf_counter() - t0, error=error, depth=depth, reason=reason,
-                     rng_state=None if rng is None else rng.bit_generator.state)
+                     rng_state=None if rng is None else rng.bit_generator.state,
+                     view_bounds=None if view_bounds is None else np.asarray(view_bounds, float))
 
 

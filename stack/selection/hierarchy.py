@@ -352,11 +352,13 @@ class Refined:
 
 def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig | None = None,
            *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0), failed_F=None,
-           X_FC: np.ndarray | None = None) -> Refined:
+           X_FC: np.ndarray | None = None, view_bounds_C: np.ndarray | None = None) -> Refined:
     """Steps 1-4 of the module docstring on one detection (``config`` None: the default
     :class:`HierarchyConfig`); ``failed_F``: (K, 4, 4) poses of the round's failed grasps, in F
     (marks ``Refined.tried``); ``X_FC``: the pose of the camera that took the cloud (marks
-    ``Refined.seen``, with ``config.view_check``; None: every grasp counts as seen)."""
+    ``Refined.seen``, with ``config.view_check``; None: every grasp counts as seen);
+    ``view_bounds_C``: that camera image's bounds (:meth:`stack.geometry.cloud.Intrinsics.view_bounds`;
+    None: the cloud's extent seen from ``X_FC``, :func:`stack.geometry.cloud.view_bounds`)."""
     config = HierarchyConfig() if config is None else config
     pts = np.asarray(points_F, float).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
@@ -379,7 +381,8 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
     failed_F = np.zeros((0, 4, 4)) if failed_F is None else failed_F
     seen = seen_centers = None
     if config.view_check and X_FC is not None:
-        bounds = view_bounds(transform_points(np.linalg.inv(np.asarray(X_FC, float)), pts))
+        bounds = (view_bounds(transform_points(np.linalg.inv(np.asarray(X_FC, float)), pts))
+                  if view_bounds_C is None else np.asarray(view_bounds_C, float))
         seen = in_view(g, hand, X_FC, bounds, margin=config.width_margin)
         seen_centers = in_view(centers, hand, X_FC, bounds, margin=config.width_margin)
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),

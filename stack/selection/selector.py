@@ -69,7 +69,8 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
         plans, reason = [], "detector_error"
     elif hierarchy is not None and len(detection.grasps_W):
         refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z,
-                         failed_F=failed_W, X_FC=detection.X_WC)
+                         failed_F=failed_W, X_FC=detection.X_WC,
+                         view_bounds_C=detection.view_bounds)
         plans, reason = select_hierarchical(refined, hand=hand, q_seed=q_seed, table_z=table_z,
                                             score_threshold=hierarchy.score_threshold,
                                             demote_unseen=demote_unseen, **kwargs)

@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 
 from stack.detection.factory import make_detector
 from stack.detection.interface import Detection
+from stack.geometry.cloud import Intrinsics
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import default_hand
 from stack.objects import make_object_set
@@ -153,6 +154,21 @@ def test_detector_system_forwards_why_qd_found_nothing():
     detection = system.GetOutputPort("detection").Eval(context)
     assert detection.error == "" and len(detection.grasps_W) == 0
     assert "above the table" in detection.reason, detection.reason
+    assert detection.view_bounds is None            # no intrinsics given: the cloud's extent serves
+
+
+def test_detector_system_keeps_its_camera_image_bounds_with_each_detection():
+    K = Intrinsics.from_fov(640, 480, 58.0)
+    system = GraspDetectorSystem(make_detector(load_scenario().detector, HAND), intrinsics=K)
+    context = system.CreateDefaultContext()
+    cloud = PointCloud(1, Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = np.array([[0.5], [0.0], [0.0]])
+    system.GetInputPort("point_cloud_W").FixValue(context, AbstractValue.Make(cloud))
+    system.GetInputPort("X_WC").FixValue(context, AbstractValue.Make(RigidTransform()))
+    system.GetInputPort("body_poses").FixValue(context, AbstractValue.Make([RigidTransform()]))
+    detection = system.GetOutputPort("detection").Eval(context)
+    np.testing.assert_allclose(detection.view_bounds, K.view_bounds())
+    assert detection.view_bounds[1] == pytest.approx(np.tan(np.deg2rad(29.0)) * 639 / 640)
 
 
 def test_a_plan_whose_lift_swings_the_arm_into_collision_is_not_executed(arm_checker, q_view):

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from stack.geometry.cloud import transform_points, view_bounds
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import hand_collides
@@ -270,3 +271,23 @@ def test_grasps_reaching_out_of_the_view_are_tried_after_those_inside_it():
                      X_FC=X_WC_DOWN)):
         assert r.seen.all() and select_hierarchical(r, hand=HAND, q_seed=Q_VIEW, table_z=0.0)[0][0].group \
             == "cluster_centers"
+
+
+def test_the_camera_image_bounds_judge_a_cropped_cloud_by_the_image_not_the_crop():
+    # the same scene, the cloud cropped to a workspace (y_W >= -5 mm) inside a wide image: by the
+    # cloud's extent the crop edge is the view's border and the four grasps reach beyond it; by
+    # the camera's image (given with the detection), they lie well inside it
+    pts = np.concatenate([block(), table()])
+    pts = pts[pts[:, 1] >= -0.005]
+    g = four_aligned_and_a_lone_grasp(lone_score=0.3)
+    g.poses[4, 1, 3] = 0.008
+    cfg = HierarchyConfig(cluster_min_inliers=3)
+    by_cloud = refine(pts, g, HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN)
+    assert not by_cloud.seen[:4].any()
+    image = np.array([-0.5, 0.5, -0.4, 0.4])
+    by_image = refine(pts, g, HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN, view_bounds_C=image)
+    assert by_image.seen.all() and by_image.seen_centers.all()
+    # an image cut where the cloud is cut says the same as the cloud
+    cut = refine(pts, g, HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN,
+                 view_bounds_C=view_bounds(transform_points(np.linalg.inv(X_WC_DOWN), pts)))
+    np.testing.assert_array_equal(cut.seen, by_cloud.seen)
