@@ -284,6 +284,9 @@ def test_the_loop_has_no_algebraic_loop_and_steps_only_at_ticks():
     between = context.Clone()
     between.SetTime(0.5 + 0.5 * planner.period)
     assert events.Eval(planner.GetMyContextFromRoot(between)) == [], "the cycle stepped between ticks"
+    # the loop's detections carry the wrist camera's image bounds, for the selection's view check
+    detection = detector.GetOutputPort("detection").Eval(detector.GetMyContextFromRoot(context))
+    np.testing.assert_allclose(detection.view_bounds, station.intrinsics.view_bounds())
 
 
 def test_grasp_selector_tries_a_grasp_that_failed_last():
