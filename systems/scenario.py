@@ -240,6 +240,9 @@ class DetectorConfig:
     # docs/RESULTS.md "Physics precision on BBBCM"; on the loop's validation rounds it lowered
     # grasp success, "The 3 mm standoff in the loop").
     standoff: float = 0.0
+    # QD: each hand moved along its closing axis onto the middle of its closing-region points
+    # where the whole hand stays free (QDParams.center; false: the hand on its sampled point).
+    center: bool = True
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0

@@ -53,6 +53,7 @@ from stack.data.format import orientation_checksum
 from stack.detection.descriptors import (
     GCInput,
     RotInput,
+    closing_extents,
     closing_region_mask,
     cloud_normals,
     cloud_normals_reference,
@@ -69,7 +70,7 @@ from stack.detection.interface import PEERS, DetectorError, GraspDetector, Obser
 from stack.detection.networks import choose_precision, load_network, predict, predict_reference
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
-from stack.geometry.hand_collision import PointGrid
+from stack.geometry.hand_collision import PointGrid, hand_collides
 from stack.geometry.push import push_pairs
 
 #: the shipped weights (``rot.pt``, ``gc.pt``; see models/qd/README.md).
@@ -111,6 +112,12 @@ class QDParams:
     # stops a lattice step (2 mm) short of the cloud, so the palm sits 0-2 mm from the object;
     # a standoff leaves room for the error of a real approach. 0: the pushed pose, as scored.
     standoff: float = 0.0
+    # Each returned hand is moved along its closing axis onto the middle of its closing-region
+    # points after scoring (the selection's step 1, :func:`center_grasps`), where that leaves
+    # the whole hand free of the cloud. QD's hand sits on its sampled point, so the object lies
+    # to one side of the closing region, and the near pad starts inside it when the pose is off
+    # by a few millimetres. False: the hand on its sampled point, as scored.
+    center: bool = True
 
     def validate(self) -> None:
         if self.n_samples < 1 or self.top_k < 1 or self.n_classify < 1:
@@ -531,13 +538,46 @@ class QDDetector(GraspDetector):
                 "orientation_index": oi[order].astype(np.int64),
                 "rot_score": (rot_scores[pi[order], oi[order]] if rot_scores is not None
                               else np.full(len(order), np.nan))}
+        poses, widths = poses[order], widths[order]
+        if P.center:
+            t = time.perf_counter()
+            poses, widths, shift = center_grasps(grid_net, grid, poses, widths, self.hand, P.width_margin)
+            info["center_shift"] = shift
+            timing["center"] = time.perf_counter() - t
         self.last_reason = ""
         self.last_timing = {**timing, "total": time.perf_counter() - t0}
-        poses = poses[order]
         if P.standoff > 0.0:
             poses = poses.copy()
             poses[:, :3, 3] -= P.standoff * poses[:, :3, 2]
-        return Grasps(poses, widths[order], scores[order], "C", info)
+        return Grasps(poses, widths, scores[order], "C", info)
+
+
+def center_grasps(points, obstacles, poses_CG: np.ndarray, widths: np.ndarray, hand: HandGeometry,
+                  margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grasps moved along their closing axes y_G onto the middle of their closing-region points
+    (fingers fully open), each opening to the points' span plus ``margin`` a side, where the
+    moved hand (fingers open, palm, body) is free of ``obstacles``; the others unchanged.
+
+    Args:
+      points: the closing regions' points (a cloud or :class:`PointGrid`, frame C).
+      obstacles: what the moved hand must not touch (the whole cloud, table included).
+      poses_CG, widths: (N, 4, 4) grasps and their (N,) openings.
+    Returns:
+      ``(poses, widths, shift)``: the grasps, their openings and the (N,) move along y_G (m; 0
+      where unchanged).
+    """
+    count, y_lo, y_hi, _ = closing_extents(points, poses_CG, hand)
+    shift = np.where(count > 0, 0.5 * (y_lo + y_hi), 0.0)
+    moved = poses_CG.copy()
+    moved[:, :3, 3] += shift[:, None] * moved[:, :3, 1]
+    todo = np.flatnonzero(shift != 0.0)
+    if len(todo):
+        hit = hand_collides(obstacles, moved[todo], hand)
+        shift[todo[hit]] = 0.0
+        moved[todo[hit]] = poses_CG[todo[hit]]
+    span = np.clip(y_hi - y_lo + 2.0 * margin, hand.min_aperture, hand.max_aperture)
+    out_w = np.where(shift != 0.0, span, widths)
+    return moved, out_w, shift
 
 
 def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir=None,

@@ -93,7 +93,7 @@ class ViewGrasps:
     poses_OG: np.ndarray
     antipodal: np.ndarray
     # the camera of the view (the cloud is render_view(mesh, X_OC)), and each grasp's pose as
-    # its score was given (QD's pushed pose, before QDParams.standoff moved it back): what
+    # its score was given (QD's pushed pose, before QDParams.center and standoff moved it): what
     # stack.learning.finetune rebuilds GC's images from
     X_OC: np.ndarray | None = None
     scored_OG: np.ndarray | None = None
@@ -156,6 +156,8 @@ def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progr
                 scored_OG = poses_OG.copy()
                 if m != "gpd" and det.params.standoff > 0:   # QD moved its hands back after scoring
                     scored_OG[:, :3, 3] += det.params.standoff * scored_OG[:, :3, 2]
+                if "center_shift" in g.info:                 # and centred them on their points
+                    scored_OG[:, :3, 3] -= g.info["center_shift"][:, None] * scored_OG[:, :3, 1]
                 out.append(ViewGrasps(m, i, v, obj.category, seconds, np.asarray(g.scores, float),
                                       poses_OG, np.asarray(labels, bool), np.asarray(X_OC, float), scored_OG))
     return out
