@@ -6,7 +6,7 @@ What it does:
 1. Reads each physics run of :mod:`stack.evaluation.physics` (its configuration, the grasps and
    views in ``RESULTS.detections.npz`` and the trials in ``RESULTS.trials.jsonl``), renders each
    view again (the same camera, so the same cloud) and makes the GC image of every trial's pose
-   as the detector scored it (QD's pushed pose, before its standoff), labelled by the trial's
+   as the detector scored it (QD's pushed pose, before its centring and standoff), labelled by the trial's
    outcome (held or not). A label's perturbed poses are regenerated from its seed, each a sample
    (:func:`physics_samples`).
 2. Holds out every ``val_every``-th object of each category and run (default 5) as the
@@ -116,14 +116,15 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
                 continue
             outcomes = rec["result"]["outcomes"]
             pose, scored = det["pose_OG"][r], det["scored_OG"][r]
-            back = float(np.dot(scored[:3, 3] - pose[:3, 3], pose[:3, 2]))   # the standoff, if any
+            # the standoff and the centring, if any: the scored pose in the labelled one's frame
+            back_G = pose[:3, :3].T @ (scored[:3, 3] - pose[:3, 3])
             poses = [pose]
             if len(outcomes) > 1:
                 seed = label_seed(cfg["seed"], o, v, int(det["rank"][r]))
                 poses += perturbations(pose, np.random.default_rng(seed), len(outcomes) - 1)
             for j, (P, out) in enumerate(zip(poses, outcomes)):
                 Q = np.array(P, float)
-                Q[:3, 3] += back * Q[:3, 2]
+                Q[:3, 3] += Q[:3, :3] @ back_G
                 poses_O.append(Q)
                 labels.append(out == "held")
                 info.append((int(det["rank"][r]), str(det["method"][r]), j > 0))

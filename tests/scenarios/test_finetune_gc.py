@@ -13,7 +13,7 @@ from stack.learning import finetune
 @pytest.fixture(scope="module")
 def physics_run(tmp_path_factory):
     """A small physics_eval run on training-stream instances (one trial and one perturbation per
-    grasp, no shake), with QD's standoff so its scored poses differ from the labelled ones."""
+    grasp, no shake), with QD's centring and standoff so its scored poses differ from the labelled ones."""
     d = tmp_path_factory.mktemp("physics")
     results = d / "train.json"
     rc = physics_eval.main(["--object-set", "bbbcm", "--instances", "train", "--objects", "2",
@@ -31,10 +31,12 @@ def test_physics_eval_writes_its_grasps_and_views(physics_run):
     results = json.loads(physics_run.read_text())
     assert len(det["key"]) == results["labels"] == 12
     qd = det["method"] == "qd"
-    # QD's labelled pose is its scored pose moved back 3 mm along the approach; GPD's is the same
-    back = np.einsum("ni,ni->n", det["scored_OG"][:, :3, 3] - det["pose_OG"][:, :3, 3],
-                     det["pose_OG"][:, :3, 2])
-    assert np.allclose(back[qd], 0.003) and np.allclose(back[~qd], 0.0)
+    # QD's labelled pose is its scored pose moved along the closing axis (the centring) and back
+    # 3 mm along the approach; GPD's is the same
+    d_G = np.einsum("nji,nj->ni", det["pose_OG"][:, :3, :3],
+                    det["scored_OG"][:, :3, 3] - det["pose_OG"][:, :3, 3])
+    assert np.allclose(d_G[qd, 2], 0.003) and np.allclose(d_G[qd, 0], 0.0) and np.abs(d_G[qd, 1]).max() > 0
+    assert np.allclose(d_G[~qd], 0.0)
 
 
 def test_rebuilt_images_give_the_detectors_scores(physics_run):

@@ -36,11 +36,14 @@ def test_qd_output_is_well_formed(detectors):
     assert (np.diff(g.scores) <= 0).all() and ((g.scores >= 0) & (g.scores <= 1)).all()
     assert ((g.widths > 0) & (g.widths <= HAND.max_aperture + 1e-12)).all()
     np.testing.assert_allclose(g.poses[:, :3, :3], R[g.info["orientation_index"]])
-    # each pose is its sampled point moved along its approach (the push)
+    # each pose is its sampled point moved along its approach (the push), then along its
+    # closing axis (the centring)
     d = g.poses[:, :3, 3] - p[g.info["sample_index"]]
     along = np.einsum("ij,ij->i", d, g.approaches)
-    np.testing.assert_allclose(d, along[:, None] * g.approaches, atol=1e-9)
-    for k in ("height_maps", "crops", "rot", "push", "normals", "gc_images", "gc", "total"):
+    side = np.einsum("ij,ij->i", d, g.closing_axes)
+    np.testing.assert_allclose(side, g.info["center_shift"], atol=1e-9)
+    np.testing.assert_allclose(d, along[:, None] * g.approaches + side[:, None] * g.closing_axes, atol=1e-9)
+    for k in ("height_maps", "crops", "rot", "push", "normals", "gc_images", "gc", "center", "total"):
         assert det.last_timing[k] >= 0
     again = det.detect_cloud(p)
     np.testing.assert_array_equal(again.poses, g.poses)
@@ -171,6 +174,45 @@ def test_standoff_moves_each_hand_back_along_its_approach_and_nothing_else():
     np.testing.assert_allclose(g3.poses[:, :3, 3], g0.poses[:, :3, 3] - 0.003 * g0.approaches, atol=1e-12)
     with pytest.raises(ValueError, match="standoff"):
         QDParams(standoff=-0.001).validate()
+
+
+def test_centring_puts_each_hand_midway_between_its_closing_region_points():
+    from stack.detection.descriptors import closing_extents
+
+    p = box_cloud(3)
+    off = QDDetector.load(params=QDParams(n_samples=60, center=False)).detect_cloud(p)
+    on = QDDetector.load(params=QDParams(n_samples=60)).detect_cloud(p)
+    np.testing.assert_array_equal(on.scores, off.scores)
+    shift = on.info["center_shift"]
+    np.testing.assert_allclose(on.poses[:, :3, 3], off.poses[:, :3, 3] + shift[:, None] * off.closing_axes,
+                               atol=1e-12)
+    count, lo, hi, _ = closing_extents(p, off.poses, HAND)
+    moved = shift != 0
+    assert moved.mean() > 0.5            # QD's hands sit on their sampled points, off-centre
+    np.testing.assert_allclose(shift[moved], 0.5 * (lo + hi)[moved], atol=1e-12)
+    # the hand opens to the points' span plus the margin a side
+    np.testing.assert_allclose(on.widths[moved], np.clip(hi - lo + 0.01, HAND.min_aperture,
+                                                         HAND.max_aperture)[moved], atol=1e-12)
+    # centred, the points lie symmetrically between the pads
+    c2, lo2, hi2, _ = closing_extents(p, on.poses[moved], HAND)
+    assert np.median(np.abs(lo2 + hi2)) < 0.002
+
+
+def test_centring_keeps_a_hand_where_the_move_would_collide():
+    from stack.detection.qd import center_grasps
+
+    # the object's points from y = 0 to 0.03 in G (a centre shift of 0.015 toward +y), and a
+    # neighbour just beyond the +y finger: moved, that finger would enter it
+    rng = np.random.default_rng(0)
+    obj = np.c_[rng.uniform(-0.005, 0.005, 300), rng.uniform(0.0, 0.03, 300), rng.uniform(-0.02, 0.02, 300)]
+    wall_y = HAND.max_aperture / 2 + 0.015 + HAND.finger_width / 2   # mid-finger, once moved
+    wall = np.c_[rng.uniform(-0.005, 0.005, 300), np.full(300, wall_y), rng.uniform(-0.02, 0.02, 300)]
+    poses = np.eye(4)[None].repeat(1, 0)
+    for obstacles, want in ((obj, 0.015), (np.r_[obj, wall], 0.0)):
+        moved, widths, shift = center_grasps(obj, obstacles, poses, np.array([0.085]), HAND, 0.005)
+        assert shift[0] == pytest.approx(want, abs=2e-4)
+        np.testing.assert_allclose(moved[0, :3, 3], [0.0, shift[0], 0.0])
+        assert widths[0] == (pytest.approx(0.04, abs=3e-4) if want else 0.085)
 
 
 def test_physics_eval_qd_params_are_checked():
