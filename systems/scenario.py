@@ -235,11 +235,11 @@ class DetectorConfig:
     # the two differ in their last bits, so a round's attempts can differ between CPUs; "fp32"
     # gives the same grasps on every CPU that runs fp32 alike.
     precision: str = "auto"
-    # QD / GPD: each chosen hand backed off this far along its approach from the pushed pose,
-    # metres (QDParams.standoff; 0: the pushed pose; 0.003 was the most precise in physics trials,
-    # docs/RESULTS.md "Physics precision on BBBCM"; on the loop's validation rounds it lowered
-    # grasp success, "The 3 mm standoff in the loop").
-    standoff: float = 0.0
+    # QD (not GPD): each chosen hand backed off this far along its approach from the pushed
+    # pose, metres (QDParams.standoff; 0: the pushed pose). 1 mm, the default, was chosen on
+    # validation rounds and objects (docs/RESULTS.md, "A 1 mm standoff"); 3 mm is more precise
+    # in physics trials and cost the loop's clutter rounds 10 points ("The 3 mm standoff again").
+    standoff: float = 0.001
     # QD: each hand moved along its closing axis onto the middle of its closing-region points
     # where the whole hand stays free (QDParams.center; false: the hand on its sampled point).
     center: bool = True

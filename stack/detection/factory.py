@@ -30,7 +30,7 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
             raise DetectorError(f"detector precision must be one of {', '.join(PRECISIONS)}, "
                                 f"got {precision!r}")
         params = QDParams(network_min_height=getattr(config, "network_min_height", None),
-                          bf16=PRECISIONS[precision], standoff=getattr(config, "standoff", 0.0),
+                          bf16=PRECISIONS[precision], standoff=getattr(config, "standoff", QDParams.standoff),
                           center=getattr(config, "center", True))
         try:
             return make_qd_detector(config.name, hand=hand,

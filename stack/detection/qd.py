@@ -111,7 +111,11 @@ class QDParams:
     # Each returned hand is moved back this far along its approach after scoring (m). The push
     # stops a lattice step (2 mm) short of the cloud, so the palm sits 0-2 mm from the object;
     # a standoff leaves room for the error of a real approach. 0: the pushed pose, as scored.
-    standoff: float = 0.0
+    # 1 mm (the default since 2026-12-24, with the centring): on the validation objects, the
+    # physics trials' palm collisions 95 -> 29 of 400 and physics precision 0.688 -> 0.800, the
+    # loop's clutter and pile validation rounds 95.9 -> 96.4 % pooled (docs/RESULTS.md, "A 1 mm
+    # standoff"); 3 mm had cost the clutter rounds 10 points.
+    standoff: float = 0.001
     # Each returned hand is moved along its closing axis onto the middle of its closing-region
     # points after scoring (the selection's step 1, :func:`center_grasps`), where that leaves
     # the whole hand free of the cloud. QD's hand sits on its sampled point, so the object lies

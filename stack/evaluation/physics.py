@@ -377,8 +377,9 @@ def run_config(cfg: PhysicsEvalConfig) -> dict:
             "held_rule": "distance_gain"}
     if cfg.trial:
         meta["trial"] = dict(sorted(cfg.trial.items()))
-    if cfg.qd_params != QDParams():  # recorded when any field differs from the defaults
-        meta["qd_params"] = dataclasses.asdict(cfg.qd_params)
+    # every field, always (since 2026-12-24: the defaults moved, to a 1 mm standoff and centred
+    # hands; a run made before without "qd_params" had the defaults of its day)
+    meta["qd_params"] = dataclasses.asdict(cfg.qd_params)
     if cfg.instances != "test":
         meta["instances"] = cfg.instances
     if cfg.weights is not None:   # the networks are part of the run (their checksums)

@@ -76,6 +76,6 @@ def test_the_detectors_standoff_comes_from_the_scenario():
 
     s = load_scenario(scenario_text="{detector: {standoff: 0.003}}")
     assert make_detector(s.detector, default_hand()).params.standoff == 0.003
-    assert make_detector(load_scenario().detector, default_hand()).params.standoff == 0.0
+    assert make_detector(load_scenario().detector, default_hand()).params.standoff == 0.001
     with pytest.raises(ScenarioError, match="detector.standoff"):
         load_scenario(scenario_text="{detector: {standoff: 0.05}}")

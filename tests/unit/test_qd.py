@@ -166,7 +166,7 @@ def test_dense_clouds_are_voxel_downsampled_keeping_first_points():
 
 def test_standoff_moves_each_hand_back_along_its_approach_and_nothing_else():
     p = box_cloud(2)
-    g0 = QDDetector.load(params=QDParams(n_samples=60)).detect_cloud(p)
+    g0 = QDDetector.load(params=QDParams(n_samples=60, standoff=0.0)).detect_cloud(p)
     g3 = QDDetector.load(params=QDParams(n_samples=60, standoff=0.003)).detect_cloud(p)
     assert len(g0) > 0
     np.testing.assert_array_equal(g3.scores, g0.scores)
