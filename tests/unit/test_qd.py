@@ -180,8 +180,8 @@ def test_centring_puts_each_hand_midway_between_its_closing_region_points():
     from stack.detection.descriptors import closing_extents
 
     p = box_cloud(3)
-    off = QDDetector.load(params=QDParams(n_samples=60, center=False)).detect_cloud(p)
-    on = QDDetector.load(params=QDParams(n_samples=60)).detect_cloud(p)
+    off = QDDetector.load(params=QDParams(n_samples=60, center=False, standoff=0.0)).detect_cloud(p)
+    on = QDDetector.load(params=QDParams(n_samples=60, standoff=0.0)).detect_cloud(p)
     np.testing.assert_array_equal(on.scores, off.scores)
     shift = on.info["center_shift"]
     np.testing.assert_allclose(on.poses[:, :3, 3], off.poses[:, :3, 3] + shift[:, None] * off.closing_axes,
