@@ -113,8 +113,10 @@ def test_each_hand_refuses_the_other_hands_weights(franka_run):
 
 
 def test_detection_with_the_franka_weights(franka_run):
+    # the hands where the push left them (not centred, no standoff), so the widths follow GPD's rule
     detector = QDDetector.load(franka_run["weights"], hand=FRANKA,
-                               params=QDParams(n_samples=100, n_classify=100, n_keep=50))
+                               params=QDParams(n_samples=100, n_classify=100, n_keep=50, center=False,
+                                               standoff=0.0))
     obj = make_object_set("household", 1, 77)[0]          # an instance the data never had
     mesh = random_scale(obj.mesh, np.random.default_rng(0))
     view = render_view(mesh, view_poses(1, rng=np.random.default_rng(1))[0])
@@ -125,6 +127,12 @@ def test_detection_with_the_franka_weights(franka_run):
     assert np.array_equal(g.widths, grasp_widths(view.points_C, g.poses, FRANKA, 0.005))
     # every grasp was pushed with the Franka: its open hand is clear of the cloud
     assert not hand_collides(view.points_C, g.poses, FRANKA).any()
+    # and centred with the Franka's closing region (the default), it stays clear
+    centred = QDDetector.load(franka_run["weights"], hand=FRANKA,
+                              params=QDParams(n_samples=100, n_classify=100, n_keep=50))
+    centred = centred.detect_cloud(view.points_C)
+    assert (centred.info["center_shift"] != 0).any()
+    assert not hand_collides(view.points_C, centred.poses, FRANKA).any()
 
 
 def test_stack_detect_with_the_franka_hand_file(franka_run, tmp_path):
