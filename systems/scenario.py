@@ -237,8 +237,9 @@ class DetectorConfig:
     precision: str = "auto"
     # QD (not GPD): each chosen hand backed off this far along its approach from the pushed
     # pose, metres (QDParams.standoff; 0: the pushed pose). 1 mm, the default, was chosen on
-    # validation rounds and objects (docs/RESULTS.md, "A 1 mm standoff"); 3 mm is more precise
-    # in physics trials and cost the loop's clutter rounds 10 points ("The 3 mm standoff again").
+    # validation rounds and objects (docs/RESULTS.md, "QD's hands centred on their points, and a
+    # 1 mm standoff"); 3 mm is more precise in physics trials and cost the loop's clutter rounds
+    # 10 points ("The 3 mm standoff again").
     standoff: float = 0.001
     # QD: each hand moved along its closing axis onto the middle of its closing-region points
     # where the whole hand stays free (QDParams.center; false: the hand on its sampled point).

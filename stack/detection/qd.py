@@ -113,8 +113,9 @@ class QDParams:
     # a standoff leaves room for the error of a real approach. 0: the pushed pose, as scored.
     # 1 mm (the default since 2026-12-24, with the centring): on the validation objects, the
     # physics trials' palm collisions 95 -> 29 of 400 and physics precision 0.688 -> 0.800, the
-    # loop's clutter and pile validation rounds 95.9 -> 96.4 % pooled (docs/RESULTS.md, "A 1 mm
-    # standoff"); 3 mm had cost the clutter rounds 10 points.
+    # loop's clutter and pile validation rounds 95.9 -> 96.4 % pooled (docs/RESULTS.md, "QD's
+    # hands centred on their points, and a 1 mm standoff"); 3 mm had cost the clutter rounds 10
+    # points.
     standoff: float = 0.001
     # Each returned hand is moved along its closing axis onto the middle of its closing-region
     # points after scoring (the selection's step 1, :func:`center_grasps`), where that leaves
