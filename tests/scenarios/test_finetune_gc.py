@@ -136,3 +136,39 @@ def test_run_command_qd_params_parse_back():
     text = argv[argv.index("--qd-params") + 1]
     p = physics.parse_qd_params(text)
     assert p.standoff == 0.003 and p.min_sample_height is None and p.bf16 is True
+
+
+def _starting_collisions_tool():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "tools" / "starting_collisions.py"
+    spec = importlib.util.spec_from_file_location("starting_collisions", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_starting_collisions_at_no_further_standoff_are_the_runs_own(physics_run, tmp_path, capsys):
+    """tools/starting_collisions.py rebuilds the trials' poses from the run's seeds: at 0 its
+    counts are the trials' colliding parts; backed off far, fewer hands start inside."""
+    import collections
+
+    tool = _starting_collisions_tool()
+    records = [json.loads(x) for x in physics_run.with_name("train.trials.jsonl").read_text().splitlines()]
+    seen = 0
+    for method in ("qd", "gpd"):
+        want = collections.Counter(p.removesuffix("_collision") for r in records
+                                   if r["key"].startswith(method + "/")
+                                   for p in r["result"]["colliding_parts"] if p)
+        counts = tool.count_starting_collisions(physics_run, [0.0, 0.01], method=method, progress=False)
+        assert counts[0.0] == want
+        assert sum(counts[0.01].values()) <= sum(want.values())
+        seen += sum(want.values())
+    assert seen > 0          # the run has hands starting inside the object to count
+    gaps = tool.clearances(physics_run, samples=20_000)
+    assert len(gaps["palm"]) == 6 and np.isfinite(gaps["y_to_camera"]).all()
+    # a run without its grasps is a clear error
+    other = tmp_path / "gone.json"
+    assert tool.main([str(other), "--standoffs", "0"]) == 2
+    assert "detections.npz is missing" in capsys.readouterr().err
