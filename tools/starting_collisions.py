@@ -32,18 +32,23 @@ from stack.objects.sets import DATA_STREAM, LOOP_STREAM
 from systems.physics_trial import TrialConfig, initial_contacts
 
 
-def count_starting_collisions(results: str | Path, standoffs, method: str = "qd",
-                              progress: bool = True) -> dict:
-    """``{standoff: Counter(part -> trials starting with it deepest in the object)}`` for the
-    grasps of ``method`` in the physics_eval run ``results``."""
+def load_run(results: str | Path) -> tuple[dict, dict, list]:
+    """A physics_eval run's configuration, grasps (``RESULTS.detections.npz``) and objects."""
     files = run_files(results)
     if not files["detections"].is_file():
         raise FileNotFoundError(f"{files['detections']} is missing: give the results JSON of a physics_eval "
                                 "run made since 2026-12-24 (it writes its grasps beside the results)")
     cfg = json.loads(files["config"].read_text())
-    det = np.load(files["detections"], allow_pickle=False)
+    det = dict(np.load(files["detections"], allow_pickle=False))
     stream = DATA_STREAM if cfg.get("instances") == "train" else LOOP_STREAM
-    objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
+    return cfg, det, make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
+
+
+def count_starting_collisions(results: str | Path, standoffs, method: str = "qd",
+                              progress: bool = True) -> dict:
+    """``{standoff: Counter(part -> trials starting with it deepest in the object)}`` for the
+    grasps of ``method`` in the physics_eval run ``results``."""
+    cfg, det, objects = load_run(results)
     trial = TrialConfig(**{**cfg.get("trial", {}), "shake_cycles_z": cfg["shake_cycles"],
                            "shake_cycles_rot": cfg["shake_cycles"]})
     rows = np.flatnonzero(det["method"] == method)
@@ -71,11 +76,7 @@ def clearances(results: str | Path, method: str = "qd", samples: int = 300_000) 
     view's camera)."""
     from stack.geometry.hand import default_hand
 
-    files = run_files(results)
-    cfg = json.loads(files["config"].read_text())
-    det = np.load(files["detections"], allow_pickle=False)
-    stream = DATA_STREAM if cfg.get("instances") == "train" else LOOP_STREAM
-    objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
+    _, det, objects = load_run(results)
     h = default_hand()
     a, hh, fd = h.max_aperture / 2, h.hand_height / 2, h.finger_depth / 2
     surface, out = {}, {k: [] for k in ("left", "right", "palm", "y_to_camera")}

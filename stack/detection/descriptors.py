@@ -430,6 +430,23 @@ def closing_extents(points_C, poses_CG: np.ndarray, hand: HandGeometry, *,
     return count, y_lo, y_hi, z_lo
 
 
+def centring(points_C, poses_CG: np.ndarray, hand: HandGeometry, margin: float = 0.005, *,
+             grid: PointGrid | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How to centre each grasp on its closing-region points (fingers fully open): the detector's
+    and the selection's one rule.
+
+    Returns:
+      ``(shift, width, has)``: (N,) the move along y_G onto the middle of the points' extent (0
+      where the region is empty), the opening there (the extent plus ``margin`` a side, clamped
+      to the hand's range) and whether the region holds points.
+    """
+    count, y_lo, y_hi, _ = closing_extents(points_C, poses_CG, hand, grid=grid)
+    has = count > 0
+    shift = np.where(has, 0.5 * (y_lo + y_hi), 0.0)
+    width = np.clip(y_hi - y_lo + 2.0 * margin, hand.min_aperture, hand.max_aperture)
+    return shift, width, has
+
+
 def grasp_widths(points_C, poses_CG: np.ndarray, hand: HandGeometry, margin: float = 0.005, *,
                  grid: PointGrid | None = None) -> np.ndarray:
     """(N,) opening widths of grasps in a cloud (:func:`opening_widths`), without the images."""
@@ -536,6 +553,7 @@ __all__ = [
     "GraspImages",
     "HeightMaps",
     "RotInput",
+    "centring",
     "closing_region_mask",
     "cloud_normals",
     "cloud_normals_reference",

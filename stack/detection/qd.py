@@ -53,7 +53,7 @@ from stack.data.format import orientation_checksum
 from stack.detection.descriptors import (
     GCInput,
     RotInput,
-    closing_extents,
+    centring,
     closing_region_mask,
     cloud_normals,
     cloud_normals_reference,
@@ -571,8 +571,7 @@ def center_grasps(points, obstacles, poses_CG: np.ndarray, widths: np.ndarray, h
       ``(poses, widths, shift)``: the grasps, their openings and the (N,) move along y_G (m; 0
       where unchanged).
     """
-    count, y_lo, y_hi, _ = closing_extents(points, poses_CG, hand)
-    shift = np.where(count > 0, 0.5 * (y_lo + y_hi), 0.0)
+    shift, span, _ = centring(points, poses_CG, hand, margin)
     moved = poses_CG.copy()
     moved[:, :3, 3] += shift[:, None] * moved[:, :3, 1]
     todo = np.flatnonzero(shift != 0.0)
@@ -580,9 +579,7 @@ def center_grasps(points, obstacles, poses_CG: np.ndarray, widths: np.ndarray, h
         hit = hand_collides(obstacles, moved[todo], hand)
         shift[todo[hit]] = 0.0
         moved[todo[hit]] = poses_CG[todo[hit]]
-    span = np.clip(y_hi - y_lo + 2.0 * margin, hand.min_aperture, hand.max_aperture)
-    out_w = np.where(shift != 0.0, span, widths)
-    return moved, out_w, shift
+    return moved, np.where(shift != 0.0, span, widths), shift
 
 
 def make_qd_detector(name: str, *, hand: HandGeometry | None = None, weights_dir=None,

@@ -66,7 +66,7 @@ import dataclasses
 
 import numpy as np
 
-from stack.detection.descriptors import closing_extents
+from stack.detection.descriptors import centring, closing_extents
 from stack.geometry.cloud import transform_points, view_bounds
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry
@@ -133,13 +133,10 @@ def center_on_points(points_F, grasps: Grasps, hand: HandGeometry, *, margin: fl
     widths = the points' extent + ``margin`` a side (at most the aperture); grasps with an
     empty closing region are returned unchanged."""
     grid = as_grid(points_F) if grid is None else grid
-    count, y_lo, y_hi, _ = closing_extents(grid, grasps.poses, hand)
-    has = count > 0
-    shift = np.where(has, 0.5 * (y_lo + y_hi), 0.0)
+    shift, span, has = centring(grid, grasps.poses, hand, margin)
     poses = grasps.poses.copy()
     poses[:, :3, 3] += shift[:, None] * poses[:, :3, 1]
-    widths = np.where(has, np.clip(y_hi - y_lo + 2 * margin, hand.min_aperture, hand.max_aperture),
-                      grasps.widths)
+    widths = np.where(has, span, grasps.widths)
     return Grasps(poses, widths, grasps.scores.copy(), grasps.frame, dict(grasps.info))
 
 
