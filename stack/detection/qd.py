@@ -554,6 +554,11 @@ class QDDetector(GraspDetector):
         if P.standoff > 0.0:
             poses = poses.copy()
             poses[:, :3, 3] -= P.standoff * poses[:, :3, 2]
+        # how far each hand left the pose GC scored, in its own axes (y_G: the centring, z_G: the standoff)
+        moved = np.zeros((len(poses), 3))
+        moved[:, 1] = info.get("center_shift", 0.0)
+        moved[:, 2] = -P.standoff
+        info["moved_G"] = moved
         return Grasps(poses, widths, scores[order], "C", info)
 
 

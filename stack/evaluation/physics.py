@@ -153,11 +153,7 @@ def detect_all(objects, methods, views: int, grasps: int, seed: int, hand, progr
                 g = g.subset(np.arange(min(grasps, len(g))))
                 labels = (label_grasps(obj.mesh, view.X_CO, g.poses, hand) if len(g) else np.zeros(0, bool))
                 poses_OG = np.einsum("ij,njk->nik", X_OC, g.poses)
-                scored_OG = poses_OG.copy()
-                if m != "gpd" and det.params.standoff > 0:   # QD moved its hands back after scoring
-                    scored_OG[:, :3, 3] += det.params.standoff * scored_OG[:, :3, 2]
-                if "center_shift" in g.info:                 # and centred them on their points
-                    scored_OG[:, :3, 3] -= g.info["center_shift"][:, None] * scored_OG[:, :3, 1]
+                scored_OG = np.einsum("ij,njk->nik", X_OC, g.scored_poses())
                 out.append(ViewGrasps(m, i, v, obj.category, seconds, np.asarray(g.scores, float),
                                       poses_OG, np.asarray(labels, bool), np.asarray(X_OC, float), scored_OG))
     return out

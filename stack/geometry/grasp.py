@@ -60,6 +60,18 @@ class Grasps:
         """(N, 3) closing axes (y_G)."""
         return self.poses[:, :3, 1]
 
+    def scored_poses(self) -> np.ndarray:
+        """(N, 4, 4) the poses as the detector scored them, before it moved them: each origin
+        moved back by ``info["moved_G"]`` ((N, 3), the move in the pose's own axes, as
+        :class:`stack.detection.qd.QDDetector` records its centring along y_G and its standoff
+        along z_G); without that key, the poses themselves. A later move (the selection's
+        centring and push) is not in it."""
+        poses = self.poses.copy()
+        if "moved_G" in self.info:
+            moved = np.asarray(self.info["moved_G"], float)
+            poses[:, :3, 3] -= np.einsum("nij,nj->ni", poses[:, :3, :3], moved)
+        return poses
+
     def subset(self, index) -> Grasps:
         """The grasps at ``index`` (an index array or a boolean mask)."""
         index = np.asarray(index)

@@ -190,6 +190,12 @@ def test_centring_puts_each_hand_midway_between_its_closing_region_points():
     moved = shift != 0
     assert moved.mean() > 0.5            # QD's hands sit on their sampled points, off-centre
     np.testing.assert_allclose(shift[moved], 0.5 * (lo + hi)[moved], atol=1e-12)
+    # the detector records its moves: back from them, the poses GC scored
+    backed = QDDetector.load(params=QDParams(n_samples=60, standoff=0.002)).detect_cloud(p)
+    np.testing.assert_array_equal(backed.scores, off.scores)
+    assert not np.allclose(backed.poses, off.poses)
+    np.testing.assert_allclose(backed.scored_poses(), off.poses, atol=1e-12)
+    np.testing.assert_allclose(off.scored_poses(), off.poses, atol=0)
     # the hand opens to the points' span plus the margin a side
     np.testing.assert_allclose(on.widths[moved], np.clip(hi - lo + 0.01, HAND.min_aperture,
                                                          HAND.max_aperture)[moved], atol=1e-12)
