@@ -16,6 +16,12 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    A pushed grasp is then centred again and its width taken where it now is (ours: deeper,
    the closing region may hold a wider part of the object, as on a cone pushed onto from its
    tip, and a hand opened to the width from before the push landed a finger on it).
+   Ours, not the paper's (``lift``, on): **a grasp whose open hand reaches below the table
+   clearance is backed off along its approach until it clears it** (:func:`lift_off_table`;
+   at most half the finger depth, while its closing region still holds points; then centred
+   again), where step 4 would reject it. On a flat object (a book or a prism lying down, 26-30
+   mm tall) every confident grasp QD placed came down to 0-5 mm above the table, the check
+   rejected them all, and the selection fell to grasps GC scores near 0.
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
@@ -115,6 +121,10 @@ class HierarchyConfig:
     # "One machine for every validation run, and the fingers' margin").
     width_margin: float = 0.01
     table_clearance: float = 0.005
+    # 2b. A grasp whose open hand reaches below table_clearance is backed off along its approach
+    # until it does not (at most half the finger depth, and only while its closing region still
+    # holds points), instead of being rejected by the check of step 4.
+    lift: bool = True
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
     # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
@@ -171,6 +181,34 @@ def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: flo
     poses = grasps.poses.copy()
     poses[:, :3, 3] += offsets[:, None] * poses[:, :3, 2]
     return Grasps(poses, grasps.widths.copy(), grasps.scores.copy(), grasps.frame, dict(grasps.info)), offsets
+
+
+def lift_off_table(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: float, up_F=(0.0, 0.0, 1.0),
+                   table_clearance: float = 0.005, step: float = 0.002,
+                   max_back: float | None = None, grid: PointGrid | None = None) -> tuple[Grasps, np.ndarray]:
+    """Grasps whose open hand reaches lower than ``table_clearance`` above the table plane
+    ``up_F . p = table_z``, backed off along the approach (in steps of ``step``, at most
+    ``max_back``; None: half the finger depth) until it does not, where the backed-off closing
+    region still holds cloud points; returns the grasps and the (N,) distances backed off
+    (metres, 0 where not moved: not too low, an approach that does not descend, or too far to go)."""
+    grid = as_grid(points_F) if grid is None else grid
+    max_back = 0.5 * hand.finger_depth if max_back is None else float(max_back)
+    up = np.asarray(up_F, float)
+    P = grasps.poses
+    short = (table_z + table_clearance) - lowest_height(P, hand, up)      # height missing
+    descent = -(P[:, :3, 2] @ up)                                           # rise per metre backed off
+    back = np.zeros(len(grasps))
+    want = (short > 0) & (descent > 1e-3)
+    back[want] = np.ceil(short[want] / descent[want] / step - 1e-9) * step
+    want &= back <= max_back + 1e-12
+    back[~want] = 0.0
+    poses = P.copy()
+    poses[:, :3, 3] -= back[:, None] * poses[:, :3, 2]
+    if want.any():
+        count = closing_extents(grid, poses[want], hand)[0]
+        keep = np.flatnonzero(want)[count == 0]          # backed off its object: leave it where it was
+        poses[keep], back[keep] = P[keep], 0.0
+    return Grasps(poses, grasps.widths.copy(), grasps.scores.copy(), grasps.frame, dict(grasps.info)), back
 
 
 def cluster_grasps(grasps: Grasps, *, distance: float = 0.02, angle_deg: float = 20.0,
@@ -366,6 +404,11 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                              table_clearance=config.table_clearance)
     if config.center and (pushed > 0).any():
         g = _center_again(grid, g, np.flatnonzero(pushed > 0), hand, config.width_margin)
+    if config.lift and table_z is not None:
+        g, lifted = lift_off_table(grid, g, hand, table_z=table_z, up_F=up_F,
+                                   table_clearance=config.table_clearance, step=config.push_step)
+        if config.center and (lifted > 0).any():
+            g = _center_again(grid, g, np.flatnonzero(lifted > 0), hand, config.width_margin)
     confident = np.flatnonzero(g.scores > config.cluster_min_score)
     sub_labels, centers = cluster_grasps(g.subset(confident), distance=config.cluster_distance,
                                          angle_deg=config.cluster_angle_deg,
@@ -423,4 +466,4 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
 
 
 __all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
-           "in_view", "near_failed", "push_forward", "refine", "select_hierarchical"]
+           "in_view", "lift_off_table", "near_failed", "push_forward", "refine", "select_hierarchical"]

@@ -5,13 +5,14 @@ import pytest
 from stack.geometry.cloud import transform_points, view_bounds
 from stack.geometry.grasp import Grasps, make_pose
 from stack.geometry.hand import default_hand
-from stack.geometry.hand_collision import hand_collides
+from stack.geometry.hand_collision import hand_collides, lowest_height
 from stack.selection.hierarchy import (
     HierarchyConfig,
     center_on_points,
     cluster_grasps,
     collision_free,
     in_view,
+    lift_off_table,
     near_failed,
     push_forward,
     refine,
@@ -141,6 +142,39 @@ def test_collision_and_table_checks():
     g = Grasps(np.concatenate([through.poses, ok_pose.poses, low.poses]), [0.02, 0.05, 0.05], [0.5] * 3)
     np.testing.assert_array_equal(collision_free(pts, g, HAND, table_z=0.0), [False, True, False])
     np.testing.assert_array_equal(collision_free(pts, g, HAND), [False, True, True])
+
+
+def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
+    """A book lying flat (26 mm): a tilted grasp across it whose open finger comes down to 2 mm
+    above the table is backed off along its approach to the clearance and kept, instead of
+    rejected; one that would leave the book, or that cannot rise by backing off, is not moved."""
+    pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
+    tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
+    flat = np.array([1.0, 0.0, 0.0])
+    g = grasps([[0.5, 0.0, 0.02], [0.44, 0.0, 0.012]], approaches=[tilt, flat], width=0.084)
+    # put the first hand's lowest corner 2 mm above the table
+    g.poses[0, 2, 3] += 0.002 - lowest_height(g.poses[:1], HAND)[0]
+    assert lowest_height(g.poses, HAND)[1] < 0.005
+    lifted, back = lift_off_table(pts, g, HAND, table_z=0.0, table_clearance=0.005)
+    low = lowest_height(lifted.poses, HAND)
+    assert 0.005 <= low[0] < 0.005 + 0.002 * np.cos(np.radians(25)) + 1e-9
+    assert back[0] == pytest.approx(0.004) and back[1] == 0.0         # 3 mm up at cos 25 deg: two steps
+    np.testing.assert_allclose(lifted.poses[0, :3, 3], g.poses[0, :3, 3] - back[0] * tilt, atol=1e-12)
+    np.testing.assert_array_equal(lifted.poses[1], g.poses[1])       # horizontal: backing off cannot raise it
+    # refine keeps the tilted grasp (lift on, the default) and rejects it without
+    assert refine(pts, g.subset([0]), HAND, table_z=0.0).free[0]
+    assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift=False), table_z=0.0).free[0]
+    # farther to go than half the finger depth: not moved
+    over = grasps([[0.5, 0.0, 0.02]], approaches=[tilt], width=0.084)
+    over.poses[0, :3, 3] += 0.05 * tilt
+    kept, b = lift_off_table(pts, over, HAND, table_z=0.0)
+    assert b[0] == 0.0 and np.array_equal(kept.poses, over.poses)
+    # a closing region that would lose its points (a sliver 1 mm inside the fingertips' end): not moved
+    P = g.poses[0]
+    tip_G = np.array([[0.0, y, 0.5 * HAND.finger_depth - 0.001] for y in (-0.01, 0.0, 0.01)])
+    sliver = tip_G @ P[:3, :3].T
+    kept, b = lift_off_table(sliver + P[:3, 3], g.subset([0]), HAND, table_z=0.0)
+    assert b[0] == 0.0 and np.array_equal(kept.poses, g.poses[:1])
 
 
 def four_aligned_and_a_lone_grasp(lone_score: float) -> Grasps:
