@@ -16,10 +16,10 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    A pushed grasp is then centred again and its width taken where it now is (ours: deeper,
    the closing region may hold a wider part of the object, as on a cone pushed onto from its
    tip, and a hand opened to the width from before the push landed a finger on it).
-   Ours, not the paper's (``lift``, on): **a grasp whose open hand reaches below the table
+   Ours, not the paper's (``lift_max``, 8 mm): **a grasp whose open hand reaches below the table
    clearance is backed off along its approach until it clears it** (:func:`lift_off_table`;
-   at most half the finger depth, while its closing region still holds points; then centred
-   again), where step 4 would reject it. On a flat object (a book or a prism lying down, 26-30
+   at most ``lift_max``, while its closing region still holds points; then centred again),
+   where step 4 would reject it. On a flat object (a book or a prism lying down, 26-30
    mm tall) every confident grasp QD placed came down to 0-5 mm above the table, the check
    rejected them all, and the selection fell to grasps GC scores near 0.
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
@@ -122,9 +122,10 @@ class HierarchyConfig:
     width_margin: float = 0.01
     table_clearance: float = 0.005
     # 2b. A grasp whose open hand reaches below table_clearance is backed off along its approach
-    # until it does not (at most half the finger depth, and only while its closing region still
-    # holds points), instead of being rejected by the check of step 4.
-    lift: bool = True
+    # until it does not, at most lift_max (0: off) and only while its closing region still holds
+    # points, instead of being rejected by the check of step 4. Half the finger depth (22.5 mm)
+    # cost the clutter validation rounds 8 points: hands backed off that far closed on air.
+    lift_max: float = 0.008
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
     # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
@@ -404,9 +405,10 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                              table_clearance=config.table_clearance)
     if config.center and (pushed > 0).any():
         g = _center_again(grid, g, np.flatnonzero(pushed > 0), hand, config.width_margin)
-    if config.lift and table_z is not None:
+    if config.lift_max > 0 and table_z is not None:
         g, lifted = lift_off_table(grid, g, hand, table_z=table_z, up_F=up_F,
-                                   table_clearance=config.table_clearance, step=config.push_step)
+                                   table_clearance=config.table_clearance, step=config.push_step,
+                                   max_back=config.lift_max)
         if config.center and (lifted > 0).any():
             g = _center_again(grid, g, np.flatnonzero(lifted > 0), hand, config.width_margin)
     confident = np.flatnonzero(g.scores > config.cluster_min_score)

@@ -163,7 +163,8 @@ def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
     np.testing.assert_array_equal(lifted.poses[1], g.poses[1])       # horizontal: backing off cannot raise it
     # refine keeps the tilted grasp (lift on, the default) and rejects it without
     assert refine(pts, g.subset([0]), HAND, table_z=0.0).free[0]
-    assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift=False), table_z=0.0).free[0]
+    assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.0), table_z=0.0).free[0]
+    assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.002), table_z=0.0).free[0]
     # farther to go than half the finger depth: not moved
     over = grasps([[0.5, 0.0, 0.02]], approaches=[tilt], width=0.084)
     over.poses[0, :3, 3] += 0.05 * tilt
