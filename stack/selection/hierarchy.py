@@ -16,12 +16,13 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    A pushed grasp is then centred again and its width taken where it now is (ours: deeper,
    the closing region may hold a wider part of the object, as on a cone pushed onto from its
    tip, and a hand opened to the width from before the push landed a finger on it).
-   Ours, not the paper's (``lift_max``, 8 mm): **a grasp whose open hand reaches below the table
-   clearance is backed off along its approach until it clears it** (:func:`lift_off_table`;
-   at most ``lift_max``, while its closing region still holds points; then centred again),
-   where step 4 would reject it. On a flat object (a book or a prism lying down, 26-30
-   mm tall) every confident grasp QD placed came down to 0-5 mm above the table, the check
-   rejected them all, and the selection fell to grasps GC scores near 0.
+   Ours, not the paper's, and off by default (``lift_max`` 0; 8 mm on validation rounds raised
+   clutter and pile but lost two isolated configurations): **a grasp whose open hand reaches
+   below the table clearance is backed off along its approach until it clears it**
+   (:func:`lift_off_table`; at most ``lift_max``, while its closing region still holds points;
+   then centred again), where step 4 would reject it. On a flat object (a book or a prism
+   lying down, 26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the
+   table, the check rejected them all, and the selection fell to grasps GC scores near 0.
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
@@ -122,10 +123,12 @@ class HierarchyConfig:
     width_margin: float = 0.01
     table_clearance: float = 0.005
     # 2b. A grasp whose open hand reaches below table_clearance is backed off along its approach
-    # until it does not, at most lift_max (0: off) and only while its closing region still holds
-    # points, instead of being rejected by the check of step 4. Half the finger depth (22.5 mm)
-    # cost the clutter validation rounds 8 points: hands backed off that far closed on air.
-    lift_max: float = 0.008
+    # until it does not, at most lift_max (0: off, the default) and only while its closing region
+    # still holds points, instead of being rejected by the check of step 4. Measured on validation
+    # rounds (docs/RESULTS.md, "Backing hands off the table"): half the finger depth (22.5 mm)
+    # cost clutter 8 points, hands backed off that far closed on air; 8 mm raised clutter and
+    # pile and lost two isolated configurations, so it is not the default.
+    lift_max: float = 0.0
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
     # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a

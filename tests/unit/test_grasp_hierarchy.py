@@ -161,8 +161,10 @@ def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
     assert back[0] == pytest.approx(0.004) and back[1] == 0.0         # 3 mm up at cos 25 deg: two steps
     np.testing.assert_allclose(lifted.poses[0, :3, 3], g.poses[0, :3, 3] - back[0] * tilt, atol=1e-12)
     np.testing.assert_array_equal(lifted.poses[1], g.poses[1])       # horizontal: backing off cannot raise it
-    # refine keeps the tilted grasp (lift on, the default) and rejects it without
-    assert refine(pts, g.subset([0]), HAND, table_z=0.0).free[0]
+    # refine keeps the tilted grasp with the lift on, and rejects it without (the default) or
+    # with too short a lift
+    assert refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.008), table_z=0.0).free[0]
+    assert not refine(pts, g.subset([0]), HAND, table_z=0.0).free[0]
     assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.0), table_z=0.0).free[0]
     assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.002), table_z=0.0).free[0]
     # farther to go than half the finger depth: not moved
