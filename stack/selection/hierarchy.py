@@ -129,6 +129,9 @@ class HierarchyConfig:
     # cost clutter 8 points, hands backed off that far closed on air; 8 mm raised clutter and
     # pile and lost two isolated configurations, so it is not the default.
     lift_max: float = 0.0
+    # ... and a lifted grasp (or a cluster centre with a lifted member) is tried after the
+    # grasps of its group that needed no lift: its score was given where it was, deeper.
+    lift_last: bool = True
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
     # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
@@ -347,6 +350,9 @@ class Refined:
       tried: (N,) and tried_centers: (C,): near a grasp that failed (:func:`near_failed`).
       seen: (N,) and seen_centers: (C,): inside the camera's view (:func:`in_view`; all True
         without a camera pose or with ``view_check`` off).
+      lifted: (N,) and lifted_centers: (C,): backed off the table (:func:`lift_off_table`; a
+        centre: one of its members), so tried after the rest of their group (all False without
+        ``lift_max`` or ``lift_last``).
     """
 
     grasps: Grasps
@@ -359,6 +365,8 @@ class Refined:
     tried_centers: np.ndarray = None
     seen: np.ndarray = None
     seen_centers: np.ndarray = None
+    lifted: np.ndarray = None
+    lifted_centers: np.ndarray = None
 
     def __post_init__(self):
         if self.tried is None:
@@ -369,6 +377,10 @@ class Refined:
             self.seen = np.ones(len(self.grasps), bool)
         if self.seen_centers is None:
             self.seen_centers = np.ones(len(self.centers), bool)
+        if self.lifted is None:
+            self.lifted = np.zeros(len(self.grasps), bool)
+        if self.lifted_centers is None:
+            self.lifted_centers = np.zeros(len(self.centers), bool)
 
     def groups(self, score_threshold: float = 0.5, demote_unseen: bool = True) -> dict[str, np.ndarray]:
         """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
@@ -408,6 +420,7 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                              table_clearance=config.table_clearance)
     if config.center and (pushed > 0).any():
         g = _center_again(grid, g, np.flatnonzero(pushed > 0), hand, config.width_margin)
+    lifted = np.zeros(len(g))
     if config.lift_max > 0 and table_z is not None:
         g, lifted = lift_off_table(grid, g, hand, table_z=table_z, up_F=up_F,
                                    table_clearance=config.table_clearance, step=config.push_step,
@@ -430,10 +443,13 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                   if view_bounds_C is None else np.asarray(view_bounds_C, float))
         seen = in_view(g, hand, X_FC, bounds, margin=config.width_margin)
         seen_centers = in_view(centers, hand, X_FC, bounds, margin=config.width_margin)
+    moved = (lifted > 0) if config.lift_last else np.zeros(len(g), bool)
+    cluster = np.asarray(centers.info.get("cluster", np.zeros(0, np.int64)), np.int64)
+    moved_centers = np.array([moved[labels == k].any() for k in cluster], bool).reshape(-1)
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
                    collision_free(grid, centers, hand, **kw), pushed,
                    near_failed(g, failed_F, **near), near_failed(centers, failed_F, **near),
-                   seen, seen_centers)
+                   seen, seen_centers, moved, moved_centers)
 
 
 def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
@@ -454,19 +470,20 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
     if not any(len(v) for v in groups.values()):
         return [], "no_grasp"
     for name in GROUPS:
-        idx = groups[name]
-        if len(idx) == 0:
-            continue
         source = refined.centers if name == "cluster_centers" else refined.grasps
-        plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z,
-                                **select_kwargs)
-        if plans:
-            seen = refined.seen_centers if name == "cluster_centers" else refined.seen
-            for p in plans:
-                p.index = int(idx[p.index])
-                p.group = name
-                p.seen = bool(seen[p.index])
-            return plans, ""
+        lifted = refined.lifted_centers if name == "cluster_centers" else refined.lifted
+        for idx in (groups[name][~lifted[groups[name]]], groups[name][lifted[groups[name]]]):
+            if len(idx) == 0:
+                continue
+            plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z,
+                                    **select_kwargs)
+            if plans:
+                seen = refined.seen_centers if name == "cluster_centers" else refined.seen
+                for p in plans:
+                    p.index = int(idx[p.index])
+                    p.group = name
+                    p.seen = bool(seen[p.index])
+                return plans, ""
     return [], "unreachable"
 
 

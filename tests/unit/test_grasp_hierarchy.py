@@ -1,4 +1,6 @@
 """The grasp selection hierarchy's stages (stack.selection.hierarchy) on hand-made scenes."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -178,6 +180,28 @@ def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
     sliver = tip_G @ P[:3, :3].T
     kept, b = lift_off_table(sliver + P[:3, 3], g.subset([0]), HAND, table_z=0.0)
     assert b[0] == 0.0 and np.array_equal(kept.poses, g.poses[:1])
+
+
+def test_a_lifted_grasp_is_tried_after_the_unmoved_ones_of_its_group():
+    pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
+    tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
+    g = grasps([[0.5, 0.0, 0.02], [0.5, 0.02, 0.02]], approaches=[tilt, DOWN], scores=[0.95, 0.6], width=0.084)
+    g.poses[0, 2, 3] += 0.002 - lowest_height(g.poses[:1], HAND)[0]         # needs a lift
+    g.poses[1, 2, 3] += 0.012 - lowest_height(g.poses[1:], HAND)[0]         # clears the table
+    cfg = HierarchyConfig(lift_max=0.008, cluster_min_inliers=10)
+    ref = refine(pts, g, HAND, cfg, table_z=0.0)
+    assert ref.free.all() and list(ref.lifted) == [True, False]
+    plans, _ = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert plans and {p.index for p in plans} == {1} and plans[0].group == "score_above"
+    # without lift_last both are ranked together
+    ref2 = refine(pts, g, HAND, dataclasses.replace(cfg, lift_last=False), table_z=0.0)
+    assert not ref2.lifted.any()
+    plans2, _ = select_hierarchical(ref2, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert {p.index for p in plans2} == {0, 1}
+    # when the unmoved one is gone, the lifted one is taken
+    ref3 = refine(pts, g.subset([0]), HAND, cfg, table_z=0.0)
+    plans3, _ = select_hierarchical(ref3, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert [p.index for p in plans3] == [0]
 
 
 def four_aligned_and_a_lone_grasp(lone_score: float) -> Grasps:
