@@ -185,7 +185,8 @@ def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
 def test_a_lifted_grasp_is_tried_after_the_unmoved_ones_of_its_group():
     pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
     tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
-    g = grasps([[0.5, 0.0, 0.02], [0.5, 0.02, 0.02]], approaches=[tilt, DOWN], scores=[0.95, 0.6], width=0.084)
+    g = grasps([[0.5, 0.0, 0.02], [0.5, 0.02, 0.02]], approaches=[tilt, DOWN], scores=[0.95, 0.6],
+               width=0.084)
     g.poses[0, 2, 3] += 0.002 - lowest_height(g.poses[:1], HAND)[0]         # needs a lift
     g.poses[1, 2, 3] += 0.012 - lowest_height(g.poses[1:], HAND)[0]         # clears the table
     cfg = HierarchyConfig(lift_max=0.008, cluster_min_inliers=10)
