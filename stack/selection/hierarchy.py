@@ -20,9 +20,11 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    clutter and pile but lost two isolated configurations): **a grasp whose open hand reaches
    below the table clearance is backed off along its approach until it clears it**
    (:func:`lift_off_table`; at most ``lift_max``, while its closing region still holds points;
-   then centred again), where step 4 would reject it. On a flat object (a book or a prism
-   lying down, 26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the
-   table, the check rejected them all, and the selection fell to grasps GC scores near 0.
+   then centred again), where step 4 would reject it; with ``lift_last`` (on) a lifted grasp,
+   or a cluster centre with a lifted member, is tried after the grasps of its group that needed
+   no lift (its score was given deeper). On a flat object (a book or a prism lying down,
+   26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the table, the
+   check rejected them all, and the selection fell to grasps GC scores near 0.
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
