@@ -181,15 +181,21 @@ def push_forward(points_F, grasps: Grasps, hand: HandGeometry, *, threshold: flo
                                    paired=True)
         offsets[idx] = np.where(status == VALID, np.maximum(off, 0.0), 0.0)
         if table_z is not None:
-            P = grasps.poses[idx]
-            room = lowest_height(P, hand, up_F) - (table_z + table_clearance)   # height to spare
-            descent = -(P[:, :3, 2] @ np.asarray(up_F, float))                  # drop per metre of push
+            room, descent = _table_room(grasps.poses[idx], hand, table_z, up_F, table_clearance)
             limit = np.where(descent > 1e-9, np.floor(np.maximum(room, 0.0) / np.maximum(descent, 1e-9)
                                                      / step + 1e-9) * step, np.inf)
             offsets[idx] = np.minimum(offsets[idx], limit)
     poses = grasps.poses.copy()
     poses[:, :3, 3] += offsets[:, None] * poses[:, :3, 2]
     return Grasps(poses, grasps.widths.copy(), grasps.scores.copy(), grasps.frame, dict(grasps.info)), offsets
+
+
+def _table_room(poses, hand: HandGeometry, table_z: float, up_F, table_clearance: float):
+    """(room, descent): each open hand's height to spare above ``table_clearance`` over the
+    table plane (negative: that much too low) and how much it drops per metre moved forward
+    along its approach (rises per metre backed off)."""
+    up = np.asarray(up_F, float)
+    return lowest_height(poses, hand, up) - (table_z + table_clearance), -(poses[:, :3, 2] @ up)
 
 
 def lift_off_table(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: float, up_F=(0.0, 0.0, 1.0),
@@ -202,13 +208,11 @@ def lift_off_table(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: flo
     (metres, 0 where not moved: not too low, an approach that does not descend, or too far to go)."""
     grid = as_grid(points_F) if grid is None else grid
     max_back = 0.5 * hand.finger_depth if max_back is None else float(max_back)
-    up = np.asarray(up_F, float)
     P = grasps.poses
-    short = (table_z + table_clearance) - lowest_height(P, hand, up)      # height missing
-    descent = -(P[:, :3, 2] @ up)                                           # rise per metre backed off
+    room, descent = _table_room(P, hand, table_z, up_F, table_clearance)
     back = np.zeros(len(grasps))
-    want = (short > 0) & (descent > 1e-3)
-    back[want] = np.ceil(short[want] / descent[want] / step - 1e-9) * step
+    want = (room < 0) & (descent > 1e-3)
+    back[want] = np.ceil(-room[want] / descent[want] / step - 1e-9) * step
     want &= back <= max_back + 1e-12
     back[~want] = 0.0
     poses = P.copy()
@@ -446,8 +450,7 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
         seen = in_view(g, hand, X_FC, bounds, margin=config.width_margin)
         seen_centers = in_view(centers, hand, X_FC, bounds, margin=config.width_margin)
     moved = (lifted > 0) if config.lift_last else np.zeros(len(g), bool)
-    cluster = np.asarray(centers.info.get("cluster", np.zeros(0, np.int64)), np.int64)
-    moved_centers = np.array([moved[labels == k].any() for k in cluster], bool).reshape(-1)
+    moved_centers = np.isin(np.asarray(centers.info.get("cluster", []), np.int64), labels[moved])
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
                    collision_free(grid, centers, hand, **kw), pushed,
                    near_failed(g, failed_F, **near), near_failed(centers, failed_F, **near),
@@ -473,8 +476,9 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
         return [], "no_grasp"
     for name in GROUPS:
         source = refined.centers if name == "cluster_centers" else refined.grasps
-        lifted = refined.lifted_centers if name == "cluster_centers" else refined.lifted
-        for idx in (groups[name][~lifted[groups[name]]], groups[name][lifted[groups[name]]]):
+        group = groups[name]
+        lifted = (refined.lifted_centers if name == "cluster_centers" else refined.lifted)[group]
+        for idx in (group[~lifted], group[lifted]):       # the hands that needed no lift first
             if len(idx) == 0:
                 continue
             plans, _ = select_grasp(source.subset(idx), hand=hand, q_seed=q_seed, table_z=table_z,
