@@ -28,7 +28,7 @@ from stack.detection.factory import PRECISIONS
 from stack.detection.interface import DETECTORS
 from stack.detection.qd import MAX_STANDOFF
 from stack.geometry.depth_noise import NAMED as NAMED_NOISE
-from stack.selection.hierarchy import HierarchyConfig
+from stack.selection.hierarchy import LIFT_ORDERS, HierarchyConfig
 from systems.scene import resolve_url, table_top
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -393,6 +393,9 @@ def validate_scenario(s: Scenario) -> None:
         need(v is None or v >= 0, f"selection.{name}", f"must be >= 0 or null, got {v}")
     need(h.width_margin >= 0 and h.table_clearance >= 0, "selection",
          "width_margin and table_clearance must be >= 0")
+    need(h.lift_max >= 0, "selection.lift_max", f"must be >= 0 (0: off), got {h.lift_max}")
+    need(h.lift_order in LIFT_ORDERS, "selection.lift_order",
+         f"must be one of {', '.join(LIFT_ORDERS)}, got {h.lift_order!r}")
     need(h.retry_distance >= 0 and 0 <= h.retry_angle_deg <= 180, "selection",
          "retry_distance must be >= 0 (0: off) and retry_angle_deg in [0, 180]")
     need(s.camera.depth_noise >= 0, "camera.depth_noise", f"must be >= 0, got {s.camera.depth_noise}")

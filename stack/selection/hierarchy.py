@@ -89,7 +89,9 @@ from stack.geometry.hand_collision import (
 from stack.geometry.push import VALID, push_offsets
 from stack.selection.ranking import RankingWeights, select_grasp
 
-GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "score_below", "out_of_view", "retry")
+GROUPS = ("cluster_centers", "cluster_inliers", "score_above", "lifted", "score_below", "out_of_view",
+          "retry")
+LIFT_ORDERS = ("group", "last", "score")
 
 
 @dataclasses.dataclass
@@ -131,9 +133,12 @@ class HierarchyConfig:
     # cost clutter 8 points, hands backed off that far closed on air; 8 mm raised clutter and
     # pile and lost two isolated configurations, so it is not the default.
     lift_max: float = 0.0
-    # ... and a lifted grasp (or a cluster centre with a lifted member) is tried after the
-    # grasps of its group that needed no lift: its score was given where it was, deeper.
-    lift_last: bool = True
+    # ... and where a lifted grasp goes (its score was given where it was, deeper; LIFT_ORDERS):
+    # "group" (a group of its own, "lifted", after "score_above"; the clusters are made from the
+    # unlifted poses, so the other groups are those without the lift), "last" (after the
+    # grasps of its own group that needed no lift, a cluster centre with a lifted member too;
+    # the clusters are made from the lifted poses), "score" (ranked with the rest).
+    lift_order: str = "group"
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
     # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
@@ -358,7 +363,9 @@ class Refined:
         without a camera pose or with ``view_check`` off).
       lifted: (N,) and lifted_centers: (C,): backed off the table (:func:`lift_off_table`; a
         centre: one of its members), so tried after the rest of their group (all False without
-        ``lift_max`` or ``lift_last``).
+        ``lift_max``, with ``lift_order`` "score", and for the centres but with "last").
+      apart: (N,) backed off the table and out of their groups (``lift_order`` "group"): in the
+        group "lifted" when scored above the threshold, else at the end of "score_below".
     """
 
     grasps: Grasps
@@ -373,6 +380,7 @@ class Refined:
     seen_centers: np.ndarray = None
     lifted: np.ndarray = None
     lifted_centers: np.ndarray = None
+    apart: np.ndarray = None
 
     def __post_init__(self):
         if self.tried is None:
@@ -387,6 +395,8 @@ class Refined:
             self.lifted = np.zeros(len(self.grasps), bool)
         if self.lifted_centers is None:
             self.lifted_centers = np.zeros(len(self.centers), bool)
+        if self.apart is None:
+            self.apart = np.zeros(len(self.grasps), bool)
 
     def groups(self, score_threshold: float = 0.5, demote_unseen: bool = True) -> dict[str, np.ndarray]:
         """Indices per group (into ``centers`` for the first, ``grasps`` for the others),
@@ -396,13 +406,16 @@ class Refined:
         seen = self.seen if demote_unseen else np.ones(len(g), bool)
         seen_centers = self.seen_centers if demote_unseen else np.ones(len(self.centers), bool)
         fresh = self.free & ~self.tried & seen
-        inl = (self.labels >= 0) & fresh
-        above = (self.labels < 0) & fresh & (g.scores > score_threshold)
-        below = (self.labels < 0) & fresh & (g.scores <= score_threshold)
+        stay = ~self.apart
+        confident = g.scores > score_threshold
+        inl = (self.labels >= 0) & fresh & stay
+        above = (self.labels < 0) & fresh & stay & confident
+        lifted = self.apart & fresh & confident
+        below = (((self.labels < 0) & stay) | self.apart) & fresh & ~confident
         centers = self.free_centers & ~self.tried_centers & seen_centers
         return {"cluster_centers": np.flatnonzero(centers),
                 "cluster_inliers": np.flatnonzero(inl), "score_above": np.flatnonzero(above),
-                "score_below": np.flatnonzero(below),
+                "lifted": np.flatnonzero(lifted), "score_below": np.flatnonzero(below),
                 "out_of_view": np.flatnonzero(self.free & ~self.tried & ~seen),
                 "retry": np.flatnonzero(self.free & self.tried)}
 
@@ -417,6 +430,9 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
     ``view_bounds_C``: that camera image's bounds (:meth:`stack.geometry.cloud.Intrinsics.view_bounds`;
     None: the cloud's extent seen from ``X_FC``, :func:`stack.geometry.cloud.view_bounds`)."""
     config = HierarchyConfig() if config is None else config
+    if config.lift_order not in LIFT_ORDERS:
+        raise ValueError(f"HierarchyConfig.lift_order must be one of {', '.join(LIFT_ORDERS)}, "
+                         f"got {config.lift_order!r}")
     pts = np.asarray(points_F, float).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     grid = PointGrid.build(pts)
@@ -426,15 +442,16 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                              table_clearance=config.table_clearance)
     if config.center and (pushed > 0).any():
         g = _center_again(grid, g, np.flatnonzero(pushed > 0), hand, config.width_margin)
-    lifted = np.zeros(len(g))
+    lifted, unlifted = np.zeros(len(g)), g
     if config.lift_max > 0 and table_z is not None:
         g, lifted = lift_off_table(grid, g, hand, table_z=table_z, up_F=up_F,
                                    table_clearance=config.table_clearance, step=config.push_step,
                                    max_back=config.lift_max)
         if config.center and (lifted > 0).any():
             g = _center_again(grid, g, np.flatnonzero(lifted > 0), hand, config.width_margin)
+    clustered = unlifted if config.lift_order == "group" else g     # the same scores, in the same order
     confident = np.flatnonzero(g.scores > config.cluster_min_score)
-    sub_labels, centers = cluster_grasps(g.subset(confident), distance=config.cluster_distance,
+    sub_labels, centers = cluster_grasps(clustered.subset(confident), distance=config.cluster_distance,
                                          angle_deg=config.cluster_angle_deg,
                                          min_inliers=config.cluster_min_inliers)
     labels = np.full(len(g), -1, np.int64)
@@ -449,12 +466,16 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                   if view_bounds_C is None else np.asarray(view_bounds_C, float))
         seen = in_view(g, hand, X_FC, bounds, margin=config.width_margin)
         seen_centers = in_view(centers, hand, X_FC, bounds, margin=config.width_margin)
-    moved = (lifted > 0) if config.lift_last else np.zeros(len(g), bool)
-    moved_centers = np.isin(np.asarray(centers.info.get("cluster", []), np.int64), labels[moved])
+    moved = lifted > 0
+    late = moved if config.lift_order in ("group", "last") else np.zeros(len(g), bool)
+    late_centers = np.zeros(len(centers), bool)
+    if config.lift_order == "last":
+        late_centers = np.isin(np.asarray(centers.info.get("cluster", []), np.int64), labels[moved])
+    apart = moved if config.lift_order == "group" else np.zeros(len(g), bool)
     return Refined(g, labels, centers, collision_free(grid, g, hand, **kw),
                    collision_free(grid, centers, hand, **kw), pushed,
                    near_failed(g, failed_F, **near), near_failed(centers, failed_F, **near),
-                   seen, seen_centers, moved, moved_centers)
+                   seen, seen_centers, late, late_centers, apart)
 
 
 def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndarray, table_z: float = 0.0,
@@ -493,5 +514,6 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
     return [], "unreachable"
 
 
-__all__ = ["GROUPS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps", "collision_free",
+__all__ = ["GROUPS", "LIFT_ORDERS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps",
+           "collision_free",
            "in_view", "lift_off_table", "near_failed", "push_forward", "refine", "select_hierarchical"]

@@ -61,6 +61,10 @@ def test_bad_values_are_named():
         load_scenario(scenario_text="{camera: {noise_model: kinect}}")
     with pytest.raises(ScenarioError, match="retry_distance"):
         load_scenario(scenario_text="{selection: {retry_distance: -0.01}}")
+    with pytest.raises(ScenarioError, match="selection.lift_order.*group, last, score"):
+        load_scenario(scenario_text="{selection: {lift_order: first}}")
+    with pytest.raises(ScenarioError, match="selection.lift_max"):
+        load_scenario(scenario_text="{selection: {lift_max: -0.008}}")
     with pytest.raises(ScenarioError, match="discrete_contact_approximation"):
         load_scenario(scenario_text="{plant_config: {discrete_contact_approximation: tamsi}}")
     with pytest.raises(ScenarioError, match="detector.name"):

@@ -182,7 +182,7 @@ def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
     assert b[0] == 0.0 and np.array_equal(kept.poses, g.poses[:1])
 
 
-def test_a_lifted_grasp_is_tried_after_the_unmoved_ones_of_its_group():
+def test_where_a_lifted_grasp_goes_by_lift_order():
     pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
     tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
     g = grasps([[0.5, 0.0, 0.02], [0.5, 0.02, 0.02]], approaches=[tilt, DOWN], scores=[0.95, 0.6],
@@ -190,19 +190,62 @@ def test_a_lifted_grasp_is_tried_after_the_unmoved_ones_of_its_group():
     g.poses[0, 2, 3] += 0.002 - lowest_height(g.poses[:1], HAND)[0]         # needs a lift
     g.poses[1, 2, 3] += 0.012 - lowest_height(g.poses[1:], HAND)[0]         # clears the table
     cfg = HierarchyConfig(lift_max=0.008, cluster_min_inliers=10)
+    assert cfg.lift_order == "group"                                        # the default
+    # "group": the lifted grasp leaves "score_above" for "lifted", tried after it
     ref = refine(pts, g, HAND, cfg, table_z=0.0)
-    assert ref.free.all() and list(ref.lifted) == [True, False]
+    assert ref.free.all() and list(ref.apart) == [True, False]
+    groups = ref.groups()
+    assert list(groups["lifted"]) == [0] and list(groups["score_above"]) == [1]
     plans, _ = select_hierarchical(ref, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
     assert plans and {p.index for p in plans} == {1} and plans[0].group == "score_above"
-    # without lift_last both are ranked together
-    ref2 = refine(pts, g, HAND, dataclasses.replace(cfg, lift_last=False), table_z=0.0)
-    assert not ref2.lifted.any()
+    # "last": in its own group, after the unmoved one
+    ref_last = refine(pts, g, HAND, dataclasses.replace(cfg, lift_order="last"), table_z=0.0)
+    assert list(ref_last.lifted) == [True, False] and not ref_last.apart.any()
+    assert list(ref_last.groups()["score_above"]) == [0, 1] and not len(ref_last.groups()["lifted"])
+    plans, _ = select_hierarchical(ref_last, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert {p.index for p in plans} == {1}
+    # "score": both are ranked together
+    ref2 = refine(pts, g, HAND, dataclasses.replace(cfg, lift_order="score"), table_z=0.0)
+    assert not ref2.lifted.any() and not ref2.apart.any()
     plans2, _ = select_hierarchical(ref2, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
     assert {p.index for p in plans2} == {0, 1}
-    # when the unmoved one is gone, the lifted one is taken
-    ref3 = refine(pts, g.subset([0]), HAND, cfg, table_z=0.0)
-    plans3, _ = select_hierarchical(ref3, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
-    assert [p.index for p in plans3] == [0]
+    # when the unmoved one is gone, the lifted one is taken, from "lifted" (from "score_above": "last")
+    for order, group in (("group", "lifted"), ("last", "score_above")):
+        ref3 = refine(pts, g.subset([0]), HAND, dataclasses.replace(cfg, lift_order=order), table_z=0.0)
+        plans3, _ = select_hierarchical(ref3, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+        assert [p.index for p in plans3] == [0] and plans3[0].group == group
+    # scored below the threshold, a lifted grasp goes after the unmoved ones of "score_below"
+    low = Grasps(g.poses, g.widths, np.array([0.3, 0.2]), g.frame)
+    ref4 = refine(pts, low, HAND, cfg, table_z=0.0)
+    assert list(ref4.groups()["score_below"]) == [0, 1] and not len(ref4.groups()["lifted"])
+    plans4, _ = select_hierarchical(ref4, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
+    assert {p.index for p in plans4} == {1} and plans4[0].group == "score_below"
+    with pytest.raises(ValueError, match="lift_order"):
+        refine(pts, g, HAND, dataclasses.replace(cfg, lift_order="first"), table_z=0.0)
+
+
+def test_lifted_grasps_in_a_group_of_their_own_leave_the_clusters_as_without_the_lift():
+    """Three aligned tilted grasps over a flat block, two of which reach below the table
+    clearance: with ``lift_order`` "group" the clusters and centres are those without the lift
+    (the lifted grasps neither join nor move one), and the two lifted grasps leave the inliers
+    for "lifted"; with "last" the lifted poses are clustered and the centre moves."""
+    pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
+    tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
+    g = grasps([[0.5, 0.0, 0.02], [0.502, 0.0, 0.02], [0.498, 0.0, 0.02]], approaches=[tilt] * 3,
+               scores=[0.9, 0.8, 0.7], width=0.084)
+    for i, height in enumerate((0.012, 0.002, 0.001)):
+        g.poses[i, 2, 3] += height - lowest_height(g.poses[i:i + 1], HAND)[0]
+    off = refine(pts, g, HAND, HierarchyConfig(), table_z=0.0)
+    on = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008), table_z=0.0)
+    assert list(off.labels) == [0, 0, 0] and list(off.free) == [True, False, False]
+    np.testing.assert_array_equal(on.labels, off.labels)
+    np.testing.assert_allclose(on.centers.poses, off.centers.poses)
+    np.testing.assert_array_equal(on.free_centers, off.free_centers)
+    assert list(on.apart) == [False, True, True] and on.free.all()
+    groups = on.groups()
+    assert list(groups["cluster_inliers"]) == [0] and list(groups["lifted"]) == [1, 2]
+    last = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008, lift_order="last"), table_z=0.0)
+    assert not np.allclose(last.centers.poses, off.centers.poses) and last.lifted_centers.all()
 
 
 def four_aligned_and_a_lone_grasp(lone_score: float) -> Grasps:
