@@ -80,7 +80,8 @@ def main(argv=None) -> int:
                              "(default: the shipped models/qd)")
     parser.add_argument("--trial", default="{}",
                         help="yaml of the trials' settings (systems.physics_trial.TrialConfig fields, "
-                             "e.g. '{time_step: 0.002}'); the run records the time step always")
+                             "e.g. '{time_step: 0.002}'); the run records the time step and the "
+                             "close time always")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     logging.getLogger("drake").setLevel(logging.WARNING)

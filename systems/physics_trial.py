@@ -68,7 +68,11 @@ class TrialConfig:
     object_mass: float = 0.5
     object_friction: float = 0.8
     # Fingers close with the object's weight cancelled, then gravity comes on for settle_time.
-    close_time: float = 0.6
+    # 1.6 s: the finger drive closes a fully open hand as 85 mm exp(-t / 0.4 s), so 1.6 s leaves
+    # 1.6 mm, less than any part a finger closes on. (0.6 s until 2026-12-24 left 19 mm: a
+    # bowl's wall, 6-9 mm, was not yet touched when gravity came on, and fell; docs/RESULTS.md,
+    # "Physics trials that let go before the fingers had closed".)
+    close_time: float = 1.6
     settle_time: float = 0.3
     # The shake: cycles of a vertical oscillation, then of a rocking about x_W.
     shake_frequency: float = 1.0
@@ -100,7 +104,7 @@ class TrialConfig:
 
 def parse_trial_config(text: str) -> dict:
     """The trial settings of a yaml mapping of :class:`TrialConfig` fields (``physics_eval
-    --trial``), checked, with the time step always in it (a run records what its trials used).
+    --trial``), checked, with the time step and the close time always in it (a run records what its trials used).
 
     Raises:
       ValueError: not a mapping, an unknown field (the message lists the known ones), a shake
@@ -121,7 +125,9 @@ def parse_trial_config(text: str) -> dict:
     cfg = TrialConfig(**tree)
     if not cfg.time_step > 0:
         raise ValueError(f"--trial: time_step must be positive, got {cfg.time_step}")
-    return dict(sorted({**tree, "time_step": cfg.time_step}.items()))
+    if not cfg.close_time > 0:
+        raise ValueError(f"--trial: close_time must be positive, got {cfg.close_time}")
+    return dict(sorted({**tree, "time_step": cfg.time_step, "close_time": cfg.close_time}.items()))
 
 
 @dataclasses.dataclass

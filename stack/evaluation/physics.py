@@ -361,7 +361,7 @@ class PhysicsEvalConfig:
     weights: str | None = None     # a folder with rot.pt and gc.pt (None: the shipped ones)
     results: str = "out/physics_eval/results.json"
     # fields of systems.physics_trial.TrialConfig for every trial, beyond the shake's cycles
-    # (the command puts the time step here always, so that a run records it)
+    # (the command puts the time step and the close time here always, so that a run records them)
     trial: dict = dataclasses.field(default_factory=dict)
 
 

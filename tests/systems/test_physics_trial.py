@@ -1,10 +1,14 @@
 """Physics grasp trials: a floating 2F-85 closes on an object, is shaken, and must still hold it."""
+import dataclasses
+
 import numpy as np
 import pytest
+import trimesh
 
 from stack.evaluation.physics import perturbations
 from stack.geometry.grasp import make_pose
 from stack.objects import make_object
+from stack.objects.model import ObjectModel, mass_properties
 from systems.physics_trial import (
     DIVERGED,
     DROPPED,
@@ -35,7 +39,7 @@ def test_perturbations_stay_within_their_bounds():
 
 def test_the_shake_lasts_what_the_config_says():
     c = TrialConfig()
-    assert c.shake_time == pytest.approx(8.0) and c.duration == pytest.approx(0.6 + 0.3 + 8.0 + 0.5)
+    assert c.shake_time == pytest.approx(8.0) and c.duration == pytest.approx(1.6 + 0.3 + 8.0 + 0.5)
 
 
 @pytest.mark.slow
@@ -48,6 +52,22 @@ def test_a_centred_grasp_holds_and_a_grasp_beside_the_object_drops(box):
     beside = run_trial(box, make_pose([0, 0, -1], axis, [0.12, 0, 0]), config=SHORT)
     assert beside.outcome == DROPPED and not beside.success and beside.drift > 0.1, beside
     assert beside.sim_time < SHORT.duration     # stopped once the object had fallen away
+
+
+@pytest.mark.slow
+def test_a_thin_plate_is_held_the_fingers_have_closed_before_gravity_comes_on():
+    """A fully open hand (85 mm) across a plate's 6 mm: the fingers must have closed on it when
+    the object's weight comes on (with 0.6 s of closing they were still 19 mm apart, and it fell)."""
+    mesh = trimesh.creation.box(extents=(0.08, 0.05, 0.006))
+    mass, inertia = mass_properties(mesh)
+    plate = ObjectModel("plate", "plate", mesh, mass, inertia, [mesh], "test")
+    # approach along x_O onto the plate's edge, closing across its thickness; G 15 mm inside
+    # the edge, so the palm (22.5 mm behind G) stays outside it
+    r = run_trial(plate, make_pose([-1, 0, 0], [0, 0, 1], [0.04 - 0.015, 0, 0]), config=SHORT)
+    assert r.outcome == HELD, r
+    early = run_trial(plate, make_pose([-1, 0, 0], [0, 0, 1], [0.04 - 0.015, 0, 0]),
+                      config=dataclasses.replace(SHORT, close_time=0.6))
+    assert early.outcome == DROPPED, early
 
 
 @pytest.mark.slow
