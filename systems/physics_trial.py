@@ -104,7 +104,8 @@ class TrialConfig:
 
 def parse_trial_config(text: str) -> dict:
     """The trial settings of a yaml mapping of :class:`TrialConfig` fields (``physics_eval
-    --trial``), checked, with the time step and the close time always in it (a run records what its trials used).
+    --trial``), checked, with the time step and the close time always in it (a run records what
+    its trials used).
 
     Raises:
       ValueError: not a mapping, an unknown field (the message lists the known ones), a shake
