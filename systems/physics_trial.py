@@ -333,6 +333,66 @@ def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
                        time.perf_counter() - wall0, distance_gain=gain)
 
 
+@dataclasses.dataclass
+class ClosedGrip:
+    """The hand of a trial when gravity comes on (:func:`closed_grip`): the fingers' opening
+    (metres) and, per contact between the hand and the object, the hand geometry, the object's
+    piece, the contact area (m^2; 0 for a point contact) and the force's magnitude (N)."""
+
+    opening: float
+    contacts: list[tuple[str, str, float, float]]
+    in_collision: str = ""     # the deepest hand part when the open hand starts inside the object
+
+
+def closed_grip(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
+                config: TrialConfig | None = None) -> ClosedGrip:
+    """What a trial of ``X_OG`` holds at the end of ``config.close_time`` (the object weightless
+    until then): simulates the close only. An open hand that starts inside the object is not
+    simulated (``in_collision`` names the part; the opening is the open hand's)."""
+    hand = hand or default_hand()
+    cfg = TrialConfig() if config is None else config
+    trial = _build_trial(obj, X_OG, hand, cfg, None)
+    plant, simulator = trial.plant, trial.simulator
+    pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+
+    def opening():
+        q = [plant.GetJointByName(n, trial.gripper).get_translation(pc)
+             for n in ("left_finger_joint", "right_finger_joint")]
+        return float(hand.max_aperture - sum(q))
+
+    contacts = _penetrations(trial)
+    if contacts:
+        return ClosedGrip(opening(), [], contacts[0][0])
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = trial.body.index()
+    force.p_BoBq_B = np.zeros(3)
+    force.F_Bq_W = SpatialForce(np.zeros(3), [0.0, 0.0, cfg.object_mass * 9.81])
+    plant.get_applied_spatial_force_input_port().FixValue(pc, AbstractValue.Make([force]))
+    simulator.AdvanceTo(cfg.close_time)
+    inspector = trial.scene_graph.model_inspector()
+    obj_ids = set(plant.GetCollisionGeometriesForBody(trial.body))
+    results = plant.get_contact_results_output_port().Eval(pc)
+    out = []
+    for k in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(k)
+        surface = info.contact_surface()
+        a, b = surface.id_M(), surface.id_N()
+        if a in obj_ids:
+            a, b = b, a
+        if b in obj_ids:
+            out.append((inspector.GetName(a).split("::")[-1], inspector.GetName(b).split("::")[-1],
+                        float(surface.total_area()), float(np.linalg.norm(info.F_Ac_W().translational()))))
+    for k in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(k)
+        ids = [info.point_pair().id_A, info.point_pair().id_B]
+        if set(ids) & obj_ids:
+            hand_id = ids[0] if ids[1] in obj_ids else ids[1]
+            obj_id = ids[1] if ids[1] in obj_ids else ids[0]
+            out.append((inspector.GetName(hand_id).split("::")[-1], inspector.GetName(obj_id).split("::")[-1],
+                        0.0, float(np.linalg.norm(info.contact_force()))))
+    return ClosedGrip(opening(), sorted(out, key=lambda c: -c[3]))
+
+
 def _penetrations(trial: _Trial) -> list[tuple[str, float]]:
     """(hand geometry name, depth m) of each hand/object penetration, deepest first."""
     plant = trial.plant

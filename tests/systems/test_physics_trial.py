@@ -15,6 +15,7 @@ from systems.physics_trial import (
     HELD,
     IN_COLLISION,
     TrialConfig,
+    closed_grip,
     initial_contacts,
     robust_label,
     run_trial,
@@ -68,6 +69,14 @@ def test_a_thin_plate_is_held_the_fingers_have_closed_before_gravity_comes_on():
     early = run_trial(plate, make_pose([-1, 0, 0], [0, 0, 1], [0.04 - 0.015, 0, 0]),
                       config=dataclasses.replace(SHORT, close_time=0.6))
     assert early.outcome == DROPPED, early
+    # what the hand holds when gravity comes on: both pads on the plate, 6 mm apart; after 0.6 s
+    # the fingers were still 19 mm apart and touched nothing
+    grip = closed_grip(plate, make_pose([-1, 0, 0], [0, 0, 1], [0.04 - 0.015, 0, 0]), config=SHORT)
+    assert 0.004 < grip.opening < 0.008 and not grip.in_collision, grip
+    assert {"left_pad_collision", "right_pad_collision"} <= {c[0] for c in grip.contacts if c[3] > 10}, grip
+    grip = closed_grip(plate, make_pose([-1, 0, 0], [0, 0, 1], [0.04 - 0.015, 0, 0]),
+                       config=dataclasses.replace(SHORT, close_time=0.6))
+    assert 0.015 < grip.opening < 0.025 and not grip.contacts, grip
 
 
 @pytest.mark.slow
