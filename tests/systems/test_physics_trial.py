@@ -98,14 +98,14 @@ def test_a_simulation_that_fails_is_the_outcome_diverged_not_a_crash(box, monkey
 
     class Failing(pt.Simulator):
         def AdvanceTo(self, t):
-            if t > 1.0:
+            if t > SHORT.close_time + 0.1:           # after the close, in the first step of the shake
                 raise RuntimeError("SAP did not converge (injected)")
             return super().AdvanceTo(t)
 
     monkeypatch.setattr(pt, "Simulator", Failing)
     r = run_trial(box, make_pose([0, 0, -1], [1, 0, 0], [0, 0, 0]), config=SHORT)
     assert r.outcome == DIVERGED and not r.success and "did not converge" in r.message
-    assert 0.0 < r.sim_time <= 1.0
+    assert SHORT.close_time <= r.sim_time <= SHORT.close_time + 0.1
 
 
 @pytest.mark.slow
