@@ -16,15 +16,19 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    A pushed grasp is then centred again and its width taken where it now is (ours: deeper,
    the closing region may hold a wider part of the object, as on a cone pushed onto from its
    tip, and a hand opened to the width from before the push landed a finger on it).
-   Ours, not the paper's, and off by default (``lift_max`` 0; 8 mm on validation rounds raised
-   clutter and pile but lost two isolated configurations): **a grasp whose open hand reaches
+   Ours, not the paper's, and off by default (``lift_max`` 0; at 8 mm three orders were
+   measured on validation rounds and none passed its rule): **a grasp whose open hand reaches
    below the table clearance is backed off along its approach until it clears it**
    (:func:`lift_off_table`; at most ``lift_max``, while its closing region still holds points;
-   then centred again), where step 4 would reject it; with ``lift_last`` (on) a lifted grasp,
-   or a cluster centre with a lifted member, is tried after the grasps of its group that needed
-   no lift (its score was given deeper). On a flat object (a book or a prism lying down,
-   26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the table, the
-   check rejected them all, and the selection fell to grasps GC scores near 0.
+   then centred again), where step 4 would reject it. Its score was given deeper, so
+   ``lift_order`` says where it goes: "group" (a group of its own, "lifted", after
+   "score_above"; the clusters are made from the unlifted poses, so every other group is as
+   without the lift), "last" (after the unmoved grasps of its group, a cluster centre with a
+   lifted member too) or "score" (ranked with the rest). On a flat object (a book or a prism
+   lying down, 26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the
+   table, the check rejected them all, and the selection fell to grasps GC scores near 0; but
+   on low round objects (a banana, a torus) a lifted hand closes above the widest part and
+   misses.
 3. **Cluster** (:func:`cluster_grasps`): "find sets of geometrically aligned grasps ... and
    generate one additional grasp per cluster that corresponds to the geometric center of the
    cluster". Greedy, best score first: a grasp seeds a cluster of the unassigned grasps within
@@ -39,7 +43,8 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    and wrist camera) and the table plane (the whole hand's lowest corner at least
    ``table_clearance`` above it).
 5. **Choose** (:func:`select_hierarchical`): groups in order "cluster centers, cluster
-   inliers, grasps with a score above 0.5, and grasps with a score below 0.5"; in each, IK for
+   inliers, grasps with a score above 0.5, and grasps with a score below 0.5" (with the lift
+   and ``lift_order`` "group", the group "lifted" before the last); in each, IK for
    every grasp and the ranking heuristics of :func:`stack.selection.ranking.select_grasp` (height,
    verticality, width); the next group only when none of a group is reachable.
 
@@ -131,7 +136,8 @@ class HierarchyConfig:
     # still holds points, instead of being rejected by the check of step 4. Measured on validation
     # rounds (docs/RESULTS.md, "Backing hands off the table"): half the finger depth (22.5 mm)
     # cost clutter 8 points, hands backed off that far closed on air; 8 mm raised clutter and
-    # pile and lost two isolated configurations, so it is not the default.
+    # pile and lost two isolated configurations ("score" and "last"), and in a group of its own
+    # ("group") lost 3.7 points of clutter, so it is not the default.
     lift_max: float = 0.0
     # ... and where a lifted grasp goes (its score was given where it was, deeper; LIFT_ORDERS):
     # "group" (a group of its own, "lifted", after "score_above"; the clusters are made from the
@@ -515,5 +521,5 @@ def select_hierarchical(refined: Refined, *, hand: HandGeometry, q_seed: np.ndar
 
 
 __all__ = ["GROUPS", "LIFT_ORDERS", "HierarchyConfig", "Refined", "center_on_points", "cluster_grasps",
-           "collision_free",
-           "in_view", "lift_off_table", "near_failed", "push_forward", "refine", "select_hierarchical"]
+           "collision_free", "in_view", "lift_off_table", "near_failed", "push_forward", "refine",
+           "select_hierarchical"]
