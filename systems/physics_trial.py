@@ -342,13 +342,15 @@ class ClosedGrip:
     opening: float
     contacts: list[tuple[str, str, float, float]]
     in_collision: str = ""     # the deepest hand part when the open hand starts inside the object
+    message: str = ""          # the error, when the close's simulation failed (nothing listed)
 
 
 def closed_grip(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
                 config: TrialConfig | None = None) -> ClosedGrip:
     """What a trial of ``X_OG`` holds at the end of ``config.close_time`` (the object weightless
     until then): simulates the close only. An open hand that starts inside the object is not
-    simulated (``in_collision`` names the part; the opening is the open hand's)."""
+    simulated (``in_collision`` names the part; the opening is the open hand's); a close whose
+    simulation fails lists nothing and says why in ``message``."""
     hand = hand or default_hand()
     cfg = TrialConfig() if config is None else config
     trial = _build_trial(obj, X_OG, hand, cfg, None)
@@ -368,7 +370,10 @@ def closed_grip(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
     force.p_BoBq_B = np.zeros(3)
     force.F_Bq_W = SpatialForce(np.zeros(3), [0.0, 0.0, cfg.object_mass * 9.81])
     plant.get_applied_spatial_force_input_port().FixValue(pc, AbstractValue.Make([force]))
-    simulator.AdvanceTo(cfg.close_time)
+    try:
+        simulator.AdvanceTo(cfg.close_time)
+    except RuntimeError as e:
+        return ClosedGrip(float("nan"), [], "", f"{type(e).__name__}: {e}")
     inspector = trial.scene_graph.model_inspector()
     obj_ids = set(plant.GetCollisionGeometriesForBody(trial.body))
     results = plant.get_contact_results_output_port().Eval(pc)

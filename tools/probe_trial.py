@@ -10,6 +10,8 @@ with the run's trial settings, ``--close-time`` to try another): the fingers' op
 object's weight comes on, and each contact between the hand and the object (hand geometry, the
 object's convex piece, area in mm^2, force in N). Beside it, the stored label and outcomes, and the
 antipodal label. ``--trials`` runs the pose's full trial again with those settings (its outcome).
+A run whose configuration does not record the close time is taken to have closed for 0.6 s (the
+protocol before 2026-12-24); one without a time step, to have TrialConfig's.
 A hand that touches nothing when gravity comes on drops whatever it was meant to hold.
 """
 from __future__ import annotations
@@ -56,7 +58,9 @@ def main(argv=None) -> int:
     trial = {**config.get("trial", {}), "shake_cycles_z": config["shake_cycles"],
              "shake_cycles_rot": config["shake_cycles"]}
     if "close_time" not in config.get("trial", {}):
-        trial["close_time"] = 0.6           # runs that did not record it closed for 0.6 s
+        # the command records it since 2026-12-24; a run without it closed for 0.6 s (or, made
+        # through the library with an empty trial block since then, for TrialConfig's 1.6 s)
+        trial["close_time"] = 0.6
     if args.close_time is not None:
         trial["close_time"] = args.close_time
     cfg = TrialConfig(**trial)
@@ -82,12 +86,14 @@ def main(argv=None) -> int:
                 f"{grip.opening * 1e3:.1f} mm")
         if grip.in_collision:
             line += f"  starts inside the object ({grip.in_collision})"
+        if grip.message:
+            line += f"  the close's simulation failed: {grip.message}"
         if args.trials:
             line += f"  trial again: {run_trial(obj, det['pose_OG'][i], config=cfg).outcome}"
         print(line)
         for hand_part, piece, area, force in grip.contacts:
             print(f"    {hand_part:>24} / {piece:<16} {area * 1e6:7.0f} mm^2 {force:7.1f} N")
-        if not any(c[3] > 1.0 for c in grip.contacts) and not grip.in_collision:
+        if not any(c[3] > 1.0 for c in grip.contacts) and not grip.in_collision and not grip.message:
             print("    holds nothing when gravity comes on (no contact above 1 N)")
     return 0
 

@@ -22,9 +22,10 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    (:func:`lift_off_table`; at most ``lift_max``, while its closing region still holds points;
    then centred again), where step 4 would reject it. Its score was given deeper, so
    ``lift_order`` says where it goes: "group" (a group of its own, "lifted", after
-   "score_above"; the clusters are made from the unlifted poses, so every other group is as
-   without the lift), "last" (after the unmoved grasps of its group, a cluster centre with a
-   lifted member too) or "score" (ranked with the rest). On a flat object (a book or a prism
+   "score_above"; the clusters are made from the unlifted poses, so the groups before it are as
+   without the lift, and those scored at most 0.5 go to the end of "score_below"), "last"
+   (after the unmoved grasps of its group, a cluster centre with a lifted member too) or
+   "score" (ranked with the rest). On a flat object (a book or a prism
    lying down, 26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the
    table, the check rejected them all, and the selection fell to grasps GC scores near 0; but
    on low round objects (a banana, a torus) a lifted hand closes above the widest part and
@@ -140,8 +141,9 @@ class HierarchyConfig:
     # ("group") lost 3.7 points of clutter, so it is not the default.
     lift_max: float = 0.0
     # ... and where a lifted grasp goes (its score was given where it was, deeper; LIFT_ORDERS):
-    # "group" (a group of its own, "lifted", after "score_above"; the clusters are made from the
-    # unlifted poses, so the other groups are those without the lift), "last" (after the
+    # "group" (a group of its own, "lifted", after "score_above", scored at most the threshold:
+    # the end of "score_below"; the clusters are made from the unlifted poses, so the groups
+    # before it are those without the lift), "last" (after the
     # grasps of its own group that needed no lift, a cluster centre with a lifted member too;
     # the clusters are made from the lifted poses), "score" (ranked with the rest).
     lift_order: str = "group"

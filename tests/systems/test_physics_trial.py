@@ -156,3 +156,14 @@ def test_physics_eval_killed_and_restarted_has_each_trial_once(tmp_path):
     r = json.loads(results.read_text())
     assert r["executor"]["skipped"] == done_before and r["labels"] == 4 and r["trials"] == 4
     assert {"precision", "trials", "dps", "agreement"} <= set(r)
+
+
+def test_the_trial_settings_of_a_run_record_the_time_step_and_the_close_time():
+    from systems.physics_trial import parse_trial_config
+    default = TrialConfig()
+    assert parse_trial_config("{}") == {"close_time": default.close_time, "time_step": default.time_step}
+    assert parse_trial_config("{close_time: 0.6}")["close_time"] == 0.6
+    with pytest.raises(ValueError, match="close_time must be positive"):
+        parse_trial_config("{close_time: 0}")
+    with pytest.raises(ValueError, match="unknown field"):
+        parse_trial_config("{close_tim: 1.0}")

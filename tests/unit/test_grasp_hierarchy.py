@@ -241,7 +241,7 @@ def test_lifted_grasps_in_a_group_of_their_own_leave_the_clusters_as_without_the
     np.testing.assert_array_equal(on.labels, off.labels)
     np.testing.assert_allclose(on.centers.poses, off.centers.poses)
     np.testing.assert_array_equal(on.free_centers, off.free_centers)
-    assert list(on.apart) == [False, True, True] and on.free.all()
+    assert list(on.apart) == [False, True, True] and on.free.all() and not on.lifted_centers.any()
     groups = on.groups()
     assert list(groups["cluster_inliers"]) == [0] and list(groups["lifted"]) == [1, 2]
     last = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008, lift_order="last"), table_z=0.0)
