@@ -290,13 +290,7 @@ def run_trial(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
                            f"the open hand starts {penetration * 1e3:.1f} mm inside the object "
                            f"(deepest at {part})", part)
 
-    weight = cfg.object_mass * 9.81
-    force = ExternallyAppliedSpatialForce()
-    force.body_index = body.index()
-    force.p_BoBq_B = np.zeros(3)
-    force.F_Bq_W = SpatialForce(np.zeros(3), [0.0, 0.0, weight])
-    port = plant.get_applied_spatial_force_input_port()
-    port.FixValue(pc, AbstractValue.Make([force]))
+    force, port = _cancel_weight(trial, cfg)
 
     def hand_pose():
         X_Wm = plant.EvalBodyPoseInWorld(pc, mount).GetAsMatrix4()
@@ -365,11 +359,7 @@ def closed_grip(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
     contacts = _penetrations(trial)
     if contacts:
         return ClosedGrip(opening(), [], contacts[0][0])
-    force = ExternallyAppliedSpatialForce()
-    force.body_index = trial.body.index()
-    force.p_BoBq_B = np.zeros(3)
-    force.F_Bq_W = SpatialForce(np.zeros(3), [0.0, 0.0, cfg.object_mass * 9.81])
-    plant.get_applied_spatial_force_input_port().FixValue(pc, AbstractValue.Make([force]))
+    _cancel_weight(trial, cfg)
     try:
         simulator.AdvanceTo(cfg.close_time)
     except RuntimeError as e:
@@ -378,24 +368,36 @@ def closed_grip(obj, X_OG: np.ndarray, *, hand: HandGeometry | None = None,
     obj_ids = set(plant.GetCollisionGeometriesForBody(trial.body))
     results = plant.get_contact_results_output_port().Eval(pc)
     out = []
-    for k in range(results.num_hydroelastic_contacts()):
-        info = results.hydroelastic_contact_info(k)
-        surface = info.contact_surface()
-        a, b = surface.id_M(), surface.id_N()
+
+    def add(a, b, area, force):      # a pair of geometries, the object's second when it is one
         if a in obj_ids:
             a, b = b, a
         if b in obj_ids:
             out.append((inspector.GetName(a).split("::")[-1], inspector.GetName(b).split("::")[-1],
-                        float(surface.total_area()), float(np.linalg.norm(info.F_Ac_W().translational()))))
+                        float(area), float(np.linalg.norm(force))))
+
+    for k in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(k)
+        surface = info.contact_surface()
+        add(surface.id_M(), surface.id_N(), surface.total_area(), info.F_Ac_W().translational())
     for k in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(k)
-        ids = [info.point_pair().id_A, info.point_pair().id_B]
-        if set(ids) & obj_ids:
-            hand_id = ids[0] if ids[1] in obj_ids else ids[1]
-            obj_id = ids[1] if ids[1] in obj_ids else ids[0]
-            out.append((inspector.GetName(hand_id).split("::")[-1], inspector.GetName(obj_id).split("::")[-1],
-                        0.0, float(np.linalg.norm(info.contact_force()))))
+        add(info.point_pair().id_A, info.point_pair().id_B, 0.0, info.contact_force())
     return ClosedGrip(opening(), sorted(out, key=lambda c: -c[3]))
+
+
+def _cancel_weight(trial: _Trial, cfg: TrialConfig):
+    """Applies a force that cancels the object's weight (it floats while the fingers close);
+    returns it and the plant's applied-force port, for turning gravity on later."""
+    plant = trial.plant
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = trial.body.index()
+    force.p_BoBq_B = np.zeros(3)
+    force.F_Bq_W = SpatialForce(np.zeros(3), [0.0, 0.0, cfg.object_mass * 9.81])
+    port = plant.get_applied_spatial_force_input_port()
+    port.FixValue(plant.GetMyMutableContextFromRoot(trial.simulator.get_mutable_context()),
+                  AbstractValue.Make([force]))
+    return force, port
 
 
 def _penetrations(trial: _Trial) -> list[tuple[str, float]]:

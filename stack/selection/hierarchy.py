@@ -143,9 +143,9 @@ class HierarchyConfig:
     # ... and where a lifted grasp goes (its score was given where it was, deeper; LIFT_ORDERS):
     # "group" (a group of its own, "lifted", after "score_above", scored at most the threshold:
     # the end of "score_below"; the clusters are made from the unlifted poses, so the groups
-    # before it are those without the lift), "last" (after the
-    # grasps of its own group that needed no lift, a cluster centre with a lifted member too;
-    # the clusters are made from the lifted poses), "score" (ranked with the rest).
+    # before it are those without the lift), "last" (after the grasps of its own group that
+    # needed no lift, a cluster centre with a lifted member too; the clusters are made from the
+    # lifted poses), "score" (ranked with the rest).
     lift_order: str = "group"
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
