@@ -37,19 +37,20 @@ class GraspSelector(LeafSystem):
     a hierarchy ``retry``'s, is above 0 (by default it is 0: off). With ``look_closer`` (the
     planner's closer look, :mod:`stack.pick.cycle`) a look from the viewpoint keeps the grasps
     out of the camera's view in their groups (the cycle looks closer when the best is one of
-    them); a closer look, and every look without ``look_closer``, tries them last.
+    them); a closer look, and every look without ``look_closer``, tries them last. ``scorer``:
+    the detector, to score the hands the hierarchy lifts off the table (``select``'s ``scorer``).
     """
 
     def __init__(self, hand, *, X_WB=None, table_z=0.0, pregrasp_distance=0.1,
                  config_ok=None, weights: RankingWeights | None = None,
                  hierarchy: HierarchyConfig | None = None, retry: HierarchyConfig | None = None,
-                 look_closer: bool = False):
+                 look_closer: bool = False, scorer=None):
         super().__init__()
         X_WB = np.eye(4) if X_WB is None else np.asarray(X_WB, float)
         weights = RankingWeights() if weights is None else weights
         self._kwargs = dict(hand=hand, hierarchy=hierarchy, weights=weights, X_WB=X_WB,
                             table_z=table_z, pregrasp_distance=pregrasp_distance, config_ok=config_ok,
-                            retry=retry if retry is not None else hierarchy)
+                            retry=retry if retry is not None else hierarchy, scorer=scorer)
         self._look_closer = bool(look_closer)
         self._detection = self.DeclareAbstractInputPort("detection", Value(Detection.empty()))
         self._state = self.DeclareVectorInputPort("ur5.state", 12)

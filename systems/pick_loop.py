@@ -99,7 +99,7 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     sel = builder.AddNamedSystem("grasp_selector", GraspSelector(
         hand, table_z=station.table.z, pregrasp_distance=P.pregrasp_distance, config_ok=checker.config_ok,
         hierarchy=hierarchy, retry=scenario.selection,
-        weights=scenario.selection.ranking, look_closer=P.look_closer))
+        weights=scenario.selection.ranking, look_closer=P.look_closer, scorer=detector))
     ik = builder.AddNamedSystem("pick_ik", PickIK(
         hand, X_tool0_C=station.X_tool0_C, view_position=P.view_position, drop_position=P.drop_position,
         q_home=scenario.arm.q_home, lift_height=P.lift_height, checker=checker))

@@ -620,22 +620,34 @@ class GPDDetector(GraspDetector):
                 mask = height >= self.min_sample_height
         grasps = self.generator.generate(points_C, sample_mask=mask, rng=rng)
         if len(grasps) and self.scorer is not None:
-            keep = np.isfinite(points_C).all(axis=1)
-            if self.scorer_min_height is not None and observation.X_WC is not None:
-                X_WC = np.asarray(observation.X_WC, float)
-                with np.errstate(invalid="ignore"):
-                    height = points_C @ X_WC[2, :3] + X_WC[2, 3] - observation.table_z
-                    keep &= height >= self.scorer_min_height
-            finite = points_C[keep]
-            scores = np.asarray(self.scorer(finite, grasps), float).reshape(-1)
-            if len(scores) != len(grasps):
-                raise DetectorError(f"gpd: the scorer returned {len(scores)} scores for "
-                                    f"{len(grasps)} candidates")
-            grasps = Grasps(grasps.poses, grasps.widths, scores, "C", grasps.info)
+            grasps = Grasps(grasps.poses, grasps.widths, self._score(points_C, observation, grasps), "C",
+                            grasps.info)
         grasps = grasps.sorted_by_score()
         if self.max_grasps is not None:
             grasps = grasps.subset(np.arange(min(int(self.max_grasps), len(grasps))))
         return grasps
+
+    def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
+        """The scorer's scores of given hands (in C) in ``observation``, on the points
+        :meth:`detect` gives it; None without a scorer."""
+        if self.scorer is None:
+            return None
+        if len(grasps) == 0:
+            return np.zeros(0)
+        return self._score(_as_cloud(observation.points_C), observation, grasps)
+
+    def _score(self, points_C: np.ndarray, observation: Observation, grasps: Grasps) -> np.ndarray:
+        keep = np.isfinite(points_C).all(axis=1)
+        if self.scorer_min_height is not None and observation.X_WC is not None:
+            X_WC = np.asarray(observation.X_WC, float)
+            with np.errstate(invalid="ignore"):
+                height = points_C @ X_WC[2, :3] + X_WC[2, 3] - observation.table_z
+                keep &= height >= self.scorer_min_height
+        scores = np.asarray(self.scorer(points_C[keep], grasps), float).reshape(-1)
+        if len(scores) != len(grasps):
+            raise DetectorError(f"gpd: the scorer returned {len(scores)} scores for "
+                                f"{len(grasps)} candidates")
+        return scores
 
 
 __all__ = ["GPDCandidateGenerator", "GPDDetector", "LocalFrames", "Scorer", "UNIFORM_SCORE",

@@ -84,6 +84,12 @@ class GraspDetector(abc.ABC):
     def detect(self, observation: Observation, rng: np.random.Generator | None = None) -> Grasps:
         """Grasps in C for ``observation``; ``rng``: the draws' stream (see ``random_stream``)."""
 
+    def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
+        """(N,) this detector's scores of given hands ``grasps`` (in C, in the form :meth:`detect`
+        returns them) in ``observation``, where it can score hands it did not place (QD's and
+        GPD's GC); None (the default) where it cannot."""
+        return None
+
 
 @dataclasses.dataclass(frozen=True)
 class Detection(SharedValue):

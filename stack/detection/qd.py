@@ -467,12 +467,10 @@ class QDDetector(GraspDetector):
         centers = p_all[local]
         n, R = len(centers), len(self.rotations)
         p_net, grid_net = p_all, grid
-        if P.network_min_height is not None and X_WC is not None and table_z is not None:
-            X = np.asarray(X_WC, float)
-            above = p_all @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
-            if not above.all():
-                p_net = p_all[above]
-                grid_net = build(p_net)
+        above = self._network_points(p_all, X_WC, table_z)
+        if not above.all():
+            p_net = p_all[above]
+            grid_net = build(p_net)
         timing["prepare"] = time.perf_counter() - t0
 
         rot_scores = None
@@ -560,6 +558,37 @@ class QDDetector(GraspDetector):
         moved[:, 2] = -P.standoff
         info["moved_G"] = moved
         return Grasps(poses, widths, scores[order], "C", info)
+
+    def _network_points(self, p: np.ndarray, X_WC, table_z) -> np.ndarray:
+        """(M,) True for the points the networks see: all but those lower than
+        ``network_min_height`` above the table, where the table is known."""
+        P = self.params
+        if P.network_min_height is None or X_WC is None or table_z is None:
+            return np.ones(len(p), bool)
+        X = np.asarray(X_WC, float)
+        return p @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
+
+    def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
+        """GC's scores of given hands (in C, in the form :meth:`detect` returns them: the
+        standoff is taken back first, so a hand is scored where GC scored detect's) on the cloud
+        GC sees in :meth:`detect` (finite, within ``max_depth``, downsampled, above
+        ``network_min_height``); None for qd-rot, which has no GC."""
+        if self.gc is None:
+            return None
+        if len(grasps) == 0:
+            return np.zeros(0)
+        P = self.params
+        if P.fast:
+            p, _, reason = _clean_cloud(observation.points_C, P, downsample=True)
+        else:
+            p, rows, reason = _clean_cloud_reference(observation.points_C, P)
+            p = _downsample(p, rows, P)[0] if not reason else p
+        if reason:
+            raise DetectorError(f"qd: cannot score hands in this cloud: {reason}")
+        p = p[self._network_points(p, observation.X_WC, observation.table_z)]
+        poses = np.array(grasps.poses, float)
+        poses[:, :3, 3] += P.standoff * poses[:, :3, 2]
+        return self.gc.score_poses(p, poses)[0]
 
 
 def center_grasps(points, obstacles, poses_CG: np.ndarray, widths: np.ndarray, hand: HandGeometry,

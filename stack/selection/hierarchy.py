@@ -25,7 +25,8 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    "score_above"; the clusters are made from the unlifted poses, so the groups before it are as
    without the lift, and those scored at most 0.5 go to the end of "score_below"), "last"
    (after the unmoved grasps of its group, a cluster centre with a lifted member too) or
-   "score" (ranked with the rest). On a flat object (a book or a prism
+   "score" (ranked with the rest); with ``lift_rescore`` (and a detector that can score given
+   hands, GC) each lifted hand is scored again where it now is. On a flat object (a book or a prism
    lying down, 26-30 mm tall) every confident grasp QD placed came down to 0-5 mm above the
    table, the check rejected them all, and the selection fell to grasps GC scores near 0; but
    on low round objects (a banana, a torus) a lifted hand closes above the widest part and
@@ -78,6 +79,7 @@ Units: metres, radians.
 # (no "from __future__ import annotations": the scenario loads HierarchyConfig with
 # yaml_load_typed, which reads the field types at run time)
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -147,6 +149,11 @@ class HierarchyConfig:
     # needed no lift, a cluster centre with a lifted member too; the clusters are made from the
     # lifted poses), "score" (ranked with the rest).
     lift_order: str = "group"
+    # ... and scored again where it now is, by the detector's own scorer (GC, for QD and GPD;
+    # ``refine``'s ``rescore``, which the loop's selector passes), since its score was given
+    # deeper: a lifted hand on a low round object closes above the widest part. False, or a
+    # detector that cannot score given hands (the oracle, QD:ROT): the score it was given.
+    lift_rescore: bool = True
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
     # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
@@ -298,6 +305,23 @@ def _center_again(grid, g: Grasps, idx: np.ndarray, hand: HandGeometry, margin: 
     return Grasps(poses, widths, g.scores.copy(), g.frame, dict(g.info))
 
 
+def _scored_again(g: Grasps, idx: np.ndarray, rescore) -> Grasps:
+    """``g`` with grasps ``idx`` scored again by ``rescore`` (``info["rescored"]`` marks them);
+    ``g`` as it is when ``rescore`` cannot score them (returns None)."""
+    scores = rescore(g.subset(idx))
+    if scores is None:
+        return g
+    scores = np.asarray(scores, float).reshape(-1)
+    if len(scores) != len(idx):
+        raise ValueError(f"rescore returned {len(scores)} scores for {len(idx)} grasps")
+    out = Grasps(g.poses.copy(), g.widths.copy(), g.scores.copy(), g.frame, dict(g.info))
+    out.scores[idx] = scores
+    rescored = np.zeros(len(g), bool)
+    rescored[idx] = True
+    out.info["rescored"] = rescored
+    return out
+
+
 def _with_info(g: Grasps, **info) -> Grasps:
     g.info.update(info)
     return g
@@ -430,13 +454,17 @@ class Refined:
 
 def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig | None = None,
            *, table_z: float | None = None, up_F=(0.0, 0.0, 1.0), failed_F=None,
-           X_FC: np.ndarray | None = None, view_bounds_C: np.ndarray | None = None) -> Refined:
+           X_FC: np.ndarray | None = None, view_bounds_C: np.ndarray | None = None,
+           rescore: Callable[[Grasps], np.ndarray | None] | None = None) -> Refined:
     """Steps 1-4 of the module docstring on one detection (``config`` None: the default
     :class:`HierarchyConfig`); ``failed_F``: (K, 4, 4) poses of the round's failed grasps, in F
     (marks ``Refined.tried``); ``X_FC``: the pose of the camera that took the cloud (marks
     ``Refined.seen``, with ``config.view_check``; None: every grasp counts as seen);
     ``view_bounds_C``: that camera image's bounds (:meth:`stack.geometry.cloud.Intrinsics.view_bounds`;
-    None: the cloud's extent seen from ``X_FC``, :func:`stack.geometry.cloud.view_bounds`)."""
+    None: the cloud's extent seen from ``X_FC``, :func:`stack.geometry.cloud.view_bounds`);
+    ``rescore(grasps_F) -> (N,) scores or None``: the detector's scores of given hands, for the
+    lifted ones with ``config.lift_rescore`` (None, or a None result: they keep their scores;
+    ``grasps.info["rescored"]`` marks those scored again)."""
     config = HierarchyConfig() if config is None else config
     if config.lift_order not in LIFT_ORDERS:
         raise ValueError(f"HierarchyConfig.lift_order must be one of {', '.join(LIFT_ORDERS)}, "
@@ -457,8 +485,10 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
                                    max_back=config.lift_max)
         if config.center and (lifted > 0).any():
             g = _center_again(grid, g, np.flatnonzero(lifted > 0), hand, config.width_margin)
+        if config.lift_rescore and rescore is not None and (lifted > 0).any():
+            g = _scored_again(g, np.flatnonzero(lifted > 0), rescore)
     clustered = unlifted if config.lift_order == "group" else g     # the same scores, in the same order
-    confident = np.flatnonzero(g.scores > config.cluster_min_score)
+    confident = np.flatnonzero(clustered.scores > config.cluster_min_score)
     sub_labels, centers = cluster_grasps(clustered.subset(confident), distance=config.cluster_distance,
                                          angle_deg=config.cluster_angle_deg,
                                          min_inliers=config.cluster_min_inliers)

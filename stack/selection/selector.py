@@ -14,6 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from stack.detection.interface import Observation
+from stack.geometry.cloud import transform_points
 from stack.geometry.hand import HandGeometry
 from stack.io.shared import SharedValue
 from stack.selection.hierarchy import HierarchyConfig, near_failed, refine, select_hierarchical
@@ -50,7 +52,7 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
            weights: RankingWeights | None = None, X_WB: np.ndarray | None = None, table_z: float = 0.0,
            pregrasp_distance: float = 0.1,
            config_ok: Callable[[np.ndarray], bool] | None = None, failed_W=None,
-           retry: HierarchyConfig | None = None, demote_unseen: bool = True) -> Selection:
+           retry: HierarchyConfig | None = None, demote_unseen: bool = True, scorer=None) -> Selection:
     """The reachable plans of ``detection`` (a :class:`stack.detection.interface.Detection`).
 
     ``weights`` None: the default :class:`RankingWeights`; ``X_WB`` None: the identity.
@@ -58,7 +60,9 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
     are tried last (:func:`stack.selection.hierarchy.near_failed`, with the hierarchy's
     ``retry_distance`` and ``retry_angle_deg``; without a hierarchy, ``retry`` gives them, by
     default the hierarchy's defaults: off). ``demote_unseen``: see
-    :func:`stack.selection.hierarchy.select_hierarchical`."""
+    :func:`stack.selection.hierarchy.select_hierarchical`. ``scorer``: the
+    :class:`stack.detection.interface.GraspDetector` that made the detection, to score hands the
+    hierarchy moved (its ``score``; the lift's ``lift_rescore``); None: they keep their scores."""
     t0 = time.perf_counter()
     weights = RankingWeights() if weights is None else weights
     X_WB = np.eye(4) if X_WB is None else X_WB
@@ -70,7 +74,8 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
     elif hierarchy is not None and len(detection.grasps_W):
         refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z,
                          failed_F=failed_W, X_FC=detection.X_WC,
-                         view_bounds_C=detection.view_bounds)
+                         view_bounds_C=detection.view_bounds,
+                         rescore=None if scorer is None else _rescorer(scorer, detection, table_z))
         plans, reason = select_hierarchical(refined, hand=hand, q_seed=q_seed, table_z=table_z,
                                             score_threshold=hierarchy.score_threshold,
                                             demote_unseen=demote_unseen, **kwargs)
@@ -93,6 +98,17 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
         else:
             detail = f"{n} detected, none reachable"
     return Selection(plans, reason, detection, time.perf_counter() - t0, refined, detail)
+
+
+def _rescorer(detector, detection, table_z: float):
+    """``rescore(grasps_W) -> scores or None``: ``detector.score`` on the detection's cloud."""
+    X_WC = np.asarray(detection.X_WC, float)
+    X_CW = np.linalg.inv(X_WC)
+
+    def rescore(grasps_W):
+        obs = Observation(points_C=transform_points(X_CW, detection.points_W), X_WC=X_WC, table_z=table_z)
+        return detector.score(obs, grasps_W.transformed(X_CW, "C"))
+    return rescore
 
 
 def _untried_first(grasps_W, failed_W, retry: HierarchyConfig, **kwargs):

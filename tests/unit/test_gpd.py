@@ -353,11 +353,15 @@ def test_detector_samples_above_the_table_and_uses_the_scorer():
     def by_height(cloud_C, grasps):  # a stand-in for GC: prefer high grasps
         return grasps.positions @ X_WC[2, :3]
 
-    scored = GPDDetector(HAND, n_samples=80, seed=0, scorer=by_height, max_grasps=10).detect(
-        Observation(points_C, X_WC, table_z=0.0))
+    with_scorer = GPDDetector(HAND, n_samples=80, seed=0, scorer=by_height, max_grasps=10)
+    scored = with_scorer.detect(Observation(points_C, X_WC, table_z=0.0))
     assert len(scored) == 10
     assert np.all(np.diff(scored.scores) <= 0), "best first"
     np.testing.assert_allclose(scored.scores[0], by_height(None, g).max())
+    # score: the scorer on given hands (None without one)
+    obs = Observation(points_C, X_WC, table_z=0.0)
+    np.testing.assert_allclose(with_scorer.score(obs, g), by_height(None, g))
+    assert det.score(obs, g) is None
     with pytest.raises(DetectorError):
         GPDDetector(HAND, n_samples=20, scorer=lambda c, gr: np.zeros(1)).detect(
             Observation(points_C, X_WC))

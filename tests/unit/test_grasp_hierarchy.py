@@ -248,6 +248,48 @@ def test_lifted_grasps_in_a_group_of_their_own_leave_the_clusters_as_without_the
     assert not np.allclose(last.centers.poses, off.centers.poses) and last.lifted_centers.all()
 
 
+def test_lifted_grasps_are_scored_again_where_they_now_are():
+    """With ``rescore`` the lifted hands get its scores (and only they: it sees them where the
+    lift left them), so one it now rejects goes from "lifted" to "score_below"; the clusters
+    stay those of the unlifted poses; without ``lift_rescore``, or a scorer that cannot score
+    (None), the scores are the detector's."""
+    pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
+    tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
+    g = grasps([[0.5, 0.0, 0.02], [0.5, 0.02, 0.02], [0.5, -0.02, 0.02]], approaches=[tilt, DOWN, tilt],
+               scores=[0.95, 0.6, 0.9], width=0.084)
+    for i, height in enumerate((0.002, 0.012, 0.003)):
+        g.poses[i, 2, 3] += height - lowest_height(g.poses[i:i + 1], HAND)[0]
+    seen = []
+
+    def rescore(lifted):
+        seen.append(lifted)
+        return np.array([0.2, 0.8])[:len(lifted)]                      # rejects the first lifted
+
+    cfg = HierarchyConfig(lift_max=0.008, cluster_min_inliers=10)
+    plain = refine(pts, g, HAND, cfg, table_z=0.0)
+    ref = refine(pts, g, HAND, cfg, table_z=0.0, rescore=rescore)
+    assert len(seen) == 1 and len(seen[0]) == 2                          # the two lifted only
+    np.testing.assert_allclose(seen[0].poses, plain.grasps.poses[[0, 2]])
+    np.testing.assert_allclose(ref.grasps.scores, [0.2, 0.6, 0.8])
+    assert list(ref.grasps.info["rescored"]) == [True, False, True]
+    groups = ref.groups()
+    assert list(groups["score_above"]) == [1] and list(groups["lifted"]) == [2]
+    assert list(groups["score_below"]) == [0]
+    np.testing.assert_array_equal(ref.labels, plain.labels)
+    assert list(plain.groups()["lifted"]) == [0, 2]
+    off = refine(pts, g, HAND, dataclasses.replace(cfg, lift_rescore=False), table_z=0.0, rescore=rescore)
+    np.testing.assert_allclose(off.grasps.scores, g.scores)
+    assert len(seen) == 1
+    cannot = refine(pts, g, HAND, cfg, table_z=0.0, rescore=lambda _: None)
+    np.testing.assert_allclose(cannot.grasps.scores, g.scores)
+    assert "rescored" not in cannot.grasps.info
+    with pytest.raises(ValueError, match="rescore returned 1 scores for 2"):
+        refine(pts, g, HAND, cfg, table_z=0.0, rescore=lambda _: np.zeros(1))
+    # without the lift nothing is scored again
+    refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=10), table_z=0.0, rescore=rescore)
+    assert len(seen) == 1
+
+
 def four_aligned_and_a_lone_grasp(lone_score: float) -> Grasps:
     """Four top-down grasps over the block's top closing along y, within 3 mm of each other
     (score 0.6: a cluster), and one at the same place closing along x."""
@@ -396,3 +438,36 @@ def test_the_camera_image_bounds_judge_a_cropped_cloud_by_the_image_not_the_crop
     cut = refine(pts, g, HAND, cfg, table_z=0.0, X_FC=X_WC_DOWN,
                  view_bounds_C=view_bounds(transform_points(np.linalg.inv(X_WC_DOWN), pts)))
     np.testing.assert_array_equal(cut.seen, by_cloud.seen)
+
+
+def test_the_selector_asks_the_detector_for_scores_in_its_camera_frame():
+    """``select``'s rescorer hands the detector the cloud and the grasps in C, with the camera
+    pose and the table height, and returns its scores as they are (None included)."""
+    from stack.detection.interface import Detection, GraspDetector
+    from stack.selection.selector import _rescorer
+
+    X_WC = make_pose(DOWN, Y, [0.4, 0.1, 0.6])
+    pts_W = block()
+    asked = []
+
+    class Depth(GraspDetector):
+        def detect(self, observation, rng=None):
+            raise AssertionError("not called")
+
+        def score(self, observation, grasps):
+            asked.append((observation, grasps))
+            return grasps.positions[:, 2]                    # how far in front of the camera
+
+    g_W = grasps([[0.5, 0.0, 0.1], [0.5, 0.0, 0.2]])
+    det = Detection(g_W, pts_W, X_WC, [], 0.0)
+    scores = _rescorer(Depth(), det, 0.02)(g_W)
+    np.testing.assert_allclose(scores, [0.5, 0.4], atol=1e-12)
+    obs, g_C = asked[0]
+    assert g_C.frame == "C" and obs.table_z == 0.02
+    np.testing.assert_allclose(obs.X_WC, X_WC)
+    np.testing.assert_allclose(transform_points(X_WC, obs.points_C), pts_W, atol=1e-12)
+
+    class NoScore(Depth):
+        def score(self, observation, grasps):
+            return None
+    assert _rescorer(NoScore(), det, 0.0)(g_W) is None

@@ -7,6 +7,7 @@ from stack.detection.hypotheses import orientation_set
 from stack.detection.interface import DETECTORS, DetectorError, Observation
 from stack.detection.networks import WeightsError
 from stack.detection.qd import QDDetector, QDParams, make_qd_detector
+from stack.geometry.grasp import Grasps
 from stack.geometry.hand import HandGeometry, default_hand
 
 HAND = default_hand()
@@ -174,6 +175,26 @@ def test_standoff_moves_each_hand_back_along_its_approach_and_nothing_else():
     np.testing.assert_allclose(g3.poses[:, :3, 3], g0.poses[:, :3, 3] - 0.003 * g0.approaches, atol=1e-12)
     with pytest.raises(ValueError, match="standoff"):
         QDParams(standoff=-0.001).validate()
+
+
+def test_score_gives_detect_s_own_scores_to_its_own_hands():
+    """``score`` sees the cloud GC sees in ``detect`` (here cut 1 cm above a table under the box)
+    and takes the standoff back, so detect's hands, not centred, get detect's scores; a moved
+    hand gets another; qd-rot has no GC to score with."""
+    p = box_cloud(4)
+    obs = Observation(p, np.eye(4), table_z=0.47)                   # the box spans z 0.47-0.53
+    P = QDParams(n_samples=60, center=False, standoff=0.002, network_min_height=0.01)
+    det = QDDetector.load(params=P)
+    g = det.detect(obs)
+    assert len(g) > 5
+    np.testing.assert_allclose(det.score(obs, g), g.scores, atol=1e-5)
+    moved = Grasps(g.poses.copy(), g.widths, g.scores, "C")
+    moved.poses[:, :3, 3] -= 0.02 * moved.poses[:, :3, 2]           # backed off its object
+    assert np.abs(det.score(obs, moved) - g.scores).max() > 0.1
+    assert det.score(obs, g.subset(np.zeros(0, int))).shape == (0,)
+    assert QDDetector.load(mode="qd-rot", params=P).score(obs, g) is None
+    with pytest.raises(DetectorError, match="cannot score"):
+        det.score(Observation(np.full((5, 3), np.nan), np.eye(4)), g)
 
 
 def test_centring_puts_each_hand_midway_between_its_closing_region_points():
