@@ -16,8 +16,8 @@ The paper (Section "Robot experiments", docs/DESIGN.md, "Selection"), step by st
    A pushed grasp is then centred again and its width taken where it now is (ours: deeper,
    the closing region may hold a wider part of the object, as on a cone pushed onto from its
    tip, and a hand opened to the width from before the push landed a finger on it).
-   Ours, not the paper's, and off by default (``lift_max`` 0; at 8 mm three orders were
-   measured on validation rounds and none passed its rule): **a grasp whose open hand reaches
+   Ours, not the paper's (``lift_max`` 8 mm; 0: off; three orders without the new score failed
+   their rules on validation rounds, the fourth form passed): **a grasp whose open hand reaches
    below the table clearance is backed off along its approach until it clears it**
    (:func:`lift_off_table`; at most ``lift_max``, while its closing region still holds points;
    then centred again), where step 4 would reject it. Its score was given deeper, so
@@ -135,13 +135,15 @@ class HierarchyConfig:
     width_margin: float = 0.01
     table_clearance: float = 0.005
     # 2b. A grasp whose open hand reaches below table_clearance is backed off along its approach
-    # until it does not, at most lift_max (0: off, the default) and only while its closing region
-    # still holds points, instead of being rejected by the check of step 4. Measured on validation
-    # rounds (docs/RESULTS.md, "Backing hands off the table"): half the finger depth (22.5 mm)
-    # cost clutter 8 points, hands backed off that far closed on air; 8 mm raised clutter and
-    # pile and lost two isolated configurations ("score" and "last"), and in a group of its own
-    # ("group") lost 3.7 points of clutter, so it is not the default.
-    lift_max: float = 0.0
+    # until it does not, at most lift_max (0: off) and only while its closing region still holds
+    # points, instead of being rejected by the check of step 4. Measured on validation rounds
+    # (docs/RESULTS.md, "Backing hands off the table"): half the finger depth (22.5 mm) cost
+    # clutter 8 points, hands backed off that far closed on air; 8 mm raised clutter and pile and
+    # lost two isolated configurations ("score" and "last"), and in a group of its own ("group")
+    # lost 3.7 points of clutter. 8 mm in a group of its own and scored again by GC where it now
+    # is (lift_rescore) passed its rule (pooled validation 95.9 % / 99.5 % against 96.4 / 99.5,
+    # the isolated seeds' 148 configurations as the default's): the default since 2026-12-24.
+    lift_max: float = 0.008
     # ... and where a lifted grasp goes (its score was given where it was, deeper; LIFT_ORDERS):
     # "group" (a group of its own, "lifted", after "score_above", scored at most the threshold:
     # the end of "score_below"; the clusters are made from the unlifted poses, so the groups

@@ -163,10 +163,10 @@ def test_a_hand_too_near_the_table_is_backed_off_until_it_clears_it():
     assert back[0] == pytest.approx(0.004) and back[1] == 0.0         # 3 mm up at cos 25 deg: two steps
     np.testing.assert_allclose(lifted.poses[0, :3, 3], g.poses[0, :3, 3] - back[0] * tilt, atol=1e-12)
     np.testing.assert_array_equal(lifted.poses[1], g.poses[1])       # horizontal: backing off cannot raise it
-    # refine keeps the tilted grasp with the lift on, and rejects it without (the default) or
+    # refine keeps the tilted grasp with the lift on (the default), and rejects it without or
     # with too short a lift
     assert refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.008), table_z=0.0).free[0]
-    assert not refine(pts, g.subset([0]), HAND, table_z=0.0).free[0]
+    assert refine(pts, g.subset([0]), HAND, table_z=0.0).free[0]
     assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.0), table_z=0.0).free[0]
     assert not refine(pts, g.subset([0]), HAND, HierarchyConfig(lift_max=0.002), table_z=0.0).free[0]
     # farther to go than half the finger depth: not moved
@@ -235,7 +235,7 @@ def test_lifted_grasps_in_a_group_of_their_own_leave_the_clusters_as_without_the
                scores=[0.9, 0.8, 0.7], width=0.084)
     for i, height in enumerate((0.012, 0.002, 0.001)):
         g.poses[i, 2, 3] += height - lowest_height(g.poses[i:i + 1], HAND)[0]
-    off = refine(pts, g, HAND, HierarchyConfig(), table_z=0.0)
+    off = refine(pts, g, HAND, HierarchyConfig(lift_max=0.0), table_z=0.0)
     on = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008), table_z=0.0)
     assert list(off.labels) == [0, 0, 0] and list(off.free) == [True, False, False]
     np.testing.assert_array_equal(on.labels, off.labels)
@@ -286,7 +286,7 @@ def test_lifted_grasps_are_scored_again_where_they_now_are():
     with pytest.raises(ValueError, match="rescore returned 1 scores for 2"):
         refine(pts, g, HAND, cfg, table_z=0.0, rescore=lambda _: np.zeros(1))
     # without the lift nothing is scored again
-    refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=10), table_z=0.0, rescore=rescore)
+    refine(pts, g, HAND, HierarchyConfig(lift_max=0.0, cluster_min_inliers=10), table_z=0.0, rescore=rescore)
     assert len(seen) == 1
 
 
