@@ -192,18 +192,31 @@ class GPGDetector(GraspDetector):
                 "sample_C": np.array([g.get_sample() for g in raw])}
         grasps = Grasps(poses, widths, scores, "C", info)
         if len(grasps) and self.scorer is not None:
-            keep = np.ones(len(points_C), bool)
-            if (self.scorer_min_height is not None and observation is not None
-                    and observation.X_WC is not None and observation.table_z is not None):
-                keep = self._heights(points_C, observation) >= self.scorer_min_height
-            scores = np.asarray(self.scorer(points_C[keep], grasps), float).reshape(-1)
-            grasps = Grasps(grasps.poses, grasps.widths, scores, "C", grasps.info)
+            grasps = Grasps(grasps.poses, grasps.widths, self._score(points_C, observation, grasps), "C",
+                            grasps.info)
             self.last_timing["gc"] = time.perf_counter() - t1
         grasps = grasps.sorted_by_score()
         if self.max_grasps is not None:
             grasps = grasps.subset(np.arange(min(int(self.max_grasps), len(grasps))))
         self.last_reason = ""
         return grasps
+
+    def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
+        """``gpg-gc``: GC's scores of given hands (in C) on the points :meth:`detect` gives it;
+        ``gpg`` (antipodal labels, no scorer): None."""
+        if self.scorer is None:
+            return None
+        if len(grasps) == 0:
+            return np.zeros(0)
+        p = np.asarray(observation.points_C, float)
+        return self._score(p[np.isfinite(p).all(axis=1)], observation, grasps)
+
+    def _score(self, points_C: np.ndarray, observation: Observation | None, grasps: Grasps) -> np.ndarray:
+        keep = np.ones(len(points_C), bool)
+        if (self.scorer_min_height is not None and observation is not None
+                and observation.X_WC is not None and observation.table_z is not None):
+            keep = self._heights(points_C, observation) >= self.scorer_min_height
+        return np.asarray(self.scorer(points_C[keep], grasps), float).reshape(-1)
 
 
 __all__ = ["GPGDetector", "INSTALL_HINT", "INSTALL_HINT_CGN", "INSTALL_HINT_GPG", "PeerUnavailable",

@@ -569,11 +569,12 @@ class QDDetector(GraspDetector):
         return p @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
 
     def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
-        """GC's scores of given hands (in C, in the form :meth:`detect` returns them: the
-        standoff is taken back first, so a hand is scored where GC scored detect's) on the cloud
-        GC sees in :meth:`detect` (finite, within ``max_depth``, downsampled, above
-        ``network_min_height``); None for qd-rot, which has no GC."""
-        if self.gc is None:
+        """GC's scores of given hands (in C, in the form :meth:`detect` returns them: each is
+        moved forward by the standoff first, which :meth:`detect` takes after scoring; a hand
+        the selection pushed forward since is then scored that much past where it stands) on
+        the cloud GC sees in :meth:`detect` (finite, within ``max_depth``, downsampled, above
+        ``network_min_height``); None for qd-rot, whose scores are ROT's."""
+        if self.gc is None or self.mode == "qd-rot":
             return None
         if len(grasps) == 0:
             return np.zeros(0)

@@ -154,7 +154,8 @@ class HierarchyConfig:
     # ... and scored again where it now is, by the detector's own scorer (GC, for QD and GPD;
     # ``refine``'s ``rescore``, which the loop's selector passes), since its score was given
     # deeper: a lifted hand on a low round object closes above the widest part. False, or a
-    # detector that cannot score given hands (the oracle, QD:ROT): the score it was given.
+    # detector that cannot score given hands (the oracle, QD:ROT, GPG without GC, Contact-GraspNet): the
+    # score it was given.
     lift_rescore: bool = True
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
     # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
@@ -387,7 +388,8 @@ class Refined:
     """What the hierarchy made of a detection (all in the detection's frame).
 
     Attributes:
-      grasps: the refined detections (centred, pushed), in the detector's order.
+      grasps: the refined detections (centred, pushed, lifted), in the detector's order; a
+        lifted one scored again (``lift_rescore``) has the new score (``info["rescored"]``).
       labels: (N,) cluster of each (-1: none).
       centers: the cluster centres.
       free: (N,) and free_centers: (C,) collision-free flags.
@@ -489,7 +491,9 @@ def refine(points_F, grasps: Grasps, hand: HandGeometry, config: HierarchyConfig
             g = _center_again(grid, g, np.flatnonzero(lifted > 0), hand, config.width_margin)
         if config.lift_rescore and rescore is not None and (lifted > 0).any():
             g = _scored_again(g, np.flatnonzero(lifted > 0), rescore)
-    clustered = unlifted if config.lift_order == "group" else g     # the same scores, in the same order
+    # "group": the unlifted poses and the detector's scores (the lifted hands' new scores act
+    # only on their group); same grasps, same order
+    clustered = unlifted if config.lift_order == "group" else g
     confident = np.flatnonzero(clustered.scores > config.cluster_min_score)
     sub_labels, centers = cluster_grasps(clustered.subset(confident), distance=config.cluster_distance,
                                          angle_deg=config.cluster_angle_deg,

@@ -9,6 +9,7 @@ clustered and checked against the cloud and the table, then chosen group by grou
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 from collections.abc import Callable
 
@@ -20,6 +21,8 @@ from stack.geometry.hand import HandGeometry
 from stack.io.shared import SharedValue
 from stack.selection.hierarchy import HierarchyConfig, near_failed, refine, select_hierarchical
 from stack.selection.ranking import GraspPlan, RankingWeights, select_grasp
+
+_log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,8 +64,9 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
     ``retry_distance`` and ``retry_angle_deg``; without a hierarchy, ``retry`` gives them, by
     default the hierarchy's defaults: off). ``demote_unseen``: see
     :func:`stack.selection.hierarchy.select_hierarchical`. ``scorer``: the
-    :class:`stack.detection.interface.GraspDetector` that made the detection, to score hands the
-    hierarchy moved (its ``score``; the lift's ``lift_rescore``); None: they keep their scores."""
+    :class:`stack.detection.interface.GraspDetector` that made the detection, to score the hands
+    the hierarchy lifts off the table again (its ``score``; ``lift_rescore``); None: they keep
+    their scores."""
     t0 = time.perf_counter()
     weights = RankingWeights() if weights is None else weights
     X_WB = np.eye(4) if X_WB is None else X_WB
@@ -75,7 +79,7 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
         refined = refine(detection.points_W, detection.grasps_W, hand, hierarchy, table_z=table_z,
                          failed_F=failed_W, X_FC=detection.X_WC,
                          view_bounds_C=detection.view_bounds,
-                         rescore=None if scorer is None else _rescorer(scorer, detection, table_z))
+                         rescore=_rescorer(scorer, detection, table_z, hierarchy))
         plans, reason = select_hierarchical(refined, hand=hand, q_seed=q_seed, table_z=table_z,
                                             score_threshold=hierarchy.score_threshold,
                                             demote_unseen=demote_unseen, **kwargs)
@@ -100,14 +104,26 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
     return Selection(plans, reason, detection, time.perf_counter() - t0, refined, detail)
 
 
-def _rescorer(detector, detection, table_z: float):
-    """``rescore(grasps_W) -> scores or None``: ``detector.score`` on the detection's cloud."""
-    X_WC = np.asarray(detection.X_WC, float)
-    X_CW = np.linalg.inv(X_WC)
+def _rescorer(detector, detection, table_z: float, hierarchy: HierarchyConfig | None = None):
+    """``rescore(grasps_W) -> scores or None``: ``detector.score`` on the detection's cloud; None
+    without a detector or camera pose, or where ``hierarchy`` lifts no hand or scores none again.
+    A scorer that fails leaves the scores as they were (None), with a warning: the selection
+    goes on, as a detector that cannot score."""
+    if detector is None or detection.X_WC is None:
+        return None
+    if hierarchy is not None and not (hierarchy.lift_max > 0 and hierarchy.lift_rescore):
+        return None
 
     def rescore(grasps_W):
+        X_WC = np.asarray(detection.X_WC, float)
+        X_CW = np.linalg.inv(X_WC)
         obs = Observation(points_C=transform_points(X_CW, detection.points_W), X_WC=X_WC, table_z=table_z)
-        return detector.score(obs, grasps_W.transformed(X_CW, "C"))
+        try:
+            return detector.score(obs, grasps_W.transformed(X_CW, "C"))
+        except Exception as e:  # the lifted hands keep their scores; the round goes on
+            _log.warning("%s could not score %d lifted hands again (%s: %s); they keep their scores",
+                         getattr(detector, "name", "the detector"), len(grasps_W), type(e).__name__, e)
+            return None
     return rescore
 
 

@@ -362,6 +362,15 @@ def test_detector_samples_above_the_table_and_uses_the_scorer():
     obs = Observation(points_C, X_WC, table_z=0.0)
     np.testing.assert_allclose(with_scorer.score(obs, g), by_height(None, g))
     assert det.score(obs, g) is None
+    # ... on the points detect gives the scorer: those scorer_min_height above the table
+    clouds = []
+    recording = GPDDetector(HAND, n_samples=20, seed=0, scorer_min_height=0.01,
+                            scorer=lambda c, gr: clouds.append(c) or np.zeros(len(gr)))
+    recording.detect(obs)
+    recording.score(obs, g)
+    assert len(clouds) == 2 and len(clouds[1]) == len(clouds[0]) < len(points_C)
+    np.testing.assert_array_equal(clouds[1], clouds[0])
+    assert (clouds[1] @ X_WC[2, :3] + X_WC[2, 3]).min() >= 0.01
     with pytest.raises(DetectorError):
         GPDDetector(HAND, n_samples=20, scorer=lambda c, gr: np.zeros(1)).detect(
             Observation(points_C, X_WC))

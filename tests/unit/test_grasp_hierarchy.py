@@ -1,5 +1,6 @@
 """The grasp selection hierarchy's stages (stack.selection.hierarchy) on hand-made scenes."""
 import dataclasses
+import logging
 
 import numpy as np
 import pytest
@@ -290,6 +291,31 @@ def test_lifted_grasps_are_scored_again_where_they_now_are():
     assert len(seen) == 1
 
 
+def test_new_scores_of_lifted_hands_leave_the_clusters_as_without_the_lift():
+    """Three aligned tilted grasps over a flat block, two lifted and scored again below the
+    clusters' minimum: with "group" the clusters and centres are those without the lift (made
+    from the unlifted poses and the detector's scores); with "score" the new scores decide and
+    the two leave the cluster, which then has too few members."""
+    pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
+    tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
+    g = grasps([[0.5, 0.0, 0.02], [0.502, 0.0, 0.02], [0.498, 0.0, 0.02]], approaches=[tilt] * 3,
+               scores=[0.9, 0.8, 0.7], width=0.084)
+    for i, height in enumerate((0.012, 0.002, 0.001)):
+        g.poses[i, 2, 3] += height - lowest_height(g.poses[i:i + 1], HAND)[0]
+    low = lambda lifted: np.full(len(lifted), 0.1)                    # noqa: E731
+    off = refine(pts, g, HAND, HierarchyConfig(lift_max=0.0), table_z=0.0)
+    on = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008), table_z=0.0, rescore=low)
+    assert list(off.labels) == [0, 0, 0] and len(off.centers) == 1
+    np.testing.assert_allclose(on.grasps.scores, [0.9, 0.1, 0.1])
+    np.testing.assert_array_equal(on.labels, off.labels)
+    np.testing.assert_allclose(on.centers.poses, off.centers.poses)
+    np.testing.assert_allclose(on.centers.scores, off.centers.scores)
+    assert list(on.groups()["score_below"]) == [1, 2] and not len(on.groups()["lifted"])
+    by_score = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008, lift_order="score"), table_z=0.0,
+                      rescore=low)
+    assert list(by_score.labels) == [-1, -1, -1] and len(by_score.centers) == 0
+
+
 def four_aligned_and_a_lone_grasp(lone_score: float) -> Grasps:
     """Four top-down grasps over the block's top closing along y, within 3 mm of each other
     (score 0.6: a cluster), and one at the same place closing along x."""
@@ -440,7 +466,7 @@ def test_the_camera_image_bounds_judge_a_cropped_cloud_by_the_image_not_the_crop
     np.testing.assert_array_equal(cut.seen, by_cloud.seen)
 
 
-def test_the_selector_asks_the_detector_for_scores_in_its_camera_frame():
+def test_the_selector_asks_the_detector_for_scores_in_its_camera_frame(caplog):
     """``select``'s rescorer hands the detector the cloud and the grasps in C, with the camera
     pose and the table height, and returns its scores as they are (None included)."""
     from stack.detection.interface import Detection, GraspDetector
@@ -471,3 +497,15 @@ def test_the_selector_asks_the_detector_for_scores_in_its_camera_frame():
         def score(self, observation, grasps):
             return None
     assert _rescorer(NoScore(), det, 0.0)(g_W) is None
+
+    class Broken(Depth):
+        def score(self, observation, grasps):
+            raise RuntimeError("out of memory")
+    with caplog.at_level(logging.WARNING, logger="stack.selection.selector"):
+        assert _rescorer(Broken(), det, 0.0)(g_W) is None           # the selection goes on
+    assert "could not score 2 lifted hands again (RuntimeError: out of memory)" in caplog.text
+    # nothing to score again: no rescorer at all
+    assert _rescorer(None, det, 0.0) is None
+    assert _rescorer(Depth(), det, 0.0, HierarchyConfig(lift_max=0.0)) is None
+    assert _rescorer(Depth(), det, 0.0, HierarchyConfig(lift_rescore=False)) is None
+    assert _rescorer(Depth(), det, 0.0, HierarchyConfig()) is not None

@@ -136,8 +136,12 @@ def test_gpg_candidates_are_free_hands_on_the_box(box_scene, hand):
 @pytest.mark.skipif(not HAVE_GPG, reason=SKIP_GPG)
 def test_gpg_scored_by_gc_grasps_the_box(box_scene, hand):
     box, scene, obs = box_scene
-    g = make_qd_detector("gpg-gc", hand=hand).detect(obs)
+    det = make_qd_detector("gpg-gc", hand=hand)
+    g = det.detect(obs)
     _check_on_the_box(g, box, scene, hand, top=10, min_antipodal=8)
+    # score: GC on the points detect gives it, so detect's own hands get detect's scores
+    np.testing.assert_allclose(det.score(obs, g), g.scores, atol=1e-5)
+    assert make_qd_detector("gpg", hand=hand).score(obs, g) is None
 
 
 @pytest.mark.skipif(not HAVE_CGN, reason=SKIP_CGN)

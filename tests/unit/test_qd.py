@@ -1,4 +1,6 @@
 """The QD detector and its ablations (stack.detection.qd) with the shipped weights."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -193,6 +195,13 @@ def test_score_gives_detect_s_own_scores_to_its_own_hands():
     assert np.abs(det.score(obs, moved) - g.scores).max() > 0.1
     assert det.score(obs, g.subset(np.zeros(0, int))).shape == (0,)
     assert QDDetector.load(mode="qd-rot", params=P).score(obs, g) is None
+    assert QDDetector(HAND, det.rot_net, det.gc.net, mode="qd-rot", params=P).score(obs, g) is None
+    # the reference path, downsampling: the same cloud as its detect
+    small = QDParams(n_samples=60, center=False, standoff=0.002, network_min_height=0.01, max_points=1000)
+    for fast in (True, False):
+        d = QDDetector.load(params=dataclasses.replace(small, fast=fast))
+        got = d.detect(obs)
+        np.testing.assert_allclose(d.score(obs, got), got.scores, atol=1e-5)
     with pytest.raises(DetectorError, match="cannot score"):
         det.score(Observation(np.full((5, 3), np.nan), np.eye(4)), g)
 
