@@ -154,6 +154,18 @@ def test_cylinder_across_and_along():
     assert both(standing, make_pose([1, 0, 0], [0, 1, 0], [-0.005, 0, 0]))[0]
 
 
+@pytest.mark.parametrize("mu, expected", [(0.5, False), (0.6, True)])
+def test_a_hand_across_a_lying_prism_needs_mu_above_tan_30_degrees(mu, expected):
+    """An equilateral prism lying on a face: a vertical hand closing across its triangle meets
+    faces 30 deg off its closing axis, antipodal only for mu > tan 30 deg = 0.577
+    (tools/prism_friction_study.py)."""
+    side, length = 0.05, 0.1
+    tri = [(-side / 2, 0.0), (side / 2, 0.0), (0.0, side * np.sqrt(3) / 2)]
+    prism = trimesh.convex.convex_hull(np.array([(x, y, z) for x in (0.0, length) for (y, z) in tri]))
+    pose = make_pose([0, 0, -1.0], [0, 1.0, 0], [length / 2, 0.0, 0.01 + 0.5 * HAND.finger_depth])
+    assert label_grasps(prism, np.eye(4), pose[None], HAND, friction_coefficient=mu)[0] == expected
+
+
 def test_nothing_in_the_hand_is_negative():
     cube = trimesh.creation.box((0.04, 0.04, 0.04))
     r = check_grasps(cube, X_CO, in_C(make_pose(DOWN, [0, 1, 0], [0.2, 0, 0])), HAND)
