@@ -276,6 +276,19 @@ def _clean_cloud_reference(points_C, params: QDParams) -> tuple[np.ndarray, np.n
     return p[rows], rows, ""
 
 
+def _network_cloud(points_C, params: QDParams, *, downsample: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray, str]:
+    """The cloud :meth:`QDDetector.detect_cloud` works on: finite points within max_depth and,
+    with ``downsample``, the first of every voxel when there are more than ``max_points``, by the
+    fast path or the reference one (``params.fast``); (points, their rows, reason if unusable)."""
+    if params.fast:
+        return _clean_cloud(points_C, params, downsample=downsample)
+    p, rows, reason = _clean_cloud_reference(points_C, params)
+    if reason or not downsample:
+        return p, rows, reason
+    return (*_downsample(p, rows, params), "")
+
+
 def _downsample(p: np.ndarray, rows: np.ndarray, params: QDParams) -> tuple[np.ndarray, np.ndarray]:
     """The first point (in the cloud's order) of every ``voxel`` cube, when there are more
     than ``max_points`` (by a stable sort of the voxel keys: the reference path)."""
@@ -433,9 +446,7 @@ class QDDetector(GraspDetector):
         self.last_counts = {}
         timing: dict[str, float] = {}
         t0 = time.perf_counter()
-        downsample = P.fast and sample_indices is None
-        p, rows, reason = (_clean_cloud(points_C, P, downsample=downsample) if P.fast
-                           else _clean_cloud_reference(points_C, P))
+        p, rows, reason = _network_cloud(points_C, P, downsample=sample_indices is None)
         if reason:
             return self._empty(reason, timing)
         if len(p) < MIN_POINTS:
@@ -452,7 +463,7 @@ class QDDetector(GraspDetector):
                                     f"{int((bad | (local < 0)).sum())} are not")
             p_all, rows_all = p, rows
         else:
-            p_all, rows_all = (p, rows) if downsample else _downsample(p, rows, P)
+            p_all, rows_all = p, rows
             cand = np.arange(len(p_all))
             if P.min_sample_height is not None and X_WC is not None and table_z is not None:
                 X = np.asarray(X_WC, float)
@@ -579,11 +590,7 @@ class QDDetector(GraspDetector):
         if len(grasps) == 0:
             return np.zeros(0)
         P = self.params
-        if P.fast:
-            p, _, reason = _clean_cloud(observation.points_C, P, downsample=True)
-        else:
-            p, rows, reason = _clean_cloud_reference(observation.points_C, P)
-            p = _downsample(p, rows, P)[0] if not reason else p
+        p, _, reason = _network_cloud(observation.points_C, P)
         if reason:
             raise DetectorError(f"qd: cannot score hands in this cloud: {reason}")
         p = p[self._network_points(p, observation.X_WC, observation.table_z)]

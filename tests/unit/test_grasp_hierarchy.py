@@ -225,17 +225,25 @@ def test_where_a_lifted_grasp_goes_by_lift_order():
         refine(pts, g, HAND, dataclasses.replace(cfg, lift_order="first"), table_z=0.0)
 
 
-def test_lifted_grasps_in_a_group_of_their_own_leave_the_clusters_as_without_the_lift():
-    """Three aligned tilted grasps over a flat block, two of which reach below the table
-    clearance: with ``lift_order`` "group" the clusters and centres are those without the lift
-    (the lifted grasps neither join nor move one), and the two lifted grasps leave the inliers
-    for "lifted"; with "last" the lifted poses are clustered and the centre moves."""
+def three_aligned_over_a_book():
+    """A book lying flat (26 mm) and three aligned grasps across it tilted 25 deg (scores 0.9,
+    0.8, 0.7), their open hands' lowest corners 12, 2 and 1 mm above the table: the last two
+    need a lift."""
     pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
     tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
     g = grasps([[0.5, 0.0, 0.02], [0.502, 0.0, 0.02], [0.498, 0.0, 0.02]], approaches=[tilt] * 3,
                scores=[0.9, 0.8, 0.7], width=0.084)
     for i, height in enumerate((0.012, 0.002, 0.001)):
         g.poses[i, 2, 3] += height - lowest_height(g.poses[i:i + 1], HAND)[0]
+    return pts, g
+
+
+def test_lifted_grasps_in_a_group_of_their_own_leave_the_clusters_as_without_the_lift():
+    """Three aligned tilted grasps over a flat block, two of which reach below the table
+    clearance: with ``lift_order`` "group" the clusters and centres are those without the lift
+    (the lifted grasps neither join nor move one), and the two lifted grasps leave the inliers
+    for "lifted"; with "last" the lifted poses are clustered and the centre moves."""
+    pts, g = three_aligned_over_a_book()
     off = refine(pts, g, HAND, HierarchyConfig(lift_max=0.0), table_z=0.0)
     on = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008), table_z=0.0)
     assert list(off.labels) == [0, 0, 0] and list(off.free) == [True, False, False]
@@ -296,12 +304,7 @@ def test_new_scores_of_lifted_hands_leave_the_clusters_as_without_the_lift():
     clusters' minimum: with "group" the clusters and centres are those without the lift (made
     from the unlifted poses and the detector's scores); with "score" the new scores decide and
     the two leave the cluster, which then has too few members."""
-    pts = block(center=(0.5, 0.0, 0.013), size=(0.1, 0.064, 0.026))
-    tilt = np.array([np.sin(np.radians(25)), 0.0, -np.cos(np.radians(25))])
-    g = grasps([[0.5, 0.0, 0.02], [0.502, 0.0, 0.02], [0.498, 0.0, 0.02]], approaches=[tilt] * 3,
-               scores=[0.9, 0.8, 0.7], width=0.084)
-    for i, height in enumerate((0.012, 0.002, 0.001)):
-        g.poses[i, 2, 3] += height - lowest_height(g.poses[i:i + 1], HAND)[0]
+    pts, g = three_aligned_over_a_book()
     low = lambda lifted: np.full(len(lifted), 0.1)                    # noqa: E731
     off = refine(pts, g, HAND, HierarchyConfig(lift_max=0.0), table_z=0.0)
     on = refine(pts, g, HAND, HierarchyConfig(lift_max=0.008), table_z=0.0, rescore=low)
