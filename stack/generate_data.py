@@ -6,7 +6,8 @@ Usage::
         [--objects 300] [--workers 2] [--seed 0] [--chunk-size 20] [--split 0.7,0.15,0.15] \\
         [--gc-per-view 100] [--max-cloud-points 8192] [--noise-std 0.0] \\
         [--depth-noise none|structured_light] [--ray-address ADDRESS] \\
-        [--hand models/franka_hand/hand_geometry.yaml] [--scenes N [--scene-objects 1,10]]
+        [--hand models/franka_hand/hand_geometry.yaml] [--scenes N [--scene-objects 1,10]] \\
+        [--label-friction 0.5]
 
 The pipeline is :mod:`stack.data.generate`, the files it writes :mod:`stack.data.format` (both
 below the options); :class:`stack.data.dataset.Dataset` reads them.
@@ -79,6 +80,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="make N table-top scenes of the objects instead of isolated objects (the "
                         "wrist camera's views, labels on the whole scene; --views per scene; "
                         "stack.data.scenes)")
+    p.add_argument("--label-friction", type=float, default=data_generate.DEFAULT_FRICTION_COEFFICIENT,
+                   metavar="MU",
+                   help="friction coefficient of the labels' antipodal test: the friction cone's "
+                        "half-angle is atan(MU) (default 0.5, the paper's); recorded in the manifest")
     p.add_argument("--scene-objects", type=_pair_arg, default=(1, 10), metavar="FEWEST,MOST",
                    help="objects per scene (default 1,10)")
     add_hand_arg(p, help="hand geometry file the hypotheses are pushed and labelled with (default: "
@@ -95,7 +100,7 @@ def config_from_args(args: argparse.Namespace) -> DataConfig:
                        seed=args.seed, chunk_size=args.chunk_size, split=args.split,
                        gc_per_view=args.gc_per_view, max_cloud_points=args.max_cloud_points,
                        noise_std=args.noise_std, scenes=args.scenes, scene_objects=args.scene_objects,
-                       depth_noise=args.depth_noise)
+                       depth_noise=args.depth_noise, label_friction=args.label_friction)
 
 
 def main(argv=None) -> int:

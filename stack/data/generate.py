@@ -55,6 +55,7 @@ import importlib
 import inspect
 import json
 import logging
+import math
 import os
 import sys
 import time
@@ -86,6 +87,11 @@ from stack.objects import load_mesh_dir, make_object_set, mesh_digest, object_se
 #: Environment variable naming a module to use in place of the real hypotheses/render/labels
 #: functions (tests use it to run the pipeline fast in subprocesses; see ``load_backend``).
 BACKEND_ENV = "QD_GENERATE_DATA_BACKEND"
+
+#: The labeller's friction coefficient by default, the paper's mu = 0.5: the value of
+#: ``stack.groundtruth.antipodal.DEFAULT_FRICTION_COEFFICIENT``, written here so that this module
+#: need not load numba (a test checks the two agree).
+DEFAULT_FRICTION_COEFFICIENT = 0.5
 
 
 class BadInput(ValueError):
@@ -121,6 +127,8 @@ class DataConfig:
       scenes: 0: isolated objects (one chunk per object and group of views); N > 0: N
         table-top scenes of the objects instead (:mod:`stack.data.scenes`; ``views`` per scene).
       scene_objects: (fewest, most) objects per scene.
+      label_friction: the friction coefficient mu of the labels' antipodal test (the friction
+        cone's half-angle is atan(mu)); the default is the labeller's, the paper's 0.5.
     """
 
     object_set: str
@@ -137,6 +145,7 @@ class DataConfig:
     scenes: int = 0
     scene_objects: tuple[int, int] = (1, 10)
     depth_noise: str = "none"
+    label_friction: float = DEFAULT_FRICTION_COEFFICIENT
 
     def validate(self) -> None:
         """Raises BadInput naming the first argument out of range."""
@@ -161,14 +170,21 @@ class DataConfig:
         if self.depth_noise not in NAMED_NOISE:
             raise BadInput(f"--depth-noise: unknown model {self.depth_noise!r}; "
                            f"use one of {sorted(NAMED_NOISE)}")
+        if not (math.isfinite(self.label_friction) and self.label_friction > 0):
+            raise BadInput(f"--label-friction must be a friction coefficient > 0, got {self.label_friction}")
 
     def to_dict(self) -> dict:
         """The fields as the manifest stores them; a dataset of isolated objects has no scene
-        keys, and one with exact depth no ``depth_noise`` (so that datasets made before those
-        existed resume)."""
+        keys, one with exact depth no ``depth_noise``, and one labelled at the labeller's default
+        friction no ``label_friction`` (so that datasets made before those existed resume; the
+        manifest's ``function_defaults`` holds that default)."""
         d = dataclasses.asdict(self)
         if self.depth_noise == "none":
             del d["depth_noise"]
+        if self.label_friction == DEFAULT_FRICTION_COEFFICIENT:
+            del d["label_friction"]
+        else:
+            d["label_friction"] = float(self.label_friction)
         d["split"] = [float(x) for x in self.split]
         if self.scenes:
             d["scene_objects"] = [int(x) for x in self.scene_objects]
@@ -291,6 +307,14 @@ def view_rngs(seed: int, object_index: int, view_index: int) -> list[np.random.G
             for s in np.random.SeedSequence([seed, 12, object_index, view_index]).spawn(4)]
 
 
+def label_kwargs(cfg: DataConfig) -> dict:
+    """The keywords the labeller gets from ``cfg``: ``friction_coefficient`` when it is not the
+    labeller's default (so that a stand-in backend, the tests', need not know it)."""
+    if cfg.label_friction == DEFAULT_FRICTION_COEFFICIENT:
+        return {}
+    return {"friction_coefficient": float(cfg.label_friction)}
+
+
 def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
     """Renders and labels the views of one chunk.
 
@@ -312,6 +336,7 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
     i = int(spec["object_index"])
     # a stand-in backend (the tests') need not know the keyword when the depth is exact
     noise_model = {} if cfg.depth_noise == "none" else {"depth_noise": depth_noise(cfg.depth_noise)}
+    friction = label_kwargs(cfg)
     mesh = trimesh.Trimesh(spec["vertices"], spec["faces"], process=False)
     try:
         mesh = B.random_scale(mesh, np.random.default_rng([cfg.seed, 10, i]))
@@ -360,7 +385,8 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
         labels = np.zeros((K, R), dtype=bool)
         if valid.any():
             X_CO = np.linalg.inv(X_OC)
-            labels[valid] = np.asarray(B.label_grasps(mesh, X_CO, poses[valid], hand), dtype=bool)
+            labels[valid] = np.asarray(B.label_grasps(mesh, X_CO, poses[valid], hand, **friction),
+                                       dtype=bool)
         kept.append(view_record(v, X_OC, points, normals, sample, labels, valid, poses, rng_gc,
                                 cfg.gc_per_view))
 
@@ -641,7 +667,8 @@ def generate(cfg: DataConfig, out_dir, *, hand: HandGeometry | None = None, work
 def make_config(object_set: str, *, views: int, samples: int = 100, objects: int | None = None, seed: int = 0,
                 chunk_size: int = 20, split=(0.7, 0.15, 0.15), gc_per_view: int = 100,
                 max_cloud_points: int = 8192, noise_std: float = 0.0, scenes: int = 0,
-                scene_objects=(1, 10), depth_noise: str = "none") -> DataConfig:
+                scene_objects=(1, 10), depth_noise: str = "none",
+                label_friction: float = DEFAULT_FRICTION_COEFFICIENT) -> DataConfig:
     """The DataConfig of these arguments: a folder of meshes made absolute, and ``objects`` by
     default 300 for a named set, one per usable mesh of a folder. BadInput for an object set
     that is neither a named set nor a folder, or a folder without usable meshes."""
@@ -663,4 +690,4 @@ def make_config(object_set: str, *, views: int, samples: int = 100, objects: int
                       seed=seed, chunk_size=chunk_size, split=tuple(split),
                       gc_per_view=gc_per_view, max_cloud_points=max_cloud_points,
                       noise_std=noise_std, scenes=scenes, scene_objects=tuple(scene_objects),
-                      depth_noise=depth_noise)
+                      depth_noise=depth_noise, label_friction=float(label_friction))

@@ -157,13 +157,40 @@ def test_the_cameras_noise_model_reaches_the_data(tmp_path, monkeypatch):
 
 def test_an_isolated_dataset_keeps_its_old_config_keys():
     d = gen.DataConfig(object_set="household", views=2, samples=10, objects=2).to_dict()
-    assert "scenes" not in d and "scene_objects" not in d
+    assert "scenes" not in d and "scene_objects" not in d and "label_friction" not in d
+
+
+def test_the_label_friction_reaches_the_labels_and_the_manifest(tmp_path, monkeypatch):
+    """``--label-friction``: the same scene and views, the same valid hands, labelled with a wider
+    friction cone: every hand positive at mu 0.5 stays positive, and more become so. The manifest
+    records the value, and a resume with another one is refused."""
+    from stack.groundtruth.antipodal import DEFAULT_FRICTION_COEFFICIENT
+
+    assert gen.DEFAULT_FRICTION_COEFFICIENT == DEFAULT_FRICTION_COEFFICIENT
+    monkeypatch.delenv(gen.BACKEND_ENV, raising=False)
+    monkeypatch.setattr(gen, "_BACKEND", None)
+    kw = dict(object_set="household", views=2, samples=40, objects=3, seed=5, chunk_size=2,
+              split=(1.0, 0.0, 0.0), scenes=1, scene_objects=(3, 3), max_cloud_points=60000)
+    narrow = gen.generate(gen.DataConfig(**kw), tmp_path / "mu05", progress=False)
+    wide = gen.generate(gen.DataConfig(**kw, label_friction=0.8), tmp_path / "mu08", progress=False)
+    assert "label_friction" not in narrow["config"] and wide["config"]["label_friction"] == 0.8
+    n_pos = w_pos = 0
+    for a, b in zip(Dataset(tmp_path / "mu05").rot_views(), Dataset(tmp_path / "mu08").rot_views()):
+        np.testing.assert_array_equal(a["valid"], b["valid"])
+        assert not (a["labels"] & ~b["labels"]).any(), "a grasp antipodal at mu 0.5 is not at 0.8"
+        n_pos, w_pos = n_pos + a["labels"].sum(), w_pos + b["labels"].sum()
+    assert 0 < n_pos < w_pos
+    with pytest.raises(gen.ConfigMismatch, match="label_friction"):
+        gen.generate(gen.DataConfig(**kw, label_friction=0.6), tmp_path / "mu08", progress=False)
+    gen._BACKEND = None
 
 
 @pytest.mark.parametrize("extra, why", [
     (["--scenes", "-1"], "--scenes must be >= 0"),
     (["--scenes", "2", "--scene-objects", "0,3"], "--scene-objects needs"),
-    (["--scenes", "2", "--scene-objects", "5,3"], "--scene-objects needs")])
+    (["--scenes", "2", "--scene-objects", "5,3"], "--scene-objects needs"),
+    (["--label-friction", "0"], "--label-friction must be"),
+    (["--label-friction", "nan"], "--label-friction must be")])
 def test_bad_scene_arguments_exit_2(tmp_path, capsys, extra, why):
     out = tmp_path / "d"
     code = gd.main(["--object-set", "household", "--views", "1", "--out", str(out), *extra])
