@@ -300,7 +300,7 @@ def metadata_path(path) -> Path:
 def generate_config(config: dict) -> dict:
     """The ``generate_data`` arguments of a dataset manifest's config (for provenance)."""
     keys = ("object_set", "objects", "views", "samples", "seed", "chunk_size", "split", "gc_per_view",
-            "max_cloud_points", "noise_std", "scenes", "scene_objects", "depth_noise")
+            "max_cloud_points", "noise_std", "scenes", "scene_objects", "depth_noise", "label_friction")
     return {k: config[k] for k in keys if k in config}
 
 
@@ -309,7 +309,7 @@ def generate_command(g: dict, folder: str) -> str:
     flags = {"object_set": "--object-set", "objects": "--objects", "views": "--views", "samples": "--samples",
              "seed": "--seed", "chunk_size": "--chunk-size", "gc_per_view": "--gc-per-view",
              "max_cloud_points": "--max-cloud-points", "noise_std": "--noise-std",
-             "depth_noise": "--depth-noise"}
+             "depth_noise": "--depth-noise", "label_friction": "--label-friction"}
     parts = [f"{flags[k]} {g[k]}" for k in flags if k in g]
     if "split" in g:
         parts.append("--split " + ",".join(str(x) for x in g["split"]))

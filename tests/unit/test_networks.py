@@ -106,6 +106,22 @@ def test_the_card_s_data_command_parses_back_to_the_dataset_s_config():
     assert cmd in card
 
 
+def test_the_card_s_data_command_keeps_every_argument_that_shapes_the_labels():
+    """Scenes, the camera's noise model and the label friction reach the card's command."""
+    import shlex
+
+    from stack import generate_data as gd
+    from stack.data.generate import DataConfig
+    from stack.detection.networks import generate_command, generate_config
+
+    want = DataConfig(object_set="household", views=10, samples=100, objects=300, chunk_size=10,
+                      max_cloud_points=60000, scenes=300, scene_objects=(1, 10),
+                      depth_noise="structured_light", label_friction=0.7).to_dict()
+    cmd = generate_command(generate_config(want), "data/scenes300_mu07")
+    assert "--label-friction 0.7" in cmd and "--depth-noise structured_light" in cmd
+    assert gd.config_from_args(gd.parse_args(shlex.split(cmd)[3:])).to_dict() == want
+
+
 def test_the_card_of_weights_trained_on_several_datasets_lists_each():
     from stack.detection.networks import generate_command, provenance_card
 
