@@ -272,7 +272,7 @@ class FinetuneConfig:
     physics: tuple[str, ...]
     out: str
     base: str = str(DEFAULT_WEIGHTS / "gc.pt")
-    mix_data: str = "data/scenes300"   # the default base's dataset (models/qd/README.md)
+    mix_data: str = "data/scenes300_mu07"   # the default base's dataset (models/qd/README.md)
     mix: float = 4.0
     antipodal_val: int = 20000
     epochs: int = 5

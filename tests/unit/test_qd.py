@@ -78,8 +78,11 @@ def test_ablations_agree_with_qd(detectors):
 def test_qd_rot_keeps_the_best_pushable(detectors):
     p = box_cloud(2)
     sample = np.arange(0, len(p), 125)
-    full = detectors["qd-rot"].detect_cloud(p, sample_indices=sample)
-    top = QDDetector.load(mode="qd-rot", params=QDParams(n_keep=25)).detect_cloud(p, sample_indices=sample)
+    # fp32 in both: in bf16 (chosen on a CPU with avx512_bf16) the scores depend on the batch
+    full = QDDetector.load(mode="qd-rot", params=QDParams(n_samples=40, n_keep=None, bf16=False)
+                           ).detect_cloud(p, sample_indices=sample)
+    top = QDDetector.load(mode="qd-rot", params=QDParams(n_keep=25, bf16=False)
+                          ).detect_cloud(p, sample_indices=sample)
     np.testing.assert_allclose(top.scores, full.scores[:25])
 
 
