@@ -191,6 +191,27 @@ def _grid_args(grid: PointGrid):
     return grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start
 
 
+#: A normal within this angle's sine of perpendicular to the view ray faces neither way.
+EDGE_ON_SINE = 1e-9
+
+
+def face_viewpoint(normals: np.ndarray, to_view: np.ndarray) -> np.ndarray:
+    """(Q, 3) unit ``normals`` flipped to face the viewpoint, ``n . to_view >= 0``.
+
+    An eigenvector's sign is LAPACK's choice, and two builds (numpy's and scipy's, on an
+    AVX-512 CPU) choose differently. A normal seen edge-on, perpendicular to the view ray
+    within :data:`EDGE_ON_SINE`, has no side to face, so its sign is set by the normal alone:
+    its largest component (the first of equal ones) is made positive. Either way ``n`` and
+    ``-n`` give the same result."""
+    n = np.asarray(normals, float)
+    v = np.asarray(to_view, float)
+    dot = np.einsum("ij,ij->i", n, v)
+    edge_on = np.abs(dot) <= EDGE_ON_SINE * np.linalg.norm(v, axis=1)
+    lead = n[np.arange(len(n)), np.argmax(np.abs(n), axis=1)] if len(n) else np.zeros(0)
+    flip = np.where(edge_on, lead < 0, dot < 0)
+    return np.where(flip[:, None], -n, n)
+
+
 def estimate_normals(points_C, radius: float, *, query_points=None, viewpoint_C=(0.0, 0.0, 0.0),
                      min_neighbours: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Surface normals from the covariance of the points within ``radius``.
@@ -201,7 +222,7 @@ def estimate_normals(points_C, radius: float, *, query_points=None, viewpoint_C=
       query_points: (Q, 3) where to estimate (default: every point of the cloud, in the order
         given; a PointGrid's own point order if a grid was passed).
       viewpoint_C: the camera position in C; each normal is flipped to face it,
-        ``n . (viewpoint - q) >= 0``.
+        ``n . (viewpoint - q) >= 0`` (:func:`face_viewpoint`; one seen edge-on by a rule of its own).
       min_neighbours: fewer cloud points within ``radius`` (the query point included when it
         is a cloud point) give no normal.
     Returns:
@@ -226,8 +247,7 @@ def estimate_normals(points_C, radius: float, *, query_points=None, viewpoint_C=
     if (count < 0).any():
         raise np.linalg.LinAlgError("Eigenvalues did not converge")
     ok = count >= min_count
-    to_view = np.asarray(viewpoint_C, float).reshape(3) - queries
-    normals = np.where((np.einsum("ij,ij->i", normals, to_view) < 0)[:, None], -normals, normals)
+    normals = face_viewpoint(normals, np.asarray(viewpoint_C, float).reshape(3) - queries)
     normals[~ok] = 0.0
     return normals, ok
 
@@ -251,7 +271,6 @@ def estimate_normals_reference(points_C, radius: float, *, query_points=None, vi
     cov = s2 / c[:, None, None] - mean[:, :, None] * mean[:, None, :]
     _, vecs = np.linalg.eigh(cov)
     normals = vecs[:, :, 0]
-    to_view = np.asarray(viewpoint_C, float).reshape(3) - queries
-    normals = np.where((np.einsum("ij,ij->i", normals, to_view) < 0)[:, None], -normals, normals)
+    normals = face_viewpoint(normals, np.asarray(viewpoint_C, float).reshape(3) - queries)
     normals[~ok] = 0.0
     return normals, ok

@@ -23,7 +23,7 @@ from stack.detection.descriptors import (
 from stack.detection.networks import choose_precision, make_network, predict, predict_reference
 from stack.detection.qd import QDDetector, QDParams, _clean_cloud, _clean_cloud_reference, _downsample
 from stack.geometry.hand_collision import PointGrid
-from stack.geometry.normals import estimate_normals, estimate_normals_reference
+from stack.geometry.normals import estimate_normals, estimate_normals_reference, face_viewpoint
 
 
 def _same_fp32_bits() -> bool:
@@ -151,6 +151,23 @@ def test_normals_kernel_equals_numpy_eigh(scene):
     off_cloud = np.array([[0.0, 0.0, 9.0], [0.0, 0.0, 0.45]])   # no neighbours; maybe a few
     np.testing.assert_array_equal(estimate_normals(q, 0.01, query_points=off_cloud)[0],
                                   estimate_normals_reference(q, 0.01, query_points=off_cloud)[0])
+
+
+def test_a_normal_faces_the_camera_whatever_sign_lapack_gave_it():
+    """n and -n give the same normal: facing the viewpoint, or, seen edge-on (perpendicular to
+    the view ray, where two LAPACK builds were seen to disagree), with its largest component
+    positive."""
+    n = np.array([[0.0, 0.0, -1.0],                     # faces away: flipped
+                  [0.6, 0.0, 0.8],                      # faces the camera: kept
+                  [-0.998, 0.0, 0.0612],                # edge-on (to_view along y): lead made +
+                  [0.0, 0.0, 0.0]])                     # no normal: stays zero
+    n[2] /= np.linalg.norm(n[2])
+    to_view = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
+    a, b = face_viewpoint(n, to_view), face_viewpoint(-n, to_view)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a[:2], [[0.0, 0.0, 1.0], [0.6, 0.0, 0.8]])
+    assert a[2, 0] > 0 and a[2, 2] < 0 and not a[3].any()
+    assert face_viewpoint(np.zeros((0, 3)), np.zeros((0, 3))).shape == (0, 3)
 
 
 @pytest.mark.parametrize("kind, n", [("rot", 300), ("gc", 1100)])   # 1100: two FC batches
