@@ -241,8 +241,10 @@ def reference_cases():
         return sorted({k.rsplit("/", 1)[0] for k in z.files if k.endswith("/kwargs")})
 
 
-#: The stored references were made on a CPU with AVX-512 (numpy's LAPACK kernels follow it).
-REFERENCE_CPU = "avx512f" in cpu_flags()
+#: The stored references were made on an Intel CPU with AVX-512 and AMX (numpy's LAPACK kernels
+#: follow the CPU). An AMD EPYC with AVX-512 but no AMX picks other tangents on the table plane
+#: as an AVX2 one does (146 candidates where the reference has 204), so AVX-512 alone is not enough.
+REFERENCE_CPU = {"avx512f", "amx_bf16"} <= cpu_flags()
 
 
 @pytest.mark.parametrize("case", reference_cases())
@@ -251,10 +253,11 @@ def test_candidates_equal_the_stored_reference(case):
         # The scene clouds hold the table plane. On a plane the two smaller eigenvalues of a
         # sample's normal moments are equal, so its curvature axis is any tangent direction and
         # numpy's eigh picks one by its CPU's kernels: the frames, and so the candidates, differ
-        # (an AVX2 EPYC: 146 candidates where the reference has 204). Not a change of the code;
-        # a canonical tangent on planar patches would remove it, and change GPD's candidates.
+        # (an AVX2 EPYC, and an AVX-512 one: 146 candidates where the reference has 204). Not a
+        # change of the code; a canonical tangent on planar patches would remove it, and change
+        # GPD's candidates.
         pytest.skip("the table plane's local frames are degenerate and follow the CPU's LAPACK "
-                    "kernels; the references were made with AVX-512")
+                    "kernels; the references were made with AVX-512 and AMX")
     # tests/unit/data/gpd_candidates.npz holds the candidates of the code before GPD's
     # deepening moved to the shared push (stack.geometry.push), made by
     # tests/unit/data/make_gpd_candidates.py on its stored clouds: the same clouds must give
