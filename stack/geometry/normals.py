@@ -2,7 +2,8 @@
 
 GPD's normal estimate (PCL ``NormalEstimationOMP`` with a radius, flipped towards the view
 point): for each query point, the covariance of the cloud points within ``radius``; its
-smallest-eigenvalue eigenvector, oriented so that ``n . (viewpoint - p) > 0``. Points with fewer
+smallest-eigenvalue eigenvector, oriented so that ``n . (viewpoint - p) >= 0`` (one seen
+edge-on by its largest component, :func:`face_viewpoint`). Points with fewer
 than 3 neighbours get no normal. The neighbourhood sums run in numba over a
 :class:`stack.geometry.hand_collision.PointGrid`; GPD's local frames
 (:func:`stack.detection.gpd.estimate_local_frames`) reuse the same kernels. GC's images and

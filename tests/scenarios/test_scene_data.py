@@ -169,19 +169,23 @@ def test_the_label_friction_reaches_the_labels_and_the_manifest(tmp_path, monkey
     assert gen.DEFAULT_FRICTION_COEFFICIENT == DEFAULT_FRICTION_COEFFICIENT
     monkeypatch.delenv(gen.BACKEND_ENV, raising=False)
     monkeypatch.setattr(gen, "_BACKEND", None)
-    kw = dict(object_set="household", views=2, samples=40, objects=3, seed=5, chunk_size=2,
-              split=(1.0, 0.0, 0.0), scenes=1, scene_objects=(3, 3), max_cloud_points=60000)
-    narrow = gen.generate(gen.DataConfig(**kw), tmp_path / "mu05", progress=False)
-    wide = gen.generate(gen.DataConfig(**kw, label_friction=0.8), tmp_path / "mu08", progress=False)
-    assert "label_friction" not in narrow["config"] and wide["config"]["label_friction"] == 0.8
-    n_pos = w_pos = 0
-    for a, b in zip(Dataset(tmp_path / "mu05").rot_views(), Dataset(tmp_path / "mu08").rot_views()):
-        np.testing.assert_array_equal(a["valid"], b["valid"])
-        assert not (a["labels"] & ~b["labels"]).any(), "a grasp antipodal at mu 0.5 is not at 0.8"
-        n_pos, w_pos = n_pos + a["labels"].sum(), w_pos + b["labels"].sum()
-    assert 0 < n_pos < w_pos
-    with pytest.raises(gen.ConfigMismatch, match="label_friction"):
-        gen.generate(gen.DataConfig(**kw, label_friction=0.6), tmp_path / "mu08", progress=False)
+    for scenes in (1, 0):   # a scene, and isolated objects
+        kw = dict(object_set="household", views=2, samples=40, objects=3, seed=5, chunk_size=2,
+                  split=(1.0, 0.0, 0.0), scenes=scenes, scene_objects=(3, 3), max_cloud_points=60000)
+        narrow = gen.generate(gen.DataConfig(**kw), tmp_path / f"mu05_{scenes}", progress=False)
+        wide = gen.generate(gen.DataConfig(**kw, label_friction=0.8), tmp_path / f"mu08_{scenes}",
+                            progress=False)
+        assert "label_friction" not in narrow["config"] and wide["config"]["label_friction"] == 0.8
+        n_pos = w_pos = 0
+        for a, b in zip(Dataset(tmp_path / f"mu05_{scenes}").rot_views(),
+                        Dataset(tmp_path / f"mu08_{scenes}").rot_views()):
+            np.testing.assert_array_equal(a["valid"], b["valid"])
+            assert not (a["labels"] & ~b["labels"]).any(), "a grasp antipodal at mu 0.5 is not at 0.8"
+            n_pos, w_pos = n_pos + a["labels"].sum(), w_pos + b["labels"].sum()
+        assert 0 < n_pos < w_pos, f"scenes={scenes}"
+        with pytest.raises(gen.ConfigMismatch, match="label_friction"):
+            gen.generate(gen.DataConfig(**kw, label_friction=0.6), tmp_path / f"mu08_{scenes}",
+                         progress=False)
     gen._BACKEND = None
 
 

@@ -75,7 +75,7 @@ def test_ablations_agree_with_qd(detectors):
         assert rs >= mine[min(19, len(mine) - 1)] - 1e-6 or len(mine) < 20
 
 
-def test_qd_rot_keeps_the_best_pushable(detectors):
+def test_qd_rot_keeps_the_best_pushable():
     p = box_cloud(2)
     sample = np.arange(0, len(p), 125)
     # fp32 in both: in bf16 (chosen on a CPU with avx512_bf16) the scores depend on the batch
