@@ -307,12 +307,13 @@ def view_rngs(seed: int, object_index: int, view_index: int) -> list[np.random.G
             for s in np.random.SeedSequence([seed, 12, object_index, view_index]).spawn(4)]
 
 
-def label_kwargs(cfg: DataConfig) -> dict:
-    """The keywords the labeller gets from ``cfg``: ``friction_coefficient`` when it is not the
-    labeller's default (so that a stand-in backend, the tests', need not know it)."""
-    if cfg.label_friction == DEFAULT_FRICTION_COEFFICIENT:
+def label_kwargs(config: dict) -> dict:
+    """The keywords the labellers get from a manifest's ``config`` (``DataConfig.to_dict()``):
+    ``friction_coefficient`` where it holds a ``label_friction``, i.e. one that is not the
+    labeller's default (so that a stand-in backend, the tests', need not know the keyword)."""
+    if "label_friction" not in config:
         return {}
-    return {"friction_coefficient": float(cfg.label_friction)}
+    return {"friction_coefficient": float(config["label_friction"])}
 
 
 def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
@@ -336,7 +337,7 @@ def make_chunk(spec: dict) -> tuple[str, bytes, dict]:
     i = int(spec["object_index"])
     # a stand-in backend (the tests') need not know the keyword when the depth is exact
     noise_model = {} if cfg.depth_noise == "none" else {"depth_noise": depth_noise(cfg.depth_noise)}
-    friction = label_kwargs(cfg)
+    friction = label_kwargs(spec["config"])
     mesh = trimesh.Trimesh(spec["vertices"], spec["faces"], process=False)
     try:
         mesh = B.random_scale(mesh, np.random.default_rng([cfg.seed, 10, i]))

@@ -40,11 +40,11 @@ import numpy as np
 import trimesh
 
 from stack.data.format import chunk_arrays, chunk_counts, npz_bytes, view_record
+from stack.data.generate import label_kwargs
 from stack.detection.hypotheses import orientation_set
 from stack.geometry.depth_noise import depth_noise
 from stack.geometry.hand import HandGeometry
 from stack.geometry.push import push_to_contact
-from stack.groundtruth.antipodal import DEFAULT_FRICTION_COEFFICIENT
 from stack.groundtruth.labels import label_scene_grasps
 from stack.groundtruth.render import RenderError, default_intrinsics, random_scale, render_view
 from stack.groundtruth.table_scene import DEFAULT_SCENE_HALF, TableScene, place_on_table, scene_view_poses
@@ -113,7 +113,7 @@ def make_scene_chunk(spec: dict) -> tuple[str, bytes, dict]:
     R = len(rotations)
     K = samples
     lim = DEFAULT_SCENE_HALF + CROP_MARGIN
-    friction = float(cfg.get("label_friction", DEFAULT_FRICTION_COEFFICIENT))
+    friction = label_kwargs(cfg)
 
     kept, skipped, nan_dropped = [], [], 0
     for v in spec["views"]:
@@ -160,7 +160,7 @@ def make_scene_chunk(spec: dict) -> tuple[str, bytes, dict]:
             X_CO = np.einsum("ij,njk->nik", X_CW, X_WO)
             res = label_scene_grasps([m for _, m in members], X_CO, poses[valid], hand,
                                      table_up_C=X_WC[2, :3], table_offset_C=-X_WC[2, 3],
-                                     friction_coefficient=friction)
+                                     **friction)
             labels[valid] = res.labels
         kept.append(view_record(v, X_WC, points, normals, sample, labels, valid, poses, rng_gc,
                                 int(cfg["gc_per_view"])))

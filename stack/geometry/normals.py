@@ -208,7 +208,7 @@ def face_viewpoint(normals: np.ndarray, to_view: np.ndarray) -> np.ndarray:
     v = np.asarray(to_view, float)
     dot = np.einsum("ij,ij->i", n, v)
     edge_on = np.abs(dot) <= EDGE_ON_SINE * np.linalg.norm(v, axis=1)
-    lead = n[np.arange(len(n)), np.argmax(np.abs(n), axis=1)] if len(n) else np.zeros(0)
+    lead = n[np.arange(len(n)), np.argmax(np.abs(n), axis=1)]
     flip = np.where(edge_on, lead < 0, dot < 0)
     return np.where(flip[:, None], -n, n)
 
