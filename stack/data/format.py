@@ -104,6 +104,15 @@ def code_version() -> dict:
     return {"git_commit": git_state(here)["git_commit"], "sources_sha256": h.hexdigest()}
 
 
+def label_kwargs(config: dict) -> dict:
+    """The keywords the labellers get from a manifest's ``config`` (``DataConfig.to_dict()``):
+    ``friction_coefficient`` where it holds a ``label_friction``, i.e. one that is not the
+    labeller's default (so that a stand-in backend, the tests', need not know the keyword)."""
+    if "label_friction" not in config:
+        return {}
+    return {"friction_coefficient": float(config["label_friction"])}
+
+
 def npz_bytes(arrays: list[tuple[str, np.ndarray]]) -> bytes:
     """An ``.npz`` archive of ``arrays`` (in this order) whose bytes depend only on the arrays.
 

@@ -73,6 +73,7 @@ from stack.data.format import (
     chunk_arrays,
     chunk_counts,
     code_version,
+    label_kwargs,
     npz_bytes,
     orientation_checksum,
     view_record,
@@ -305,15 +306,6 @@ def view_rngs(seed: int, object_index: int, view_index: int) -> list[np.random.G
     """The four generators of one view: render noise, cloud cap, point sample, GC subset."""
     return [np.random.default_rng(s)
             for s in np.random.SeedSequence([seed, 12, object_index, view_index]).spawn(4)]
-
-
-def label_kwargs(config: dict) -> dict:
-    """The keywords the labellers get from a manifest's ``config`` (``DataConfig.to_dict()``):
-    ``friction_coefficient`` where it holds a ``label_friction``, i.e. one that is not the
-    labeller's default (so that a stand-in backend, the tests', need not know the keyword)."""
-    if "label_friction" not in config:
-        return {}
-    return {"friction_coefficient": float(config["label_friction"])}
 
 
 def make_chunk(spec: dict) -> tuple[str, bytes, dict]:

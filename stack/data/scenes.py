@@ -39,8 +39,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from stack.data.format import chunk_arrays, chunk_counts, npz_bytes, view_record
-from stack.data.generate import label_kwargs
+from stack.data.format import chunk_arrays, chunk_counts, label_kwargs, npz_bytes, view_record
 from stack.detection.hypotheses import orientation_set
 from stack.geometry.depth_noise import depth_noise
 from stack.geometry.hand import HandGeometry
