@@ -75,11 +75,13 @@ class PickIK(LeafSystem):
 
     def _calc_view(self, context, output):
         q = self._state.Eval(context)[:6]
-        look_at = self._status.Eval(context).look_at if self._status.HasValue(context) else None
+        status = self._status.Eval(context) if self._status.HasValue(context) else None
+        look_at = None if status is None else status.look_at
         try:
             q_to, what = self.q_view, "viewpoint"
             if look_at is not None:
-                q_to, what = self._closer_view(look_at), "closer viewpoint"
+                what = "search viewpoint" if getattr(status, "searching", False) else "closer viewpoint"
+                q_to = self._closer_view(look_at)
             waypoints = moves.joint_move(q, q_to, q_view=self.q_view, path_ok=self._kwargs["path_ok"],
                                          what=what)
             path = moves.JointPath("view", waypoints)
@@ -102,7 +104,7 @@ class PickIK(LeafSystem):
             if config_ok is None or config_ok(q):
                 return q
             errors.append(f"the camera at {np.round(p, 3).tolist()} puts the arm in collision")
-        raise MotionError("no closer viewpoint: " + "; ".join(errors))
+        raise MotionError(f"no viewpoint above {np.round(look_at[:2], 3).tolist()}: " + "; ".join(errors))
 
     def _calc_pick(self, context, output):
         selection = self._selection.Eval(context)

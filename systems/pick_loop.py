@@ -30,6 +30,7 @@ from stack.objects import make_object_set
 from stack.objects.sets import LOOP_STREAM
 from stack.pick.cycle import CycleConfig, Mode
 from stack.pick.judge import merge_attempt, object_on_table
+from stack.pick.views import search_looks
 from systems.arm_collision import ArmCollisionChecker
 from systems.clutter_scene import make_clutter
 from systems.freeze import FREEZE_CHECK_PERIOD, ObjectFreezer
@@ -59,14 +60,23 @@ class PickLoop:
     logger: RerunLogger | None = None
 
 
-def cycle_config(scenario: Scenario, hand, n_objects: int, round_index: int = 0) -> CycleConfig:
-    """The pick cycle's numbers from the scenario (``max_attempts``: the factor x the objects)."""
+def cycle_config(scenario: Scenario, hand, n_objects: int, round_index: int = 0, *,
+                 table=None, intrinsics=None) -> CycleConfig:
+    """The pick cycle's numbers from the scenario (``max_attempts``: the factor x the objects).
+    With ``planner.search_table`` and the station's ``table`` (``systems.scene.TableTop``) and
+    camera ``intrinsics``, the search looks over the table top beyond the viewpoint's image
+    (:func:`stack.pick.views.search_looks`); none without them."""
     p = scenario.planner
+    looks = ()
+    if p.search_table and table is not None and intrinsics is not None:
+        looks = tuple(tuple(float(v) for v in xy) for xy in search_looks(
+            table.center_xy, table.size_xy, table.z, p.view_position, intrinsics))
     return CycleConfig(settle_time=p.settle_time, close_time=p.close_time, open_time=p.open_time,
                        max_consecutive_failures=p.max_consecutive_failures,
                        max_empty_observations=p.max_empty_observations,
                        max_attempts=p.max_attempts_factor * n_objects, max_aperture=hand.max_aperture,
-                       holding_width=p.holding_width, round_index=round_index, look_closer=p.look_closer)
+                       holding_width=p.holding_width, round_index=round_index, look_closer=p.look_closer,
+                       search_looks=looks)
 
 
 def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Scenario, detector, *,
@@ -106,7 +116,8 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
     timer = builder.AddNamedSystem("trajectory_timer", TrajectoryTimer(
         speed_fraction=scenario.arm.speed_fraction, slow_speed_fraction=scenario.arm.approach_speed_fraction))
     planner = builder.AddNamedSystem("planner", TaskPlanner(
-        cycle_config(scenario, hand, len(station.objects), round_index), q_home=scenario.arm.q_home,
+        cycle_config(scenario, hand, len(station.objects), round_index, table=station.table,
+                     intrinsics=station.intrinsics), q_home=scenario.arm.q_home,
         period=P.period))
     st = station_system
     for src, out, dst, into in (

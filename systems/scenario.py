@@ -189,6 +189,10 @@ class PlannerConfig:
     # the image's border), look again from above it first (stack.pick.cycle, "A closer look").
     # Chosen on validation rounds (docs/RESULTS.md, "A closer look"); false: execute it at once.
     look_closer: bool = True
+    # When a look from the viewpoint finds no executable grasp, look from above the parts of the
+    # table top its image does not cover (stack.pick.views.search_looks) before the observation
+    # counts as empty (stack.pick.cycle, "Search looks"); false: the viewpoint's look alone.
+    search_table: bool = False
     # Planner update period, seconds.
     period: float = 0.02
     # A round ends after this many failed attempts in a row.

@@ -64,6 +64,8 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         end = end_reason_class(r["end_reason"])
         ends[end] = ends.get(end, 0) + 1
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
+    searched = [a for r in rounds for a in r["attempts"] if a.get("searched")]
+    search_empty = sum(e.get("view") == "search" for r in rounds for e in r.get("empty_observations", []))
     return {
         "protocol": protocol,
         "scenario_sha256": fingerprint,
@@ -78,6 +80,10 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         "object_removal_rate": removed / objects if objects else None,
         "failures": failures,
         "empty_observations": empty,
+        # the search looks (stack.pick.cycle): those that found nothing (or were out of reach)
+        # and the attempts made from one
+        "search_looks": {"empty": int(search_empty), "attempts": len(searched),
+                         "successes": sum(bool(a["success"]) for a in searched)},
         "round_end_reasons": ends,
         "knocked_off": sum(len(r["knocked_off"]) for r in rounds),
         "planning_s": {"median": float(np.median(plan_s)) if plan_s else None,
@@ -113,8 +119,12 @@ def format_table(results: dict) -> str:
         lines.append("failed attempts: " + ", ".join(
             f"{k} {v}" for k, v in sorted(results["failures"].items())))
     if results.get("empty_observations"):
-        lines.append("observations without an executable grasp: " + ", ".join(
+        lines.append("looks without an executable grasp: " + ", ".join(
             f"{k} {v}" for k, v in sorted(results["empty_observations"].items())))
+    search = results.get("search_looks")
+    if search and (search["empty"] or search["attempts"]):
+        lines.append(f"search looks beyond the viewpoint's image: {search['empty']} found nothing; "
+                     f"{search['attempts']} attempts from one, {search['successes']} successes")
     lines.append("rounds ended: "
                  + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
                  + f"; objects knocked off the table {results['knocked_off']}")

@@ -30,7 +30,18 @@ executed. A closer look that finds nothing executable is an empty observation, a
 arm goes back to the viewpoint. Attempts record ``in_view``, ``looked_closer`` and, when the
 closer view was out of reach, ``closer_look_error``.
 
-The round ends when the table is clear, after ``max_empty_observations`` looks in a row
+**Search looks** (``CycleConfig.search_looks``): the viewpoint's image need not cover the whole
+table top (:mod:`stack.pick.views`), and objects that lie beyond it are never seen from there.
+When a look from the viewpoint yields no executable grasp, the cycle looks from each search
+position in turn (the camera above it, looking down, as for a closer look) and executes the first
+executable grasp one of them finds (attempts record ``searched``; no closer look is taken from a
+search view). A search view the arm cannot reach is skipped (recorded as an empty observation,
+``unreachable``). Only when the viewpoint and all its search looks found nothing does the
+observation count as empty; the arm then goes back to the viewpoint. Every look without a grasp
+is recorded in ``empty_observations`` with its ``view`` (``viewpoint``, ``closer`` or
+``search``).
+
+The round ends when the table is clear, after ``max_empty_observations`` observations in a row
 without an executable grasp (the end reason is the last one's: ``no_grasp`` or
 ``unreachable``), after ``max_consecutive_failures`` failed attempts in a row, after
 ``max_attempts`` attempts, when the detector cannot run (``detector_error: ...``) or when a
@@ -99,6 +110,8 @@ class CycleConfig:
     holding_width: float = 0.002
     round_index: int = 0
     look_closer: bool = False
+    #: camera positions (x, y in W) of the search looks, in the order taken (module docstring)
+    search_looks: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,6 +177,10 @@ class CycleMemory(SharedValue):
     look_at: np.ndarray | None = None
     closer: bool = False
     pending: tuple | None = None
+    # search looks (module docstring): whether the arm is at (or moving to) a search view, and
+    # the index of the next search position of this observation
+    searching: bool = False
+    search_next: int = 0
 
     def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The arm's desired joint positions and velocities at time t."""
@@ -377,13 +394,37 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
               else f"{len(selection.plans)} reachable grasp(s), none with an executable motion; "
                    f"the last: {plan_error.removeprefix('unreachable: ')}")
     m.last_look = Look(t, pick, False, f"{reason}: {detail}")
+    view = "search" if m.searching else "closer" if m.closer else "viewpoint"
+    _record_empty(m, t, reason, detail, view, candidates=len(detection.grasps_W),
+                  detect_s=detection.detect_s, select_s=selection.select_s)
+    if (m.searching or not m.closer) and m.search_next < len(cfg.search_looks):
+        return _search_next(m, t, cfg, events)
+    _observation_empty(m, t, reason, cfg, events)
+
+
+def _record_empty(m: CycleMemory, t: float, reason: str, detail: str, view: str, **counts) -> None:
     m.empty_observations = list(m.empty_observations) + [
-        {"t": t, "reason": reason, "detail": detail, "candidates": len(detection.grasps_W),
-         "detect_s": detection.detect_s, "select_s": selection.select_s}]
+        {"t": t, "reason": reason, "detail": detail, "view": view,
+         **{"candidates": 0, "detect_s": 0.0, "select_s": 0.0, **counts}}]
+
+
+def _search_next(m: CycleMemory, t: float, cfg: CycleConfig, events: list[Event]) -> None:
+    """To the next search view (CHANGE_VIEW plans the move to it on the next tick)."""
+    xy = cfg.search_looks[m.search_next]
+    m.search_next += 1
+    m.searching = True
+    m.look_at = np.array([float(xy[0]), float(xy[1]), 0.0])
+    events.append(Event("look_search", t, -1, {"at": m.look_at.copy(), "index": m.search_next - 1}))
+    _start(m, Mode.CHANGE_VIEW, t)
+
+
+def _observation_empty(m: CycleMemory, t: float, reason: str, cfg: CycleConfig, events: list[Event]) -> None:
+    """An observation (the viewpoint's look, its search looks or a closer look) found nothing."""
+    m.searching, m.search_next = False, 0
     m.consecutive_empty += 1
     if m.consecutive_empty >= cfg.max_empty_observations:
         return _end_round(m, t, reason, events)
-    if m.closer:  # nothing from up close: back to the viewpoint to look again
+    if m.closer:  # nothing from up close or from a search view: back to the viewpoint to look again
         m.look_at = None
         return _start(m, Mode.CHANGE_VIEW, t)
     _start(m, Mode.OBSERVE, t)  # look again (a detector that samples may find another grasp)
@@ -406,12 +447,14 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
         "candidates": len(detection.grasps_W), "q_grasp": np.round(plan.q_grasp, 6).tolist(),
         "trajectory_s": float(sum(tr.duration for tr in trajs)),
         "empty_observations_before": m.consecutive_empty,
-        "in_view": bool(getattr(plan, "seen", True)), "looked_closer": m.closer,
+        "in_view": bool(getattr(plan, "seen", True)), "looked_closer": m.closer and not m.searching,
+        "searched": m.searching,
     }
     if closer_error:
         m.attempt["closer_look_error"] = closer_error
     m.consecutive_empty = 0
     m.look_at, m.closer, m.pending = None, False, None   # every attempt returns to the viewpoint
+    m.searching, m.search_next = False, 0
     m.last_look = Look(t, pick, True)
     events.append(Event("attempt_started", t, m.attempt["attempt"], {
         "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
@@ -423,11 +466,20 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
 def _change_view(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: list[Event]) -> None:
     """CHANGE_VIEW: the view move planned for the memory's ``look_at`` (set on the last tick),
     to the viewpoint above it or back to the viewpoint. A closer view that cannot be reached
-    executes the grasp the cycle held for it instead (the arm has not moved)."""
+    executes the grasp the cycle held for it instead (the arm has not moved); a search view
+    that cannot be reached is skipped."""
     move = senses.view_move()
     if move.trajectory is None and m.pending is not None:
         pick, plan_s = m.pending
         m.look_at, m.pending = None, None
         return _begin_attempt(m, t, pick, plan_s, cfg, events, closer_error=move.error)
+    if move.trajectory is None and m.searching and m.look_at is not None:
+        _record_empty(m, t, "unreachable", f"search view out of reach: {move.error}", "search")
+        if m.search_next < len(cfg.search_looks):
+            return _search_next(m, t, cfg, events)
+        # none left; the arm is where the last look was taken (m.closer says whether that was
+        # the viewpoint), and the observation found nothing
+        m.look_at = None
+        return _observation_empty(m, t, "unreachable", cfg, events)
     m.closer, m.pending = m.look_at is not None, None
     _start(m, Mode.MOVE_TO_VIEW, t, _trajectory(move))

@@ -418,4 +418,4 @@ def test_pick_ik_plans_the_closer_look_above_the_memorys_look_at(default_station
     np.testing.assert_allclose(far[:2], [0.72, 0.28], atol=1e-6)
     assert far[2] < 0.55 - 0.05
     # nowhere to look from: the path's error says so
-    assert "no closer viewpoint" in camera_at(np.array([2.0, 0.0, 0.05]))
+    assert "no viewpoint above [2.0, 0.0]" in camera_at(np.array([2.0, 0.0, 0.05]))

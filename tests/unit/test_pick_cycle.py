@@ -370,3 +370,82 @@ def test_without_look_closer_a_grasp_out_of_view_is_executed_at_once():
     senses = CloserSenses(next_look=_pick_in("out_of_view"))
     m, seen, _ = run_closer(senses, CFG, until=started)
     assert senses.looks == 1 and m.attempt["group"] == "out_of_view" and not m.attempt["looked_closer"]
+
+
+# Search looks: the viewpoint's look finds nothing; the cycle looks over the rest of the table.
+SEARCH = dataclasses.replace(CFG, look_closer=True, search_looks=((0.5, 0.29), (0.5, -0.29)))
+
+
+@dataclasses.dataclass
+class SearchSenses(CloserSenses):
+    """CloserSenses whose view move to a search position fails for the positions in ``out_of_reach``."""
+
+    out_of_reach: tuple = ()
+
+    def view_move(self):
+        m = self.memory
+        if m is not None and m.look_at is not None and tuple(np.round(m.look_at[:2], 3)) in self.out_of_reach:
+            return _move("view", Q_VIEW, Q_CLOSE, "no IK for the search viewpoint")
+        return super().view_move()
+
+
+def round_ended(m, events):
+    return any(e.kind == "round_ended" for e in events)
+
+
+def test_an_empty_look_is_followed_by_the_search_looks_and_their_grasp_is_executed():
+    senses = SearchSenses(next_look=_pick(n_grasps=0),
+                          later_looks=[_pick(n_grasps=0), _pick_in("out_of_view")])
+    m, seen, modes = run_closer(senses, SEARCH, until=started)
+    assert [e.kind for e in seen] == ["look", "look_search", "look", "look_search", "look", "attempt_started"]
+    np.testing.assert_allclose(seen[1].data["at"], [0.5, 0.29, 0.0])
+    np.testing.assert_allclose(seen[3].data["at"], [0.5, -0.29, 0.0])
+    # no closer look from a search view, even for a grasp out of its view
+    assert m.attempt["searched"] and not m.attempt["looked_closer"] and m.attempt["group"] == "out_of_view"
+    assert [o["view"] for o in m.empty_observations] == ["viewpoint", "search"]
+    # the viewpoint's look and the first search look are one observation, not two empty ones
+    assert m.attempt["empty_observations_before"] == 0 and m.consecutive_empty == 0
+    assert not m.searching and m.search_next == 0 and m.look_at is None and not m.closer
+
+
+def test_a_round_ends_only_when_the_viewpoint_and_every_search_look_found_nothing():
+    cfg = dataclasses.replace(SEARCH, max_empty_observations=1)
+    senses = SearchSenses(next_look=_pick(n_grasps=0))
+    m, seen, _ = run_closer(senses, cfg, until=round_ended)
+    assert senses.looks == 3 and m.done_reason == "no_grasp" and m.consecutive_empty == 1
+    assert [o["view"] for o in m.empty_observations] == ["viewpoint", "search", "search"]
+    # without search looks the same round ends at the first look
+    senses = SearchSenses(next_look=_pick(n_grasps=0))
+    m, _, _ = run_closer(senses, dataclasses.replace(cfg, search_looks=()), until=round_ended)
+    assert senses.looks == 1 and m.done_reason == "no_grasp"
+
+
+def test_after_an_empty_search_the_arm_goes_back_to_the_viewpoint_and_searches_again():
+    cfg = dataclasses.replace(SEARCH, max_empty_observations=2)
+    senses = SearchSenses(next_look=_pick(n_grasps=0), later_looks=[_pick(n_grasps=0)] * 2 + [_pick()])
+    m, seen, modes = run_closer(senses, cfg, until=started)
+    # viewpoint, 2 search looks, back (CHANGE_VIEW with no look_at), viewpoint again: its grasp
+    assert senses.looks == 4 and m.attempt["empty_observations_before"] == 1
+    assert modes[-5:] == [Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.PREGRASP]
+    assert np.allclose(m.q_hold, Q_VIEW)                  # back at the viewpoint before the grasp
+    assert not m.attempt["searched"] and [e.kind for e in seen].count("look_search") == 2
+
+
+def test_a_search_view_out_of_reach_is_skipped():
+    senses = SearchSenses(next_look=_pick(n_grasps=0), later_looks=[_pick()], out_of_reach=((0.5, 0.29),))
+    m, seen, _ = run_closer(senses, SEARCH, until=started)
+    assert senses.looks == 2 and m.attempt["searched"]
+    skipped = m.empty_observations[1]
+    assert skipped["view"] == "search" and skipped["reason"] == "unreachable"
+    assert "no IK for the search viewpoint" in skipped["detail"]
+    searches = [e.data["at"] for e in seen if e.kind == "look_search"]
+    np.testing.assert_allclose(searches, [[0.5, 0.29, 0.0], [0.5, -0.29, 0.0]])  # on to the second
+
+
+def test_when_no_search_view_can_be_reached_the_round_goes_on_from_the_viewpoint():
+    cfg = dataclasses.replace(SEARCH, max_empty_observations=1)
+    senses = SearchSenses(next_look=_pick(n_grasps=0), out_of_reach=((0.5, 0.29), (0.5, -0.29)))
+    m, seen, _ = run_closer(senses, cfg, until=round_ended)
+    assert senses.looks == 1 and m.done_reason == "unreachable"
+    assert [o["reason"] for o in m.empty_observations] == ["no_grasp", "unreachable", "unreachable"]
+    assert np.allclose(m.q_hold, Q_VIEW)                  # the arm never left the viewpoint
