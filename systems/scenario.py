@@ -192,7 +192,8 @@ class PlannerConfig:
     # When a look from the viewpoint finds no executable grasp, look from above the parts of the
     # table top its image does not cover (stack.pick.views.search_looks) before the observation
     # counts as empty (stack.pick.cycle, "Search looks"); false: the viewpoint's look alone.
-    search_table: bool = False
+    # Chosen on validation rounds (docs/RESULTS.md, "Search looks").
+    search_table: bool = True
     # Planner update period, seconds.
     period: float = 0.02
     # A round ends after this many failed attempts in a row.
