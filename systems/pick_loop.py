@@ -205,10 +205,13 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     diagram, station, loop = build_round(scenario, objects_on_table, X_on_table, detector, recorder=recorder,
                                          round_index=round_index, time_offset=time_offset)
     try:
-        return _simulate_round(scenario, round_index, seed, diagram, station, loop, objects=objects,
-                               placed=placed, objects_on_table=objects_on_table, table=table,
-                               clutter_s=clutter_s, t_wall=t_wall, recorder=recorder, progress=progress,
-                               watch=watch)
+        record = _simulate_round(scenario, round_index, seed, diagram, station, loop, objects=objects,
+                                 placed=placed, objects_on_table=objects_on_table, table=table,
+                                 clutter_s=clutter_s, t_wall=t_wall, recorder=recorder, progress=progress,
+                                 watch=watch)
+        # the networks' arithmetic, chosen per process on some CPUs (detector.precision)
+        record["precision"] = dict(detector.precision)
+        return record
     finally:
         release_diagram(diagram)    # pydrake would keep the round's diagram for ever (systems.lifetime)
         del diagram, station, loop

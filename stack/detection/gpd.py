@@ -627,6 +627,12 @@ class GPDDetector(GraspDetector):
             grasps = grasps.subset(np.arange(min(int(self.max_grasps), len(grasps))))
         return grasps
 
+    @property
+    def precision(self) -> dict[str, str]:
+        """``{"gc": ...}``: the GC scorer's arithmetic (empty for a scorer without one)."""
+        p = getattr(self.scorer, "precision", None)
+        return {"gc": p} if isinstance(p, str) else {}
+
     def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
         """The scorer's scores of given hands (in C) in ``observation``, on the points
         :meth:`detect` gives it; None without a scorer."""

@@ -90,6 +90,13 @@ class GraspDetector(abc.ABC):
         GPD's GC); None (the default) where it cannot."""
         return None
 
+    @property
+    def precision(self) -> dict[str, str]:
+        """The arithmetic of each network the detector runs (``{"rot": "bf16", "gc": "fp32"}``,
+        say), which the results record since it can change a round's course; empty (the default)
+        for a detector without networks."""
+        return {}
+
 
 @dataclasses.dataclass(frozen=True)
 class Detection(SharedValue):

@@ -65,6 +65,11 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         ends[end] = ends.get(end, 0) + 1
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
     searched = [a for r in rounds for a in r["attempts"] if a.get("searched")]
+    arithmetic: dict[str, int] = {}
+    for r in rounds:
+        if r.get("precision"):
+            key = " ".join(f"{k} {v}" for k, v in sorted(r["precision"].items()))
+            arithmetic[key] = arithmetic.get(key, 0) + 1
     search_empty = sum(e.get("view") == "search" for r in rounds for e in r.get("empty_observations", []))
     return {
         "protocol": protocol,
@@ -85,6 +90,9 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         "search_looks": {"empty": int(search_empty), "attempts": len(searched),
                          "successes": sum(bool(a["success"]) for a in searched)},
         "round_end_reasons": ends,
+        # rounds per networks' arithmetic ("rot bf16 gc bf16": rounds), chosen per process on
+        # some CPUs (stack.detection.networks.choose_precision)
+        "precision": arithmetic,
         "knocked_off": sum(len(r["knocked_off"]) for r in rounds),
         "planning_s": {"median": float(np.median(plan_s)) if plan_s else None,
                        "max": float(np.max(plan_s)) if plan_s else None},
@@ -128,6 +136,9 @@ def format_table(results: dict) -> str:
     lines.append("rounds ended: "
                  + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
                  + f"; objects knocked off the table {results['knocked_off']}")
+    if results.get("precision"):
+        lines.append("networks' arithmetic: " + ", ".join(
+            f"{k} ({v} rounds)" for k, v in sorted(results["precision"].items())))
     if results["planning_s"]["median"] is not None:
         lines.append(f"planning per attempt (detect + select + IK + timing): median "
                      f"{results['planning_s']['median']:.2f} s, worst {results['planning_s']['max']:.2f} s")

@@ -147,6 +147,10 @@ def test_every_name_behind_make_detector():
     # the scenario's precision reaches the networks
     for precision, want in (("fp32", {"rot": "fp32", "gc": "fp32"}), ("bf16", {"rot": "bf16", "gc": "bf16"})):
         assert make_detector(DetectorConfig(name="qd", precision=precision), HAND).precision == want
+        # GPD runs GC alone; a detector without networks has none to report
+        assert make_detector(DetectorConfig(name="gpd", precision=precision), HAND).precision == {
+            "gc": want["gc"]}
+    assert make_detector(DetectorConfig(name="oracle"), HAND).precision == {}
     assert make_detector(DetectorConfig(name="qd"), HAND).params.bf16 is None      # auto
     with pytest.raises(DetectorError, match="precision must be one of auto, fp32, bf16"):
         make_detector(DetectorConfig(name="qd", precision="int8"), HAND)
