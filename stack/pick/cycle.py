@@ -123,12 +123,14 @@ class Look(SharedValue):
       pick: the ``stack.motion.moves.TimedPick`` of the look (detection, selection, IK, timing).
       executed: whether it started an attempt.
       reason: when not executed: "no_grasp: ..." or "unreachable: ...".
+      view: where the camera looked from: "viewpoint", "closer" (a closer look) or "search".
     """
 
     t: float
     pick: object
     executed: bool
     reason: str = ""
+    view: str = "viewpoint"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -363,6 +365,7 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
     if _table_clear(senses):
         return _end_round(m, t, "cleared", events)
     t0 = time.perf_counter()
+    view = "search" if m.searching else "closer" if m.closer else "viewpoint"
     pick = senses.look()
     m.observations += 1
     events.append(Event("look", t))
@@ -382,19 +385,18 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
         if cfg.look_closer and not plan.seen and not m.closer:
             m.look_at = np.asarray(plan.X_WG, float)[:3, 3].copy()
             m.pending = (pick, time.perf_counter() - t0)
-            m.last_look = Look(t, pick, False, "out_of_view: looking closer")
+            m.last_look = Look(t, pick, False, "out_of_view: looking closer", view)
             events.append(Event("look_closer", t, -1, {"at": m.look_at.copy()}))
             return _start(m, Mode.CHANGE_VIEW, t)
         return _begin_attempt(m, t, pick, time.perf_counter() - t0, cfg, events)
     if detection.error:  # a detector that cannot run will not run on a second look either
-        m.last_look = Look(t, pick, False, plan_error)
+        m.last_look = Look(t, pick, False, plan_error, view)
         return _end_round(m, t, f"detector_error: {detection.error}", events)
     reason = "no_grasp" if plan_error == "no_grasp" else "unreachable"
     detail = (selection.detail if reason == "no_grasp" or plan_error == "unreachable"
               else f"{len(selection.plans)} reachable grasp(s), none with an executable motion; "
                    f"the last: {plan_error.removeprefix('unreachable: ')}")
-    m.last_look = Look(t, pick, False, f"{reason}: {detail}")
-    view = "search" if m.searching else "closer" if m.closer else "viewpoint"
+    m.last_look = Look(t, pick, False, f"{reason}: {detail}", view)
     _record_empty(m, t, reason, detail, view, candidates=len(detection.grasps_W),
                   detect_s=detection.detect_s, select_s=selection.select_s)
     if (m.searching or not m.closer) and m.search_next < len(cfg.search_looks):
@@ -436,6 +438,7 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
     selection = pick.choice.selection
     detection = selection.detection
     plan = pick.choice.paths.plan
+    view = "search" if m.searching else "closer" if m.closer else "viewpoint"
     trajs = [pick.moves[k].trajectory for k in ("to_pregrasp", "approach", "lift")]
     labels = detection.grasps_W.info.get("object_name")
     m.pick = pick
@@ -455,7 +458,7 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
     m.consecutive_empty = 0
     m.look_at, m.closer, m.pending = None, False, None   # every attempt returns to the viewpoint
     m.searching, m.search_next = False, 0
-    m.last_look = Look(t, pick, True)
+    m.last_look = Look(t, pick, True, view=view)
     events.append(Event("attempt_started", t, m.attempt["attempt"], {
         "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
     # Pre-shape: open only as wide as the grasp needs (the detector checked that hand).

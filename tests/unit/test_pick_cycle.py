@@ -333,6 +333,7 @@ def test_a_grasp_out_of_view_is_looked_at_from_above_first():
     assert [e.kind for e in seen] == ["look", "look_closer", "look", "attempt_started"]
     np.testing.assert_allclose(seen[1].data["at"], [0.5, 0.0, 0.05])       # the grasp's position
     assert senses.looks == 2 and m.attempt["group"] == "cluster_centers" and m.attempt["looked_closer"]
+    assert m.last_look.view == "closer"
     # the attempt returns to the viewpoint: the next view move is the plain one again
     assert m.look_at is None and not m.closer and m.pending is None
     # the arm went to the closer view (Q_CLOSE) before the second look
@@ -402,6 +403,7 @@ def test_an_empty_look_is_followed_by_the_search_looks_and_their_grasp_is_execut
     np.testing.assert_allclose(seen[3].data["at"], [0.5, -0.29, 0.0])
     # no closer look from a search view, even for a grasp out of its view
     assert m.attempt["searched"] and not m.attempt["looked_closer"] and m.attempt["group"] == "out_of_view"
+    assert m.last_look.executed and m.last_look.view == "search"
     assert [o["view"] for o in m.empty_observations] == ["viewpoint", "search"]
     # the viewpoint's look and the first search look are one observation, not two empty ones
     assert m.attempt["empty_observations_before"] == 0 and m.consecutive_empty == 0
