@@ -60,7 +60,8 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
     ends: dict[str, int] = {}
     for r in rounds:
         for e in r.get("empty_observations", []):
-            empty[e["reason"]] = empty.get(e["reason"], 0) + 1
+            if e["reason"] != "view_out_of_reach":   # a search view skipped: not a look
+                empty[e["reason"]] = empty.get(e["reason"], 0) + 1
         end = end_reason_class(r["end_reason"])
         ends[end] = ends.get(end, 0) + 1
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
@@ -70,7 +71,8 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         if r.get("precision"):
             key = " ".join(f"{k} {v}" for k, v in sorted(r["precision"].items()))
             arithmetic[key] = arithmetic.get(key, 0) + 1
-    search_empty = sum(e.get("view") == "search" for r in rounds for e in r.get("empty_observations", []))
+    search_empty = [e for r in rounds for e in r.get("empty_observations", []) if e.get("view") == "search"]
+    skipped = sum(e["reason"] == "view_out_of_reach" for e in search_empty)
     return {
         "protocol": protocol,
         "scenario_sha256": fingerprint,
@@ -85,10 +87,10 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         "object_removal_rate": removed / objects if objects else None,
         "failures": failures,
         "empty_observations": empty,
-        # the search looks (stack.pick.cycle): those that found nothing (or were out of reach)
-        # and the attempts made from one
-        "search_looks": {"empty": int(search_empty), "attempts": len(searched),
-                         "successes": sum(bool(a["success"]) for a in searched)},
+        # the search looks (stack.pick.cycle): those that found nothing, the search views out of
+        # the arm's reach (skipped), and the attempts made from one
+        "search_looks": {"empty": len(search_empty) - skipped, "out_of_reach": skipped,
+                         "attempts": len(searched), "successes": sum(bool(a["success"]) for a in searched)},
         "round_end_reasons": ends,
         # rounds per networks' arithmetic ("rot bf16 gc bf16": rounds), chosen per process on
         # some CPUs (stack.detection.networks.choose_precision)
@@ -130,9 +132,10 @@ def format_table(results: dict) -> str:
         lines.append("looks without an executable grasp: " + ", ".join(
             f"{k} {v}" for k, v in sorted(results["empty_observations"].items())))
     search = results.get("search_looks")
-    if search and (search["empty"] or search["attempts"]):
-        lines.append(f"search looks beyond the viewpoint's image: {search['empty']} found nothing; "
-                     f"{search['attempts']} attempts from one, {search['successes']} successes")
+    if search and (search["empty"] or search["attempts"] or search.get("out_of_reach")):
+        lines.append(f"search looks beyond the viewpoint's image: {search['empty']} found nothing"
+                     + (f", {search['out_of_reach']} out of reach" if search.get("out_of_reach") else "")
+                     + f"; {search['attempts']} attempts from one, {search['successes']} successes")
     lines.append("rounds ended: "
                  + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
                  + f"; objects knocked off the table {results['knocked_off']}")

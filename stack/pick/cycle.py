@@ -1,8 +1,8 @@
 """The pick cycle: the state machine that a task planner runs, from what a robot can sense.
 
 Modes: MOVE_TO_VIEW -> OBSERVE -> DETECT -> PREGRASP -> APPROACH -> CLOSE -> LIFT -> CARRY
--> RELEASE -> (MOVE_TO_VIEW ...) -> DONE, with CHANGE_VIEW (a closer look, below) between DETECT
-and MOVE_TO_VIEW. :func:`step` advances the cycle by one planner tick:
+-> RELEASE -> (MOVE_TO_VIEW ...) -> DONE, with CHANGE_VIEW (a closer look or a search look, below)
+between DETECT and MOVE_TO_VIEW. :func:`step` advances the cycle by one planner tick:
 it takes the memory of the last tick, the time and what the robot senses now (:class:`Senses`:
 the arm's joint angles, the gripper's opening, the view move and, when the arm looks, the timed
 pick of the best executable grasp), and returns the new memory and the :class:`Event` s of the
@@ -16,7 +16,8 @@ succeeded when the hand still held it at the drop point; the table is never know
 
 A look of the camera that yields no executable grasp is not an attempt: it is recorded in
 ``empty_observations`` as ``no_grasp`` (none found, or none collision-free) or ``unreachable``
-(none with an IK solution and a path), with the detail, and the arm looks again.
+(none with an IK solution and a path), with the detail, and the arm looks elsewhere (the search
+looks, below) or again.
 
 **A closer look** (``CycleConfig.look_closer``): when the best executable grasp of a look from
 the viewpoint reaches out of the camera's view (its plan's ``seen`` is False: the cloud is blind
@@ -35,11 +36,12 @@ table top (:mod:`stack.pick.views`), and objects that lie beyond it are never se
 When a look from the viewpoint yields no executable grasp, the cycle looks from each search
 position in turn (the camera above it, looking down, as for a closer look) and executes the first
 executable grasp one of them finds (attempts record ``searched``; no closer look is taken from a
-search view). A search view the arm cannot reach is skipped (recorded as an empty observation,
-``unreachable``). Only when the viewpoint and all its search looks found nothing does the
-observation count as empty; the arm then goes back to the viewpoint. Every look without a grasp
-is recorded in ``empty_observations`` with its ``view`` (``viewpoint``, ``closer`` or
-``search``).
+search view). A search view the arm cannot reach is skipped (recorded in ``empty_observations``
+as ``view_out_of_reach``, not a look). Only when the viewpoint and all its search looks found
+nothing does the observation count as empty, as ``unreachable`` when one of its looks saw grasps
+none of which could be executed, else ``no_grasp``; the arm then goes back to the viewpoint.
+Every look without a grasp is recorded in ``empty_observations`` with its ``view``
+(``viewpoint``, ``closer`` or ``search``).
 
 The round ends when the table is clear, after ``max_empty_observations`` observations in a row
 without an executable grasp (the end reason is the last one's: ``no_grasp`` or
@@ -137,8 +139,9 @@ class Look(SharedValue):
 class Event(SharedValue):
     """Something the cycle did at a tick, for the referee, the detector and the logger.
 
-    ``kind``: "look", "attempt_started", "pregrasp_reached", "closed", "lift_done",
-    "carry_done", "released", "attempt_ended" or "round_ended". ``attempt``: the attempt's
+    ``kind``: "look", "look_closer" and "look_search" (``at``: where the camera goes next;
+    ``index``: the search position's), "attempt_started", "pregrasp_reached", "closed",
+    "lift_done", "carry_done", "released", "attempt_ended" or "round_ended". ``attempt``: the attempt's
     index (-1 for none); ``data``: the kind's details (the plan and the grasp's label for
     "attempt_started"; ``success``, ``sensed`` reason and ``motion_error`` for
     "attempt_ended"; ``reason`` for "round_ended").
@@ -179,10 +182,12 @@ class CycleMemory(SharedValue):
     look_at: np.ndarray | None = None
     closer: bool = False
     pending: tuple | None = None
-    # search looks (module docstring): whether the arm is at (or moving to) a search view, and
-    # the index of the next search position of this observation
+    # search looks (module docstring): whether this observation has gone on to its search
+    # views (the arm at one, moving to one, or skipping one out of reach), the index of the
+    # next search position, and the observation's reason so far ("unreachable" wins)
     searching: bool = False
     search_next: int = 0
+    search_reason: str = ""
 
     def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The arm's desired joint positions and velocities at time t."""
@@ -399,8 +404,11 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
     m.last_look = Look(t, pick, False, f"{reason}: {detail}", view)
     _record_empty(m, t, reason, detail, view, candidates=len(detection.grasps_W),
                   detect_s=detection.detect_s, select_s=selection.select_s)
-    if (m.searching or not m.closer) and m.search_next < len(cfg.search_looks):
-        return _search_next(m, t, cfg, events)
+    if m.searching or not m.closer:  # the viewpoint's look or one of its search looks
+        m.search_reason = "unreachable" if "unreachable" in (reason, m.search_reason) else reason
+        if m.search_next < len(cfg.search_looks):
+            return _search_next(m, t, cfg, events)
+        reason = m.search_reason
     _observation_empty(m, t, reason, cfg, events)
 
 
@@ -422,7 +430,7 @@ def _search_next(m: CycleMemory, t: float, cfg: CycleConfig, events: list[Event]
 
 def _observation_empty(m: CycleMemory, t: float, reason: str, cfg: CycleConfig, events: list[Event]) -> None:
     """An observation (the viewpoint's look, its search looks or a closer look) found nothing."""
-    m.searching, m.search_next = False, 0
+    m.searching, m.search_next, m.search_reason = False, 0, ""
     m.consecutive_empty += 1
     if m.consecutive_empty >= cfg.max_empty_observations:
         return _end_round(m, t, reason, events)
@@ -457,7 +465,7 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
         m.attempt["closer_look_error"] = closer_error
     m.consecutive_empty = 0
     m.look_at, m.closer, m.pending = None, False, None   # every attempt returns to the viewpoint
-    m.searching, m.search_next = False, 0
+    m.searching, m.search_next, m.search_reason = False, 0, ""
     m.last_look = Look(t, pick, True, view=view)
     events.append(Event("attempt_started", t, m.attempt["attempt"], {
         "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))
@@ -477,12 +485,12 @@ def _change_view(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, eve
         m.look_at, m.pending = None, None
         return _begin_attempt(m, t, pick, plan_s, cfg, events, closer_error=move.error)
     if move.trajectory is None and m.searching and m.look_at is not None:
-        _record_empty(m, t, "unreachable", f"search view out of reach: {move.error}", "search")
+        _record_empty(m, t, "view_out_of_reach", move.error, "search")
         if m.search_next < len(cfg.search_looks):
             return _search_next(m, t, cfg, events)
         # none left; the arm is where the last look was taken (m.closer says whether that was
         # the viewpoint), and the observation found nothing
         m.look_at = None
-        return _observation_empty(m, t, "unreachable", cfg, events)
+        return _observation_empty(m, t, m.search_reason, cfg, events)
     m.closer, m.pending = m.look_at is not None, None
     _start(m, Mode.MOVE_TO_VIEW, t, _trajectory(move))

@@ -4,10 +4,13 @@ search looks that cover the rest.
 The loop's camera looks straight down from its viewpoint (``planner.view_position``) with its
 image x along W's x (:func:`stack.motion.ik.look_down_camera_pose`, yaw 0), so its footprint on
 the table plane is an axis-aligned rectangle: the 58 x 45 deg camera 0.55 m above the table sees
-0.61 x 0.46 m of it. The table top of the default scene is 0.6 x 0.7 m, so two strips along its
-long sides lie outside the image, and objects that roll there are never seen from the viewpoint.
-:func:`search_looks` gives camera positions above those strips; the pick cycle looks from them
-when a look from the viewpoint finds nothing executable (``stack.pick.cycle``, "Search looks").
+0.61 x 0.46 m of it. The table top of the default scene is 0.6 x 0.7 m, so two 12 cm strips
+along its 0.6 m sides lie outside the image, and objects that roll there are never seen from the
+viewpoint. :func:`search_looks` gives camera positions above those strips; the pick cycle looks
+from them when a look from the viewpoint finds nothing executable (``stack.pick.cycle``, "Search
+looks"). The positions assume the viewpoint's height; where the arm cannot reach a position
+there, ``systems.pick_ik`` takes the camera up to 0.2 m lower, which sees less (for the default
+table a search view 0.2 m lower still covers its strip).
 """
 from __future__ import annotations
 
@@ -60,11 +63,12 @@ def search_looks(table_center_xy, table_size_xy, table_z: float, view_position, 
     vx0, vx1, vy0, vy1 = footprint(view_position, K, table_z)
     fx, fy = vx1 - vx0, vy1 - vy0
     looks = []
-    for lo, hi in ((vy1, ty1), (ty0, vy0)):  # strips beyond +y and -y, the table's whole x range
+    # strips beyond +y and -y (on the table), the table's whole x range
+    for lo, hi in ((max(vy1, ty0), ty1), (ty0, min(vy0, ty1))):
         if hi - lo > min_strip:
             looks += [(x, y) for y in _tile(lo, hi, fy) for x in _tile(tx0, tx1, fx)]
     ys0, ys1 = max(ty0, vy0), min(ty1, vy1)
-    for lo, hi in ((vx1, tx1), (tx0, vx0)):  # beyond +x and -x, between the y strips
+    for lo, hi in ((max(vx1, tx0), tx1), (tx0, min(vx0, tx1))):  # beyond +x and -x, between those
         if hi - lo > min_strip and ys1 > ys0:
             looks += [(x, y) for x in _tile(lo, hi, fx) for y in _tile(ys0, ys1, fy)]
     return np.array(looks, float).reshape(-1, 2)

@@ -20,23 +20,25 @@ def test_search_looks_and_the_arithmetic_are_summed_over_rounds():
         _round(0, [_attempt(True), _attempt(True, searched=True)],
                [{"reason": "no_grasp", "view": "viewpoint"}], {"rot": "bf16", "gc": "bf16"}),
         _round(1, [_attempt(False, searched=True), _attempt(True)],
-               [{"reason": "no_grasp", "view": "viewpoint"}, {"reason": "unreachable", "view": "search"}],
+               [{"reason": "no_grasp", "view": "viewpoint"}, {"reason": "unreachable", "view": "search"},
+                {"reason": "view_out_of_reach", "view": "search"}],
                {"rot": "fp32", "gc": "fp32"}),
         _round(2, [_attempt(True)], [], {"gc": "fp32", "rot": "fp32"}),
     ]
     r = summarize(rounds, 1.0, fingerprint="abc", detector="qd", object_set="household")
-    assert r["search_looks"] == {"empty": 1, "attempts": 2, "successes": 1}
+    assert r["search_looks"] == {"empty": 1, "out_of_reach": 1, "attempts": 2, "successes": 1}
     assert r["empty_observations"] == {"no_grasp": 2, "unreachable": 1}
     assert r["precision"] == {"gc bf16 rot bf16": 1, "gc fp32 rot fp32": 2}
     text = format_table(r)
-    assert ("search looks beyond the viewpoint's image: 1 found nothing; 2 attempts from one, "
-            "1 successes") in text
+    assert ("search looks beyond the viewpoint's image: 1 found nothing, 1 out of reach; 2 attempts "
+            "from one, 1 successes") in text
     assert "networks' arithmetic: gc bf16 rot bf16 (1 rounds), gc fp32 rot fp32 (2 rounds)" in text
 
 
 def test_runs_without_search_looks_or_networks_print_neither():
     rounds = [_round(0, [_attempt(True)], [], {})]
     r = summarize(rounds, 1.0, fingerprint="abc", detector="oracle", object_set="household")
-    assert r["search_looks"] == {"empty": 0, "attempts": 0, "successes": 0} and r["precision"] == {}
+    assert r["search_looks"] == {"empty": 0, "out_of_reach": 0, "attempts": 0, "successes": 0}
+    assert r["precision"] == {}
     text = format_table(r)
     assert "search looks" not in text and "arithmetic" not in text

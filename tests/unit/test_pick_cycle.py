@@ -438,16 +438,50 @@ def test_a_search_view_out_of_reach_is_skipped():
     m, seen, _ = run_closer(senses, SEARCH, until=started)
     assert senses.looks == 2 and m.attempt["searched"]
     skipped = m.empty_observations[1]
-    assert skipped["view"] == "search" and skipped["reason"] == "unreachable"
+    assert skipped["view"] == "search" and skipped["reason"] == "view_out_of_reach"
     assert "no IK for the search viewpoint" in skipped["detail"]
     searches = [e.data["at"] for e in seen if e.kind == "look_search"]
     np.testing.assert_allclose(searches, [[0.5, 0.29, 0.0], [0.5, -0.29, 0.0]])  # on to the second
 
 
-def test_when_no_search_view_can_be_reached_the_round_goes_on_from_the_viewpoint():
-    cfg = dataclasses.replace(SEARCH, max_empty_observations=1)
+def test_when_no_search_view_can_be_reached_the_viewpoint_looks_again():
+    cfg = dataclasses.replace(SEARCH, max_empty_observations=2)
+    senses = SearchSenses(next_look=_pick(n_grasps=0), later_looks=[_pick()],
+                          out_of_reach=((0.5, 0.29), (0.5, -0.29)))
+    m, seen, modes = run_closer(senses, cfg, until=started)
+    # the arm never left the viewpoint: no move back, straight to the next look from there
+    assert modes == [Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.OBSERVE,
+                     Mode.DETECT, Mode.PREGRASP]
+    assert senses.looks == 2 and not m.attempt["searched"] and m.attempt["empty_observations_before"] == 1
+    assert [o["reason"] for o in m.empty_observations] == ["no_grasp"] + ["view_out_of_reach"] * 2
+    # in the pile's rule the round ends on that observation, with the viewpoint look's reason
     senses = SearchSenses(next_look=_pick(n_grasps=0), out_of_reach=((0.5, 0.29), (0.5, -0.29)))
-    m, seen, _ = run_closer(senses, cfg, until=round_ended)
-    assert senses.looks == 1 and m.done_reason == "unreachable"
-    assert [o["reason"] for o in m.empty_observations] == ["no_grasp", "unreachable", "unreachable"]
-    assert np.allclose(m.q_hold, Q_VIEW)                  # the arm never left the viewpoint
+    m, _, _ = run_closer(senses, dataclasses.replace(SEARCH, max_empty_observations=1), until=round_ended)
+    assert senses.looks == 1 and m.done_reason == "no_grasp"
+
+
+def test_after_a_search_look_the_next_view_out_of_reach_leads_back_to_the_viewpoint():
+    cfg = dataclasses.replace(SEARCH, max_empty_observations=2)
+    senses = SearchSenses(next_look=_pick(n_grasps=0), later_looks=[_pick(n_grasps=0), _pick()],
+                          out_of_reach=((0.5, -0.29),))
+    m, seen, modes = run_closer(senses, cfg, until=started)
+    # viewpoint (empty), to the first search view (empty), the second out of reach: back, look
+    assert modes == [Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW,
+                     Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW, Mode.OBSERVE,
+                     Mode.DETECT, Mode.PREGRASP]
+    assert senses.looks == 3 and not m.attempt["searched"] and m.attempt["empty_observations_before"] == 1
+    assert np.allclose(m.q_hold, Q_VIEW)                  # the move back ended at the viewpoint
+    assert [o["view"] for o in m.empty_observations] == ["viewpoint", "search", "search"]
+
+
+def test_an_observation_is_unreachable_when_any_of_its_looks_saw_grasps_it_could_not_execute():
+    cfg = dataclasses.replace(SEARCH, max_empty_observations=1)
+    unreachable = _pick(to_pregrasp="no path to the pre-grasp")
+    for looks, want in (([unreachable, _pick(n_grasps=0), _pick(n_grasps=0)], "unreachable"),
+                        ([_pick(n_grasps=0), _pick(n_grasps=0), unreachable], "unreachable"),
+                        ([_pick(n_grasps=0)] * 3, "no_grasp")):
+        senses = SearchSenses(next_look=looks[0], later_looks=list(looks[1:]))
+        m, _, _ = run_closer(senses, cfg, until=round_ended)
+        assert senses.looks == 3 and m.done_reason == want
+        assert [o["reason"] for o in m.empty_observations] == [
+            "unreachable" if pk is unreachable else "no_grasp" for pk in looks]

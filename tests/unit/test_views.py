@@ -11,7 +11,7 @@ from stack.pick.views import footprint, search_looks
 K = Intrinsics.from_fov(640, 480, 58.0)
 
 
-def _seen_xy(view_position, table_z=0.0):
+def _seen_xy(view_position, table_z=0.0, K=K):
     """x y (W) of the points a camera at view_position sees on the plane z = table_z."""
     h = view_position[2] - table_z
     points_C = depth_to_points(np.full((K.height, K.width), h), K, depth_max=10.0)
@@ -20,10 +20,16 @@ def _seen_xy(view_position, table_z=0.0):
 
 
 def test_the_footprint_is_what_the_camera_sees_of_the_plane():
-    for p, z in (([0.5, 0.0, 0.55], 0.0), ([0.3, -0.2, 0.4], 0.05)):
-        xy = _seen_xy(p, z)
-        np.testing.assert_allclose(footprint(p, K, z), [xy[:, 0].min(), xy[:, 0].max(),
+    # an off-centre principal point tells the image's y from W's -y
+    off_centre = Intrinsics(640, 480, 577.3, 577.3, 250.0, 150.0)
+    cases = (([0.5, 0.0, 0.55], 0.0, K), ([0.3, -0.2, 0.4], 0.05, K), ([0.5, 0.1, 0.5], 0.0, off_centre))
+    for p, z, k in cases:
+        xy = _seen_xy(p, z, k)
+        np.testing.assert_allclose(footprint(p, k, z), [xy[:, 0].min(), xy[:, 0].max(),
                                                         xy[:, 1].min(), xy[:, 1].max()], atol=1e-9)
+    x0, x1, y0, y1 = footprint([0.5, 0.1, 0.5], off_centre)
+    # more of the image lies right of cx (W's +x) and below cy (image +y: W's -y)
+    assert x1 - 0.5 > 0.5 - x0 and 0.1 - y0 > y1 - 0.1
     with pytest.raises(ValueError, match="not above the table"):
         footprint([0.5, 0.0, 0.0], K, 0.0)
 
@@ -42,7 +48,7 @@ def _covered(looks, view, z, table_lo, table_hi, step=0.005):
     return inside.all()
 
 
-def test_the_default_table_gets_one_search_look_above_each_long_side():
+def test_the_default_table_gets_one_search_look_above_each_strip_beyond_the_image():
     view = [0.5, 0.0, 0.55]
     looks = search_looks([0.5, 0.0], [0.6, 0.7], 0.0, view, K)
     # the image covers x 0.196-0.804 and y -0.228-0.228 of the 0.6 x 0.7 m top at x 0.5
@@ -57,6 +63,7 @@ def test_the_default_table_gets_one_search_look_above_each_long_side():
     ([0.5, 0.0], [1.2, 1.4], [0.5, 0.0, 0.55]),        # a table larger than the image each way
     ([0.6, 0.1], [0.9, 0.5], [0.5, 0.0, 0.55]),        # off-centre, longer in x
     ([0.5, 0.0], [0.6, 0.7], [0.5, 0.0, 0.35]),        # a lower camera sees less
+    ([1.5, 0.0], [0.4, 0.4], [0.5, 0.0, 0.55]),        # a table wholly outside the image
 ])
 def test_the_search_looks_cover_every_table_top(center, size, view):
     lo, hi = np.subtract(center, np.divide(size, 2)), np.add(center, np.divide(size, 2))
