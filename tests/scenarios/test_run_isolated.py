@@ -83,22 +83,43 @@ def _long_table_scene(tmp_path) -> str:
     return (tmp_path / "scene.dmd.yaml").as_uri()
 
 
-@pytest.mark.slow
-def test_a_round_whose_objects_are_out_of_sight_ends_with_no_grasp(tmp_path):
-    """The camera sees only the table (the object lies outside its view): each look finds no
-    grasp and says why; after max_empty_observations looks the round ends, no attempt made."""
+def _out_of_sight_round(tmp_path, search: bool):
+    """A round on a 1.4 m long table with one object 0.6 m off the viewpoint's centre line,
+    outside its image, with the search looks on or off."""
     from systems.scenario import load_scenario
     from systems.scene import table_top
 
+    planner = f"{{max_empty_observations: 2, search_table: {str(search).lower()}}}"
     scenario = load_scenario(scenario_text=f"{{scene: {{directives: '{_long_table_scene(tmp_path)}'}}, "
-                                           "planner: {max_empty_observations: 2}}")
+                                           f"planner: {planner}}}")
     assert table_top(scenario).size_xy == (0.6, 1.4)
     obj = make_object_set("household", 1, 0)[0]
     _, R = isolated.configurations(obj.mesh)[0]
     X = isolated.place(obj.mesh, R, [0.5, 0.6], np.random.default_rng(0), max_offset=0.0)
-    r = pick_loop.run_round(scenario, 0, 0, objects=[obj], X_WO=[X])
+    return obj, pick_loop.run_round(scenario, 0, 0, objects=[obj], X_WO=[X])
+
+
+@pytest.mark.slow
+def test_a_round_whose_objects_are_out_of_sight_ends_with_no_grasp(tmp_path):
+    """Without the search looks the camera sees only the table (the object lies outside its
+    view): each look finds no grasp and says why; after max_empty_observations looks the round
+    ends, no attempt made."""
+    obj, r = _out_of_sight_round(tmp_path, search=False)
     assert r["attempts"] == [] and r["end_reason"] == "no_grasp", r["end_reason"]
     assert len(r["empty_observations"]) == 2
     for e in r["empty_observations"]:
         assert e["reason"] == "no_grasp" and "above the table" in e["detail"], e
+        assert e["view"] == "viewpoint"
     assert r["left_on_table"] == [obj.name]
+
+
+@pytest.mark.slow
+def test_a_search_look_finds_an_object_out_of_the_viewpoints_sight(tmp_path):
+    """With the search looks (the default) the viewpoint's empty look is followed by looks over
+    the strips of the table beyond its image; one of them sees the object, and it is picked."""
+    obj, r = _out_of_sight_round(tmp_path, search=True)
+    assert r["end_reason"] == "cleared", r["end_reason"]
+    first = r["empty_observations"][0]
+    assert first["view"] == "viewpoint" and "above the table" in first["detail"]
+    assert r["attempts"][0]["searched"] and r["attempts"][0]["success"], r["attempts"][0]
+    assert r["left_on_table"] == []
