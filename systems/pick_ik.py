@@ -80,7 +80,7 @@ class PickIK(LeafSystem):
         try:
             q_to, what = self.q_view, "viewpoint"
             if look_at is not None:
-                what = "search viewpoint" if getattr(status, "searching", False) else "closer viewpoint"
+                what = "search viewpoint" if status.searching else "closer viewpoint"
                 q_to = self._closer_view(look_at)
             waypoints = moves.joint_move(q, q_to, q_view=self.q_view, path_ok=self._kwargs["path_ok"],
                                          what=what)

@@ -203,10 +203,10 @@ class RerunLogger(LeafSystem):
             "collision_free": (None if refined is None
                                else int(np.sum(refined.free) + np.sum(refined.free_centers))),
             "executed": plan is not None, "group": None if plan is None else plan.group,
-            "view": getattr(look, "view", "viewpoint"),
+            "view": look.view,
             "reason": look.reason if plan is None else "", "detect_s": detection.detect_s,
             "select_s": selection.select_s, "error": detection.error})
-        where = {"closer": " (closer look)", "search": " (search look)"}.get(getattr(look, "view", ""), "")
+        where = {"closer": " (closer look)", "search": " (search look)"}.get(look.view, "")
         msg = (f"observation{where}: {len(detection.grasps_W)} candidates, {n_clusters} clusters, detect "
                f"{detection.detect_s * 1e3:.0f} ms, select {selection.select_s * 1e3:.0f} ms")
         if plan is None:

@@ -57,11 +57,15 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
     for c in per_category.values():
         c["grasp_success_rate"] = c["successes"] / c["attempts"] if c["attempts"] else None
     empty: dict[str, int] = {}
+    search_empty = skipped = 0
     ends: dict[str, int] = {}
     for r in rounds:
         for e in r.get("empty_observations", []):
-            if e["reason"] != "view_out_of_reach":   # a search view skipped: not a look
-                empty[e["reason"]] = empty.get(e["reason"], 0) + 1
+            if e["reason"] == "view_out_of_reach":   # a search view skipped: not a look
+                skipped += 1
+                continue
+            empty[e["reason"]] = empty.get(e["reason"], 0) + 1
+            search_empty += e.get("view") == "search"
         end = end_reason_class(r["end_reason"])
         ends[end] = ends.get(end, 0) + 1
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
@@ -71,8 +75,6 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         if r.get("precision"):
             key = " ".join(f"{k} {v}" for k, v in sorted(r["precision"].items()))
             arithmetic[key] = arithmetic.get(key, 0) + 1
-    search_empty = [e for r in rounds for e in r.get("empty_observations", []) if e.get("view") == "search"]
-    skipped = sum(e["reason"] == "view_out_of_reach" for e in search_empty)
     return {
         "protocol": protocol,
         "scenario_sha256": fingerprint,
@@ -89,7 +91,7 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         "empty_observations": empty,
         # the search looks (stack.pick.cycle): those that found nothing, the search views out of
         # the arm's reach (skipped), and the attempts made from one
-        "search_looks": {"empty": len(search_empty) - skipped, "out_of_reach": skipped,
+        "search_looks": {"empty": int(search_empty), "out_of_reach": skipped,
                          "attempts": len(searched), "successes": sum(bool(a["success"]) for a in searched)},
         "round_end_reasons": ends,
         # rounds per networks' arithmetic ("rot bf16 gc bf16": rounds), chosen per process on

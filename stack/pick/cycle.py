@@ -189,6 +189,12 @@ class CycleMemory(SharedValue):
     search_next: int = 0
     search_reason: str = ""
 
+    @property
+    def view(self) -> str:
+        """Where the camera looks from now: "search" (a search view), "closer" (a closer look)
+        or "viewpoint"."""
+        return "search" if self.searching else "closer" if self.closer else "viewpoint"
+
     def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The arm's desired joint positions and velocities at time t."""
         if self.traj is not None:
@@ -370,7 +376,7 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
     if _table_clear(senses):
         return _end_round(m, t, "cleared", events)
     t0 = time.perf_counter()
-    view = "search" if m.searching else "closer" if m.closer else "viewpoint"
+    view = m.view
     pick = senses.look()
     m.observations += 1
     events.append(Event("look", t))
@@ -446,7 +452,7 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
     selection = pick.choice.selection
     detection = selection.detection
     plan = pick.choice.paths.plan
-    view = "search" if m.searching else "closer" if m.closer else "viewpoint"
+    view = m.view
     trajs = [pick.moves[k].trajectory for k in ("to_pregrasp", "approach", "lift")]
     labels = detection.grasps_W.info.get("object_name")
     m.pick = pick
