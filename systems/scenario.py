@@ -235,8 +235,8 @@ class DetectorConfig:
     # (ROT's height maps, GC's images), which were trained on objects without a table; the
     # push and the collision checks still see them (null: the networks see the whole cloud).
     network_min_height: float | None = None
-    # QD / GPD: the networks' arithmetic: "auto" (default) chosen for this CPU (bfloat16 with
-    # AMX, fp32 without bf16 hardware, timed with AVX512-BF16 alone:
+    # QD / GPD: the networks' arithmetic: "auto" (default) chosen from this CPU's flags
+    # (bfloat16 with AMX or AVX512-BF16, fp32 without bf16 hardware:
     # stack.detection.networks.choose_precision), "fp32" or "bf16". The scores of
     # the two differ in their last bits, so a round's attempts can differ between CPUs; "fp32"
     # gives the same grasps on every CPU that runs fp32 alike.

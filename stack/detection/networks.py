@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +189,8 @@ def cpu_flags() -> frozenset[str]:
 
 def machine_state() -> dict:
     """What of this machine can change a run's course: the CPU's model name and the bfloat16
-    flags QD's precision is chosen by (:func:`choose_precision`: bf16 with AMX, fp32 without),
+    flags QD's precision is chosen by (:func:`choose_precision`: bf16 with AMX or AVX512-BF16,
+    fp32 without),
     ``{"cpu": str, "bf16_flags": [...]}``. The same round on two CPUs can go two ways."""
     return {"cpu": _cpuinfo("model name") or "unknown", "bf16_flags": sorted(usable_bf16_flags())}
 
@@ -219,25 +219,25 @@ def usable_bf16_flags() -> list[str]:
     return flags
 
 
-def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) -> dict:
-    """The faster precision for a network of ``arch`` on this CPU, chosen once per process
-    (per architecture, batch and torch thread count) and recorded.
+def choose_precision(arch: Architecture, *, batch: int = 256) -> dict:
+    """The precision for a network of ``arch`` on this CPU, from its flags alone, so that every
+    process on one CPU makes the same choice however loaded the machine is (cached per
+    architecture and batch; ``arch`` and ``batch`` only label the record).
 
     - no flag of :data:`BF16_FLAGS` (:func:`usable_bf16_flags`: those the CPU has and no
       ``ONEDNN_MAX_CPU_ISA`` cap excludes): fp32 (oneDNN would emulate bf16, several times
-      slower);
-    - ``amx_bf16``: bf16 (AMX tiles: about twice fp32's speed on these networks,
-      ``benchmarks/bench_qd.py``; no timing, so the choice is the same in every process);
-    - ``avx512_bf16`` alone: both precisions run ``repeats`` alternating passes of
-      :func:`predict` on ``batch`` images (a network of this architecture with fixed random
-      weights: the speed does not depend on the weights), and bf16 is chosen when its fastest
-      pass takes under 0.8 of fp32's (the fastest: the pass least disturbed by other work).
+      slower: 9x on an AVX2 EPYC);
+    - ``amx_bf16``: bf16 (AMX tiles: about twice fp32's speed on these networks);
+    - ``avx512_bf16`` without AMX: bf16 (AVX-512 BF16 dot products; on an AMD EPYC with it,
+      bf16 took 0.49-0.58 of fp32's time for GC and 0.62-0.68 for ROT, at 1 and 2 threads,
+      batches of 256 and 500). This choice was once made by timing both precisions in each
+      process, which let a loaded machine choose fp32 in one process and bf16 in the next;
+      ``benchmarks/bench_qd.py`` times both side by side.
 
     Returns:
-      ``{"choice": "fp32" | "bf16", "reason": ..., "flags": [...]}``, with ``fp32_ms`` and
-      ``bf16_ms`` when it timed them.
+      ``{"choice": "fp32" | "bf16", "reason": ..., "flags": [...]}``.
     """
-    key = (arch, int(batch), torch.get_num_threads())
+    key = (arch, int(batch))
     if key in _CHOICES:
         return _CHOICES[key]
     flags = sorted(usable_bf16_flags())
@@ -248,22 +248,7 @@ def choose_precision(arch: Architecture, *, batch: int = 256, repeats: int = 5) 
     elif "amx_bf16" in flags:
         out = {"choice": "bf16", "reason": "the CPU has AMX (amx_bf16)", "flags": flags}
     else:
-        with torch.random.fork_rng():
-            torch.manual_seed(0)
-            net = QDNet(arch).eval()
-        x = np.random.default_rng(0).random((int(batch), arch.in_channels, arch.image_size, arch.image_size),
-                                            dtype=np.float32)
-        times = {"fp32": [], "bf16": []}
-        for i in range(repeats + 1):
-            for name in ("fp32", "bf16"):
-                t0 = time.perf_counter()
-                predict(net, x, bf16=name == "bf16")
-                if i:   # the first pass of each creates oneDNN's kernels
-                    times[name].append(time.perf_counter() - t0)
-        t32, t16 = (1e3 * float(np.min(times[k])) for k in ("fp32", "bf16"))
-        choice = "bf16" if t16 < 0.8 * t32 else "fp32"
-        out = {"choice": choice, "flags": flags, "fp32_ms": t32, "bf16_ms": t16,
-               "reason": f"measured: fp32 {t32:.1f} ms, bf16 {t16:.1f} ms for {batch} images{cap}"}
+        out = {"choice": "bf16", "reason": f"the CPU has AVX-512 BF16 (avx512_bf16){cap}", "flags": flags}
     _CHOICES[key] = out
     return out
 

@@ -97,7 +97,7 @@ class QDParams:
     voxel: float = 0.002
     width_margin: float = 0.005
     # The networks' precision: None (default) chosen per network from what the CPU has
-    # (stack.detection.networks.choose_precision: bf16 with AMX, fp32 without bf16 hardware;
+    # (stack.detection.networks.choose_precision: bf16 with AMX or AVX512-BF16, fp32 without;
     # the choice is in QDDetector.precision); False fp32; True bfloat16.
     bf16: bool | None = None
     # False: every stage by its reference implementation (the code before the fast kernels,

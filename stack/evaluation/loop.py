@@ -94,8 +94,8 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         "search_looks": {"empty": int(search_empty), "out_of_reach": skipped,
                          "attempts": len(searched), "successes": sum(bool(a["success"]) for a in searched)},
         "round_end_reasons": ends,
-        # rounds per networks' arithmetic ("rot bf16 gc bf16": rounds), chosen per process on
-        # some CPUs (stack.detection.networks.choose_precision)
+        # rounds per networks' arithmetic ("rot bf16 gc bf16": rounds), chosen from the CPU's
+        # flags (stack.detection.networks.choose_precision)
         "precision": arithmetic,
         "knocked_off": sum(len(r["knocked_off"]) for r in rounds),
         "planning_s": {"median": float(np.median(plan_s)) if plan_s else None,

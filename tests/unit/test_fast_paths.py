@@ -235,10 +235,8 @@ def test_precision_is_chosen_from_the_cpu(monkeypatch):
     assert c["choice"] == "bf16" and c["flags"] == ["amx_bf16", "avx512_bf16"] and "fp32_ms" not in c
     monkeypatch.setattr(networks, "_CHOICES", {})
     monkeypatch.setattr(networks, "cpu_flags", lambda: frozenset({"avx512f", "avx512_bf16"}))
-    c = choose_precision(arch, batch=16, repeats=2)
-    assert c["choice"] in ("fp32", "bf16") and c["flags"] == ["avx512_bf16"]
-    assert c["fp32_ms"] > 0 and c["bf16_ms"] > 0
-    assert (c["choice"] == "bf16") == (c["bf16_ms"] < 0.8 * c["fp32_ms"])
+    c = choose_precision(arch, batch=16)
+    assert c["choice"] == "bf16" and c["flags"] == ["avx512_bf16"] and "fp32_ms" not in c
     assert choose_precision(arch, batch=16) is c                  # chosen once
     det = QDDetector.load()                                          # the default: bf16=None
     assert det.params.bf16 is None and set(det.precision) == {"rot", "gc"}
