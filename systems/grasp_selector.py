@@ -37,7 +37,8 @@ class GraspSelector(LeafSystem):
     a hierarchy ``retry``'s, is above 0 (by default it is 0: off). With ``look_closer`` (the
     planner's closer look, :mod:`stack.pick.cycle`) a look from the viewpoint keeps the grasps
     out of the camera's view in their groups (the cycle looks closer when the best is one of
-    them); a closer look, and every look without ``look_closer``, tries them last. ``scorer``:
+    them); a closer look, the viewpoint's look after a closer look found nothing
+    (``CycleMemory.unseen_last``), and every look without ``look_closer``, try them last. ``scorer``:
     the detector, to score the hands the hierarchy lifts off the table (``select``'s ``scorer``).
     """
 
@@ -59,12 +60,12 @@ class GraspSelector(LeafSystem):
                                        prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _calc(self, context, output):
-        failed, closer = None, False
+        failed, unseen_last = None, False
         if self._status.HasValue(context):
             status = self._status.Eval(context)
             failed = np.array([a["X_WG"] for a in status.attempts if not a["success"]],
                               float).reshape(-1, 4, 4)
-            closer = status.closer
+            unseen_last = status.unseen_last
         output.set_value(select(self._detection.Eval(context), q_seed=self._state.Eval(context)[:6],
-                                failed_W=failed, demote_unseen=not self._look_closer or closer,
+                                failed_W=failed, demote_unseen=not self._look_closer or unseen_last,
                                 **self._kwargs))

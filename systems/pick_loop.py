@@ -76,6 +76,7 @@ def cycle_config(scenario: Scenario, hand, n_objects: int, round_index: int = 0,
                        max_empty_observations=p.max_empty_observations,
                        max_attempts=p.max_attempts_factor * n_objects, max_aperture=hand.max_aperture,
                        holding_width=p.holding_width, round_index=round_index, look_closer=p.look_closer,
+                       closer_fallback=p.closer_fallback,
                        search_looks=looks)
 
 

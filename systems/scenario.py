@@ -189,6 +189,11 @@ class PlannerConfig:
     # the image's border), look again from above it first (stack.pick.cycle, "A closer look").
     # Chosen on validation rounds (docs/RESULTS.md, "A closer look"); false: execute it at once.
     look_closer: bool = True
+    # When a closer look finds nothing executable, go back to the viewpoint and look again,
+    # executing the best executable grasp found there, in view or not (the grasps out of view
+    # tried last; stack.pick.cycle, "A closer look"); false: the closer look ends the
+    # observation as empty.
+    closer_fallback: bool = False
     # When a look from the viewpoint finds no executable grasp, look from above the parts of the
     # table top its image does not cover (stack.pick.views.search_looks) before the observation
     # counts as empty (stack.pick.cycle, "Search looks"); false: the viewpoint's look alone.

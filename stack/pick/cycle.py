@@ -27,9 +27,13 @@ there, see :mod:`stack.selection.hierarchy`), the cycle does not execute it at o
 viewpoint's height, or lower where the arm cannot reach that: ``systems.pick_ik``). From there
 it observes and detects again, and executes what that look finds (out of view or not: it looks
 closer once). When the closer viewpoint cannot be reached, the grasp of the first look is
-executed. A closer look that finds nothing executable is an empty observation, after which the
-arm goes back to the viewpoint. Attempts record ``in_view``, ``looked_closer`` and, when the
-closer view was out of reach, ``closer_look_error``.
+executed. A closer look that finds nothing executable (``CycleConfig.closer_fallback``, the
+default) does not end the observation: the viewpoint's look had found an executable grasp. The
+arm goes back to the viewpoint and looks again, without looking closer; that look tries the
+grasps out of view last (``CycleMemory.unseen_last``) and executes the best executable grasp it
+finds, in view or not (attempts record ``after_empty_closer``). Without the fallback the closer
+look is an empty observation, after which the arm goes back to the viewpoint. Attempts record
+``in_view``, ``looked_closer`` and, when the closer view was out of reach, ``closer_look_error``.
 
 **Search looks** (``CycleConfig.search_looks``): the viewpoint's image need not cover the whole
 table top (:mod:`stack.pick.views`), and objects that lie beyond it are never seen from there.
@@ -112,6 +116,8 @@ class CycleConfig:
     holding_width: float = 0.002
     round_index: int = 0
     look_closer: bool = False
+    #: a closer look that finds nothing: look again from the viewpoint (module docstring)
+    closer_fallback: bool = False
     #: camera positions (x, y in W) of the search looks, in the order taken (module docstring)
     search_looks: tuple = ()
 
@@ -140,7 +146,8 @@ class Event(SharedValue):
     """Something the cycle did at a tick, for the referee, the detector and the logger.
 
     ``kind``: "look", "look_closer" and "look_search" (``at``: where the camera goes next;
-    ``index``: the search position's), "attempt_started", "pregrasp_reached", "closed",
+    ``index``: the search position's), "look_again" (back to the viewpoint after a closer look
+    found nothing), "attempt_started", "pregrasp_reached", "closed",
     "lift_done", "carry_done", "released", "attempt_ended" or "round_ended". ``attempt``: the attempt's
     index (-1 for none); ``data``: the kind's details (the plan and the grasp's label for
     "attempt_started"; ``success``, ``sensed`` reason and ``motion_error`` for
@@ -182,6 +189,9 @@ class CycleMemory(SharedValue):
     look_at: np.ndarray | None = None
     closer: bool = False
     pending: tuple | None = None
+    # whether the closer look of this observation found nothing (the viewpoint's look again,
+    # with ``closer_fallback``: no closer look from it)
+    closer_empty: bool = False
     # search looks (module docstring): whether this observation has gone on to its search
     # views (the arm at one, moving to one, or skipping one out of reach), the index of the
     # next search position, and the observation's reason so far ("unreachable" wins)
@@ -194,6 +204,13 @@ class CycleMemory(SharedValue):
         """Where the camera looks from now: "search" (a search view), "closer" (a closer look)
         or "viewpoint"."""
         return "search" if self.searching else "closer" if self.closer else "viewpoint"
+
+    @property
+    def unseen_last(self) -> bool:
+        """Whether this look tries the grasps out of the camera's view last (the selector's
+        ``demote_unseen``): a closer look, or the viewpoint's look after a closer look found
+        nothing (a look from the viewpoint otherwise keeps them in their groups, to look closer)."""
+        return self.closer or self.closer_empty
 
     def desired_q(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The arm's desired joint positions and velocities at time t."""
@@ -393,7 +410,7 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
         plan_error = f"unreachable: {untimed.error}" if untimed else ""
     if choice.paths is not None and untimed is None:
         plan = choice.paths.plan
-        if cfg.look_closer and not plan.seen and not m.closer:
+        if cfg.look_closer and not plan.seen and not m.closer and not m.closer_empty:
             m.look_at = np.asarray(plan.X_WG, float)[:3, 3].copy()
             m.pending = (pick, time.perf_counter() - t0)
             m.last_look = Look(t, pick, False, "out_of_view: looking closer", view)
@@ -415,6 +432,10 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
         if m.search_next < len(cfg.search_looks):
             return _search_next(m, t, cfg, events)
         reason = m.search_reason
+    elif cfg.closer_fallback:  # a closer look found nothing: the viewpoint's look again, no closer look
+        m.look_at, m.closer_empty = None, True
+        events.append(Event("look_again", t, -1, {"after": "closer"}))
+        return _start(m, Mode.CHANGE_VIEW, t)
     _observation_empty(m, t, reason, cfg, events)
 
 
@@ -436,7 +457,7 @@ def _search_next(m: CycleMemory, t: float, cfg: CycleConfig, events: list[Event]
 
 def _observation_empty(m: CycleMemory, t: float, reason: str, cfg: CycleConfig, events: list[Event]) -> None:
     """An observation (the viewpoint's look, its search looks or a closer look) found nothing."""
-    m.searching, m.search_next, m.search_reason = False, 0, ""
+    m.searching, m.search_next, m.search_reason, m.closer_empty = False, 0, "", False
     m.consecutive_empty += 1
     if m.consecutive_empty >= cfg.max_empty_observations:
         return _end_round(m, t, reason, events)
@@ -465,13 +486,13 @@ def _begin_attempt(m: CycleMemory, t: float, pick, plan_s: float, cfg: CycleConf
         "trajectory_s": float(sum(tr.duration for tr in trajs)),
         "empty_observations_before": m.consecutive_empty,
         "in_view": bool(getattr(plan, "seen", True)), "looked_closer": m.closer and not m.searching,
-        "searched": m.searching,
+        "searched": m.searching, "after_empty_closer": m.closer_empty,
     }
     if closer_error:
         m.attempt["closer_look_error"] = closer_error
     m.consecutive_empty = 0
     m.look_at, m.closer, m.pending = None, False, None   # every attempt returns to the viewpoint
-    m.searching, m.search_next, m.search_reason = False, 0, ""
+    m.searching, m.search_next, m.search_reason, m.closer_empty = False, 0, "", False
     m.last_look = Look(t, pick, True, view=view)
     events.append(Event("attempt_started", t, m.attempt["attempt"], {
         "X_WG": plan.X_WG, "label": None if labels is None else str(labels[plan.index])}))

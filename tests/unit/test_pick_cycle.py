@@ -367,6 +367,51 @@ def test_a_closer_look_that_finds_nothing_goes_back_to_the_viewpoint():
     assert not m.attempt["looked_closer"] and m.attempt["group"] == "score_above"
 
 
+FALLBACK = dataclasses.replace(LOOK_CLOSER, closer_fallback=True, max_empty_observations=1)
+
+
+def test_a_closer_look_that_finds_nothing_ends_a_one_look_round_without_the_fallback():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"), later_looks=[_pick(n_grasps=0)])
+    cfg = dataclasses.replace(FALLBACK, closer_fallback=False)
+    m, seen, _ = run_closer(senses, cfg, until=lambda m, ev: m.mode == Mode.DONE)
+    assert m.done_reason == "no_grasp" and senses.looks == 2 and not m.attempts
+
+
+def test_with_the_fallback_the_viewpoint_looks_again_and_executes_its_grasp_out_of_view():
+    """The closer look found nothing, which does not end the observation (the viewpoint's look had
+    an executable grasp): back to the viewpoint, a look that tries grasps out of view last and
+    takes no closer look, and its best grasp executed though out of view."""
+    unseen_last = []
+    senses = CloserSenses(next_look=_pick_in("out_of_view"),
+                          later_looks=[_pick(n_grasps=0), _pick_in("out_of_view")])
+    m, seen, modes = run_closer(senses, FALLBACK, until=lambda m, ev: unseen_last.append(
+        (m.mode, m.view, m.unseen_last)) or started(m, ev))
+    assert modes == [Mode.MOVE_TO_VIEW, Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW,
+                     Mode.OBSERVE, Mode.DETECT, Mode.CHANGE_VIEW, Mode.MOVE_TO_VIEW, Mode.OBSERVE,
+                     Mode.DETECT, Mode.PREGRASP]
+    assert [e.kind for e in seen] == ["look", "look_closer", "look", "look_again", "look", "attempt_started"]
+    assert senses.looks == 3 and m.done_reason == ""
+    assert [e["view"] for e in m.empty_observations] == ["closer"]   # recorded, not counted
+    assert m.consecutive_empty == 0 and m.attempt["empty_observations_before"] == 0
+    a = m.attempt
+    assert a["group"] == "out_of_view" and a["after_empty_closer"] and not a["looked_closer"]
+    assert not a["in_view"] and m.last_look.view == "viewpoint"
+    # the viewpoint's second look tries grasps out of view last; its first kept them in their groups
+    assert (Mode.OBSERVE, "viewpoint", False) in unseen_last
+    assert (Mode.OBSERVE, "closer", True) in unseen_last
+    assert unseen_last[-2] == (Mode.DETECT, "viewpoint", True)
+    assert not m.closer_empty and not m.unseen_last                  # cleared by the attempt
+
+
+def test_with_the_fallback_an_empty_second_look_from_the_viewpoint_is_the_empty_observation():
+    senses = CloserSenses(next_look=_pick_in("out_of_view"),
+                          later_looks=[_pick(n_grasps=0), _pick(n_grasps=0)])
+    m, seen, _ = run_closer(senses, FALLBACK, until=lambda m, ev: m.mode == Mode.DONE)
+    assert m.done_reason == "no_grasp" and senses.looks == 3 and not m.attempts
+    assert [e["view"] for e in m.empty_observations] == ["closer", "viewpoint"]
+    assert not m.closer_empty
+
+
 def test_without_look_closer_a_grasp_out_of_view_is_executed_at_once():
     senses = CloserSenses(next_look=_pick_in("out_of_view"))
     m, seen, _ = run_closer(senses, CFG, until=started)
