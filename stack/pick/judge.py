@@ -38,9 +38,10 @@ PUSHED_DISTANCE = 0.02
 ATTEMPT_FIELDS = (
     "round", "attempt", "object", "category", "X_WG", "width", "score", "group", "in_view",
     "looked_closer", "searched", "after_empty_closer", "closer_look_error", "t_start", "detect_s",
-    "select_s", "plan_s", "candidates", "q_grasp", "trajectory_s", "on_table_before", "empty_observations_before",
-    "width_after_close", "target_moved_m", "held_after_lift", "held_at_drop", "removed",
-    "motion_error", "success", "failure_reason", "t_end", "on_table_after", "knocked_off",
+    "select_s", "plan_s", "candidates", "q_grasp", "trajectory_s", "on_table_before",
+    "empty_observations_before", "width_after_close", "target_moved_m", "held_after_lift",
+    "held_at_drop", "removed", "motion_error", "success", "failure_reason", "t_end",
+    "on_table_after", "knocked_off",
 )
 
 
