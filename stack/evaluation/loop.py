@@ -57,7 +57,7 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
     for c in per_category.values():
         c["grasp_success_rate"] = c["successes"] / c["attempts"] if c["attempts"] else None
     empty: dict[str, int] = {}
-    search_empty = skipped = 0
+    search_empty = skipped = closer_empty = 0
     ends: dict[str, int] = {}
     for r in rounds:
         for e in r.get("empty_observations", []):
@@ -66,10 +66,12 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
                 continue
             empty[e["reason"]] = empty.get(e["reason"], 0) + 1
             search_empty += e.get("view") == "search"
+            closer_empty += e.get("view") == "closer"
         end = end_reason_class(r["end_reason"])
         ends[end] = ends.get(end, 0) + 1
     plan_s = [a["plan_s"] for r in rounds for a in r["attempts"] if "plan_s" in a]
     searched = [a for r in rounds for a in r["attempts"] if a.get("searched")]
+    again = [a for r in rounds for a in r["attempts"] if a.get("after_empty_closer")]
     arithmetic: dict[str, int] = {}
     for r in rounds:
         if r.get("precision"):
@@ -93,6 +95,10 @@ def summarize(rounds: list[dict], wall_s: float, *, fingerprint: str, detector: 
         # the arm's reach (skipped), and the attempts made from one
         "search_looks": {"empty": int(search_empty), "out_of_reach": skipped,
                          "attempts": len(searched), "successes": sum(bool(a["success"]) for a in searched)},
+        # the closer looks that found nothing, and the attempts from the viewpoint's look after
+        # one (planner.closer_fallback)
+        "closer_looks_empty": {"empty": int(closer_empty), "attempts_after": len(again),
+                               "successes_after": sum(bool(a["success"]) for a in again)},
         "round_end_reasons": ends,
         # rounds per networks' arithmetic ("rot bf16 gc bf16": rounds), chosen from the CPU's
         # flags (stack.detection.networks.choose_precision)
@@ -138,6 +144,10 @@ def format_table(results: dict) -> str:
         lines.append(f"search looks beyond the viewpoint's image: {search['empty']} found nothing"
                      + (f", {search['out_of_reach']} out of reach" if search.get("out_of_reach") else "")
                      + f"; {search['attempts']} attempts from one, {search['successes']} successes")
+    closer = results.get("closer_looks_empty")
+    if closer and (closer["empty"] or closer["attempts_after"]):
+        lines.append(f"closer looks that found nothing: {closer['empty']}; {closer['attempts_after']} "
+                     f"attempts from the viewpoint's look after one, {closer['successes_after']} successes")
     lines.append("rounds ended: "
                  + ", ".join(f"{k} {v}" for k, v in sorted(results["round_end_reasons"].items()))
                  + f"; objects knocked off the table {results['knocked_off']}")
