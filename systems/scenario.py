@@ -192,8 +192,9 @@ class PlannerConfig:
     # When a closer look finds nothing executable, go back to the viewpoint and look again,
     # executing the best executable grasp found there, in view or not (the grasps out of view
     # tried last; stack.pick.cycle, "A closer look"); false: the closer look ends the
-    # observation as empty.
-    closer_fallback: bool = False
+    # observation as empty. Adopted by a rule written before its validation rounds
+    # (docs/RESULTS.md, "After a closer look that finds nothing").
+    closer_fallback: bool = True
     # When a look from the viewpoint finds no executable grasp, look from above the parts of the
     # table top its image does not cover (stack.pick.views.search_looks) before the observation
     # counts as empty (stack.pick.cycle, "Search looks"); false: the viewpoint's look alone.

@@ -27,13 +27,14 @@ there, see :mod:`stack.selection.hierarchy`), the cycle does not execute it at o
 viewpoint's height, or lower where the arm cannot reach that: ``systems.pick_ik``). From there
 it observes and detects again, and executes what that look finds (out of view or not: it looks
 closer once). When the closer viewpoint cannot be reached, the grasp of the first look is
-executed. A closer look that finds nothing executable (``CycleConfig.closer_fallback``, the
-default) does not end the observation: the viewpoint's look had found an executable grasp. The
-arm goes back to the viewpoint and looks again, without looking closer; that look tries the
-grasps out of view last (``CycleMemory.unseen_last``) and executes the best executable grasp it
-finds, in view or not (attempts record ``after_empty_closer``). Without the fallback the closer
-look is an empty observation, after which the arm goes back to the viewpoint. Attempts record
-``in_view``, ``looked_closer`` and, when the closer view was out of reach, ``closer_look_error``.
+executed. A closer look that finds nothing executable (``CycleConfig.closer_fallback``; the
+scenario's ``planner.closer_fallback``, on by default) does not end the observation: the
+viewpoint's look had found an executable grasp. The arm goes back to the viewpoint and looks
+again, without looking closer; that look tries the grasps out of view last
+(``CycleMemory.unseen_last``) and executes the best executable grasp it finds, in view or not
+(attempts record ``after_empty_closer``). Without the fallback the closer look is an empty
+observation, after which the arm goes back to the viewpoint. Attempts record ``in_view``,
+``looked_closer`` and, when the closer view was out of reach, ``closer_look_error``.
 
 **Search looks** (``CycleConfig.search_looks``): the viewpoint's image need not cover the whole
 table top (:mod:`stack.pick.views`), and objects that lie beyond it are never seen from there.
