@@ -223,6 +223,17 @@ def pose_agreement(detections, store, objects, seed: int, count: int, hand) -> d
             "trial_outcomes_of_antipodal_positives": outcomes_of_positive}
 
 
+def failure_class(result: dict) -> str:
+    """A labelled grasp's class in the failure map: "held" (its robust label is positive), else
+    the outcome most of its trials that did not hold ended in ("dropped" or
+    "starts_in_collision"; a tie: "dropped")."""
+    if result["label"]:
+        return "held"
+    out = [o for o in result["outcomes"] if o != "held"]
+    n_drop, n_coll = out.count("dropped"), out.count("starts_in_collision")
+    return "starts_in_collision" if n_coll > n_drop else "dropped"
+
+
 def summarize_physics(detections, store, methods, *, objects=None, seed=None, perturbations=None,
                       hand=None) -> dict:
     """The results of this run's grasps (records of other runs in the same store are ignored).
@@ -232,6 +243,7 @@ def summarize_physics(detections, store, methods, *, objects=None, seed=None, pe
     for m in methods:
         ds = [d for d in detections if d.method == m]
         scores, labels, anti, cats = [], [], [], []
+        fmap: dict[str, dict[str, int]] = {}   # category -> failure class -> grasps
         drift_rule = []   # the robust label had "held" been "the centre moved <= 3 cm in G" (stricter)
         n_missing = 0
         for d in ds:
@@ -248,6 +260,8 @@ def summarize_physics(detections, store, methods, *, objects=None, seed=None, pe
                     drift_rule.append(2 * sum(held) > len(held))
                 anti.append(bool(d.antipodal[g]))
                 cats.append(d.category)
+                cls = failure_class(rec["result"])
+                fmap.setdefault(d.category, {})[cls] = fmap.setdefault(d.category, {}).get(cls, 0) + 1
         seconds = float(sum(d.seconds for d in ds))
         labels_a = np.array(labels, bool)
         th, prec, dps = precision_dps(scores, labels_a, seconds, thresholds=score_thresholds(scores))
@@ -261,6 +275,8 @@ def summarize_physics(detections, store, methods, *, objects=None, seed=None, pe
             "dps": float(len(labels_a) / seconds) if seconds > 0 else None,
             "curve": {"threshold": th.tolist(), "precision": prec.tolist(), "dps": dps.tolist()},
             "per_category_precision": per_cat,
+            # per category, the grasps that held, dropped or started in collision (failure_class)
+            "failure_map": {c: fmap[c] for c in sorted(fmap)},
             "precision_drift_rule": (float(np.mean(drift_rule))
                                      if drift_rule and len(drift_rule) == len(labels) else None),
             "seconds": seconds,
@@ -438,6 +454,11 @@ def format_results(results: dict) -> str:
               else f"; {v['precision_drift_rule']:.3f} by the 3 cm drift rule")
         lines.append(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, "
                      f"{spv} s per view{dr}")
+        failed = {c: {k: n for k, n in f.items() if k != "held"} for c, f in v.get("failure_map", {}).items()}
+        if any(failed.values()):
+            lines.append("          failed: " + "; ".join(
+                f"{c} " + ", ".join(f"{k} {n}" for k, n in sorted(f.items()))
+                for c, f in failed.items() if f))
     ag = results["agreement"]
     lines.append(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
     pa = results["pose_agreement"]

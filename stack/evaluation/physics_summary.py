@@ -85,6 +85,8 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
             t["views"] += v["views"]
             t["seconds"] += (v["seconds_per_view"] or 0.0) * v["views"]
             t["runs"] += 1
+            for cat, f in v.get("failure_map", {}).items():   # runs before it have none
+                _add(t.setdefault("failure_map", {}).setdefault(cat, {}), f)
             if "grasps" in v:
                 g = graded.setdefault(m, {"pairs": [], "seconds": 0.0, "runs": 0})
                 g["pairs"] += [(x["score"], x["physics"]) for x in v["grasps"]]
@@ -169,6 +171,12 @@ def format_summary(c: dict) -> str:
         ci = "" if not ci else f"   (95 % interval {ci[0]:.3f}-{ci[1]:.3f})"
         lines.append(f"{'all runs':>20} {m:>36} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
                      f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}{ci}{dr}")
+        failed = {cat: {k: n for k, n in fm.items() if k != "held"}
+                  for cat, fm in sorted(t.get("failure_map", {}).items())}
+        if any(failed.values()):
+            lines.append(f"{'':>20} {'failed:':>36} " + "; ".join(
+                f"{cat} " + ", ".join(f"{k} {n}" for k, n in sorted(fm.items()))
+                for cat, fm in failed.items() if fm))
     ag = c["agreement"]
     lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
                  f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))

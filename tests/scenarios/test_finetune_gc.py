@@ -37,6 +37,22 @@ def test_physics_eval_writes_its_grasps_and_views(physics_run):
                     det["scored_OG"][:, :3, 3] - det["pose_OG"][:, :3, 3])
     assert np.allclose(d_G[qd, 2], 0.003) and np.allclose(d_G[qd, 0], 0.0) and np.abs(d_G[qd, 1]).max() > 0
     assert np.allclose(d_G[~qd], 0.0)
+    # the failure map: every labelled grasp once, held as often as its method's precision says
+    for v in results["methods"].values():
+        fm = v["failure_map"]
+        assert set(fm) == set(v["per_category_precision"])
+        assert sum(n for f in fm.values() for n in f.values()) == v["grasps_labelled"]
+        assert sum(f.get("held", 0) for f in fm.values()) == round(v["precision"] * v["grasps_labelled"])
+        assert set().union(*fm.values()) <= {"held", "dropped", "starts_in_collision"}
+
+
+def test_failure_class_is_the_outcome_most_failed_trials_ended_in():
+    assert physics.failure_class({"label": True, "outcomes": ["held", "dropped"]}) == "held"
+    assert physics.failure_class({"label": False, "outcomes": ["held", "dropped", "dropped"]}) == "dropped"
+    assert physics.failure_class({"label": False, "outcomes": [
+        "starts_in_collision", "starts_in_collision", "dropped", "held"]}) == "starts_in_collision"
+    tie = {"label": False, "outcomes": ["starts_in_collision", "dropped"]}
+    assert physics.failure_class(tie) == "dropped"
 
 
 def test_rebuilt_images_give_the_detectors_scores(physics_run):

@@ -89,3 +89,16 @@ def test_precision_has_its_wilson_interval():
     c = physics_summary.combine([("a", _run(10, 0.5, (5, 5, 0, 0)))])
     lo, hi = c["methods"]["qd"]["precision_ci95"]
     assert lo < 0.5 < hi
+
+
+def test_failure_maps_are_summed_per_category_and_printed():
+    a = _run(10, 0.5, (5, 5, 0, 0))
+    a["methods"]["qd"]["failure_map"] = {"bowl": {"held": 3, "dropped": 2}, "box": {"held": 2, "dropped": 3}}
+    b = _run(4, 0.5, (2, 2, 0, 0))
+    b["methods"]["qd"]["failure_map"] = {"bowl": {"held": 2, "starts_in_collision": 2}}
+    c = _run(2, 1.0, (2, 0, 0, 0))        # an older run without a failure map
+    t = physics_summary.combine([("a", a), ("b", b), ("c", c)])["methods"]["qd"]
+    assert t["failure_map"] == {"bowl": {"held": 5, "dropped": 2, "starts_in_collision": 2},
+                                "box": {"held": 2, "dropped": 3}}
+    text = physics_summary.format_summary(physics_summary.combine([("a", a), ("b", b)]))
+    assert "failed: bowl dropped 2, starts_in_collision 2; box dropped 3" in text
