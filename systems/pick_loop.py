@@ -61,14 +61,16 @@ class PickLoop:
 
 
 def cycle_config(scenario: Scenario, hand, n_objects: int, round_index: int = 0, *,
-                 table=None, intrinsics=None) -> CycleConfig:
+                 table=None, intrinsics=None, search: bool = True) -> CycleConfig:
     """The pick cycle's numbers from the scenario (``max_attempts``: the factor x the objects).
-    With ``planner.search_table`` and the station's ``table`` (``systems.scene.TableTop``) and
-    camera ``intrinsics``, the search looks over the table top beyond the viewpoint's image
-    (:func:`stack.pick.views.search_looks`); none without them."""
+    With ``planner.search_table``, ``search`` and the station's ``table``
+    (``systems.scene.TableTop``) and camera ``intrinsics``, the search looks over the table top
+    beyond the viewpoint's image (:func:`stack.pick.views.search_looks`); none without them.
+    ``search`` False: a detector that is given every object on the table whatever the camera
+    sees (``reads_ground_truth``, the oracle), for which a search look can find nothing new."""
     p = scenario.planner
     looks = ()
-    if p.search_table and table is not None and intrinsics is not None:
+    if p.search_table and search and table is not None and intrinsics is not None:
         looks = tuple(tuple(float(v) for v in xy) for xy in search_looks(
             table.center_xy, table.size_xy, table.z, p.view_position, intrinsics))
     return CycleConfig(settle_time=p.settle_time, close_time=p.close_time, open_time=p.open_time,
@@ -118,7 +120,8 @@ def add_pick_loop(builder: DiagramBuilder, station_system, station, scenario: Sc
         speed_fraction=scenario.arm.speed_fraction, slow_speed_fraction=scenario.arm.approach_speed_fraction))
     planner = builder.AddNamedSystem("planner", TaskPlanner(
         cycle_config(scenario, hand, len(station.objects), round_index, table=station.table,
-                     intrinsics=station.intrinsics), q_home=scenario.arm.q_home,
+                     intrinsics=station.intrinsics, search=not detector.reads_ground_truth),
+        q_home=scenario.arm.q_home,
         period=P.period))
     st = station_system
     for src, out, dst, into in (

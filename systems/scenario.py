@@ -198,6 +198,7 @@ class PlannerConfig:
     # When a look from the viewpoint finds no executable grasp, look from above the parts of the
     # table top its image does not cover (stack.pick.views.search_looks) before the observation
     # counts as empty (stack.pick.cycle, "Search looks"); false: the viewpoint's look alone.
+    # A detector given every object on the table (the oracle) takes none: they find nothing new.
     # Chosen on validation rounds (docs/RESULTS.md, "Search looks").
     search_table: bool = True
     # Planner update period, seconds.

@@ -97,6 +97,11 @@ class TaskPlanner(LeafSystem):
                                        prerequisites_of_calc=memory)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
 
+    @property
+    def cycle_config(self) -> CycleConfig:
+        """The cycle's numbers (:class:`stack.pick.cycle.CycleConfig`)."""
+        return self._cfg
+
     def memory(self, context) -> CycleMemory:
         """The cycle's memory in ``context`` (this system's context)."""
         return context.get_abstract_state(self._memory_index).get_value()

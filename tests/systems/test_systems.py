@@ -287,6 +287,13 @@ def test_the_loop_has_no_algebraic_loop_and_steps_only_at_ticks():
     # the loop's detections carry the wrist camera's image bounds, for the selection's view check
     detection = detector.GetOutputPort("detection").Eval(detector.GetMyContextFromRoot(context))
     np.testing.assert_allclose(detection.view_bounds, station.intrinsics.view_bounds())
+    # the oracle is given every object on the table: it takes no search looks, a camera's would
+    from systems.pick_loop import cycle_config
+
+    assert planner.cycle_config.search_looks == ()
+    looks = cycle_config(scenario, HAND, 1, table=station.table, intrinsics=station.intrinsics).search_looks
+    assert len(looks) == 2 and looks == cycle_config(scenario, HAND, 1, table=station.table,
+                                                     intrinsics=station.intrinsics, search=True).search_looks
 
 
 def test_grasp_selector_tries_a_grasp_that_failed_last():
