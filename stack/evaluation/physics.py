@@ -223,15 +223,18 @@ def pose_agreement(detections, store, objects, seed: int, count: int, hand) -> d
             "trial_outcomes_of_antipodal_positives": outcomes_of_positive}
 
 
+#: the classes of a failed grasp in the failure map, in the order that breaks a tie
+FAILURE_CLASSES = ("dropped", "starts_in_collision", "diverged")
+
+
 def failure_class(result: dict) -> str:
     """A labelled grasp's class in the failure map: "held" (its robust label is positive), else
-    the outcome most of its trials that did not hold ended in ("dropped" or
-    "starts_in_collision"; a tie: "dropped")."""
+    the outcome most of its trials that did not hold ended in (one of :data:`FAILURE_CLASSES`; a
+    tie goes to the first of them, so "dropped" when none did)."""
     if result["label"]:
         return "held"
     out = [o for o in result["outcomes"] if o != "held"]
-    n_drop, n_coll = out.count("dropped"), out.count("starts_in_collision")
-    return "starts_in_collision" if n_coll > n_drop else "dropped"
+    return max(FAILURE_CLASSES, key=lambda c: (out.count(c), -FAILURE_CLASSES.index(c)))
 
 
 def summarize_physics(detections, store, methods, *, objects=None, seed=None, perturbations=None,

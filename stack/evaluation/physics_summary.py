@@ -87,6 +87,7 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
             t["runs"] += 1
             for cat, f in v.get("failure_map", {}).items():   # runs before it have none
                 _add(t.setdefault("failure_map", {}).setdefault(cat, {}), f)
+                t["failure_map_grasps"] = t.get("failure_map_grasps", 0) + sum(f.values())
             if "grasps" in v:
                 g = graded.setdefault(m, {"pairs": [], "seconds": 0.0, "runs": 0})
                 g["pairs"] += [(x["score"], x["physics"]) for x in v["grasps"]]
@@ -174,9 +175,11 @@ def format_summary(c: dict) -> str:
         failed = {cat: {k: n for k, n in fm.items() if k != "held"}
                   for cat, fm in sorted(t.get("failure_map", {}).items())}
         if any(failed.values()):
+            covered = t.get("failure_map_grasps", 0)
+            of = "" if covered == t["grasps_labelled"] else f" (runs with a map: {covered} grasps)"
             lines.append(f"{'':>20} {'failed:':>36} " + "; ".join(
                 f"{cat} " + ", ".join(f"{k} {n}" for k, n in sorted(fm.items()))
-                for cat, fm in failed.items() if fm))
+                for cat, fm in failed.items() if fm) + of)
     ag = c["agreement"]
     lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
                  f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))

@@ -32,9 +32,12 @@ scenario's ``planner.closer_fallback``, on by default) does not end the observat
 viewpoint's look had found an executable grasp. The arm goes back to the viewpoint and looks
 again, without looking closer; that look tries the grasps out of view last
 (``CycleMemory.unseen_last``) and executes the best executable grasp it finds, in view or not
-(attempts record ``after_empty_closer``). Without the fallback the closer look is an empty
-observation, after which the arm goes back to the viewpoint. Attempts record ``in_view``,
-``looked_closer`` and, when the closer view was out of reach, ``closer_look_error``.
+(attempts record ``after_empty_closer``); when that look finds nothing either, the search
+looks follow as after any empty look from the viewpoint, and the observation's reason is
+``unreachable`` if the closer look or a later one saw grasps it could not execute. Without the
+fallback the closer look is an empty observation, after which the arm goes back to the
+viewpoint. Attempts record ``in_view``, ``looked_closer`` and, when the closer view was out of
+reach, ``closer_look_error``.
 
 **Search looks** (``CycleConfig.search_looks``): the viewpoint's image need not cover the whole
 table top (:mod:`stack.pick.views`), and objects that lie beyond it are never seen from there.
@@ -434,7 +437,8 @@ def _detect(m: CycleMemory, t: float, senses: Senses, cfg: CycleConfig, events: 
             return _search_next(m, t, cfg, events)
         reason = m.search_reason
     elif cfg.closer_fallback:  # a closer look found nothing: the viewpoint's look again, no closer look
-        m.look_at, m.closer_empty = None, True
+        # (the observation goes on: its reason so far is the closer look's, "unreachable" wins)
+        m.look_at, m.closer_empty, m.search_reason = None, True, reason
         events.append(Event("look_again", t, -1, {"after": "closer"}))
         return _start(m, Mode.CHANGE_VIEW, t)
     _observation_empty(m, t, reason, cfg, events)
@@ -450,7 +454,7 @@ def _search_next(m: CycleMemory, t: float, cfg: CycleConfig, events: list[Event]
     """To the next search view (CHANGE_VIEW plans the move to it on the next tick)."""
     xy = cfg.search_looks[m.search_next]
     m.search_next += 1
-    m.searching = True
+    m.searching, m.closer_empty = True, False   # a search view demotes grasps out of view itself
     m.look_at = np.array([float(xy[0]), float(xy[1]), 0.0])
     events.append(Event("look_search", t, -1, {"at": m.look_at.copy(), "index": m.search_next - 1}))
     _start(m, Mode.CHANGE_VIEW, t)

@@ -43,7 +43,7 @@ def test_physics_eval_writes_its_grasps_and_views(physics_run):
         assert set(fm) == set(v["per_category_precision"])
         assert sum(n for f in fm.values() for n in f.values()) == v["grasps_labelled"]
         assert sum(f.get("held", 0) for f in fm.values()) == round(v["precision"] * v["grasps_labelled"])
-        assert set().union(*fm.values()) <= {"held", "dropped", "starts_in_collision"}
+        assert set().union(*fm.values()) <= {"held", *physics.FAILURE_CLASSES}
 
 
 def test_failure_class_is_the_outcome_most_failed_trials_ended_in():
@@ -53,6 +53,9 @@ def test_failure_class_is_the_outcome_most_failed_trials_ended_in():
         "starts_in_collision", "starts_in_collision", "dropped", "held"]}) == "starts_in_collision"
     tie = {"label": False, "outcomes": ["starts_in_collision", "dropped"]}
     assert physics.failure_class(tie) == "dropped"
+    assert physics.failure_class({"label": False, "outcomes": ["diverged", "diverged", "held"]}) == "diverged"
+    assert physics.failure_class({"label": False, "outcomes": ["diverged", "starts_in_collision"]}) \
+        == "starts_in_collision"
 
 
 def test_rebuilt_images_give_the_detectors_scores(physics_run):

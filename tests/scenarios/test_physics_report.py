@@ -97,8 +97,11 @@ def test_failure_maps_are_summed_per_category_and_printed():
     b = _run(4, 0.5, (2, 2, 0, 0))
     b["methods"]["qd"]["failure_map"] = {"bowl": {"held": 2, "starts_in_collision": 2}}
     c = _run(2, 1.0, (2, 0, 0, 0))        # an older run without a failure map
-    t = physics_summary.combine([("a", a), ("b", b), ("c", c)])["methods"]["qd"]
+    all3 = physics_summary.combine([("a", a), ("b", b), ("c", c)])
+    t = all3["methods"]["qd"]
     assert t["failure_map"] == {"bowl": {"held": 5, "dropped": 2, "starts_in_collision": 2},
                                 "box": {"held": 2, "dropped": 3}}
+    assert t["failure_map_grasps"] == 14 and t["grasps_labelled"] == 16
+    assert "(runs with a map: 14 grasps)" in physics_summary.format_summary(all3)
     text = physics_summary.format_summary(physics_summary.combine([("a", a), ("b", b)]))
-    assert "failed: bowl dropped 2, starts_in_collision 2; box dropped 3" in text
+    assert "failed: bowl dropped 2, starts_in_collision 2; box dropped 3\n" in text + "\n"

@@ -291,9 +291,14 @@ def test_the_loop_has_no_algebraic_loop_and_steps_only_at_ticks():
     from systems.pick_loop import cycle_config
 
     assert planner.cycle_config.search_looks == ()
-    looks = cycle_config(scenario, HAND, 1, table=station.table, intrinsics=station.intrinsics).search_looks
-    assert len(looks) == 2 and looks == cycle_config(scenario, HAND, 1, table=station.table,
-                                                     intrinsics=station.intrinsics, search=True).search_looks
+    cfg = cycle_config(scenario, HAND, 1, table=station.table, intrinsics=station.intrinsics)
+    assert len(cfg.search_looks) == 2
+    assert cycle_config(scenario, HAND, 1, table=station.table, intrinsics=station.intrinsics,
+                        search=False).search_looks == ()
+    # the scenario's defaults reach the cycle: the closer look and its fallback
+    assert cfg.look_closer and cfg.closer_fallback
+    off = load_scenario(scenario_text="{planner: {closer_fallback: false}}")
+    assert not cycle_config(off, HAND, 1).closer_fallback
 
 
 def test_grasp_selector_tries_a_grasp_that_failed_last():

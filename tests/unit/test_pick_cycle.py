@@ -530,3 +530,32 @@ def test_an_observation_is_unreachable_when_any_of_its_looks_saw_grasps_it_could
         assert senses.looks == 3 and m.done_reason == want
         assert [o["reason"] for o in m.empty_observations] == [
             "unreachable" if pk is unreachable else "no_grasp" for pk in looks]
+
+
+SEARCH_FALLBACK = dataclasses.replace(SEARCH, closer_fallback=True, max_empty_observations=1)
+
+
+def test_with_the_fallback_an_empty_second_viewpoint_look_goes_on_to_the_search_looks():
+    """closer look: unreachable; the viewpoint again: nothing; a search look: a grasp, executed as
+    a search look's (not as the fallback's)."""
+    senses = SearchSenses(next_look=_pick_in("out_of_view"),
+                          later_looks=[_pick(approach="no path"), _pick(n_grasps=0), _pick_in("score_above")])
+    m, seen, _ = run_closer(senses, SEARCH_FALLBACK, until=started)
+    assert [e.kind for e in seen] == ["look", "look_closer", "look", "look_again", "look", "look_search",
+                                      "look", "attempt_started"]
+    assert [o["view"] for o in m.empty_observations] == ["closer", "viewpoint"]
+    a = m.attempt
+    assert a["searched"] and not a["after_empty_closer"] and a["empty_observations_before"] == 0
+    assert not m.closer_empty and m.done_reason == ""
+
+
+def test_with_the_fallback_the_closer_looks_unreachable_is_the_observations_reason():
+    """Every look of the observation empty: it is "unreachable" when the closer look saw grasps
+    it could not execute, though the later looks saw none."""
+    senses = SearchSenses(next_look=_pick_in("out_of_view"),
+                          later_looks=[_pick(approach="no path")] + [_pick(n_grasps=0)] * 3)
+    m, seen, _ = run_closer(senses, SEARCH_FALLBACK, until=round_ended)
+    assert senses.looks == 5 and not m.attempts
+    assert [o["reason"] for o in m.empty_observations] == ["unreachable", "no_grasp", "no_grasp", "no_grasp"]
+    assert [o["view"] for o in m.empty_observations] == ["closer", "viewpoint", "search", "search"]
+    assert m.done_reason == "unreachable" and not m.closer_empty
