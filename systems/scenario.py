@@ -206,9 +206,10 @@ class PlannerConfig:
     # A round ends after this many failed attempts in a row.
     max_consecutive_failures: int = 3
     # ... or after this many observations in a row without an executable grasp (none found,
-    # or none reachable; an observation is the viewpoint's look with its search looks, or a
-    # closer look); between them the arm re-observes from the viewpoint, so a stochastic
-    # detector samples the cloud afresh (1: the round ends at the first).
+    # or none reachable; an observation is the viewpoint's look with its search looks, and a
+    # closer look with closer_fallback off); between them the arm re-observes from the
+    # viewpoint, so a stochastic detector samples the cloud afresh (1: the round ends at the
+    # first).
     max_empty_observations: int = 3
     # ... or after max_attempts_factor * objects attempts.
     max_attempts_factor: float = 2.0

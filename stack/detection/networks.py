@@ -190,8 +190,7 @@ def cpu_flags() -> frozenset[str]:
 def machine_state() -> dict:
     """What of this machine can change a run's course: the CPU's model name and the bfloat16
     flags QD's precision is chosen by (:func:`choose_precision`: bf16 with AMX or AVX512-BF16,
-    fp32 without),
-    ``{"cpu": str, "bf16_flags": [...]}``. The same round on two CPUs can go two ways."""
+    fp32 without), ``{"cpu": str, "bf16_flags": [...]}``. The same round on two CPUs can go two ways."""
     return {"cpu": _cpuinfo("model name") or "unknown", "bf16_flags": sorted(usable_bf16_flags())}
 
 

@@ -41,6 +41,7 @@ from tqdm import tqdm
 from stack.detection.interface import Observation
 from stack.detection.qd import MODES, QDParams, make_qd_detector
 from stack.evaluation.metrics import precision_dps, score_thresholds
+from stack.evaluation.physics_summary import failures_text
 from stack.executor.tasks import ResultStore, run_tasks
 from stack.geometry.hand import default_hand
 from stack.groundtruth.labels import label_grasps
@@ -263,8 +264,9 @@ def summarize_physics(detections, store, methods, *, objects=None, seed=None, pe
                     drift_rule.append(2 * sum(held) > len(held))
                 anti.append(bool(d.antipodal[g]))
                 cats.append(d.category)
+                per = fmap.setdefault(d.category, {})
                 cls = failure_class(rec["result"])
-                fmap.setdefault(d.category, {})[cls] = fmap.setdefault(d.category, {}).get(cls, 0) + 1
+                per[cls] = per.get(cls, 0) + 1
         seconds = float(sum(d.seconds for d in ds))
         labels_a = np.array(labels, bool)
         th, prec, dps = precision_dps(scores, labels_a, seconds, thresholds=score_thresholds(scores))
@@ -278,7 +280,7 @@ def summarize_physics(detections, store, methods, *, objects=None, seed=None, pe
             "dps": float(len(labels_a) / seconds) if seconds > 0 else None,
             "curve": {"threshold": th.tolist(), "precision": prec.tolist(), "dps": dps.tolist()},
             "per_category_precision": per_cat,
-            # per category, the grasps that held, dropped or started in collision (failure_class)
+            # per category, the grasps that held or failed, by how (failure_class)
             "failure_map": {c: fmap[c] for c in sorted(fmap)},
             "precision_drift_rule": (float(np.mean(drift_rule))
                                      if drift_rule and len(drift_rule) == len(labels) else None),
@@ -457,11 +459,9 @@ def format_results(results: dict) -> str:
               else f"; {v['precision_drift_rule']:.3f} by the 3 cm drift rule")
         lines.append(f"  {m:>6}: precision {p} (antipodal {a}) over {v['grasps_labelled']} grasps, "
                      f"{spv} s per view{dr}")
-        failed = {c: {k: n for k, n in f.items() if k != "held"} for c, f in v.get("failure_map", {}).items()}
-        if any(failed.values()):
-            lines.append("          failed: " + "; ".join(
-                f"{c} " + ", ".join(f"{k} {n}" for k, n in sorted(f.items()))
-                for c, f in failed.items() if f))
+        failed = failures_text(v.get("failure_map", {}))
+        if failed:
+            lines.append(f"          failed: {failed}")
     ag = results["agreement"]
     lines.append(f"  agreement antipodal/physics: {ag['agreement_rate']}, confusion {ag}")
     pa = results["pose_agreement"]

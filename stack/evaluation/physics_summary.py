@@ -36,6 +36,14 @@ def _rate(c: dict) -> float | None:
     return (c.get(CELLS[0], 0) + c.get(CELLS[3], 0)) / n if n else None
 
 
+def failures_text(failure_map: dict) -> str:
+    """A method's ``failure_map`` (category -> class -> grasps), its failures only, as a line:
+    "bowl dropped 13, starts_in_collision 8; box dropped 3"; "" when nothing failed."""
+    failed = {c: {k: n for k, n in f.items() if k != "held"} for c, f in sorted(failure_map.items())}
+    return "; ".join(f"{c} " + ", ".join(f"{k} {n}" for k, n in sorted(f.items()))
+                     for c, f in failed.items() if f)
+
+
 def method_name(method: str, results: dict) -> str:
     """``method``, with the run's non-default QDParams (``--qd-params``) and its weights folder
     (``--weights``) appended, e.g. ``qd (standoff=0.003, weights=qd_physics)``, so runs of one
@@ -172,14 +180,11 @@ def format_summary(c: dict) -> str:
         ci = "" if not ci else f"   (95 % interval {ci[0]:.3f}-{ci[1]:.3f})"
         lines.append(f"{'all runs':>20} {m:>36} {t['grasps_labelled']:>6} {f(t['precision']):>8} "
                      f"{f(t['antipodal_precision']):>9} {f(t['seconds_per_view']):>7}{ci}{dr}")
-        failed = {cat: {k: n for k, n in fm.items() if k != "held"}
-                  for cat, fm in sorted(t.get("failure_map", {}).items())}
-        if any(failed.values()):
+        failed = failures_text(t.get("failure_map", {}))
+        if failed:
             covered = t.get("failure_map_grasps", 0)
             of = "" if covered == t["grasps_labelled"] else f" (runs with a map: {covered} grasps)"
-            lines.append(f"{'':>20} {'failed:':>36} " + "; ".join(
-                f"{cat} " + ", ".join(f"{k} {n}" for k, n in sorted(fm.items()))
-                for cat, fm in failed.items() if fm) + of)
+            lines.append(f"{'':>20} {'failed:':>36} {failed}{of}")
     ag = c["agreement"]
     lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
                  f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))
