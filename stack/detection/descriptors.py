@@ -534,6 +534,65 @@ def _mark_kernel(pts, origin, cs, dims, cell_start, poses, a, hh, fd, mark):
                     mark[k] = True   # every writer writes True: a benign race
 
 
+@njit(cache=True, parallel=True)
+def _aligned_kernel(pts, nrm, origin, cs, dims, cell_start, poses, a, hh, fd, cos_max, total, aligned):
+    ny, nz = dims[1], dims[2]
+    for n in prange(poses.shape[0]):
+        R = poses[n, :3, :3]
+        t = poses[n, :3, 3]
+        rg = _cell_ranges(R, t, 0.0, 0.0, 0.0, hh, a, fd, origin, cs, dims)
+        c = 0
+        m = 0
+        for ix in range(rg[0], rg[1] + 1):
+            for iy in range(rg[2], rg[3] + 1):
+                base = (ix * ny + iy) * nz
+                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
+                    dx = pts[k, 0] - t[0]
+                    dy = pts[k, 1] - t[1]
+                    dz = pts[k, 2] - t[2]
+                    if abs(R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz) > hh:
+                        continue
+                    if abs(R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz) > fd:
+                        continue
+                    if abs(R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz) > a:
+                        continue
+                    norm2 = nrm[k, 0] ** 2 + nrm[k, 1] ** 2 + nrm[k, 2] ** 2
+                    if norm2 == 0.0:
+                        continue   # no normal (too few neighbours)
+                    c += 1
+                    ny_g = R[0, 1] * nrm[k, 0] + R[1, 1] * nrm[k, 1] + R[2, 1] * nrm[k, 2]
+                    if abs(ny_g) >= cos_max * np.sqrt(norm2):
+                        m += 1
+        total[n] = c
+        aligned[n] = m
+
+
+def aligned_fraction(grid: PointGrid, normals: np.ndarray, poses_CG: np.ndarray, hand: HandGeometry,
+                     max_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """How much of what each grasp closes on faces its fingers, as the cloud shows it.
+
+    Args:
+      grid: the cloud (frame C).
+      normals: (M, 3) its normals in the grid's source order (:func:`cloud_normals`; rows of
+        zeros have none and are left out).
+      poses_CG: (N, 4, 4) grasps (fingers fully open).
+      max_angle_deg: a point counts as aligned when its normal is within this angle of the
+        closing axis y_G, either way.
+    Returns:
+      ``(fraction, count)``: (N,) the aligned share of the closing-region points that have a
+      normal (0 where none has), and how many have one.
+    """
+    poses = as_poses(poses_CG)
+    n = len(poses)
+    total, aligned = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    if n and len(grid):
+        nrm = np.ascontiguousarray(np.asarray(normals, float).reshape(-1, 3)[grid.order])
+        _aligned_kernel(grid.points, nrm, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
+                        0.5 * hand.max_aperture, 0.5 * hand.hand_height, 0.5 * hand.finger_depth,
+                        float(np.cos(np.radians(max_angle_deg))), total, aligned)
+    return np.where(total > 0, aligned / np.maximum(total, 1), 0.0), total
+
+
 def closing_region_mask(grid: PointGrid, poses_CG: np.ndarray, hand: HandGeometry) -> np.ndarray:
     """(M,) bool in the grid's source order: points inside any grasp's closing region."""
     poses = as_poses(poses_CG)
@@ -553,6 +612,7 @@ __all__ = [
     "GraspImages",
     "HeightMaps",
     "RotInput",
+    "aligned_fraction",
     "centring",
     "closing_region_mask",
     "cloud_normals",

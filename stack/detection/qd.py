@@ -53,6 +53,7 @@ from stack.data.format import orientation_checksum
 from stack.detection.descriptors import (
     GCInput,
     RotInput,
+    aligned_fraction,
     centring,
     closing_region_mask,
     cloud_normals,
@@ -123,6 +124,16 @@ class QDParams:
     # to one side of the closing region, and the near pad starts inside it when the pose is off
     # by a few millimetres. False: the hand on its sampled point, as scored.
     center: bool = True
+    # Each returned hand's score is scaled down when little of what it closes on faces its
+    # fingers in the cloud: by ``contact_weight * (1 - min(1, f / contact_fraction))``, where f
+    # is the share of its closing-region points whose normals lie within ``contact_angle`` deg
+    # of the closing axis (:func:`stack.detection.descriptors.aligned_fraction`), then the hands
+    # are ranked again. GC rates hands across a bowl or on a box's top edge highly whose
+    # contacts the cloud shows at 30-90 deg to the fingers, and those slip in physics trials.
+    # 0: GC's score as it is.
+    contact_weight: float = 0.0
+    contact_fraction: float = 0.05
+    contact_angle: float = 25.0
 
     def validate(self) -> None:
         if self.n_samples < 1 or self.top_k < 1 or self.n_classify < 1:
@@ -131,6 +142,10 @@ class QDParams:
             raise ValueError("QDParams: n_keep must be >= 1 or None (all)")
         if not (self.max_depth > 0 and self.voxel > 0 and self.max_points > 0):
             raise ValueError("QDParams: max_depth, voxel and max_points must be > 0")
+        if not 0.0 <= self.contact_weight <= 1.0:
+            raise ValueError(f"QDParams: contact_weight must be in [0, 1], got {self.contact_weight}")
+        if not (self.contact_fraction > 0.0 and 0.0 < self.contact_angle < 90.0):
+            raise ValueError("QDParams: contact_fraction must be > 0 and contact_angle in (0, 90) deg")
         if not 0.0 <= self.standoff <= MAX_STANDOFF:
             raise ValueError(f"QDParams: standoff must be in [0, {MAX_STANDOFF}] m, got {self.standoff}")
 
@@ -323,15 +338,24 @@ class GCScorer:
             return choose_precision(self.net.arch, batch=256)["choice"]
         return "bf16" if self.bf16 else "fp32"
 
-    def score_poses(self, points_C, poses_CG: np.ndarray, *, grid: PointGrid | None = None):
-        """(scores (N,), GraspImages) of poses X_CG in a finite cloud."""
+    def closing_normals(self, points_C, poses_CG: np.ndarray, grid: PointGrid) -> np.ndarray:
+        """(M, 3) the cloud's normals at the points in the closing regions of poses X_CG (the
+        rest zero), as GC's images take them."""
+        p = np.asarray(points_C, float) if points_C is not None else None
+        mask = closing_region_mask(grid, poses_CG, self.hand)
+        return (cloud_normals if self.fast else cloud_normals_reference)(
+            p, self.config.normal_radius, grid=grid, mask=mask)
+
+    def score_poses(self, points_C, poses_CG: np.ndarray, *, grid: PointGrid | None = None,
+                    normals: np.ndarray | None = None):
+        """(scores (N,), GraspImages) of poses X_CG in a finite cloud; ``normals``: those of
+        :meth:`closing_normals` for these poses, when the caller has them."""
         t0 = time.perf_counter()
         build = PointGrid.build if self.fast else PointGrid.build_reference
         grid = grid if grid is not None else build(points_C)
         p = np.asarray(points_C, float) if points_C is not None else None
-        mask = closing_region_mask(grid, poses_CG, self.hand)
-        normals = (cloud_normals if self.fast else cloud_normals_reference)(
-            p, self.config.normal_radius, grid=grid, mask=mask)
+        if normals is None:
+            normals = self.closing_normals(p, poses_CG, grid)
         t1 = time.perf_counter()
         images = gc_images(p, normals, poses_CG, self.hand, self.config, grid=grid)
         t2 = time.perf_counter()
@@ -542,16 +566,30 @@ class QDDetector(GraspDetector):
             widths = grasp_widths(None, poses, self.hand, P.width_margin, grid=grid_net)
             timing["widths"] = time.perf_counter() - t
         else:
-            scores, images = self.gc.score_poses(p_net, poses, grid=grid_net)
+            t = time.perf_counter()
+            normals = self.gc.closing_normals(p_net, poses, grid_net)
+            t_normals = time.perf_counter() - t
+            scores, images = self.gc.score_poses(p_net, poses, grid=grid_net, normals=normals)
             timing.update(self.gc.last_timing)
+            timing["normals"] += t_normals
             widths = images.widths(self.hand, P.width_margin)
         order = np.argsort(-scores, kind="stable")
         if P.n_keep is not None:
             order = order[:P.n_keep]
+        scores = scores[order]
+        contact_info = {}
+        if P.contact_weight > 0.0 and self.mode != "qd-rot":
+            # on the hands as GC scored them (before the centring), with GC's normals
+            t = time.perf_counter()
+            factor, aligned = self._contact_factor(grid_net, normals, poses[order])
+            rank = np.argsort(-(scores * factor), kind="stable")
+            contact_info = {"gc_score": scores[rank], "aligned_fraction": aligned[rank]}
+            order, scores = order[rank], (scores * factor)[rank]
+            timing["contact"] = time.perf_counter() - t
         info = {"sample_index": rows_all[local[pi[order]]].astype(np.int64),
                 "orientation_index": oi[order].astype(np.int64),
                 "rot_score": (rot_scores[pi[order], oi[order]] if rot_scores is not None
-                              else np.full(len(order), np.nan))}
+                              else np.full(len(order), np.nan)), **contact_info}
         poses, widths = poses[order], widths[order]
         if P.center:
             t = time.perf_counter()
@@ -568,7 +606,15 @@ class QDDetector(GraspDetector):
         moved[:, 1] = info.get("center_shift", 0.0)
         moved[:, 2] = -P.standoff
         info["moved_G"] = moved
-        return Grasps(poses, widths, scores[order], "C", info)
+        return Grasps(poses, widths, scores, "C", info)
+
+    def _contact_factor(self, grid: PointGrid, normals: np.ndarray, poses_CG: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """(factor, aligned fraction) of hands ``poses_CG`` (as GC scored them) in the cloud GC
+        sees (its grid and :meth:`GCScorer.closing_normals`): see ``QDParams.contact_weight``."""
+        P = self.params
+        frac, _ = aligned_fraction(grid, normals, poses_CG, self.hand, P.contact_angle)
+        return 1.0 - P.contact_weight * (1.0 - np.minimum(1.0, frac / P.contact_fraction)), frac
 
     def _network_points(self, p: np.ndarray, X_WC, table_z) -> np.ndarray:
         """(M,) True for the points the networks see: all but those lower than
@@ -596,7 +642,12 @@ class QDDetector(GraspDetector):
         p = p[self._network_points(p, observation.X_WC, observation.table_z)]
         poses = np.array(grasps.poses, float)
         poses[:, :3, 3] += P.standoff * poses[:, :3, 2]
-        return self.gc.score_poses(p, poses)[0]
+        grid = (PointGrid.build if P.fast else PointGrid.build_reference)(p)
+        normals = self.gc.closing_normals(p, poses, grid)
+        scores, _ = self.gc.score_poses(p, poses, grid=grid, normals=normals)
+        if P.contact_weight > 0.0:
+            scores = scores * self._contact_factor(grid, normals, poses)[0]
+        return scores
 
 
 def center_grasps(points, obstacles, poses_CG: np.ndarray, widths: np.ndarray, hand: HandGeometry,

@@ -43,6 +43,7 @@ import trimesh
 from numba.core.registry import CPUDispatcher
 
 import stack
+from stack.detection.descriptors import aligned_fraction
 from stack.detection.interface import GroundTruthObject, detect_in_world
 from stack.detection.oracle import OracleDetector
 from stack.detection.qd import QDParams, make_qd_detector
@@ -189,6 +190,7 @@ def _workloads(hand: HandGeometry) -> list[tuple[str, Callable[[], object]]]:
             closing_region_any(points, poses, hand, point_mask=np.arange(len(p)) % 2 == 0)
         estimate_normals(p, 0.01)
         estimate_normals(p, 0.01, query_points=p[:50])
+        aligned_fraction(grid, estimate_normals(p, 0.01)[0], poses, hand, 25.0)   # cloud order
         centers, rotations = p[:20], poses[:5, :3, :3]
         push_offsets(p, centers, rotations, hand)
         push_offsets(p, centers[:5], rotations, hand, grid=grid, paired=True, no_contact="farthest",
