@@ -17,7 +17,9 @@ classified, 150 kept) on the shipped weights, by these paths:
   (``HandGeometry.without_body()``), so that what testing the 2F-85's chassis and camera in the
   push costs can be read off beside ``new``;
 - ``new, as pushed``: the default path with the hands left where the push put them
-  (``center=False, standoff=0``), what the centring (stage ``center``) costs beside ``new``.
+  (``center=False, standoff=0``), what the centring (stage ``center``) costs beside ``new``;
+- ``new, contact 0.3``: the default path with ``contact_weight=0.3`` (off by default), what
+  scaling the scores by the aligned fraction (stage ``contact``) costs beside ``new``.
 
 The paths alternate call by call (``--repeats`` rounds after a warm-up each), so a machine
 shared with other work slows them alike; reported are the medians of the wall time of
@@ -57,7 +59,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-STAGES = ("prepare", "height_maps", "crops", "rot", "push", "normals", "gc_images", "gc", "center")
+STAGES = ("prepare", "height_maps", "crops", "rot", "push", "normals", "gc_images", "gc", "center", "contact")
 CPU_FLAGS = ("avx2", "avx512f", "avx512_bf16", "avx512_vnni", "amx_tile", "amx_bf16", "amx_int8")
 
 
@@ -170,7 +172,8 @@ def main():
             "new fp32": QDDetector.load(params=QDParams(fast=True, bf16=False)),
             "new bf16": QDDetector.load(params=QDParams(fast=True, bf16=True)),
             "new, no body": QDDetector.load(params=QDParams(), hand=default_hand().without_body()),
-            "new, as pushed": QDDetector.load(params=QDParams(center=False, standoff=0.0))}
+            "new, as pushed": QDDetector.load(params=QDParams(center=False, standoff=0.0)),
+            "new, contact 0.3": QDDetector.load(params=QDParams(contact_weight=0.3))}
     res["detection"] = side_by_side(dets, cloud, X_WC, args.repeats)
     det = dets["new"]
     res["precision_choice"] = {

@@ -26,7 +26,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from models import MODELS_DIR
 from stack.detection.factory import PRECISIONS
 from stack.detection.interface import DETECTORS
-from stack.detection.qd import MAX_STANDOFF
+from stack.detection.qd import MAX_STANDOFF, QDParams
 from stack.geometry.depth_noise import NAMED as NAMED_NOISE
 from stack.selection.hierarchy import LIFT_ORDERS, HierarchyConfig
 from systems.scene import resolve_url, table_top
@@ -258,6 +258,10 @@ class DetectorConfig:
     # QD: each hand moved along its closing axis onto the middle of its closing-region points
     # where the whole hand stays free (QDParams.center; false: the hand on its sampled point).
     center: bool = True
+    # QD (not GPD): how much a hand's score falls when little of what it closes on faces its
+    # fingers in the cloud (QDParams.contact_weight, with its contact_fraction and
+    # contact_angle; 0: GC's score as it is).
+    contact_weight: float = QDParams.contact_weight
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0
@@ -419,6 +423,8 @@ def validate_scenario(s: Scenario) -> None:
          f"unknown detector {s.detector.name!r}; available: {', '.join(DETECTORS)}")
     need(0.0 <= s.detector.standoff <= MAX_STANDOFF, "detector.standoff",
          f"must be in [0, {MAX_STANDOFF}] m, got {s.detector.standoff}")
+    need(0.0 <= s.detector.contact_weight <= 1.0, "detector.contact_weight",
+         f"must be in [0, 1] (0: off), got {s.detector.contact_weight}")
     need(s.detector.precision in PRECISIONS, "detector.precision",
          f"must be one of {', '.join(PRECISIONS)}, got {s.detector.precision!r}")
     _validate_scene(s)

@@ -91,10 +91,12 @@ def main(argv=None) -> int:
                          ("others", [r for r in dropped if r["category"] != "bowl"])):
             f = [r for r in rs if not r["held"]]
             h = [r for r in rs if r["held"]]
+            by_fraction = auc([-r["fraction"] for r in f], [-r["fraction"] for r in h])
+            by_score = auc([-r["score"] for r in f], [-r["score"] for r in h])
             print(f"{run} {name}: {len(rs)} grasps ({len(f)} failed, not in collision); AUC of "
-                  f"low aligned fraction {auc([-r['fraction'] for r in f], [-r['fraction'] for r in h]):.3f}, "
-                  f"of low GC score {auc([-r['score'] for r in f], [-r['score'] for r in h]):.3f}")
-        print(f"  precision of the {args.keep} best per view: GC {precision_at(rows, lambda r: -r['score'], args.keep):.4f}")
+                  f"low aligned fraction {by_fraction:.3f}, of low GC score {by_score:.3f}")
+        gc_only = precision_at(rows, lambda r: -r["score"], args.keep)
+        print(f"  precision of the {args.keep} best per view: GC {gc_only:.4f}")
         for weight in (0.1, 0.2, 0.3, 0.5):
             for fraction in (0.05, 0.1):
                 def key(r, w=weight, f0=fraction):

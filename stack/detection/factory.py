@@ -31,7 +31,8 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
                                 f"got {precision!r}")
         params = QDParams(network_min_height=getattr(config, "network_min_height", None),
                           bf16=PRECISIONS[precision], standoff=getattr(config, "standoff", QDParams.standoff),
-                          center=getattr(config, "center", True))
+                          center=getattr(config, "center", True),
+                          contact_weight=getattr(config, "contact_weight", QDParams.contact_weight))
         try:
             return make_qd_detector(config.name, hand=hand,
                                     weights_dir=getattr(config, "weights", "") or None,

@@ -130,7 +130,9 @@ class QDParams:
     # of the closing axis (:func:`stack.detection.descriptors.aligned_fraction`), then the hands
     # are ranked again. GC rates hands across a bowl or on a box's top edge highly whose
     # contacts the cloud shows at 30-90 deg to the fingers, and those slip in physics trials.
-    # 0: GC's score as it is.
+    # 0 (the default): GC's score as it is. 0.3 held 143 of 160 physics validation grasps
+    # against 138 and lowered the loop's validation rounds from 96.9 to 95.4 % pooled
+    # (docs/RESULTS.md, "Hands whose contacts face the fingers"), so it is off.
     contact_weight: float = 0.0
     contact_fraction: float = 0.05
     contact_angle: float = 25.0

@@ -83,3 +83,16 @@ def test_the_detectors_standoff_comes_from_the_scenario():
     assert make_detector(load_scenario().detector, default_hand()).params.standoff == 0.001
     with pytest.raises(ScenarioError, match="detector.standoff"):
         load_scenario(scenario_text="{detector: {standoff: 0.05}}")
+
+
+def test_the_detectors_contact_weight_comes_from_the_scenario():
+    from stack.detection.factory import make_detector
+    from stack.detection.qd import QDParams
+    from stack.geometry.hand import default_hand
+
+    s = load_scenario(scenario_text="{detector: {contact_weight: 0.2}}")
+    assert make_detector(s.detector, default_hand()).params.contact_weight == 0.2
+    assert (make_detector(load_scenario().detector, default_hand()).params.contact_weight
+            == QDParams().contact_weight)
+    with pytest.raises(ScenarioError, match="detector.contact_weight"):
+        load_scenario(scenario_text="{detector: {contact_weight: -0.1}}")

@@ -266,3 +266,29 @@ def test_physics_eval_qd_params_are_checked():
         parse_qd_params("{standof: 0.004}")
     with pytest.raises(ValueError, match="standoff"):
         parse_qd_params("{standoff: 0.5}")
+
+
+def test_contact_weight_scales_gc_scores_by_the_aligned_share_and_ranks_again():
+    """With ``contact_weight``, each hand's score is GC's times 1 - w (1 - min(1, f / f0)) of its
+    aligned fraction f, best first; ``score`` gives detect's hands the same; 0 leaves GC's."""
+    p = box_cloud(5)
+    obs = Observation(p, np.eye(4), table_z=0.47)
+    base = QDParams(n_samples=60, center=False, standoff=0.0)
+    g0 = QDDetector.load(params=base).detect(obs)
+    assert "gc_score" not in g0.info and "aligned_fraction" not in g0.info
+    P = dataclasses.replace(base, contact_weight=0.3, contact_fraction=0.05)
+    det = QDDetector.load(params=P)
+    g = det.detect(obs)
+    f, gc = g.info["aligned_fraction"], g.info["gc_score"]
+    np.testing.assert_allclose(g.scores, gc * (1 - 0.3 * (1 - np.minimum(1, f / 0.05))), atol=1e-12)
+    assert (np.diff(g.scores) <= 0).all() and ((f >= 0) & (f <= 1)).all()
+    assert (f < 0.05).any() and (f >= 0.05).any()      # a box: some hands close on faces, some on edges
+    # the same hands as without the weight, GC's scores unchanged, only the order moved
+    key = lambda gr: sorted(map(tuple, np.round(gr.poses[:, :3, 3], 9)))   # noqa: E731
+    assert key(g) == key(g0)
+    np.testing.assert_allclose(np.sort(gc), np.sort(g0.scores), atol=1e-12)
+    np.testing.assert_allclose(det.score(obs, g), g.scores, atol=1e-5)
+    assert det.last_timing["contact"] >= 0
+    for bad in ({"contact_weight": 1.5}, {"contact_fraction": 0.0}, {"contact_angle": 90.0}):
+        with pytest.raises(ValueError, match="contact"):
+            dataclasses.replace(base, **bad).validate()
