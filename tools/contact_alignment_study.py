@@ -1,9 +1,13 @@
 """Does the cloud show a grasp's contacts facing its fingers, and does that predict physics?
 
 For every labelled grasp of a physics run (``stack.physics_eval``'s ``RESULTS.detections.npz``
-and trial store), re-renders its view, estimates the cloud's normals and computes the share of
-the closing-region points whose normals lie within ``--angle`` deg of the closing axis
-(:func:`stack.detection.descriptors.aligned_fraction`, what ``QDParams.contact_weight`` uses).
+and trial store), re-renders its view, estimates the cloud's normals and computes, at the pose
+the detector scored (``scored_OG``), the share of the closing-region points whose normals lie
+within ``--angle`` deg of the closing axis (:func:`stack.detection.descriptors.aligned_fraction`,
+what ``QDParams.contact_weight`` uses). On the object's mesh it also measures, at the labelled
+pose, how far the true contacts' normals lie from the closing axis: per finger, the median
+angle over the mesh points within 2 mm of that side's extreme closing-region point, the larger
+of the two fingers' (printed as quartiles, held against failed).
 Prints how well that share and GC's score separate held from failed grasps (AUC), and, per view,
 the precision of the ``--keep`` best grasps ranked by GC alone and by GC scaled as
 ``QDParams.contact_weight`` scales it (a run with more grasps per view than it keeps, such as the
@@ -20,6 +24,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from stack.detection.descriptors import aligned_fraction, cloud_normals
 from stack.geometry.hand import default_hand
@@ -49,7 +54,7 @@ def grasp_rows(prefix: str, angle: float) -> list[dict]:
     stream = DATA_STREAM if config.get("instances") == "train" else LOOP_STREAM
     objects = make_object_set(config["object_set"], config["objects"], config["seed"], stream=stream)
     hand = default_hand()
-    views, rows = {}, []
+    views, surfaces, rows = {}, {}, []
     for i, key in enumerate(det["key"]):
         result = store.get(str(key))
         if result is None:
@@ -61,13 +66,34 @@ def grasp_rows(prefix: str, angle: float) -> list[dict]:
             grid = PointGrid.build(p)
             views[(o, v)] = (grid, cloud_normals(p, grid=grid))
         grid, normals = views[(o, v)]
-        X_CG = np.linalg.inv(X_OC) @ det["pose_OG"][i]
+        X_CG = np.linalg.inv(X_OC) @ det["scored_OG"][i]
         frac, _ = aligned_fraction(grid, normals, X_CG[None], hand, angle)
+        if o not in surfaces:
+            points, faces = trimesh.sample.sample_surface_even(objects[o].mesh, 40000, seed=0)
+            surfaces[o] = (points, objects[o].mesh.face_normals[faces])
         outcomes = result["outcomes"]
         rows.append(dict(view=(o, v), category=str(det["category"][i]), rank=int(det["rank"][i]),
                          score=float(det["score"][i]), held=bool(result["label"]), fraction=float(frac[0]),
+                         mesh_angle=mesh_contact_angle(*surfaces[o], det["pose_OG"][i], hand),
                          in_collision=max(set(outcomes), key=outcomes.count) == "starts_in_collision"))
     return rows
+
+
+def mesh_contact_angle(points_O, normals_O, X_OG, hand) -> float:
+    """The larger of the two fingers' median angle (deg) between the mesh's outward normals at
+    its contact points and the direction the finger pushes (NaN without closing-region points)."""
+    R, t = X_OG[:3, :3], X_OG[:3, 3]
+    q, n = (points_O - t) @ R, normals_O @ R
+    inside = ((np.abs(q[:, 0]) <= 0.5 * hand.hand_height) & (np.abs(q[:, 1]) <= 0.5 * hand.max_aperture)
+              & (np.abs(q[:, 2]) <= 0.5 * hand.finger_depth))
+    if inside.sum() < 2:
+        return float("nan")
+    q, n = q[inside], n[inside]
+    left, right = q[:, 1] < q[:, 1].min() + 0.002, q[:, 1] > q[:, 1].max() - 0.002
+    # the left finger pushes along +y_G onto a surface whose outward normal faces -y_G
+    a_left = np.degrees(np.arccos(np.clip(-n[left, 1], -1.0, 1.0)))
+    a_right = np.degrees(np.arccos(np.clip(n[right, 1], -1.0, 1.0)))
+    return float(max(np.median(a_left), np.median(a_right)))
 
 
 def precision_at(rows, key, keep: int) -> float:
@@ -95,6 +121,12 @@ def main(argv=None) -> int:
             by_score = auc([-r["score"] for r in f], [-r["score"] for r in h])
             print(f"{run} {name}: {len(rs)} grasps ({len(f)} failed, not in collision); AUC of "
                   f"low aligned fraction {by_fraction:.3f}, of low GC score {by_score:.3f}")
+            for label, group in (("held", h), ("failed", f)):
+                a = [r["mesh_angle"] for r in group if np.isfinite(r["mesh_angle"])]
+                if a:
+                    q = np.percentile(a, [25, 50, 75])
+                    print(f"    {label}: contact normals on the mesh {q[0]:.1f} / {q[1]:.1f} / "
+                          f"{q[2]:.1f} deg from the closing axis (quartiles)")
         gc_only = precision_at(rows, lambda r: -r["score"], args.keep)
         print(f"  precision of the {args.keep} best per view: GC {gc_only:.4f}")
         for weight in (0.1, 0.2, 0.3, 0.5):

@@ -584,9 +584,12 @@ def aligned_fraction(grid: PointGrid, normals: np.ndarray, poses_CG: np.ndarray,
     """
     poses = as_poses(poses_CG)
     n = len(poses)
+    nrm = np.asarray(normals, float).reshape(-1, 3)
+    if len(nrm) != len(grid):
+        raise ValueError(f"aligned_fraction: {len(grid)} points but {len(nrm)} normals")
     total, aligned = np.zeros(n, np.int64), np.zeros(n, np.int64)
     if n and len(grid):
-        nrm = np.ascontiguousarray(np.asarray(normals, float).reshape(-1, 3)[grid.order])
+        nrm = np.ascontiguousarray(nrm[grid.order])
         _aligned_kernel(grid.points, nrm, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
                         0.5 * hand.max_aperture, 0.5 * hand.hand_height, 0.5 * hand.finger_depth,
                         float(np.cos(np.radians(max_angle_deg))), total, aligned)

@@ -124,12 +124,13 @@ class QDParams:
     # to one side of the closing region, and the near pad starts inside it when the pose is off
     # by a few millimetres. False: the hand on its sampled point, as scored.
     center: bool = True
-    # Each returned hand's score is scaled down when little of what it closes on faces its
-    # fingers in the cloud: by ``contact_weight * (1 - min(1, f / contact_fraction))``, where f
-    # is the share of its closing-region points whose normals lie within ``contact_angle`` deg
-    # of the closing axis (:func:`stack.detection.descriptors.aligned_fraction`), then the hands
-    # are ranked again. GC rates hands across a bowl or on a box's top edge highly whose
-    # contacts the cloud shows at 30-90 deg to the fingers, and those slip in physics trials.
+    # Each kept hand's score (GC's best ``n_keep``; qd-rot, scored by ROT, is left alone) is
+    # scaled down when little of what it closes on faces its fingers in the cloud: by
+    # ``contact_weight * (1 - min(1, f / contact_fraction))``, where f is the share of its
+    # closing-region points whose normals lie within ``contact_angle`` deg of the closing axis
+    # (:func:`stack.detection.descriptors.aligned_fraction`, at the pose GC scored), then the
+    # kept hands are ranked again. On training-stream physics trials a low f told drops from
+    # holds better than GC's score (tools/contact_alignment_study.py).
     # 0 (the default): GC's score as it is. 0.3 held 143 of 160 physics validation grasps
     # against 138 and lowered the loop's validation rounds from 96.9 to 95.4 % pooled
     # (docs/RESULTS.md, "Hands whose contacts face the fingers"), so it is off.
@@ -465,7 +466,10 @@ class QDDetector(GraspDetector):
         Returns:
           Grasps (frame "C") with ``info``: ``sample_index`` (row in ``points_C``),
           ``orientation_index`` (into :func:`stack.detection.hypotheses.orientation_set`), ``rot_score``
-          (NaN for qd-gc). ``last_timing`` and ``last_reason`` describe the call.
+          (NaN for qd-gc), ``center_shift`` (with ``center``: the move along y_G), ``moved_G`` (how
+          far each hand left the pose it was scored at, in its own axes) and, with
+          ``contact_weight``, ``gc_score`` (GC's own) and ``aligned_fraction``. ``last_timing`` and
+          ``last_reason`` describe the call.
         """
         P = self.params
         precision = self.precision   # chosen before the clock starts (a calibration on first use)
@@ -628,9 +632,11 @@ class QDDetector(GraspDetector):
         return p @ X[2, :3] + X[2, 3] - float(table_z) >= P.network_min_height
 
     def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
-        """GC's scores of given hands (in C, in the form :meth:`detect` returns them: each is
-        moved forward by the standoff first, which :meth:`detect` takes after scoring; a hand
-        the selection pushed forward since is then scored that much past where it stands) on
+        """QD's scores of given hands: GC's, times the contact factor when ``contact_weight``
+        is set (in C, in the form :meth:`detect` returns them: each is moved forward by the
+        standoff first, which :meth:`detect` takes after scoring; a hand the selection pushed
+        forward since is then scored that much past where it stands; a centred hand is scored
+        where it is, so its factor is measured there, not at the pose :meth:`detect` scored) on
         the cloud GC sees in :meth:`detect` (finite, within ``max_depth``, downsampled, above
         ``network_min_height``); None for qd-rot, whose scores are ROT's."""
         if self.gc is None or self.mode == "qd-rot":

@@ -92,7 +92,6 @@ def test_the_detectors_contact_weight_comes_from_the_scenario():
 
     s = load_scenario(scenario_text="{detector: {contact_weight: 0.2}}")
     assert make_detector(s.detector, default_hand()).params.contact_weight == 0.2
-    assert (make_detector(load_scenario().detector, default_hand()).params.contact_weight
-            == QDParams().contact_weight)
+    assert load_scenario().detector.contact_weight == QDParams().contact_weight   # one default
     with pytest.raises(ScenarioError, match="detector.contact_weight"):
         load_scenario(scenario_text="{detector: {contact_weight: -0.1}}")

@@ -187,7 +187,8 @@ def test_aligned_fraction_counts_the_closing_region_normals_that_face_the_finger
     from stack.geometry.hand_collision import PointGrid
     hand = default_hand()
     rng = np.random.default_rng(0)
-    # two walls facing the fingers at y = +-2 cm (normals +-y), a floor between them (normal z),
+    # two walls facing the fingers at y = +-2 cm (normals +-y), a strip between them whose
+    # normals point along x (what the turned hand's fingers face),
     # 300 points each, all inside the closing region of the identity grasp
     wall = rng.uniform(-0.01, 0.01, (600, 3)) * [1, 0, 2]
     wall[:300, 1], wall[300:, 1] = 0.02, -0.02
@@ -195,17 +196,19 @@ def test_aligned_fraction_counts_the_closing_region_normals_that_face_the_finger
     floor[:, 2] = 0.02
     p = np.vstack([wall, floor])
     n = np.zeros_like(p)
-    n[:300, 1], n[300:600, 1], n[600:, 2] = 1.0, -1.0, 1.0
+    n[:300, 1], n[300:600, 1], n[600:, 0] = 1.0, -1.0, 1.0
     n[::50] = 0.0                                        # points without a normal are left out
     grid = PointGrid.build(p)
     turned = np.eye(4)
-    turned[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # closing axis along x: the floor alone, facing z
+    turned[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # closing axis along x: the strip alone, all aligned
     moved = np.eye(4)
     moved[2, 3] = 1.0                                    # nothing in its closing region
     frac, count = aligned_fraction(grid, n, np.stack([np.eye(4), turned, moved]), hand, 25.0)
     has = (np.abs(n).sum(1) > 0)
     assert count[0] == has.sum() and count[1] == has[600:].sum() and count[2] == 0
-    np.testing.assert_allclose(frac, [has[:600].sum() / has.sum(), 0.0, 0.0])
+    np.testing.assert_allclose(frac, [has[:600].sum() / has.sum(), 1.0, 0.0])
+    with pytest.raises(ValueError, match="normals"):
+        aligned_fraction(grid, n[:-1], np.eye(4)[None], hand, 25.0)
     # tilted normals: 20 deg counts at 25, not at 15
     tilt = np.radians(20)
     n2 = np.tile([0.0, np.cos(tilt), np.sin(tilt)], (len(p), 1))

@@ -270,10 +270,14 @@ def test_physics_eval_qd_params_are_checked():
 
 def test_contact_weight_scales_gc_scores_by_the_aligned_share_and_ranks_again():
     """With ``contact_weight``, each hand's score is GC's times 1 - w (1 - min(1, f / f0)) of its
-    aligned fraction f, best first; ``score`` gives detect's hands the same; 0 leaves GC's."""
+    aligned fraction f, measured at the pose GC scored (before the centring and the standoff),
+    best first, every per-hand record following the new order; 0 leaves GC's order."""
+    from stack.detection.descriptors import NORMAL_RADIUS, aligned_fraction, cloud_normals
+    from stack.geometry.hand_collision import PointGrid
+
     p = box_cloud(5)
     obs = Observation(p, np.eye(4), table_z=0.47)
-    base = QDParams(n_samples=60, center=False, standoff=0.0)
+    base = QDParams(n_samples=60)                    # centred, 1 mm standoff: the defaults
     g0 = QDDetector.load(params=base).detect(obs)
     assert "gc_score" not in g0.info and "aligned_fraction" not in g0.info
     P = dataclasses.replace(base, contact_weight=0.3, contact_fraction=0.05)
@@ -283,12 +287,26 @@ def test_contact_weight_scales_gc_scores_by_the_aligned_share_and_ranks_again():
     np.testing.assert_allclose(g.scores, gc * (1 - 0.3 * (1 - np.minimum(1, f / 0.05))), atol=1e-12)
     assert (np.diff(g.scores) <= 0).all() and ((f >= 0) & (f <= 1)).all()
     assert (f < 0.05).any() and (f >= 0.05).any()      # a box: some hands close on faces, some on edges
-    # the same hands as without the weight, GC's scores unchanged, only the order moved
-    key = lambda gr: sorted(map(tuple, np.round(gr.poses[:, :3, 3], 9)))   # noqa: E731
-    assert key(g) == key(g0)
-    np.testing.assert_allclose(np.sort(gc), np.sort(g0.scores), atol=1e-12)
-    np.testing.assert_allclose(det.score(obs, g), g.scores, atol=1e-5)
+    assert (np.diff(gc) > 0).any()                     # the order moved
+    grid = PointGrid.build(p)
+    want, _ = aligned_fraction(grid, cloud_normals(p, NORMAL_RADIUS, grid=grid), g.scored_poses(), HAND, 25.0)
+    np.testing.assert_allclose(f, want, atol=1e-12)
+    # the same hands as without the weight, each with its own pose, width and scores
+    keys0 = zip(g0.info["sample_index"], g0.info["orientation_index"])
+    row0 = {(s_, o): k for k, (s_, o) in enumerate(keys0)}
+    assert len(row0) == len(g0) == len(g)
+    k0 = np.array([row0[(s_, o)] for s_, o in zip(g.info["sample_index"], g.info["orientation_index"])])
+    np.testing.assert_array_equal(g.poses, g0.poses[k0])
+    np.testing.assert_array_equal(g.widths, g0.widths[k0])
+    np.testing.assert_array_equal(g.info["rot_score"], g0.info["rot_score"][k0])
+    np.testing.assert_array_equal(g.info["moved_G"], g0.info["moved_G"][k0])
+    np.testing.assert_allclose(gc, g0.scores[k0], atol=1e-12)
     assert det.last_timing["contact"] >= 0
+    # score(): detect's own scores for its own hands (not centred, backed off: score takes it back)
+    flat = QDDetector.load(params=dataclasses.replace(P, center=False, standoff=0.002))
+    h = flat.detect(obs)
+    assert "aligned_fraction" in h.info
+    np.testing.assert_allclose(flat.score(obs, h), h.scores, atol=1e-5)
     for bad in ({"contact_weight": 1.5}, {"contact_fraction": 0.0}, {"contact_angle": 90.0}):
         with pytest.raises(ValueError, match="contact"):
             dataclasses.replace(base, **bad).validate()
