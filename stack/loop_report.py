@@ -1,7 +1,7 @@
 """One table and one picture from several loop runs' results JSONs (run_clutter, run_isolated).
 
     python -m stack.loop_report out/clutter_qd.json out/clutter_gpd.json out/clutter_qd-rot.json \\
-        [--plot docs/loop.png] [--markdown] [--rounds] [--by-view [--scenario-name pile]]
+        [--plot docs/loop.png] [--markdown] [--rounds] [--compare] [--by-view [--scenario-name pile]]
 
 Prints, one row per run: protocol, detector, rounds, objects, attempts, successes, grasp success
 rate, objects removed (of which knocked off), object removal rate, planning time per attempt
@@ -10,6 +10,10 @@ collision_on_approach, knocked_off, slipped, stuck_in_hand, motion_error) and ob
 executable grasp (no_grasp, unreachable). ``--plot`` draws the rates and the breakdown side by side;
 ``--rounds`` adds a table of each seed's round in every run, marking those that took the first
 run's course (the same grasps in the same order), to see which rounds a change touched.
+``--compare`` adds, for each run after the first, its grasp success and removal against the
+first run's on the rounds both played (matched by seed), the difference in points and a 95 %
+interval from a paired bootstrap over rounds (:func:`stack.evaluation.loop.paired_difference`):
+two runs of 10 or 20 rounds that differ by a point or two usually have an interval across 0.
 ``--by-view`` adds, per run, the grasp success of the attempts whose closing region (opened to
 the grasp's width plus the selection's margin a side) lay inside the wrist camera's view and of
 those that reached out of it, and of the attempts made after a closer look. Attempts record
@@ -27,6 +31,8 @@ import sys
 import numpy as np
 
 from stack.evaluation.loop import (
+    compare_rows,
+    format_compare,
     format_report,
     format_rounds,
     format_view,
@@ -63,6 +69,9 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", action="store_true",
                         help="also print each seed's round in every run (successes/attempts, "
                              "removed/objects, end), '=' where it took the first run's course")
+    parser.add_argument("--compare", action="store_true",
+                        help="also print each run's rates against the first run's on the rounds both "
+                             "played, with a 95 %% paired bootstrap interval of the difference")
     parser.add_argument("--by-view", action="store_true",
                         help="also print each run's grasp success inside and out of the camera's view")
     parser.add_argument("--scenario-name", help="the scenario whose camera --by-view uses (default: default)")
@@ -80,6 +89,13 @@ def main(argv=None) -> int:
     if args.rounds:
         print()
         print(format_rounds(runs, markdown=args.markdown))
+    if args.compare:
+        if len(runs) < 2:
+            print("error: --compare needs two runs or more (each is compared with the first)",
+                  file=sys.stderr)
+            return 2
+        print()
+        print(format_compare(compare_rows(runs), markdown=args.markdown))
     if args.by_view:
         from systems.scenario import ScenarioError, load_scenario  # pydrake: only --by-view pays for it
         try:

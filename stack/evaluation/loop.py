@@ -6,7 +6,8 @@ without an executable grasp and why it ended. :func:`summarize` makes the run's 
 (rates, failures by reason, per-category rows, planning time), :func:`format_table` the
 paper-style table; :func:`resumed_rounds` finds what a killed run already did. For several
 runs: :func:`load_runs`, :func:`report_rows`, :func:`format_report` and :func:`plot_report`
-(``python -m stack.loop_report``).
+(``python -m stack.loop_report``), and :func:`paired_difference` (how far two runs on the same
+seeds lie apart, with a paired bootstrap interval over rounds).
 """
 from __future__ import annotations
 
@@ -320,6 +321,78 @@ def round_rows(results: list[dict]) -> list[dict]:
         label = str(key[0]) if one_seed_each else f"{key[1]} (seed {key[0]})"
         rows.append({"seed": key[0], "round": key[1], "label": label, "cells": cells, "same_course": same})
     return rows
+
+
+def paired_difference(base: list[dict], other: list[dict], *, resamples: int = 10_000,
+                      seed: int = 0) -> dict:
+    """How far ``other``'s rates lie from ``base``'s on the rounds both played, with a 95 %
+    interval that honours what the rounds share.
+
+    Rounds are matched by seed and round index (runs on the same seeds play the same tables).
+    On the ``n`` rounds both have, the grasp success (successes over attempts) and the removal
+    (removed over objects) of each side are ratios of sums over those rounds, and the difference
+    is ``other - base``. The interval is a paired bootstrap over rounds: ``resamples`` draws of
+    ``n`` matched rounds with replacement (seeded, so the same runs give the same interval), the
+    2.5th and 97.5th percentiles of the difference. The round, not the attempt, is the unit:
+    attempts in one round share its table, and a change that sends a round another way changes
+    all of its later attempts. Where one side failed no attempt on the matched rounds, its draws
+    cannot vary, and the interval is too narrow.
+
+    Args:
+      base, other: the rounds of each run (``results["rounds"]``).
+    Returns:
+      ``{"rounds": n, "grasp_success": {...}, "removal": {...}}``, each with ``base``,
+      ``other``, ``difference`` and ``ci95`` ([lo, hi]); rates None where a side has no attempts.
+    """
+    b = {(r.get("seed"), r.get("round")): r for r in base}
+    o = {(r.get("seed"), r.get("round")): r for r in other}
+    keys = sorted(set(b) & set(o), key=lambda k: (k[0] or 0, k[1] or 0))
+    out = {"rounds": len(keys)}
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, max(len(keys), 1), (resamples, len(keys))) if keys else None
+    for name, num, den in (("grasp_success", "successes", None), ("removal", "removed", "objects")):
+        def counts(rounds, num=num, den=den):
+            top = np.array([r[num] for r in rounds], float)
+            bottom = np.array([len(r["attempts"]) if den is None else r[den] for r in rounds], float)
+            return top, bottom
+        bt, bb = counts([b[k] for k in keys])
+        ot, ob = counts([o[k] for k in keys])
+        if not keys or bb.sum() == 0 or ob.sum() == 0:
+            out[name] = {"base": None, "other": None, "difference": None, "ci95": None}
+            continue
+        with np.errstate(invalid="ignore", divide="ignore"):
+            diff = ot[draws].sum(1) / ob[draws].sum(1) - bt[draws].sum(1) / bb[draws].sum(1)
+        diff = diff[np.isfinite(diff)]
+        base_rate, other_rate = bt.sum() / bb.sum(), ot.sum() / ob.sum()
+        out[name] = {"base": float(base_rate), "other": float(other_rate),
+                     "difference": float(other_rate - base_rate),
+                     "ci95": [float(np.percentile(diff, 2.5)), float(np.percentile(diff, 97.5))]}
+    return out
+
+
+def compare_rows(results: list[dict], **kwargs) -> list[dict]:
+    """Each run after the first against the first (:func:`paired_difference`)."""
+    first = results[0]
+    return [{"run": Path(r.get("_path", r["detector"])).stem, "detector": r["detector"],
+             "base": Path(first.get("_path", first["detector"])).stem,
+             **paired_difference(first["rounds"], r["rounds"], **kwargs)} for r in results[1:]]
+
+
+def format_compare(rows: list[dict], markdown: bool = False) -> str:
+    """:func:`compare_rows` as a table: each rate against the first run's, the difference in
+    points and its 95 % interval."""
+    def cell(v):
+        if v["difference"] is None:
+            return "n/a"
+        lo, hi = v["ci95"]
+        return (f"{_pct(v['base'])} -> {_pct(v['other'])}: {100 * v['difference']:+.1f} "
+                f"[{100 * lo:+.1f}, {100 * hi:+.1f}]")
+
+    head = ["run", "against", "rounds shared", "grasp success: points [95 % interval]",
+            "removal: points [95 % interval]"]
+    body = [[r["run"], r["base"], str(r["rounds"]), cell(r["grasp_success"]), cell(r["removal"])]
+            for r in rows]
+    return _table(head, body, markdown, right=False)
 
 
 def view_rows(results: list[dict], in_view_fn) -> list[dict]:

@@ -140,3 +140,45 @@ def test_by_view_splits_the_attempts_at_the_border_of_the_cameras_view(tmp_path,
     # a misspelt scenario key is a clear error
     assert loop_report.main([str(p), "--by-view", "--scenario-text", "{camera: {fov: 3}}"]) == 2
     assert "fov" in capsys.readouterr().err
+
+
+def _seeded(seed, successes, attempts, removed=5, objects=5, round_index=None):
+    return {"seed": seed, "round": seed if round_index is None else round_index, "successes": successes,
+            "attempts": [{}] * attempts, "removed": removed, "objects": objects}
+
+
+def test_compare_gives_the_paired_difference_and_its_interval(tmp_path, capsys):
+    from stack.evaluation.loop import paired_difference
+
+    base = [_seeded(s, 5, 5) for s in range(20)]
+    same = paired_difference(base, base)
+    assert same["rounds"] == 20 and same["grasp_success"]["difference"] == 0.0
+    assert same["grasp_success"]["ci95"] == [0.0, 0.0]
+    # one failed attempt more in each of 10 rounds: 100/100 against 100/110, removal the same
+    worse = [_seeded(s, 5, 6 if s % 2 else 5) for s in range(20)]
+    d = paired_difference(base, worse)
+    assert abs(d["grasp_success"]["difference"] - (100 / 110 - 1.0)) < 1e-12
+    lo, hi = d["grasp_success"]["ci95"]
+    assert lo < d["grasp_success"]["difference"] < hi < 0.0           # below, the interval too
+    assert d["removal"]["difference"] == 0.0
+    # one failure in 20 rounds: the interval reaches 0
+    once = [_seeded(s, 5, 6 if s == 3 else 5) for s in range(20)]
+    assert paired_difference(base, once)["grasp_success"]["ci95"][1] == 0.0
+    # only the rounds both played count, matched by seed and round index; the draw is seeded
+    partial = paired_difference(base, worse[:5] + [_seeded(99, 0, 5)])
+    assert partial["rounds"] == 5
+    assert paired_difference(base, worse) == d
+    assert paired_difference(base, [])["grasp_success"]["difference"] is None
+    # the command's table
+    paths = []
+    for name, rounds in (("base", base), ("worse", worse)):
+        attempts = sum(len(x["attempts"]) for x in rounds)
+        r = _results(name, attempts, sum(x["successes"] for x in rounds), {}, {})
+        r["rounds"] = rounds
+        paths.append(tmp_path / f"{name}.json")
+        paths[-1].write_text(json.dumps(r))
+    assert loop_report.main([str(p) for p in paths] + ["--compare"]) == 0
+    out = capsys.readouterr().out
+    assert "worse  base" in out and "100.0 % -> 90.9 %: -9.1 [" in out
+    assert loop_report.main([str(paths[0]), "--compare"]) == 2
+    assert "two runs or more" in capsys.readouterr().err
