@@ -259,9 +259,12 @@ class DetectorConfig:
     # where the whole hand stays free (QDParams.center; false: the hand on its sampled point).
     center: bool = True
     # QD (not GPD): how much a hand's score falls when little of what it closes on faces its
-    # fingers in the cloud (QDParams.contact_weight, with its contact_fraction and
-    # contact_angle; 0: GC's score as it is).
+    # fingers in the cloud (QDParams.contact_weight; 0: GC's score as it is), below which share
+    # of its closing-region points (contact_fraction) and within which angle of the closing
+    # axis, deg (contact_angle).
     contact_weight: float = QDParams.contact_weight
+    contact_fraction: float = QDParams.contact_fraction
+    contact_angle: float = QDParams.contact_angle
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0
@@ -425,6 +428,10 @@ def validate_scenario(s: Scenario) -> None:
          f"must be in [0, {MAX_STANDOFF}] m, got {s.detector.standoff}")
     need(0.0 <= s.detector.contact_weight <= 1.0, "detector.contact_weight",
          f"must be in [0, 1] (0: off), got {s.detector.contact_weight}")
+    need(s.detector.contact_fraction > 0.0, "detector.contact_fraction",
+         f"must be > 0, got {s.detector.contact_fraction}")
+    need(0.0 < s.detector.contact_angle < 90.0, "detector.contact_angle",
+         f"must be in (0, 90) deg, got {s.detector.contact_angle}")
     need(s.detector.precision in PRECISIONS, "detector.precision",
          f"must be one of {', '.join(PRECISIONS)}, got {s.detector.precision!r}")
     _validate_scene(s)

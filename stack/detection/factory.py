@@ -32,7 +32,9 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
         params = QDParams(network_min_height=getattr(config, "network_min_height", None),
                           bf16=PRECISIONS[precision], standoff=getattr(config, "standoff", QDParams.standoff),
                           center=getattr(config, "center", True),
-                          contact_weight=getattr(config, "contact_weight", QDParams.contact_weight))
+                          contact_weight=getattr(config, "contact_weight", QDParams.contact_weight),
+                          contact_fraction=getattr(config, "contact_fraction", QDParams.contact_fraction),
+                          contact_angle=getattr(config, "contact_angle", QDParams.contact_angle))
         try:
             return make_qd_detector(config.name, hand=hand,
                                     weights_dir=getattr(config, "weights", "") or None,

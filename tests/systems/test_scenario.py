@@ -95,3 +95,10 @@ def test_the_detectors_contact_weight_comes_from_the_scenario():
     assert load_scenario().detector.contact_weight == QDParams().contact_weight   # one default
     with pytest.raises(ScenarioError, match="detector.contact_weight"):
         load_scenario(scenario_text="{detector: {contact_weight: -0.1}}")
+    s = load_scenario(scenario_text="{detector: {contact_fraction: 0.1, contact_angle: 35}}")
+    params = make_detector(s.detector, default_hand()).params
+    assert (params.contact_fraction, params.contact_angle) == (0.1, 35.0)
+    with pytest.raises(ScenarioError, match="detector.contact_angle"):
+        load_scenario(scenario_text="{detector: {contact_angle: 90}}")
+    with pytest.raises(ScenarioError, match="detector.contact_fraction"):
+        load_scenario(scenario_text="{detector: {contact_fraction: 0}}")
