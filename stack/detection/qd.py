@@ -132,8 +132,10 @@ class QDParams:
     # kept hands are ranked again. On training-stream physics trials a low f told drops from
     # holds better than GC's score (tools/contact_alignment_study.py).
     # 0 (the default): GC's score as it is. 0.3 held 143 of 160 physics validation grasps
-    # against 138 and lowered the loop's validation rounds from 96.9 to 95.4 % pooled
-    # (docs/RESULTS.md, "Hands whose contacts face the fingers"), so it is off.
+    # against 138 and lowered the loop's validation rounds from 96.9 to 95.4 % pooled; with
+    # contact_angle 35 the same physics gain, the loop level on fresh rounds, and one isolated
+    # configuration of 50 lost where its rule allowed none (docs/RESULTS.md, "Hands whose
+    # contacts face the fingers"), so it is off.
     contact_weight: float = 0.0
     contact_fraction: float = 0.05
     contact_angle: float = 25.0
