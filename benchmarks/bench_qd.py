@@ -18,8 +18,8 @@ classified, 150 kept) on the shipped weights, by these paths:
   push costs can be read off beside ``new``;
 - ``new, as pushed``: the default path with the hands left where the push put them
   (``center=False, standoff=0``), what the centring (stage ``center``) costs beside ``new``;
-- ``new, contact 0.3``: the default path with ``contact_weight=0.3`` (off by default), what
-  scaling the scores by the aligned fraction (stage ``contact``) costs beside ``new``.
+- ``new, no contact``: the default path with ``contact_weight=0`` (the default is 0.3), what
+  scaling the scores by the aligned fraction (stage ``contact``) costs in ``new``.
 
 The paths alternate call by call (``--repeats`` rounds after a warm-up each), so a machine
 shared with other work slows them alike; reported are the medians of the wall time of
@@ -173,7 +173,7 @@ def main():
             "new bf16": QDDetector.load(params=QDParams(fast=True, bf16=True)),
             "new, no body": QDDetector.load(params=QDParams(), hand=default_hand().without_body()),
             "new, as pushed": QDDetector.load(params=QDParams(center=False, standoff=0.0)),
-            "new, contact 0.3": QDDetector.load(params=QDParams(contact_weight=0.3))}
+            "new, no contact": QDDetector.load(params=QDParams(contact_weight=0.0))}
     res["detection"] = side_by_side(dets, cloud, X_WC, args.repeats)
     det = dets["new"]
     res["precision_choice"] = {

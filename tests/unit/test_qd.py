@@ -277,10 +277,10 @@ def test_contact_weight_scales_gc_scores_by_the_aligned_share_and_ranks_again():
 
     p = box_cloud(5)
     obs = Observation(p, np.eye(4), table_z=0.47)
-    base = QDParams(n_samples=60)                    # centred, 1 mm standoff: the defaults
+    base = QDParams(n_samples=60, contact_weight=0.0)    # centred, 1 mm standoff: the defaults
     g0 = QDDetector.load(params=base).detect(obs)
     assert "gc_score" not in g0.info and "aligned_fraction" not in g0.info
-    P = dataclasses.replace(base, contact_weight=0.3, contact_fraction=0.05)
+    P = dataclasses.replace(base, contact_weight=0.3, contact_fraction=0.05, contact_angle=25.0)
     det = QDDetector.load(params=P)
     g = det.detect(obs)
     f, gc = g.info["aligned_fraction"], g.info["gc_score"]
