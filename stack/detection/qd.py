@@ -17,7 +17,9 @@ Modes (``mode``; the name on the command line and in results):
   height-map crops; keep each point's ``top_k`` (20) orientations; draw ``n_classify`` (300) of
   those ``n_samples * top_k`` (point, orientation) hypotheses uniformly without replacement;
   push each to contact (:func:`stack.geometry.push.push_pairs`, dropping those the push cannot
-  place); GC scores the GC image of each; return the best ``n_keep`` (150), scored by GC.
+  place); GC scores the GC image of each; keep the best ``n_keep`` (150), and return them
+  scored by GC times the contact factor (``QDParams.contact_weight``: a hand whose closing
+  region shows few points facing its fingers loses up to 30 %), best first.
 ``qd-rot`` (ROT alone)
   Every (point, orientation) hypothesis, scored by ROT; the best ``n_keep`` that the push
   places (pushed in score order until enough are found; ``n_keep=None`` pushes all).
