@@ -135,8 +135,9 @@ class QDParams:
     # holds better than GC's score (tools/contact_alignment_study.py).
     # 0: GC's score as it is. The default, 0.3 with contact_angle 35 (the labels' cone), was
     # chosen on validation objects and rounds (docs/RESULTS.md, "Hands whose contacts face the
-    # fingers"): physics validation 143 of 160 grasps held against 138 on the objects that
-    # chose it, and more on new ones; the loop level; 25 deg had cost the pile 4 points.
+    # fingers"): physics validation 289 of 320 grasps held against 277, the loop level on fresh
+    # rounds, isolated level after a confirmation (its first rule's isolated clause had failed
+    # by one stuck prism); 25 deg had cost the pile 4 points.
     contact_weight: float = 0.3
     contact_fraction: float = 0.05
     contact_angle: float = 35.0
