@@ -592,9 +592,10 @@ class QDDetector(GraspDetector):
             # on the hands as GC scored them (before the centring), with GC's normals
             t = time.perf_counter()
             factor, aligned = self._contact_factor(grid_net, normals, poses[order])
-            rank = np.argsort(-(scores * factor), kind="stable")
+            scaled = scores * factor
+            rank = np.argsort(-scaled, kind="stable")
             contact_info = {"gc_score": scores[rank], "aligned_fraction": aligned[rank]}
-            order, scores = order[rank], (scores * factor)[rank]
+            order, scores = order[rank], scaled[rank]
             timing["contact"] = time.perf_counter() - t
         info = {"sample_index": rows_all[local[pi[order]]].astype(np.int64),
                 "orientation_index": oi[order].astype(np.int64),
