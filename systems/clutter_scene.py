@@ -3,7 +3,8 @@ on the table and lifted away, the objects left to settle.
 
 This runs in a diagram of its own (the scene's models: table, pedestal, floor; the box rig of
 ``models/scene/clutter_box.sdf``; the objects; no robot), and hands the settled object poses
-to the station.
+to the station. :func:`dump_outcome` sorts the settled poses: on the table, fallen off, or
+still in the lifted box.
 """
 from __future__ import annotations
 
@@ -18,16 +19,24 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from stack.pick.judge import object_on_table
 from systems.scenario import Scenario
 from systems.scene import add_clutter_box, add_objects, add_scene, box_inner_size, make_parser, table_top
+
+#: An object whose origin ends higher than this above the table top (m) after the dump stayed
+#: in the lifted box (wedged between its walls; the box ends 0.8 m up): no object resting on the
+#: table or on another reaches it (the largest are 17 cm long). On clutter seed 185 a book stayed
+#: in the box at 0.89 m; counted as on the table, it fell onto it at 3.9 m/s when the round began,
+#: bounced off spinning, and the simulation diverged at 0.7 s with no attempt made.
+IN_BOX_HEIGHT = 0.4
 
 
 def make_clutter(scenario: Scenario, objects, rng: np.random.Generator, *, recorder=None,
                  sdf_dir: Path | None = None) -> list[np.ndarray]:
     """Simulates the box-dump and returns each object's settled pose X_WO (4x4).
 
-    Objects that bounce off the table are returned where they came to rest; the caller
-    decides what counts as placed (see :func:`on_table`).
+    Objects that bounce off the table, or stay in the lifted box, are returned where they are;
+    the caller decides what counts as placed (:func:`dump_outcome`).
     """
     c = scenario.clutter
     builder = DiagramBuilder()
@@ -97,3 +106,16 @@ def make_clutter(scenario: Scenario, objects, rng: np.random.Generator, *, recor
     if tmp is not None:
         tmp.cleanup()
     return poses
+
+
+def dump_outcome(X_WO, table_center_xy, table_size_xy, table_z: float = 0.0) -> list[str]:
+    """Where each settled object of a dump is: ``"table"`` (above the table's footprint and lower
+    than :data:`IN_BOX_HEIGHT` above its top: placed), ``"box"`` (above the footprint, higher:
+    still in the lifted box) or ``"off"`` (fell off the table)."""
+    out = []
+    for X in X_WO:
+        if not object_on_table(X, table_center_xy, table_size_xy):
+            out.append("off")
+        else:
+            out.append("box" if np.asarray(X)[2, 3] - table_z > IN_BOX_HEIGHT else "table")
+    return out

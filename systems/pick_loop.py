@@ -32,7 +32,7 @@ from stack.pick.cycle import CycleConfig, Mode
 from stack.pick.judge import merge_attempt, object_on_table
 from stack.pick.views import search_looks
 from systems.arm_collision import ArmCollisionChecker
-from systems.clutter_scene import make_clutter
+from systems.clutter_scene import dump_outcome, make_clutter
 from systems.freeze import FREEZE_CHECK_PERIOD, ObjectFreezer
 from systems.grasp_detector import GraspDetectorSystem
 from systems.grasp_selector import GraspSelector
@@ -194,9 +194,12 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
         except Exception as e:  # a failed dump is a round with nothing placed, and says why
             return _empty_round(round_index, seed, objects, f"clutter failed: {type(e).__name__}: {e}",
                                 time.perf_counter() - t_wall)
+        outcome = dump_outcome(X_WO, *table, top.z)   # on the table, fallen off, or still in the box
     elif X_WO is None or len(X_WO) != len(objects):
         raise ValueError("run_round: pass one pose X_WO per object with objects")
-    placed = [object_on_table(X, *table) for X in X_WO]
+    else:
+        outcome = ["table" if object_on_table(X, *table) else "off" for X in X_WO]
+    placed = [w == "table" for w in outcome]
     objects_on_table = [o for o, p in zip(objects, placed) if p]
     X_on_table = [X for X, p in zip(X_WO, placed) if p]
     clutter_s = time.perf_counter() - t_wall
@@ -205,12 +208,13 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
     if recorder is not None:
         recorder.set_time(time_offset)
         recorder.log_text(f"round {round_index} (seed {seed}): {len(objects_on_table)} objects on the "
-                          f"table, {len(objects) - len(objects_on_table)} fell off while dumping")
+                          f"table, {outcome.count('off')} fell off while dumping"
+                          + (f", {outcome.count('box')} stayed in the dump box" if "box" in outcome else ""))
     diagram, station, loop = build_round(scenario, objects_on_table, X_on_table, detector, recorder=recorder,
                                          round_index=round_index, time_offset=time_offset)
     try:
         record = _simulate_round(scenario, round_index, seed, diagram, station, loop, objects=objects,
-                                 placed=placed, objects_on_table=objects_on_table, table=table,
+                                 outcome=outcome, objects_on_table=objects_on_table, table=table,
                                  clutter_s=clutter_s, t_wall=t_wall, recorder=recorder, progress=progress,
                                  watch=watch)
         # the networks' arithmetic, chosen per process on some CPUs (detector.precision)
@@ -223,7 +227,7 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
 
 
 def _simulate_round(scenario: Scenario, round_index: int, seed: int, diagram, station, loop, *, objects,
-                    placed, objects_on_table, table, clutter_s: float, t_wall: float, recorder, progress,
+                    outcome, objects_on_table, table, clutter_s: float, t_wall: float, recorder, progress,
                     watch) -> dict:
     """:func:`run_round` from its built diagram to the round's record."""
     simulator = Simulator(diagram)
@@ -280,7 +284,8 @@ def _simulate_round(scenario: Scenario, round_index: int, seed: int, diagram, st
         "round": round_index, "seed": seed,
         "objects": len(objects_on_table),
         "objects_made": len(objects),
-        "objects_fell_off_while_dumping": [o.name for o, p in zip(objects, placed) if not p],
+        "objects_fell_off_while_dumping": [o.name for o, w in zip(objects, outcome) if w == "off"],
+        "objects_left_in_dump_box": [o.name for o, w in zip(objects, outcome) if w == "box"],
         "categories": {o.name: o.category for o in objects_on_table},
         "attempts": attempts,
         "successes": sum(int(a["success"]) for a in attempts),
@@ -305,7 +310,8 @@ def _simulate_round(scenario: Scenario, round_index: int, seed: int, diagram, st
 
 def _empty_round(round_index, seed, objects, reason, wall_s) -> dict:
     return {"round": round_index, "seed": seed, "objects": 0, "objects_made": len(objects),
-            "objects_fell_off_while_dumping": [], "categories": {}, "attempts": [],
+            "objects_fell_off_while_dumping": [], "objects_left_in_dump_box": [], "categories": {},
+            "attempts": [],
             "successes": 0, "removed": 0, "removed_by_grasp": 0, "knocked_off": [],
             "left_on_table": [], "in_hand_at_end": [], "empty_observations": [], "end_reason": reason,
             "sim_time_s": 0.0,

@@ -156,6 +156,49 @@ def test_a_failing_simulation_ends_the_round_with_its_reason(monkeypatch):
     assert "did not converge" in r["end_reason"]
 
 
+def test_dump_outcome_sorts_table_box_and_floor():
+    from systems.clutter_scene import IN_BOX_HEIGHT, dump_outcome
+
+    def at(x, y, z):
+        X = np.eye(4)
+        X[:3, 3] = [x, y, z]
+        return X
+
+    center, size = (0.5, 0.0), (0.6, 0.7)
+    poses = [at(0.5, 0.1, 0.03), at(0.6, 0.1, 0.2), at(0.66, 0.17, 0.89), at(0.9, 0.0, 0.03),
+             at(0.5, 0.0, -0.7), at(0.5, 0.0, IN_BOX_HEIGHT + 1e-3)]
+    assert dump_outcome(poses, center, size) == ["table", "table", "box", "off", "off", "box"]
+    # the table's height counts: the same poses 0.75 m higher are on a table 0.75 m up
+    raised = [X.copy() for X in poses[:3]]
+    for X in raised:
+        X[2, 3] += 0.75
+    assert dump_outcome(raised, center, size, table_z=0.75) == ["table", "table", "box"]
+
+
+@pytest.mark.slow
+def test_an_object_left_in_the_dump_box_is_not_on_the_table(monkeypatch):
+    """An object the dump left in the lifted box is reported as such and left out of the round
+    (on seed 185 one fell from there when the round began and the simulation diverged)."""
+    from systems.scenario import load_scenario
+
+    scenario = load_scenario(scenario_name="smoke")
+    scenario.objects.count = 2
+    scenario.max_sim_time = 0.5
+
+    def dump(scenario, objects, rng):
+        poses = [np.eye(4), np.eye(4)]
+        poses[0][:3, 3] = [0.5, 0.0, 0.05]
+        poses[1][:3, 3] = [0.55, 0.05, 0.89]   # wedged in the box, 0.8 m up
+        return poses
+
+    monkeypatch.setattr(pick_loop, "make_clutter", dump)
+    r = pick_loop.run_round(scenario, 0, 0)
+    assert r["objects_made"] == 2 and r["objects"] == 1
+    assert len(r["objects_left_in_dump_box"]) == 1 and r["objects_fell_off_while_dumping"] == []
+    assert r["objects_left_in_dump_box"][0] not in r["categories"]
+    assert not r["end_reason"].startswith("simulation failed"), r["end_reason"]
+
+
 @pytest.mark.slow
 def test_a_killed_run_resumes_without_repeating_rounds(tmp_path):
     results, rrd = tmp_path / "r.json", tmp_path / "r.rrd"
