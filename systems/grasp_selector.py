@@ -34,7 +34,8 @@ class GraspSelector(LeafSystem):
     (optional: a :class:`stack.pick.cycle.CycleMemory`, the task planner's) says which grasps
     failed earlier in the round; grasps near them are tried last (``failed_W`` of
     :func:`stack.selection.selector.select`) when the hierarchy's ``retry_distance``, or without
-    a hierarchy ``retry``'s, is above 0 (by default it is 0: off). With ``look_closer`` (the
+    a hierarchy ``retry``'s, is above 0 (by default 4 cm, any orientation: the robot moves on
+    from a failed spot). With ``look_closer`` (the
     planner's closer look, :mod:`stack.pick.cycle`) a look from the viewpoint keeps the grasps
     out of the camera's view in their groups (the cycle looks closer when the best is one of
     them); a closer look, the viewpoint's look after a closer look found nothing

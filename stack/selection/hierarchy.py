@@ -64,14 +64,21 @@ beyond the camera's view"). The loop's default goes further: with the planner's 
 groups (``demote_unseen`` False in :func:`select_hierarchical`), and when the best one is out of
 view the cycle looks again from above it, where this demotion applies.
 
-Ours, not the paper's, and off by default (``retry_distance`` 0; on validation rounds it changed
-nothing measurable): **grasps that failed are not tried first again** (:func:`near_failed`).
+Ours, not the paper's, and on by default (``retry_distance`` 4 cm, ``retry_angle_deg`` 180:
+any orientation): **the robot moves on from a spot where a grasp failed** (:func:`near_failed`).
 A grasp (or cluster centre) within ``retry_distance`` of a grasp that failed earlier in the
-round, with its approach and closing axis within ``retry_angle_deg`` of that one's, leaves its
-group for a last group, "retry" (the grasps only; a centre is dropped, its inliers stay). After
-a miss the object has mostly not moved (a median of 5 mm over the 14 misses of two validation
-runs, clutter seeds 100-109), and in QD's runs the same object was missed again and again from
-nearly the same pose while other grasps were there.
+round, with its approach and closing axis within ``retry_angle_deg`` of that one's (180: any),
+leaves its group for a last group, "retry" (the grasps only; a centre is dropped, its inliers
+stay): the other objects go first, and the failed spot is tried again when nothing fresh is
+left. After a miss the object has mostly not moved (a median of 5 mm over the 14 misses of
+two validation runs, clutter seeds 100-109). Over the validation and older loop runs
+(``tools/retry_distance_study.py``), the attempt after a failure held 52 % of the time within
+4 cm of the failed grasp on the same object (18 % within 1 cm) and 87 % on another object, and
+77 of the 90 rounds that ended on failures in a row ended on one object. The 2 cm / 30 deg
+form changed nothing measurable; the 4 cm form passed its rule on fresh validation seeds
+(docs/loop_moveon/prereg.md: clutter seeds 170-189 93.9 % / 95.5 % against 93.8 % / 93.0 %,
+its one changed round cleared instead of ending on three misses on an ellipsoid; the pile and
+the isolated seeds unchanged).
 
 Everything works in one frame F (the world, for the selector) with the cloud in F.
 Units: metres, radians.
@@ -158,11 +165,12 @@ class HierarchyConfig:
     # score it was given.
     lift_rescore: bool = True
     # 6. Grasps within retry_distance of a grasp that failed in this round, approach and closing
-    # axis within retry_angle_deg of its own, are tried last (group "retry"); retry_distance 0:
-    # off, the default (measured on validation rounds, no gain: docs/RESULTS.md, "Not trying a
-    # failed grasp first again"; turn it on with 0.02).
-    retry_distance: float = 0.0
-    retry_angle_deg: float = 30.0
+    # axis within retry_angle_deg of its own (180: any orientation), are tried last (group
+    # "retry"); retry_distance 0: off. 4 cm at any angle (the robot moves on from the failed
+    # spot) passed its rule on validation rounds (docs/RESULTS.md, "Moving on from a failed
+    # spot"); 2 cm within 30 deg had changed nothing measurable.
+    retry_distance: float = 0.04
+    retry_angle_deg: float = 180.0
     # 7. Grasps whose closing region (opened to the width plus width_margin a side) leaves the
     # camera's view are tried after all the others but "retry" (group "out_of_view"; needs the
     # camera pose, which the loop's selector passes). False: the paper's order.
@@ -373,11 +381,14 @@ def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: flo
 def near_failed(grasps: Grasps, failed_F, *, distance: float = 0.02, angle_deg: float = 30.0) -> np.ndarray:
     """(N,) True where a grasp lies within ``distance`` of one of the poses ``failed_F``
     ((K, 4, 4), the same frame) with its approach, and its closing axis up to sign, within
-    ``angle_deg`` of that pose's (the same grasp, as the clustering's alignment)."""
+    ``angle_deg`` of that pose's (the same grasp, as the clustering's alignment); ``angle_deg``
+    180 (or more): whatever its orientation (the same spot)."""
     failed = np.asarray(failed_F, float).reshape(-1, 4, 4)
     if len(grasps) == 0 or len(failed) == 0 or distance <= 0:
         return np.zeros(len(grasps), bool)
     close = np.linalg.norm(grasps.positions[:, None] - failed[None, :, :3, 3], axis=2) <= distance
+    if angle_deg >= 180.0:
+        return close.any(axis=1)
     aligned = _aligned(grasps.approaches, grasps.closing_axes, failed[:, :3, 2], failed[:, :3, 1],
                        np.cos(np.deg2rad(angle_deg)))
     return (close & aligned).any(axis=1)

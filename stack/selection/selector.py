@@ -62,7 +62,7 @@ def select(detection, *, hand: HandGeometry, q_seed: np.ndarray, hierarchy: Hier
     ``failed_W``: (K, 4, 4) poses of grasps that failed earlier in the round; grasps near them
     are tried last (:func:`stack.selection.hierarchy.near_failed`, with the hierarchy's
     ``retry_distance`` and ``retry_angle_deg``; without a hierarchy, ``retry`` gives them, by
-    default the hierarchy's defaults: off). ``demote_unseen``: see
+    default the hierarchy's defaults: 4 cm, any orientation). ``demote_unseen``: see
     :func:`stack.selection.hierarchy.select_hierarchical`. ``scorer``: the
     :class:`stack.detection.interface.GraspDetector` that made the detection, to score the hands
     the hierarchy lifts off the table again (its ``score``; ``lift_rescore``); None: they keep

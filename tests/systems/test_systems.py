@@ -326,12 +326,14 @@ def test_grasp_selector_tries_a_grasp_that_failed_last():
     selector.GetInputPort("cycle_status").FixValue(context, AbstractValue.Make(both_missed))
     plans = selector.GetOutputPort("selection").Eval(context).plans
     assert [p.index for p in plans] == [0, 1]              # all tried: ranked again, as before
-    default = GraspSelector(HAND, pregrasp_distance=0.1)    # the default: off
-    context = default.CreateDefaultContext()
-    default.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
-    default.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
-    default.GetInputPort("cycle_status").FixValue(context, AbstractValue.Make(missed))
-    assert default.GetOutputPort("selection").Eval(context).plans[0].index == 0
+    # the default moves on too (4 cm, any orientation); retry_distance 0 turns it off
+    for retry, first in ((None, 1), (HierarchyConfig(retry_distance=0.0), 0)):
+        other = GraspSelector(HAND, pregrasp_distance=0.1, retry=retry)
+        context = other.CreateDefaultContext()
+        other.GetInputPort("detection").FixValue(context, AbstractValue.Make(detection))
+        other.GetInputPort("ur5.state").FixValue(context, np.concatenate([Q_VIEW, np.zeros(6)]))
+        other.GetInputPort("cycle_status").FixValue(context, AbstractValue.Make(missed))
+        assert other.GetOutputPort("selection").Eval(context).plans[0].index == first
 
 
 def test_cloud_source_applies_the_cameras_noise_model():

@@ -367,12 +367,19 @@ def test_near_failed_matches_position_and_approach():
                                   [True, True, False, False, False, True])
     assert not near_failed(g, failed, distance=0.0).any()              # off
     assert not near_failed(g, np.zeros((0, 4, 4))).any()
+    # 180 deg (the default): the same spot whatever the orientation; 6 cm away is still new
+    np.testing.assert_array_equal(near_failed(g, failed, distance=0.04, angle_deg=180),
+                                  [True, True, True, False, True, True])
+    # an approach exactly opposite (a dot product of -1 in round-off) counts too
+    up = grasps([[0.5, 0.0, 0.05]], approaches=[-np.asarray(DOWN, float)], closings=[Y])
+    assert near_failed(up, failed, distance=0.04, angle_deg=180).all()
+    assert not near_failed(up, failed, distance=0.04, angle_deg=179).any()
 
 
 def test_a_grasp_that_failed_is_tried_after_the_others():
     pts = block()
     g = four_aligned_and_a_lone_grasp(lone_score=0.3)
-    cfg = HierarchyConfig(cluster_min_inliers=3, retry_distance=0.02)
+    cfg = HierarchyConfig(cluster_min_inliers=3, retry_distance=0.02, retry_angle_deg=30.0)
     first = refine(pts, g, HAND, cfg, table_z=0.0)
     plans, _ = select_hierarchical(first, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
     assert plans[0].group == "cluster_centers"
@@ -385,9 +392,28 @@ def test_a_grasp_that_failed_is_tried_after_the_others():
     only = refine(pts, g.subset(np.arange(4)), HAND, cfg, table_z=0.0, failed_F=failed)
     plans, reason = select_hierarchical(only, hand=HAND, q_seed=Q_VIEW, table_z=0.0)
     assert reason == "" and plans[0].group == "retry"
-    # off (the default): the hierarchy as before
-    off = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3), table_z=0.0, failed_F=failed)
+    # off: the hierarchy as before
+    off = refine(pts, g, HAND, HierarchyConfig(cluster_min_inliers=3, retry_distance=0.0), table_z=0.0,
+                 failed_F=failed)
     assert select_hierarchical(off, hand=HAND, q_seed=Q_VIEW, table_z=0.0)[0][0].group == "cluster_centers"
+
+
+def test_by_default_the_robot_moves_on_from_a_failed_spot():
+    """The default (4 cm, any orientation): after a failure every grasp near that spot waits,
+    however it is turned, while a grasp elsewhere goes first."""
+    assert HierarchyConfig().retry_distance == 0.04 and HierarchyConfig().retry_angle_deg == 180.0
+    pts = block()
+    g = four_aligned_and_a_lone_grasp(lone_score=0.3)
+    cfg = HierarchyConfig(cluster_min_inliers=3)
+    failed = refine(pts, g, HAND, cfg, table_z=0.0).centers.poses[:1]
+    again = refine(pts, g, HAND, cfg, table_z=0.0, failed_F=failed)
+    near = np.linalg.norm(again.grasps.positions - failed[0, :3, 3], axis=1) <= 0.04
+    assert near.any()
+    np.testing.assert_array_equal(again.tried, near)      # the lone grasp's other axis too, if near
+    far = np.eye(4)
+    far[:3, 3] = failed[0, :3, 3] + [0.2, 0.0, 0.0]
+    untouched = refine(pts, g, HAND, cfg, table_z=0.0, failed_F=far[None])
+    assert not untouched.tried.any() and not untouched.tried_centers.any()
 
 
 # A camera 0.55 m above the block looking straight down (x_C = x_W, y_C = -y_W), whose image
