@@ -24,7 +24,8 @@ from systems.scenario import Scenario
 from systems.scene import add_clutter_box, add_objects, add_scene, box_inner_size, make_parser, table_top
 
 #: An object whose origin ends higher than this above the table top (m) after the dump stayed
-#: in the lifted box (wedged between its walls; the box ends 0.8 m up): no object resting on the
+#: in the lifted box (wedged between its walls; the box is lifted by 0.8 m, its opening ends about
+#: 0.89 m up, its centre 0.97 m): no object resting on the
 #: table or on another reaches it (the largest are 17 cm long). On clutter seed 185 a book stayed
 #: in the box at 0.89 m; counted as on the table, it fell onto it at 3.9 m/s when the round began,
 #: bounced off spinning, and the simulation diverged at 0.7 s with no attempt made.
@@ -110,8 +111,10 @@ def make_clutter(scenario: Scenario, objects, rng: np.random.Generator, *, recor
 
 def dump_outcome(X_WO, table_center_xy, table_size_xy, table_z: float = 0.0) -> list[str]:
     """Where each settled object of a dump is: ``"table"`` (above the table's footprint and lower
-    than :data:`IN_BOX_HEIGHT` above its top: placed), ``"box"`` (above the footprint, higher:
-    still in the lifted box) or ``"off"`` (fell off the table)."""
+    than :data:`IN_BOX_HEIGHT` above its top ``table_z``: placed), ``"box"`` (above the
+    footprint, higher: still in the lifted box) or ``"off"`` (fell off the table: outside the
+    footprint, or more than 5 cm below z = 0, :func:`stack.pick.judge.object_on_table`, which
+    assumes the table top at z = 0 as the scene does)."""
     out = []
     for X in X_WO:
         if not object_on_table(X, table_center_xy, table_size_xy):

@@ -1,11 +1,13 @@
 """Success of the attempt after a failed one, by object and by distance from the failed grasp.
 
 Reads every loop JSON under ``docs/`` whose name does not say ``test`` (the detector given,
-default QD) and prints, for each attempt that follows a failure in its round, whether it was on
-the same object and how far its grasp centre lies from the failed one (1 cm bins; the last bin
-holds 8 cm and more). The grasp centres come from the attempts' ``q_grasp`` by the UR5's forward
-kinematics and the hand's ``X_tool0_G`` (the arm base's pose cancels in the distance). It also
-counts the rounds that ended on failures in a row and how many of those ended on one object.
+default QD), but those of ``docs/loop_moveon/`` (the rule's own validation, made after the
+study, half of it with the rule on), and prints, for each attempt that follows a failure in its
+round, whether it was on the same object and how far its grasp centre lies from the failed one
+(1 cm bins; the last bin holds 8 cm and more). The grasp centres come from the attempts'
+``q_grasp`` by the UR5's forward kinematics and the hand's ``X_tool0_G`` (the arm base's pose
+cancels in the distance). It also counts the rounds that ended on failures in a row and how many
+of those ended on one object.
 
 Usage: ``./venv-run python tools/retry_distance_study.py [--detector qd]``
 (docs/loop_moveon/prereg.md quotes its output).
@@ -26,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def loop_rounds(detectors):
     """(file, detector, round) of every loop JSON under docs/ that is not a test round."""
     for path in sorted((ROOT / "docs").rglob("*.json")):
-        if "test" in path.name:
+        if "test" in path.name or "loop_moveon" in path.parts:
             continue
         try:
             data = json.loads(path.read_text())

@@ -378,7 +378,7 @@ def collision_free(points_F, grasps: Grasps, hand: HandGeometry, *, table_z: flo
     return ok
 
 
-def near_failed(grasps: Grasps, failed_F, *, distance: float = 0.02, angle_deg: float = 30.0) -> np.ndarray:
+def near_failed(grasps: Grasps, failed_F, *, distance: float = 0.04, angle_deg: float = 180.0) -> np.ndarray:
     """(N,) True where a grasp lies within ``distance`` of one of the poses ``failed_F``
     ((K, 4, 4), the same frame) with its approach, and its closing axis up to sign, within
     ``angle_deg`` of that pose's (the same grasp, as the clustering's alignment); ``angle_deg``

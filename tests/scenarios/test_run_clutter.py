@@ -168,7 +168,7 @@ def test_dump_outcome_sorts_table_box_and_floor():
     poses = [at(0.5, 0.1, 0.03), at(0.6, 0.1, 0.2), at(0.66, 0.17, 0.89), at(0.9, 0.0, 0.03),
              at(0.5, 0.0, -0.7), at(0.5, 0.0, IN_BOX_HEIGHT + 1e-3)]
     assert dump_outcome(poses, center, size) == ["table", "table", "box", "off", "off", "box"]
-    # the table's height counts: the same poses 0.75 m higher are on a table 0.75 m up
+    # the box test measures from the table's top (the scene's is at z = 0; the fall test is absolute)
     raised = [X.copy() for X in poses[:3]]
     for X in raised:
         X[2, 3] += 0.75

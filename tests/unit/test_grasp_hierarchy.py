@@ -370,10 +370,15 @@ def test_near_failed_matches_position_and_approach():
     # 180 deg (the default): the same spot whatever the orientation; 6 cm away is still new
     np.testing.assert_array_equal(near_failed(g, failed, distance=0.04, angle_deg=180),
                                   [True, True, True, False, True, True])
-    # an approach exactly opposite (a dot product of -1 in round-off) counts too
-    up = grasps([[0.5, 0.0, 0.05]], approaches=[-np.asarray(DOWN, float)], closings=[Y])
-    assert near_failed(up, failed, distance=0.04, angle_deg=180).all()
-    assert not near_failed(up, failed, distance=0.04, angle_deg=179).any()
+    # an approach exactly opposite counts too, even where its dot product rounds below -1
+    tilted = np.array([0.1888, -0.1984, 0.9618])
+    closing = np.cross(tilted / np.linalg.norm(tilted), [1.0, 0.0, 0.0])
+    closing /= np.linalg.norm(closing)
+    one = grasps([[0.5, 0.0, 0.05]], approaches=[tilted], closings=[closing])
+    back = grasps([[0.51, 0.0, 0.05]], approaches=[-tilted], closings=[closing])
+    assert (back.approaches @ one.approaches.T)[0, 0] < -1.0       # the round-off this guards
+    assert near_failed(back, one.poses, distance=0.04, angle_deg=180).all()
+    assert not near_failed(back, one.poses, distance=0.04, angle_deg=179).any()
 
 
 def test_a_grasp_that_failed_is_tried_after_the_others():
