@@ -34,8 +34,7 @@ def bench(detectors, seeds, repeats):
     from stack.geometry.hand import default_hand
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
-    from stack.pick.judge import object_on_table
-    from systems.clutter_scene import make_clutter
+    from systems.clutter_scene import dump_outcome, make_clutter
     from systems.pick_loop import build_round
     from systems.scenario import load_scenario
     from systems.scene import table_top
@@ -47,8 +46,9 @@ def bench(detectors, seeds, repeats):
         objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed,
                                   stream=LOOP_STREAM)
         X_WO = make_clutter(scenario, objects, np.random.default_rng(seed))
-        keep = [i for i, X in enumerate(X_WO)
-                if object_on_table(X, table_top(scenario).center_xy, table_top(scenario).size_xy)]
+        top = table_top(scenario)      # on the table: not fallen off, not left in the dump's box
+        where = dump_outcome(X_WO, top.center_xy, top.size_xy, top.z)
+        keep = [i for i, w in enumerate(where) if w == "table"]
         objects, X_WO = [objects[i] for i in keep], [X_WO[i] for i in keep]
         for name in detectors:
             scenario.detector.name = name

@@ -181,9 +181,10 @@ def child_round(args) -> None:
 
     from stack.objects import make_object_set
     from stack.objects.sets import LOOP_STREAM
-    from systems.clutter_scene import make_clutter
+    from systems.clutter_scene import dump_outcome, make_clutter
     from systems.pick_loop import run_round
     from systems.scenario import load_scenario
+    from systems.scene import table_top
 
     scenario = load_scenario(scenario_text=args.set)
     scenario.detector.name = args.detector
@@ -192,6 +193,9 @@ def child_round(args) -> None:
                               stream=LOOP_STREAM)
     t0 = _now()
     X_WO = make_clutter(scenario, objects, np.random.default_rng(args.seed))
+    top = table_top(scenario)   # as run_round's dump: an object left in the lifted box is not placed
+    kept = [i for i, w in enumerate(dump_outcome(X_WO, top.center_xy, top.size_xy, top.z)) if w != "box"]
+    objects, X_WO = [objects[i] for i in kept], [X_WO[i] for i in kept]
     t1 = _now()
     prof = _start_cprofile(args)  # the round only
     r = run_round(scenario, 0, args.seed, objects=objects, X_WO=X_WO)
