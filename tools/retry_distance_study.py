@@ -9,7 +9,10 @@ round, whether it was on the same object and how far its grasp centre lies from 
 cancels in the distance). It also counts the rounds that ended on failures in a row and how many
 of those ended on one object.
 
-Usage: ``./venv-run python tools/retry_distance_study.py [--detector qd]``
+``--validation-only`` leaves out every round on the test seeds as well (clutter 0-9, pile 0-19,
+isolated seed 0): the older JSONs include runs on those seeds, whose names do not say so.
+
+Usage: ``./venv-run python tools/retry_distance_study.py [--detector qd] [--validation-only]``
 (docs/loop_moveon/prereg.md quotes its output).
 """
 import argparse
@@ -23,10 +26,13 @@ from stack.geometry.hand import default_hand
 from stack.motion.ur5 import fk
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The test seeds of each protocol (docs/RESULTS.md): never used to choose anything.
+TEST_SEEDS = {"dense_clutter": range(0, 10), "pile": range(0, 20), "isolated": range(0, 1)}
 
 
-def loop_rounds(detectors):
-    """(file, detector, round) of every loop JSON under docs/ that is not a test round."""
+def loop_rounds(detectors, validation_only=False):
+    """(file, detector, round) of every loop JSON under docs/ that is not a test round
+    (``validation_only``: nor a round on a test seed)."""
     for path in sorted((ROOT / "docs").rglob("*.json")):
         if "test" in path.name or "loop_moveon" in path.parts:
             continue
@@ -36,14 +42,20 @@ def loop_rounds(detectors):
             continue
         if not isinstance(data, dict) or data.get("detector") not in detectors:
             continue
+        test = TEST_SEEDS.get(data.get("protocol"), ())
         for r in data.get("rounds") or []:
-            if isinstance(r, dict) and isinstance(r.get("attempts"), list):
-                yield path, data["detector"], r
+            if not (isinstance(r, dict) and isinstance(r.get("attempts"), list)):
+                continue
+            if validation_only and r.get("seed") in test:
+                continue
+            yield path, data["detector"], r
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--detector", default="qd")
+    parser.add_argument("--validation-only", action="store_true",
+                        help="leave out the rounds on the test seeds too")
     args = parser.parse_args(argv)
     X_tool0_G = default_hand().X_tool0_G()
 
@@ -53,7 +65,7 @@ def main(argv=None):
     bins = collections.defaultdict(lambda: [0, 0])
     after = collections.defaultdict(lambda: [0, 0])
     streak_ends, one_object = 0, 0
-    for _, _, r in loop_rounds({args.detector}):
+    for _, _, r in loop_rounds({args.detector}, args.validation_only):
         attempts = r["attempts"]
         if str(r.get("end_reason", "")).endswith("_failures_in_a_row"):
             n = int(str(r["end_reason"]).split("_")[0])
@@ -75,7 +87,8 @@ def main(argv=None):
                 key = ("same" if same else "other", min(int(d / 0.01), 8))
                 bins[key][0] += 1
                 bins[key][1] += bool(a["success"])
-    print(f"detector {args.detector}: the attempt after a failure")
+    which = "validation seeds only" if args.validation_only else "all but the test rounds' files"
+    print(f"detector {args.detector} ({which}): the attempt after a failure")
     for k, (n, s) in after.items():
         print(f"  {k:24s} {s:4d} of {n:4d}  {s / n:.1%}")
     print("  by distance from the failed grasp (cm bin, 8: >= 8 cm):")
