@@ -71,10 +71,10 @@ round, with its approach and closing axis within ``retry_angle_deg`` of that one
 leaves its group for a last group, "retry" (the grasps only; a centre is dropped, its inliers
 stay): the other objects go first, and the failed spot is tried again when nothing fresh is
 left. After a miss the object has mostly not moved (a median of 5 mm over the 14 misses of
-two validation runs, clutter seeds 100-109). Over the validation and older loop runs
-(``tools/retry_distance_study.py``), the attempt after a failure held 52 % of the time within
-4 cm of the failed grasp on the same object (18 % within 1 cm) and 87 % on another object, and
-77 of the 90 rounds that ended on failures in a row ended on one object. The 2 cm / 30 deg
+two validation runs, clutter seeds 100-109). Over the older loop runs on validation seeds
+(``tools/retry_distance_study.py --validation-only``), the attempt after a failure held 53 % of
+the time within 4 cm of the failed grasp on the same object (4 of 17 within 1 cm) and 88 % on
+another object, and 40 of the 47 rounds that ended on failures in a row ended on one object. The 2 cm / 30 deg
 form changed nothing measurable; the 4 cm form passed its rule on fresh validation seeds
 (docs/loop_moveon/prereg.md: clutter seeds 170-189 93.9 % / 95.5 % against 93.8 % / 93.0 %,
 its one changed round cleared instead of ending on three misses on an ellipsoid; the pile and
