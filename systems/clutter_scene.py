@@ -24,11 +24,11 @@ from systems.scenario import Scenario
 from systems.scene import add_clutter_box, add_objects, add_scene, box_inner_size, make_parser, table_top
 
 #: An object whose origin ends higher than this above the table top (m) after the dump stayed
-#: in the lifted box (wedged between its walls; the box is lifted by 0.8 m, its opening ends about
-#: 0.89 m up, its centre 0.97 m): no object resting on the
-#: table or on another reaches it (the largest are 17 cm long). On clutter seed 185 a book stayed
-#: in the box at 0.89 m; counted as on the table, it fell onto it at 3.9 m/s when the round began,
-#: bounced off spinning, and the simulation diverged at 0.7 s with no attempt made.
+#: in the lifted box, wedged between its walls (the box is lifted by 0.8 m; its opening ends
+#: about 0.89 m up, its centre 0.97 m). No object resting on the table or on another reaches it
+#: (the largest are 17 cm long). On clutter seed 185 a book stayed in the box at 0.89 m; counted
+#: as on the table, it fell onto it at 3.9 m/s when the round began, bounced off spinning, and
+#: the simulation diverged at 0.7 s with no attempt made (tools/dump_box_check.py: 7 of 70 dumps).
 IN_BOX_HEIGHT = 0.4
 
 

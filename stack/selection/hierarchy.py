@@ -74,11 +74,11 @@ left. After a miss the object has mostly not moved (a median of 5 mm over the 14
 two validation runs, clutter seeds 100-109). Over the older loop runs on validation seeds
 (``tools/retry_distance_study.py --validation-only``), the attempt after a failure held 53 % of
 the time within 4 cm of the failed grasp on the same object (4 of 17 within 1 cm) and 88 % on
-another object, and 40 of the 47 rounds that ended on failures in a row ended on one object. The 2 cm / 30 deg
-form changed nothing measurable; the 4 cm form passed its rule on fresh validation seeds
-(docs/loop_moveon/prereg.md: clutter seeds 170-189 93.9 % / 95.5 % against 93.8 % / 93.0 %,
-its one changed round cleared instead of ending on three misses on an ellipsoid; the pile and
-the isolated seeds unchanged).
+another object, and 40 of the 47 rounds that ended on failures in a row ended on one object.
+The 2 cm / 30 deg form changed nothing measurable; the 4 cm form passed its rule on fresh
+validation seeds (docs/loop_moveon/prereg.md: clutter seeds 170-189 93.9 % / 95.5 % against
+93.8 % / 93.0 %, its one round of changed outcome cleared instead of ending on three misses on
+an ellipsoid; the pile and the isolated seeds' totals unchanged).
 
 Everything works in one frame F (the world, for the selector) with the cloud in F.
 Units: metres, radians.
