@@ -1,0 +1,99 @@
+"""How near a physics run's grasps come to the visible cloud at their fully open pads, and how
+often they held.
+
+For each labelled grasp of one or more ``physics_eval`` runs (their ``RESULTS.detections.npz`` and
+``RESULTS.trials.jsonl``), renders its view again (``render_view`` of the object's mesh from the
+stored camera ``X_OC``; the objects are remade from the run's config: set, count, seed, the
+loop's instance stream) and measures, in the grasp frame G with the fingers fully open (as the
+trials start):
+
+- ``inner``: the least distance from a closing-region point to a pad's inner face (the visible
+  extent leaves this much room to the open fingers);
+- ``outer``: the least distance from a visible point outside the closing region (beyond a pad
+  face) to a finger box.
+
+and prints, per bin of each, the grasps held of those labelled.
+
+Usage: ``./venv-run python tools/pad_clearance_study.py out/physics/val_s100.json [more.json ...]``
+(the runs' results JSONs; the files beside them are read). A lead for the physics gap, not a
+result: see the progress note of 2026-12-25.
+"""
+import argparse
+import collections
+import json
+from pathlib import Path
+
+import numpy as np
+
+from stack.geometry.hand import default_hand
+from stack.groundtruth.render import render_view
+from stack.objects import make_object_set
+from stack.objects.sets import DATA_STREAM, LOOP_STREAM
+
+EDGES = (0.0005, 0.001, 0.002, 0.003, 0.005)
+
+
+def bin_of(x: float) -> str:
+    for e in EDGES:
+        if x <= e:
+            return f"<= {e * 1e3:.1f} mm"
+    return f"> {EDGES[-1] * 1e3:.0f} mm"
+
+
+def clearances(points_O: np.ndarray, X_OG: np.ndarray, hand) -> tuple[float, float]:
+    """(inner, outer) clearances of the fully open hand at X_OG from points_O (m; 1.0: none)."""
+    a2, od2 = 0.5 * hand.max_aperture, 0.5 * hand.outer_diameter
+    hh2, fd2 = 0.5 * hand.hand_height, 0.5 * hand.finger_depth
+    p = (points_O - X_OG[:3, 3]) @ X_OG[:3, :3]
+    y = np.abs(p[:, 1])
+    inside = (np.abs(p[:, 0]) <= hh2) & (np.abs(p[:, 2]) <= fd2) & (y < a2)
+    inner = float((a2 - y[inside]).min()) if inside.any() else 1.0
+    near = (np.abs(p[:, 0]) <= hh2 + EDGES[-1]) & (np.abs(p[:, 2]) <= fd2 + EDGES[-1]) & (y >= a2)
+    if not near.any():
+        return inner, 1.0
+    q = p[near]
+    dx = np.maximum(np.abs(q[:, 0]) - hh2, 0.0)
+    dy = np.maximum(np.abs(q[:, 1]) - od2, 0.0)
+    dz = np.maximum(np.abs(q[:, 2]) - fd2, 0.0)
+    return inner, float(np.sqrt(dx * dx + dy * dy + dz * dz).min())
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", nargs="+", type=Path, help="physics_eval results JSONs")
+    args = parser.parse_args(argv)
+    hand = default_hand()
+    tables = {name: collections.defaultdict(lambda: [0, 0]) for name in ("inner", "outer")}
+    for results in args.results:
+        stem = results.with_suffix("")
+        cfg = json.loads(Path(f"{stem}.config.json").read_text())
+        stream = LOOP_STREAM if cfg.get("instances", "test") == "test" else DATA_STREAM
+        objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
+        det = np.load(f"{stem}.detections.npz", allow_pickle=True)
+        labels = {}
+        for line in Path(f"{stem}.trials.jsonl").read_text().splitlines():
+            t = json.loads(line)
+            labels[t["key"]] = bool(t["result"]["label"])
+        clouds = {}
+        for i, key in enumerate(det["key"]):
+            if key not in labels:
+                continue
+            o, v = int(det["object"][i]), int(det["view"][i])
+            X_OC = det["X_OC"][i]
+            if (o, v) not in clouds:
+                pts_C = render_view(objects[o].mesh, X_OC).points_C
+                clouds[(o, v)] = pts_C @ X_OC[:3, :3].T + X_OC[:3, 3]
+            inner, outer = clearances(clouds[(o, v)], det["pose_OG"][i], hand)
+            for name, x in (("inner", inner), ("outer", outer)):
+                row = tables[name][bin_of(x)]
+                row[0] += 1
+                row[1] += labels[key]
+    for name, table in tables.items():
+        print(f"{name} clearance of the open pads: held / labelled")
+        for b in sorted(table, key=lambda s: (s.startswith(">"), float(s.split()[1]))):
+            n, held = table[b]
+            print(f"  {b:>10s}  {held:4d} / {n:4d}  {held / n:.0%}")
+
+
+if __name__ == "__main__":
+    main()
