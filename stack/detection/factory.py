@@ -1,6 +1,8 @@
 """Detectors by name: what the scenario, ``--detector`` and ``--methods`` choose from."""
 from __future__ import annotations
 
+import dataclasses
+
 from stack.detection.interface import DETECTORS, PEERS, DetectorError, GraspDetector
 from stack.detection.networks import WeightsError
 from stack.detection.oracle import OracleDetector
@@ -29,12 +31,11 @@ def make_detector(config, hand, *, seed: int = 0) -> GraspDetector:
         if precision not in PRECISIONS:
             raise DetectorError(f"detector precision must be one of {', '.join(PRECISIONS)}, "
                                 f"got {precision!r}")
-        params = QDParams(network_min_height=getattr(config, "network_min_height", None),
-                          bf16=PRECISIONS[precision], standoff=getattr(config, "standoff", QDParams.standoff),
-                          center=getattr(config, "center", True),
-                          contact_weight=getattr(config, "contact_weight", QDParams.contact_weight),
-                          contact_fraction=getattr(config, "contact_fraction", QDParams.contact_fraction),
-                          contact_angle=getattr(config, "contact_angle", QDParams.contact_angle))
+        # the detector block carries some of QDParams' fields under their own names (standoff,
+        # center, network_min_height, contact_*); a field it lacks keeps QDParams' default
+        shared = {f.name: getattr(config, f.name) for f in dataclasses.fields(QDParams)
+                  if f.name != "bf16" and hasattr(config, f.name)}
+        params = QDParams(bf16=PRECISIONS[precision], **shared)
         try:
             return make_qd_detector(config.name, hand=hand,
                                     weights_dir=getattr(config, "weights", "") or None,
