@@ -47,7 +47,7 @@ def bench(detectors, seeds, repeats):
                                   stream=LOOP_STREAM)
         X_WO = make_clutter(scenario, objects, np.random.default_rng(seed))
         top = table_top(scenario)      # on the table: not fallen off, not left in the dump's box
-        where = dump_outcome(X_WO, top.center_xy, top.size_xy, top.z)
+        where = dump_outcome(X_WO, top)
         keep = [i for i, w in enumerate(where) if w == "table"]
         objects, X_WO = [objects[i] for i in keep], [X_WO[i] for i in keep]
         for name in detectors:

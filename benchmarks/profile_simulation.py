@@ -194,7 +194,7 @@ def child_round(args) -> None:
     t0 = _now()
     X_WO = make_clutter(scenario, objects, np.random.default_rng(args.seed))
     top = table_top(scenario)   # as run_round's dump: an object left in the lifted box is not placed
-    kept = [i for i, w in enumerate(dump_outcome(X_WO, top.center_xy, top.size_xy, top.z)) if w != "box"]
+    kept = [i for i, w in enumerate(dump_outcome(X_WO, top)) if w != "box"]
     objects, X_WO = [objects[i] for i in kept], [X_WO[i] for i in kept]
     t1 = _now()
     prof = _start_cprofile(args)  # the round only

@@ -21,7 +21,15 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from stack.pick.judge import object_on_table
 from systems.scenario import Scenario
-from systems.scene import add_clutter_box, add_objects, add_scene, box_inner_size, make_parser, table_top
+from systems.scene import (
+    TableTop,
+    add_clutter_box,
+    add_objects,
+    add_scene,
+    box_inner_size,
+    make_parser,
+    table_top,
+)
 
 #: An object whose origin ends higher than this above the table top (m) after the dump stayed
 #: in the lifted box, wedged between its walls (the box is lifted by 0.8 m; its opening ends
@@ -109,16 +117,16 @@ def make_clutter(scenario: Scenario, objects, rng: np.random.Generator, *, recor
     return poses
 
 
-def dump_outcome(X_WO, table_center_xy, table_size_xy, table_z: float = 0.0) -> list[str]:
-    """Where each settled object of a dump is: ``"table"`` (above the table's footprint and lower
-    than :data:`IN_BOX_HEIGHT` above its top ``table_z``: placed), ``"box"`` (above the
-    footprint, higher: still in the lifted box) or ``"off"`` (fell off the table: outside the
-    footprint, or more than 5 cm below z = 0, :func:`stack.pick.judge.object_on_table`, which
-    assumes the table top at z = 0 as the scene does)."""
+def dump_outcome(X_WO, top: TableTop) -> list[str]:
+    """Where each settled object of a dump is: ``"table"`` (above the table top's footprint and
+    lower than :data:`IN_BOX_HEIGHT` above it: placed), ``"box"`` (above the footprint, higher:
+    still in the lifted box) or ``"off"`` (fell off the table: outside the footprint, or more
+    than 5 cm below z = 0, :func:`stack.pick.judge.object_on_table`, which assumes the table top
+    at z = 0 as the scene does)."""
     out = []
     for X in X_WO:
-        if not object_on_table(X, table_center_xy, table_size_xy):
+        if not object_on_table(X, top.center_xy, top.size_xy):
             out.append("off")
         else:
-            out.append("box" if np.asarray(X)[2, 3] - table_z > IN_BOX_HEIGHT else "table")
+            out.append("box" if np.asarray(X)[2, 3] - top.z > IN_BOX_HEIGHT else "table")
     return out

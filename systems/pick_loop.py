@@ -194,7 +194,7 @@ def run_round(scenario: Scenario, round_index: int, seed: int, *, recorder=None,
         except Exception as e:  # a failed dump is a round with nothing placed, and says why
             return _empty_round(round_index, seed, objects, f"clutter failed: {type(e).__name__}: {e}",
                                 time.perf_counter() - t_wall)
-        outcome = dump_outcome(X_WO, *table, top.z)   # on the table, fallen off, or still in the box
+        outcome = dump_outcome(X_WO, top)   # on the table, fallen off, or still in the box
     elif X_WO is None or len(X_WO) != len(objects):
         raise ValueError("run_round: pass one pose X_WO per object with objects")
     else:

@@ -41,7 +41,7 @@ def main(argv=None):
         objects = make_object_set(scenario.objects.object_set, scenario.objects.count, seed,
                                   stream=LOOP_STREAM)
         X_WO = make_clutter(scenario, objects, np.random.default_rng(seed))
-        where = dump_outcome(X_WO, top.center_xy, top.size_xy, top.z)
+        where = dump_outcome(X_WO, top)
         high = max(X[2, 3] - top.z for X in X_WO)
         box = [o.name for o, w in zip(objects, where) if w == "box"]
         off = [o.name for o, w in zip(objects, where) if w == "off"]

@@ -158,6 +158,7 @@ def test_a_failing_simulation_ends_the_round_with_its_reason(monkeypatch):
 
 def test_dump_outcome_sorts_table_box_and_floor():
     from systems.clutter_scene import IN_BOX_HEIGHT, dump_outcome
+    from systems.scene import TableTop
 
     def at(x, y, z):
         X = np.eye(4)
@@ -167,12 +168,12 @@ def test_dump_outcome_sorts_table_box_and_floor():
     center, size = (0.5, 0.0), (0.6, 0.7)
     poses = [at(0.5, 0.1, 0.03), at(0.6, 0.1, 0.2), at(0.66, 0.17, 0.89), at(0.9, 0.0, 0.03),
              at(0.5, 0.0, -0.7), at(0.5, 0.0, IN_BOX_HEIGHT + 1e-3)]
-    assert dump_outcome(poses, center, size) == ["table", "table", "box", "off", "off", "box"]
+    assert dump_outcome(poses, TableTop(center, size, 0.0)) == ["table", "table", "box", "off", "off", "box"]
     # the box test measures from the table's top (the scene's is at z = 0; the fall test is absolute)
     raised = [X.copy() for X in poses[:3]]
     for X in raised:
         X[2, 3] += 0.75
-    assert dump_outcome(raised, center, size, table_z=0.75) == ["table", "table", "box"]
+    assert dump_outcome(raised, TableTop(center, size, 0.75)) == ["table", "table", "box"]
 
 
 @pytest.mark.slow
