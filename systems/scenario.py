@@ -26,7 +26,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from models import MODELS_DIR
 from stack.detection.factory import PRECISIONS
 from stack.detection.interface import DETECTORS
-from stack.detection.qd import MAX_STANDOFF, QDParams
+from stack.detection.qd import MAX_PAD_CLEARANCE, MAX_STANDOFF, QDParams
 from stack.geometry.depth_noise import NAMED as NAMED_NOISE
 from stack.selection.hierarchy import LIFT_ORDERS, HierarchyConfig
 from systems.scene import resolve_url, table_top
@@ -265,6 +265,10 @@ class DetectorConfig:
     contact_weight: float = QDParams.contact_weight
     contact_fraction: float = QDParams.contact_fraction
     contact_angle: float = QDParams.contact_angle
+    # QD (not GPD): how much a hand's score falls when its fully open fingers come within
+    # pad_clearance (m) of the cloud (QDParams.pad_weight; 0: off).
+    pad_clearance: float = QDParams.pad_clearance
+    pad_weight: float = QDParams.pad_weight
     # Oracle: grasps kept per object, and the cone about straight down for approaches (deg).
     max_grasps_per_object: int = 20
     approach_cone_deg: float = 60.0
@@ -432,6 +436,10 @@ def validate_scenario(s: Scenario) -> None:
          f"must be > 0, got {s.detector.contact_fraction}")
     need(0.0 < s.detector.contact_angle < 90.0, "detector.contact_angle",
          f"must be in (0, 90) deg, got {s.detector.contact_angle}")
+    need(0.0 <= s.detector.pad_weight <= 1.0, "detector.pad_weight",
+         f"must be in [0, 1] (0: off), got {s.detector.pad_weight}")
+    need(0.0 <= s.detector.pad_clearance <= MAX_PAD_CLEARANCE, "detector.pad_clearance",
+         f"must be in [0, {MAX_PAD_CLEARANCE}] m, got {s.detector.pad_clearance}")
     need(s.detector.precision in PRECISIONS, "detector.precision",
          f"must be one of {', '.join(PRECISIONS)}, got {s.detector.precision!r}")
     _validate_scene(s)

@@ -10,7 +10,10 @@ trials start):
 - ``inner``: the least distance from a closing-region point to a pad's inner face (the visible
   extent leaves this much room to the open fingers);
 - ``outer``: the least distance from a visible point outside the closing region (beyond a pad
-  face) to a finger box.
+  face) to a finger box
+
+(:func:`stack.detection.descriptors.pad_clearances`, what ``QDParams.pad_weight`` uses, on the
+full-resolution render rather than the detector's downsampled cloud),
 
 and prints, per bin of each, the grasps held of those labelled.
 
@@ -25,12 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.detection.descriptors import pad_clearances
 from stack.geometry.hand import default_hand
+from stack.geometry.hand_collision import PointGrid
 from stack.groundtruth.render import render_view
 from stack.objects import make_object_set
 from stack.objects.sets import DATA_STREAM, LOOP_STREAM
 
 EDGES = (0.0005, 0.001, 0.002, 0.003, 0.005)
+#: how far the clearances are measured (m): beyond the last bin edge
+REACH = 0.006
 
 
 def bin_of(x: float) -> str:
@@ -38,24 +45,6 @@ def bin_of(x: float) -> str:
         if x <= e:
             return f"<= {e * 1e3:.1f} mm"
     return f"> {EDGES[-1] * 1e3:.0f} mm"
-
-
-def clearances(points_O: np.ndarray, X_OG: np.ndarray, hand) -> tuple[float, float]:
-    """(inner, outer) clearances of the fully open hand at X_OG from points_O (m; 1.0: none)."""
-    a2, od2 = 0.5 * hand.max_aperture, 0.5 * hand.outer_diameter
-    hh2, fd2 = 0.5 * hand.hand_height, 0.5 * hand.finger_depth
-    p = (points_O - X_OG[:3, 3]) @ X_OG[:3, :3]
-    y = np.abs(p[:, 1])
-    inside = (np.abs(p[:, 0]) <= hh2) & (np.abs(p[:, 2]) <= fd2) & (y < a2)
-    inner = float((a2 - y[inside]).min()) if inside.any() else 1.0
-    near = (np.abs(p[:, 0]) <= hh2 + EDGES[-1]) & (np.abs(p[:, 2]) <= fd2 + EDGES[-1]) & (y >= a2)
-    if not near.any():
-        return inner, 1.0
-    q = p[near]
-    dx = np.maximum(np.abs(q[:, 0]) - hh2, 0.0)
-    dy = np.maximum(np.abs(q[:, 1]) - od2, 0.0)
-    dz = np.maximum(np.abs(q[:, 2]) - fd2, 0.0)
-    return inner, float(np.sqrt(dx * dx + dy * dy + dz * dz).min())
 
 
 def main(argv=None):
@@ -82,8 +71,8 @@ def main(argv=None):
             X_OC = det["X_OC"][i]
             if (o, v) not in clouds:
                 pts_C = render_view(objects[o].mesh, X_OC).points_C
-                clouds[(o, v)] = pts_C @ X_OC[:3, :3].T + X_OC[:3, 3]
-            inner, outer = clearances(clouds[(o, v)], det["pose_OG"][i], hand)
+                clouds[(o, v)] = PointGrid.build(pts_C @ X_OC[:3, :3].T + X_OC[:3, 3])
+            (inner,), (outer,) = pad_clearances(clouds[(o, v)], det["pose_OG"][i][None], hand, REACH)
             for name, x in (("inner", inner), ("outer", outer)):
                 row = tables[name][bin_of(x)]
                 row[0] += 1

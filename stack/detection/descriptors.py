@@ -596,6 +596,63 @@ def aligned_fraction(grid: PointGrid, normals: np.ndarray, poses_CG: np.ndarray,
     return np.where(total > 0, aligned / np.maximum(total, 1), 0.0), total
 
 
+@njit(cache=True, parallel=True)
+def _pad_clearance_kernel(pts, origin, cs, dims, cell_start, poses, a, od, hh, fd, reach, inner, outer):
+    ny, nz = dims[1], dims[2]
+    for n in prange(poses.shape[0]):
+        R = poses[n, :3, :3]
+        t = poses[n, :3, 3]
+        rg = _cell_ranges(R, t, 0.0, 0.0, 0.0, hh + reach, od + reach, fd + reach, origin, cs, dims)
+        lo_in = reach
+        lo_out = reach
+        for ix in range(rg[0], rg[1] + 1):
+            for iy in range(rg[2], rg[3] + 1):
+                base = (ix * ny + iy) * nz
+                for k in range(cell_start[base + rg[4]], cell_start[base + rg[5] + 1]):
+                    dx = pts[k, 0] - t[0]
+                    dy = pts[k, 1] - t[1]
+                    dz = pts[k, 2] - t[2]
+                    x = abs(R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz)
+                    y = abs(R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz)
+                    z = abs(R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz)
+                    if y < a:
+                        if x <= hh and z <= fd and a - y < lo_in:
+                            lo_in = a - y
+                        continue
+                    ex = max(x - hh, 0.0)
+                    ey = max(y - od, 0.0)
+                    ez = max(z - fd, 0.0)
+                    d = np.sqrt(ex * ex + ey * ey + ez * ez)
+                    if d < lo_out:
+                        lo_out = d
+        inner[n] = lo_in
+        outer[n] = lo_out
+
+
+def pad_clearances(grid: PointGrid, poses_CG: np.ndarray, hand: HandGeometry, reach: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """How near the cloud comes to each grasp's fully open fingers.
+
+    Args:
+      grid: the cloud (frame C).
+      poses_CG: (N, 4, 4) grasps (fingers fully open, as a physics trial starts them).
+      reach: how far to look (m); a clearance of ``reach`` or more is returned as ``reach``.
+    Returns:
+      ``(inner, outer)``, each (N,) metres: the least distance from a closing-region point to a
+      pad's inner face (the room the visible extent leaves the open fingers), and from a point
+      outside the closing region (beyond a pad face, ``|y_G| >= aperture / 2``) to a finger box
+      (0: the point is in a finger).
+    """
+    poses = as_poses(poses_CG)
+    n = len(poses)
+    inner, outer = np.full(n, float(reach)), np.full(n, float(reach))
+    if n and len(grid):
+        _pad_clearance_kernel(grid.points, grid.origin, grid.cell_size, grid.dims, grid.cell_start, poses,
+                              0.5 * hand.max_aperture, 0.5 * hand.outer_diameter, 0.5 * hand.hand_height,
+                              0.5 * hand.finger_depth, float(reach), inner, outer)
+    return inner, outer
+
+
 def closing_region_mask(grid: PointGrid, poses_CG: np.ndarray, hand: HandGeometry) -> np.ndarray:
     """(M,) bool in the grid's source order: points inside any grasp's closing region."""
     poses = as_poses(poses_CG)
@@ -623,6 +680,7 @@ __all__ = [
     "gc_images",
     "grasp_widths",
     "opening_widths",
+    "pad_clearances",
     "rot_crops",
     "rot_crops_reference",
     "rot_height_maps",

@@ -62,6 +62,7 @@ from stack.detection.descriptors import (
     cloud_normals_reference,
     gc_images,
     grasp_widths,
+    pad_clearances,
     rot_crops,
     rot_crops_reference,
     rot_height_maps,
@@ -84,6 +85,8 @@ MIN_POINTS = 20
 
 #: The largest standoff QD takes (m): a hand backed off farther has left its closing region.
 MAX_STANDOFF = 0.02
+#: The largest pad clearance QD checks (m).
+MAX_PAD_CLEARANCE = 0.02
 
 
 @dataclasses.dataclass
@@ -141,6 +144,17 @@ class QDParams:
     contact_weight: float = 0.3
     contact_fraction: float = 0.05
     contact_angle: float = 35.0
+    # Each returned hand's score (qd-rot's, ROT's, is left alone) is multiplied by
+    # ``1 - pad_weight`` when its fully open fingers (as a physics trial starts them) come
+    # within ``pad_clearance`` of the cloud GC sees, at the returned pose: a closing-region
+    # point that near a pad's inner face (the visible extent nearly fills the aperture), or a
+    # point beyond a pad face that near a finger (:func:`stack.detection.descriptors.pad_clearances`);
+    # then the hands are ranked again. Points lower than ``min_sample_height`` above a known
+    # table are left out (the selection's table checks handle the table). On validation physics
+    # trials such hands held 4 of 15 against 280 of 301 farther (tools/pad_clearance_study.py).
+    # 0: off.
+    pad_clearance: float = 0.003
+    pad_weight: float = 0.0
 
     def validate(self) -> None:
         if self.n_samples < 1 or self.top_k < 1 or self.n_classify < 1:
@@ -153,6 +167,11 @@ class QDParams:
             raise ValueError(f"QDParams: contact_weight must be in [0, 1], got {self.contact_weight}")
         if not (self.contact_fraction > 0.0 and 0.0 < self.contact_angle < 90.0):
             raise ValueError("QDParams: contact_fraction must be > 0 and contact_angle in (0, 90) deg")
+        if not 0.0 <= self.pad_weight <= 1.0:
+            raise ValueError(f"QDParams: pad_weight must be in [0, 1], got {self.pad_weight}")
+        if not 0.0 <= self.pad_clearance <= MAX_PAD_CLEARANCE:
+            raise ValueError(f"QDParams: pad_clearance must be in [0, {MAX_PAD_CLEARANCE}] m, "
+                             f"got {self.pad_clearance}")
         if not 0.0 <= self.standoff <= MAX_STANDOFF:
             raise ValueError(f"QDParams: standoff must be in [0, {MAX_STANDOFF}] m, got {self.standoff}")
 
@@ -472,7 +491,8 @@ class QDDetector(GraspDetector):
           ``orientation_index`` (into :func:`stack.detection.hypotheses.orientation_set`), ``rot_score``
           (NaN for qd-gc), ``center_shift`` (with ``center``: the move along y_G), ``moved_G`` (how
           far each hand left the pose it was scored at, in its own axes) and, with
-          ``contact_weight``, ``gc_score`` (GC's own) and ``aligned_fraction``. ``last_timing`` and
+          ``contact_weight``, ``gc_score`` (GC's own) and ``aligned_fraction``; with ``pad_weight``,
+          ``pad_clearance`` (the smaller of the two clearances, m). ``last_timing`` and
           ``last_reason`` describe the call.
         """
         P = self.params
@@ -617,7 +637,30 @@ class QDDetector(GraspDetector):
         moved[:, 1] = info.get("center_shift", 0.0)
         moved[:, 2] = -P.standoff
         info["moved_G"] = moved
+        if P.pad_weight > 0.0 and self.mode != "qd-rot":
+            t = time.perf_counter()
+            factor, clearance = self._pad_factor(p_net, poses, X_WC, table_z)
+            rank = np.argsort(-(scores * factor), kind="stable")
+            scores = (scores * factor)[rank]
+            poses, widths = poses[rank], widths[rank]
+            info = {k: v[rank] for k, v in info.items()}
+            info["pad_clearance"] = clearance[rank]
+            timing["pad"] = time.perf_counter() - t
+            self.last_timing = {**timing, "total": time.perf_counter() - t0}
         return Grasps(poses, widths, scores, "C", info)
+
+    def _pad_factor(self, p: np.ndarray, poses_CG: np.ndarray, X_WC, table_z
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """(factor, clearance) of hands ``poses_CG`` as they stand, fingers fully open, in the
+        cloud ``p`` without the table's points: see ``QDParams.pad_weight``."""
+        P = self.params
+        if P.min_sample_height is not None and X_WC is not None and table_z is not None:
+            X = np.asarray(X_WC, float)
+            p = p[p @ X[2, :3] + X[2, 3] - float(table_z) >= P.min_sample_height]
+        grid = (PointGrid.build if P.fast else PointGrid.build_reference)(p)
+        inner, outer = pad_clearances(grid, poses_CG, self.hand, max(2.0 * P.pad_clearance, 0.005))
+        clearance = np.minimum(inner, outer)
+        return np.where(clearance <= P.pad_clearance, 1.0 - P.pad_weight, 1.0), clearance
 
     def _contact_factor(self, grid: PointGrid, normals: np.ndarray, poses_CG: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -638,8 +681,9 @@ class QDDetector(GraspDetector):
 
     def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
         """QD's scores of given hands: GC's, times the contact factor when ``contact_weight``
-        is set (in C, in the form :meth:`detect` returns them: each is moved forward by the
-        standoff first, which :meth:`detect` takes after scoring; a hand the selection pushed
+        is set, times the pad factor when ``pad_weight`` is (measured where each hand stands)
+        (in C, in the form :meth:`detect` returns them: each is moved forward by the standoff
+        first, which :meth:`detect` takes after scoring; a hand the selection pushed
         forward since is then scored that much past where it stands; a centred hand is scored
         where it is, so its factor is measured there, not at the pose :meth:`detect` scored) on
         the cloud GC sees in :meth:`detect` (finite, within ``max_depth``, downsampled, above
@@ -660,6 +704,9 @@ class QDDetector(GraspDetector):
         scores, _ = self.gc.score_poses(p, poses, grid=grid, normals=normals)
         if P.contact_weight > 0.0:
             scores = scores * self._contact_factor(grid, normals, poses)[0]
+        if P.pad_weight > 0.0:
+            scores = scores * self._pad_factor(p, np.asarray(grasps.poses, float), observation.X_WC,
+                                               observation.table_z)[0]
         return scores
 
 

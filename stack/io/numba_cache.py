@@ -43,7 +43,7 @@ import trimesh
 from numba.core.registry import CPUDispatcher
 
 import stack
-from stack.detection.descriptors import aligned_fraction
+from stack.detection.descriptors import aligned_fraction, pad_clearances
 from stack.detection.interface import GroundTruthObject, detect_in_world
 from stack.detection.oracle import OracleDetector
 from stack.detection.qd import QDParams, make_qd_detector
@@ -191,6 +191,7 @@ def _workloads(hand: HandGeometry) -> list[tuple[str, Callable[[], object]]]:
         estimate_normals(p, 0.01)
         estimate_normals(p, 0.01, query_points=p[:50])
         aligned_fraction(grid, estimate_normals(p, 0.01)[0], poses, hand, 25.0)   # cloud order
+        pad_clearances(grid, poses, hand, 0.006)
         centers, rotations = p[:20], poses[:5, :3, :3]
         push_offsets(p, centers, rotations, hand)
         push_offsets(p, centers[:5], rotations, hand, grid=grid, paired=True, no_contact="farthest",

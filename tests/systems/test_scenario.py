@@ -102,3 +102,19 @@ def test_the_detectors_contact_weight_comes_from_the_scenario():
         load_scenario(scenario_text="{detector: {contact_angle: 90}}")
     with pytest.raises(ScenarioError, match="detector.contact_fraction"):
         load_scenario(scenario_text="{detector: {contact_fraction: 0}}")
+
+
+def test_the_detectors_pad_clearance_comes_from_the_scenario():
+    from stack.detection.factory import make_detector
+    from stack.detection.qd import QDParams
+    from stack.geometry.hand import default_hand
+
+    s = load_scenario(scenario_text="{detector: {pad_weight: 0.5, pad_clearance: 0.004}}")
+    params = make_detector(s.detector, default_hand()).params
+    assert (params.pad_weight, params.pad_clearance) == (0.5, 0.004)
+    d = load_scenario().detector
+    assert (d.pad_weight, d.pad_clearance) == (QDParams().pad_weight, QDParams().pad_clearance)  # one default
+    with pytest.raises(ScenarioError, match="detector.pad_weight"):
+        load_scenario(scenario_text="{detector: {pad_weight: 2}}")
+    with pytest.raises(ScenarioError, match="detector.pad_clearance"):
+        load_scenario(scenario_text="{detector: {pad_clearance: 0.1}}")

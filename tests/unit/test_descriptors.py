@@ -214,3 +214,50 @@ def test_aligned_fraction_counts_the_closing_region_normals_that_face_the_finger
     n2 = np.tile([0.0, np.cos(tilt), np.sin(tilt)], (len(p), 1))
     assert aligned_fraction(grid, n2, np.eye(4)[None], hand, 25.0)[0][0] == 1.0
     assert aligned_fraction(grid, n2, np.eye(4)[None], hand, 15.0)[0][0] == 0.0
+
+
+def _pad_clearances_brute(p, X, hand, reach):
+    """The two clearances of one open hand at X from points p by their definition, in numpy."""
+    a, od = 0.5 * hand.max_aperture, 0.5 * hand.outer_diameter
+    hh, fd = 0.5 * hand.hand_height, 0.5 * hand.finger_depth
+    q = np.abs((p - X[:3, 3]) @ X[:3, :3])
+    region = (q[:, 0] <= hh) & (q[:, 2] <= fd) & (q[:, 1] < a)
+    inner = min(reach, float((a - q[region, 1]).min())) if region.any() else reach
+    beyond = q[q[:, 1] >= a]
+    d = np.linalg.norm(np.maximum(beyond - [hh, od, fd], 0.0), axis=1)
+    outer = min(reach, float(d.min())) if len(d) else reach
+    return inner, outer
+
+
+def test_pad_clearances_measure_the_room_left_to_the_open_fingers():
+    from stack.detection.descriptors import pad_clearances
+    from stack.geometry.hand_collision import PointGrid
+    a, od = 0.5 * HAND.max_aperture, 0.5 * HAND.outer_diameter
+    fd = 0.5 * HAND.finger_depth
+    # hand-worked: a point 2 mm inside a pad face, one 1 mm beyond a finger's outer face, one
+    # inside the other finger, one in front of the fingertips (in neither count), one far off
+    pts = {"inner2": [0, a - 0.002, 0], "outer1": [0, -(od + 0.001), 0], "in_finger": [0, a + 0.001, 0],
+           "front": [0, 0, fd + 0.001], "far": [0.3, 0.3, 0.3]}
+    cases = [(["inner2"], 0.002, 0.01), (["outer1"], 0.01, 0.001), (["in_finger"], 0.01, 0.0),
+             (["front", "far"], 0.01, 0.01), (["inner2", "outer1"], 0.002, 0.001)]
+    for names, inner, outer in cases:
+        grid = PointGrid.build(np.array([pts[k] for k in names], float))
+        got = pad_clearances(grid, np.eye(4)[None], HAND, 0.01)
+        np.testing.assert_allclose([got[0][0], got[1][0]], [inner, outer], atol=1e-12, err_msg=str(names))
+    # random hands about a random cloud against the definition
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-0.06, 0.06, (3000, 3)) * [1.0, 1.0, 0.5]
+    poses = np.stack([_random_pose(rng) for _ in range(40)])
+    inner, outer = pad_clearances(PointGrid.build(p), poses, HAND, 0.006)
+    want = np.array([_pad_clearances_brute(p, X, HAND, 0.006) for X in poses])
+    np.testing.assert_allclose(inner, want[:, 0], atol=1e-12)
+    np.testing.assert_allclose(outer, want[:, 1], atol=1e-12)
+    assert (inner < 0.006).any() and (outer < 0.006).any() and (outer == 0).any()
+
+
+def _random_pose(rng):
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    X = np.eye(4)
+    X[:3, :3] = Q * np.sign(np.linalg.det(Q))
+    X[:3, 3] = rng.normal(size=3) * 0.03
+    return X

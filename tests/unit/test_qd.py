@@ -310,3 +310,48 @@ def test_contact_weight_scales_gc_scores_by_the_aligned_share_and_ranks_again():
     for bad in ({"contact_weight": 1.5}, {"contact_fraction": 0.0}, {"contact_angle": 90.0}):
         with pytest.raises(ValueError, match="contact"):
             dataclasses.replace(base, **bad).validate()
+
+
+def test_pad_weight_demotes_hands_whose_open_fingers_nearly_touch_the_cloud():
+    """With ``pad_weight``, a hand whose smaller pad clearance (at its returned pose, fingers
+    fully open, table points left out) is at most ``pad_clearance`` has its score times
+    1 - pad_weight; the hands are ranked again with every per-hand record; 0 leaves them."""
+    from stack.detection.descriptors import pad_clearances
+    from stack.geometry.hand_collision import PointGrid
+
+    p = box_cloud(5)
+    obs = Observation(p, np.eye(4), table_z=0.47)
+    base = QDParams(n_samples=60)
+    g0 = QDDetector.load(params=base).detect(obs)
+    assert "pad_clearance" not in g0.info
+    # 20 mm: a 5 x 4 x 6 cm box leaves some hands that little room, and others more
+    P = dataclasses.replace(base, pad_weight=0.5, pad_clearance=0.02)
+    det = QDDetector.load(params=P)
+    g = det.detect(obs)
+    c = g.info["pad_clearance"]
+    tight = c <= 0.02
+    assert tight.any() and (~tight).any()
+    assert (np.diff(g.scores) <= 0).all() and det.last_timing["pad"] >= 0
+    # the clearance, measured on the cloud without the points within min_sample_height of the table
+    above = p[p[:, 2] - 0.47 >= base.min_sample_height]
+    inner, outer = pad_clearances(PointGrid.build(above), g.poses, HAND, 0.04)
+    np.testing.assert_allclose(c, np.minimum(np.minimum(inner, outer), 0.04), atol=1e-12)
+    # the same hands as without the weight, each with its own pose, width and records
+    keys0 = zip(g0.info["sample_index"], g0.info["orientation_index"])
+    row0 = {(s_, o): k for k, (s_, o) in enumerate(keys0)}
+    k0 = np.array([row0[(s_, o)] for s_, o in zip(g.info["sample_index"], g.info["orientation_index"])])
+    assert len(set(k0)) == len(g0) == len(g)
+    np.testing.assert_array_equal(g.poses, g0.poses[k0])
+    np.testing.assert_array_equal(g.widths, g0.widths[k0])
+    np.testing.assert_array_equal(g.info["gc_score"], g0.info["gc_score"][k0])
+    np.testing.assert_allclose(g.scores, g0.scores[k0] * np.where(tight, 0.5, 1.0), atol=1e-12)
+    assert (np.diff(k0) < 0).any()                         # the order moved
+    # score(): detect's own scores for its own hands (not centred, so GC scores them where they
+    # were scored), the factor measured where each stands
+    flat = QDDetector.load(params=dataclasses.replace(P, center=False, standoff=0.002))
+    h = flat.detect(obs)
+    assert (h.info["pad_clearance"] <= 0.02).any()
+    np.testing.assert_allclose(flat.score(obs, h), h.scores, atol=1e-5)
+    for bad in ({"pad_weight": 1.5}, {"pad_clearance": -0.001}, {"pad_clearance": 0.5}):
+        with pytest.raises(ValueError, match="pad_"):
+            dataclasses.replace(base, **bad).validate()
