@@ -7,8 +7,10 @@ seeds). :func:`combine` gives per method the grasps labelled, physics precision 
 labels over grasps labelled, over all runs) with its Wilson interval, antipodal precision and
 seconds per view (weighted by views), the pooled precision / DPS curve; the grasp-level
 confusion matrix of antipodal label against robust physics label; the pose-by-pose one (each
-trial's own pose against its antipodal label, where the run has it); the trial outcomes and the
-hand parts that started in collision. :func:`compare_stores` compares the labels two runs gave
+trial's own pose against its antipodal label, where the run has it); the failed grasps per
+category, by class and by their antipodal label (``failed_by_antipodal``: the ones the labeller,
+with the whole mesh, saw coming, against the ones it did not); the trial outcomes and the hand
+parts that started in collision. :func:`compare_stores` compares the labels two runs gave
 the same grasps (the keys name the grasp and its pose).
 """
 from __future__ import annotations
@@ -96,6 +98,10 @@ def combine(runs: list[tuple[str, dict]]) -> dict:
             for cat, f in v.get("failure_map", {}).items():   # runs before it have none
                 _add(t.setdefault("failure_map", {}).setdefault(cat, {}), f)
                 t["failure_map_grasps"] = t.get("failure_map_grasps", 0) + sum(f.values())
+            for x in v.get("grasps", []):   # the failed grasps by their antipodal label
+                if not x["physics"] and "antipodal" in x and "category" in x:
+                    side = t.setdefault("failed_by_antipodal", {"antipodal-": {}, "antipodal+": {}})
+                    _add(side["antipodal+" if x["antipodal"] else "antipodal-"], {x["category"]: 1})
             if "grasps" in v:
                 g = graded.setdefault(m, {"pairs": [], "seconds": 0.0, "runs": 0})
                 g["pairs"] += [(x["score"], x["physics"]) for x in v["grasps"]]
@@ -185,6 +191,12 @@ def format_summary(c: dict) -> str:
             covered = t.get("failure_map_grasps", 0)
             of = "" if covered == t["grasps_labelled"] else f" (runs with a map: {covered} grasps)"
             lines.append(f"{'':>20} {'failed:':>36} {failed}{of}")
+        by_label = t.get("failed_by_antipodal")
+        if by_label:   # which failures the labeller, with the whole mesh, saw coming
+            def cats_text(cats: dict) -> str:
+                return ", ".join(f"{c} {n}" for c, n in sorted(cats.items(), key=lambda kv: -kv[1])) or "none"
+            lines.append(f"{'':>20} {'failed, by antipodal label:':>36} "
+                         + "; ".join(f"{side} {cats_text(cats)}" for side, cats in by_label.items()))
     ag = c["agreement"]
     lines.append(f"grasps: antipodal vs robust physics label over {ag['grasps']} grasps, agreement "
                  f"{f(ag['agreement_rate'])}: " + ", ".join(f"{k} {ag.get(k, 0)}" for k in CELLS))

@@ -105,3 +105,20 @@ def test_failure_maps_are_summed_per_category_and_printed():
     assert "(runs with a map: 14 grasps)" in physics_summary.format_summary(all3)
     text = physics_summary.format_summary(physics_summary.combine([("a", a), ("b", b)]))
     assert "failed: bowl dropped 2, starts_in_collision 2; box dropped 3\n" in text + "\n"
+
+
+def test_failed_grasps_are_split_by_their_antipodal_label():
+    a = _run(4, 0.25, (1, 1, 0, 2))
+    a["methods"]["qd"].update(seconds=1.0, grasps=[
+        {"score": 0.9, "physics": True, "antipodal": True, "category": "box"},
+        {"score": 0.8, "physics": False, "antipodal": True, "category": "bowl"},
+        {"score": 0.7, "physics": False, "antipodal": False, "category": "mug"},
+        {"score": 0.6, "physics": False, "antipodal": False, "category": "mug"}])
+    b = _run(1, 0.0, (0, 0, 0, 1))
+    b["methods"]["qd"].update(seconds=1.0, grasps=[
+        {"score": 0.5, "physics": False, "antipodal": False, "category": "bowl"}])
+    c = physics_summary.combine([("a", a), ("b", b)])
+    assert c["methods"]["qd"]["failed_by_antipodal"] == {"antipodal-": {"mug": 2, "bowl": 1},
+                                                         "antipodal+": {"bowl": 1}}
+    assert ("failed, by antipodal label: antipodal- mug 2, bowl 1; antipodal+ bowl 1"
+            in physics_summary.format_summary(c))
