@@ -73,10 +73,13 @@ def main(argv=None):
                 clouds[(o, v)] = Observation(points_C=render_view(objects[o].mesh, X_OC).points_C, X_WC=None)
             X_CO = np.linalg.inv(X_OC)
             pose_CG = X_CO @ d["pose_OG"][i]
-            rng = np.random.default_rng([args.seed, o, v, int(d["rank"][i])])
+            rng = np.random.default_rng([args.seed, int(cfg["seed"]), o, v, int(d["rank"][i])])
             poses = np.stack([pose_CG] + perturbations(pose_CG, rng, args.jitters))
             s = det.score(clouds[(o, v)], Grasps(poses, np.zeros(len(poses)), np.zeros(len(poses)), "C"))
             rows.append((float(d["score"][i]), s[0], s.mean(), s.min(), labels[key], bool(d["antipodal"][i])))
+    if not rows:
+        raise SystemExit("no labelled QD grasp in these runs: pass physics_eval results whose "
+                         ".trials.jsonl and .detections.npz lie beside them")
     r = np.array(rows, float)
     phys, anti = r[:, 4].astype(bool), r[:, 5].astype(bool)
     print(f"{len(r)} grasps, {int(phys.sum())} held; score here against the run's: "

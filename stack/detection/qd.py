@@ -151,8 +151,9 @@ class QDParams:
     # point beyond a pad face that near a finger (:func:`stack.detection.descriptors.pad_clearances`);
     # then the hands are ranked again. Points lower than ``min_sample_height`` above a known
     # table are left out (the selection's table checks handle the table). On validation physics
-    # trials such hands held 4 of 15 against 280 of 301 farther (tools/pad_clearance_study.py).
-    # 0: off.
+    # trials, hands within 3 mm held 3 of 10 (inner) and 0 of 5 (outer), against 280 of 301
+    # beyond 5 mm (tools/pad_clearance_study.py); tried at 0.5, it gained 2 grasps of 160 on
+    # fresh seeds where its rule asked for 4 (docs/loop_pad/prereg.md). 0: off.
     pad_clearance: float = 0.003
     pad_weight: float = 0.0
 
@@ -681,13 +682,16 @@ class QDDetector(GraspDetector):
 
     def score(self, observation: Observation, grasps: Grasps) -> np.ndarray | None:
         """QD's scores of given hands: GC's, times the contact factor when ``contact_weight``
-        is set, times the pad factor when ``pad_weight`` is (measured where each hand stands)
-        (in C, in the form :meth:`detect` returns them: each is moved forward by the standoff
-        first, which :meth:`detect` takes after scoring; a hand the selection pushed
-        forward since is then scored that much past where it stands; a centred hand is scored
-        where it is, so its factor is measured there, not at the pose :meth:`detect` scored) on
-        the cloud GC sees in :meth:`detect` (finite, within ``max_depth``, downsampled, above
-        ``network_min_height``); None for qd-rot, whose scores are ROT's."""
+        is set, times the pad factor when ``pad_weight`` is; None for qd-rot, whose scores are
+        ROT's.
+
+        The hands are in C, in the form :meth:`detect` returns them. Each is moved forward by
+        the standoff first, which :meth:`detect` takes after scoring; a hand the selection
+        pushed forward since is then scored that much past where it stands. A centred hand is
+        scored where it is, so its factors are measured there, not at the pose :meth:`detect`
+        scored. The pad factor is measured where each hand stands. The cloud is the one GC sees
+        in :meth:`detect`: finite, within ``max_depth``, downsampled, above
+        ``network_min_height``."""
         if self.gc is None or self.mode == "qd-rot":
             return None
         if len(grasps) == 0:
