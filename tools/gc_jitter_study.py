@@ -16,20 +16,17 @@ Usage: ``./venv-run python tools/gc_jitter_study.py docs/loop_pad/val_physics_de
 [more.json ...] [--jitters 8]``. A lead, not a result: it only reorders grasps the runs labelled.
 """
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from stack.detection.interface import Observation
 from stack.detection.qd import make_qd_detector
-from stack.evaluation.physics import perturbations
+from stack.evaluation.physics import perturbations, read_run
 from stack.evaluation.physics_summary import method_name
 from stack.geometry.grasp import Grasps
 from stack.geometry.hand import default_hand
 from stack.groundtruth.render import render_view
-from stack.objects import make_object_set
-from stack.objects.sets import DATA_STREAM, LOOP_STREAM
 
 
 def auc(scores, labels) -> float:
@@ -51,18 +48,11 @@ def main(argv=None):
     det = make_qd_detector("qd", hand=hand)
     rows = []   # (stored score, score here, mean, min, physics label, antipodal label)
     for results in args.results:
-        stem = results.with_suffix("")
-        cfg = json.loads(Path(f"{stem}.config.json").read_text())
+        cfg, d, records, objects = read_run(results)
         if method_name("qd", {"config": cfg}) != "qd":
             raise SystemExit(f"{results}: a run with other --qd-params or --weights; this study "
                              "scores with the default detector, so pass the default's runs")
-        stream = LOOP_STREAM if cfg.get("instances", "test") == "test" else DATA_STREAM
-        objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
-        d = np.load(f"{stem}.detections.npz", allow_pickle=True)
-        labels = {}
-        for line in Path(f"{stem}.trials.jsonl").read_text().splitlines():
-            t = json.loads(line)
-            labels[t["key"]] = bool(t["result"]["label"])
+        labels = {key: bool(r["result"]["label"]) for key, r in records.items()}
         clouds = {}
         for i, key in enumerate(d["key"]):
             if key not in labels or str(d["method"][i]) != "qd":

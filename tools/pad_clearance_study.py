@@ -23,17 +23,13 @@ result: see the progress note of 2026-12-25.
 """
 import argparse
 import collections
-import json
 from pathlib import Path
 
-import numpy as np
-
 from stack.detection.descriptors import pad_clearances
+from stack.evaluation.physics import read_run
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import PointGrid
 from stack.groundtruth.render import render_view
-from stack.objects import make_object_set
-from stack.objects.sets import DATA_STREAM, LOOP_STREAM
 
 EDGES = (0.0005, 0.001, 0.002, 0.003, 0.005)
 #: how far the clearances are measured (m): beyond the last bin edge
@@ -54,15 +50,8 @@ def main(argv=None):
     hand = default_hand()
     tables = {name: collections.defaultdict(lambda: [0, 0]) for name in ("inner", "outer")}
     for results in args.results:
-        stem = results.with_suffix("")
-        cfg = json.loads(Path(f"{stem}.config.json").read_text())
-        stream = LOOP_STREAM if cfg.get("instances", "test") == "test" else DATA_STREAM
-        objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
-        det = np.load(f"{stem}.detections.npz", allow_pickle=True)
-        labels = {}
-        for line in Path(f"{stem}.trials.jsonl").read_text().splitlines():
-            t = json.loads(line)
-            labels[t["key"]] = bool(t["result"]["label"])
+        _, det, records, objects = read_run(results)
+        labels = {key: bool(r["result"]["label"]) for key, r in records.items()}
         clouds = {}
         for i, key in enumerate(det["key"]):
             if key not in labels:

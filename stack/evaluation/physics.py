@@ -42,7 +42,7 @@ from stack.detection.interface import Observation
 from stack.detection.qd import MODES, QDParams, make_qd_detector
 from stack.evaluation.metrics import precision_dps, score_thresholds
 from stack.evaluation.physics_summary import failures_text
-from stack.executor.tasks import ResultStore, run_tasks
+from stack.executor.tasks import ResultStore, read_records, run_tasks
 from stack.geometry.hand import default_hand
 from stack.groundtruth.labels import label_grasps
 from stack.groundtruth.render import RenderError, render_view, view_poses
@@ -178,6 +178,27 @@ def run_files(results) -> dict[str, Path]:
     return {k: results.with_name(results.stem + suffix)
             for k, suffix in (("config", ".config.json"), ("trials", ".trials.jsonl"),
                               ("detections", ".detections.npz"))}
+
+
+def run_objects(object_set: str, objects: int, seed: int, instances: str = "test") -> list:
+    """The objects of a run: ``objects`` instances of ``object_set`` drawn with ``seed`` from the
+    loop's held-out stream (``instances`` "test") or the training data's ("train")."""
+    stream = LOOP_STREAM if instances == "test" else DATA_STREAM
+    return make_object_set(object_set, objects, seed, stream=stream)
+
+
+def read_run(results) -> tuple[dict, dict, dict, list]:
+    """A run's files beside its results JSON (:func:`run_files`), read only: ``(config,
+    detections (arrays by field), finished trial records by key, objects)``; a line cut by a
+    kill and a task that failed are left out of the records, and the objects are remade from
+    the config (:func:`run_objects`)."""
+    files = run_files(results)
+    cfg = json.loads(files["config"].read_text())
+    with np.load(files["detections"], allow_pickle=False) as d:
+        det = {k: d[k] for k in d.files}
+    records = {k: r for k, r in read_records(files["trials"])[0].items() if r.get("ok")}
+    objects = run_objects(cfg["object_set"], cfg["objects"], cfg["seed"], cfg.get("instances", "test"))
+    return cfg, det, records, objects
 
 
 def grasp_key(d: ViewGrasps, g: int) -> str:
@@ -418,8 +439,7 @@ def run_physics_eval(cfg: PhysicsEvalConfig, label_task, *, workers: int = 1, ra
       PhysicsEvalError: the trial store holds trials of another configuration.
     """
     hand = default_hand()
-    objects = make_object_set(cfg.object_set, cfg.objects, cfg.seed,
-                              stream=LOOP_STREAM if cfg.instances == "test" else DATA_STREAM)
+    objects = run_objects(cfg.object_set, cfg.objects, cfg.seed, cfg.instances)
     detections = detect_all(objects, cfg.methods, cfg.views, cfg.grasps, cfg.seed, hand, progress=progress,
                             params=cfg.qd_params, weights_dir=cfg.weights)
     files = run_files(cfg.results)

@@ -48,14 +48,12 @@ from stack.data.dataset import Dataset, DatasetError
 from stack.detection.descriptors import GCInput, closing_region_mask, cloud_normals, gc_images
 from stack.detection.networks import load_network, metadata_path, predict, save_weights
 from stack.detection.qd import DEFAULT_WEIGHTS
-from stack.evaluation.physics import label_seed, perturbations, run_command, run_files
+from stack.evaluation.physics import label_seed, perturbations, run_command, run_files, run_objects
 from stack.executor.tasks import read_records
 from stack.geometry.hand import default_hand
 from stack.geometry.hand_collision import PointGrid
 from stack.groundtruth.render import render_view
 from stack.learning.trainer import cache_key, evaluate_split
-from stack.objects import make_object_set
-from stack.objects.sets import DATA_STREAM, LOOP_STREAM
 
 
 class FinetuneError(ValueError):
@@ -100,8 +98,7 @@ def physics_samples(results_path, hand, *, progress: bool = False) -> dict[str, 
     cfg = json.loads(cfg_path.read_text())
     det = dict(np.load(det_path, allow_pickle=False))
     records, _, _, _ = read_records(trials_path)
-    stream = DATA_STREAM if cfg.get("instances") == "train" else LOOP_STREAM
-    objects = make_object_set(cfg["object_set"], cfg["objects"], cfg["seed"], stream=stream)
+    objects = run_objects(cfg["object_set"], cfg["objects"], cfg["seed"], cfg.get("instances", "test"))
     gc_cfg = GCInput()
     xs, ys, meta = [], [], {k: [] for k in ("object", "view", "rank", "method", "perturbed", "category")}
     views = sorted({(int(o), int(v)) for o, v in zip(det["object"], det["view"])})
